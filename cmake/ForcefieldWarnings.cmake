@@ -1,0 +1,11 @@
+# Warnings as an INTERFACE target (as vk-bootstrap does) and the sanitizer switch.
+add_library(forcefield_warnings INTERFACE)
+target_compile_options(forcefield_warnings INTERFACE
+  -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion)
+
+add_library(forcefield_sanitizers INTERFACE)
+if(FORCEFIELD_SANITIZE)
+  target_compile_options(forcefield_sanitizers INTERFACE
+    -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  target_link_options(forcefield_sanitizers INTERFACE -fsanitize=address,undefined)
+endif()

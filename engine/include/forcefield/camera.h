@@ -1,0 +1,52 @@
+#pragma once
+// Camera model, poses and depth images. Frames: C = camera (x right, y down, z forward, OpenCV
+// convention), W = world. T_W_C maps points from the camera frame into the world frame. Pixel
+// (u, v) = (column, row); pixel centres sit at integer coordinates, as in OpenCV.
+
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+namespace forcefield {
+
+/// Pinhole intrinsics in pixels. width/height in pixels of the depth image.
+struct Intrinsics {
+  double fx = 0, fy = 0, cx = 0, cy = 0;
+  int width = 0, height = 0;
+};
+
+/// Throws Error{kInvalidIntrinsics} unless fx, fy > 0 and finite, cx, cy finite, width, height > 0.
+void validate(const Intrinsics& K);
+
+/// Largest deviation allowed of RᵀR from the identity (max-abs entry) and of det R from 1 for a
+/// pose to count as a rigid transform. Poses read from text files carry ~1e-7 of rounding;
+/// anything above 1e-4 is a wrong matrix, not rounding.
+inline constexpr double kRotationOrthonormalityTolerance = 1e-4;
+
+/// Throws Error{kInvalidPose} unless every entry is finite, the last row is [0 0 0 1] and the
+/// rotation is orthonormal with det +1 within kRotationOrthonormalityTolerance.
+void validate_pose(const Eigen::Matrix4d& T_W_C);
+
+/// Builds T_W_C from a translation (metres) and a unit quaternion (TUM order qx qy qz qw).
+/// The quaternion is normalised; a zero or non-finite one throws Error{kInvalidPose}.
+Eigen::Matrix4d pose_from_tum(const Eigen::Vector3d& t_W_C_m, double qx, double qy, double qz,
+                              double qw);
+
+/// A depth image in metres, row-major, width × height. Invalid pixels (0, NaN, ±inf, negative,
+/// beyond the range limit) are allowed and are skipped by integration.
+struct DepthImage {
+  int width = 0, height = 0;
+  std::vector<float> depth_m;  // size width*height, row-major
+
+  float at(int u, int v) const { return depth_m[static_cast<size_t>(v) * width + u]; }
+};
+
+/// Converts raw uint16 depth (e.g. TUM PNG, Kinect/RealSense) to metres: depth_m = raw / depth_scale.
+/// depth_scale is raw units per metre (1000 for mm, 5000 for TUM). raw = 0 becomes 0 (invalid).
+/// Throws Error{kInvalidArgument} for depth_scale ≤ 0 / non-finite or a size mismatch.
+DepthImage depth_from_u16(std::span<const uint16_t> raw, int width, int height, double depth_scale);
+
+}  // namespace forcefield

@@ -1,0 +1,71 @@
+#pragma once
+// Geometry and merge rule of a dense TSDF volume. Voxel [i, j, k] has its centre at
+// min_corner_m + voxel_size_m · (i + ½, j + ½, k + ½) in the world frame; storage and readback
+// are C order with k fastest, index = (i·ny + j)·nz + k, matching NumPy shape (nx, ny, nz).
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <Eigen/Core>
+
+namespace forcefield {
+
+enum class MergeScheme : uint32_t {
+  kAverage = 0,  // eq. 1–4: running weighted mean, observation weight 1
+  kMinimum = 1,  // keep the observation with the smallest |f| (Oleynikova et al.)
+  kExp = 2,      // eq. 1 with the observation weight of eq. 5 (see docs/merging.md)
+};
+
+/// "average" | "minimum" | "exp"; throws Error{kUnknownMergeScheme} otherwise.
+MergeScheme parse_merge_scheme(std::string_view name);
+const char* to_string(MergeScheme scheme) noexcept;
+
+struct VolumeConfig {
+  std::array<int64_t, 3> dims{0, 0, 0};           // voxels along x, y, z (world axes)
+  double voxel_size_m = 0;                         // edge of a cubic voxel
+  Eigen::Vector3d min_corner_m = Eigen::Vector3d::Zero();  // world-frame corner of voxel [0,0,0]
+  double truncation_distance_m = 0;                // μ
+  MergeScheme merge = MergeScheme::kAverage;
+  double exp_n = 3.0;                              // n of eq. 5 (used by kExp), paper's best
+  double max_weight = 0.0;                         // cap on the accumulated weight; 0 = no cap
+
+  int64_t voxel_count() const { return dims[0] * dims[1] * dims[2]; }
+  Eigen::Vector3d voxel_center_m(int64_t i, int64_t j, int64_t k) const {
+    return min_corner_m + voxel_size_m * Eigen::Vector3d(double(i) + 0.5, double(j) + 0.5,
+                                                         double(k) + 0.5);
+  }
+  int64_t linear_index(int64_t i, int64_t j, int64_t k) const {
+    return (i * dims[1] + j) * dims[2] + k;
+  }
+
+  /// The paper's setting: 512³ voxels over a 1.2 m cube, μ = 0.15 m, min corner given.
+  static VolumeConfig cube(int64_t resolution, double size_m, double truncation_m,
+                           const Eigen::Vector3d& min_corner_m);
+};
+
+/// Throws Error{kInvalidArgument} for dims ≤ 0, voxel size ≤ 0 or non-finite, a non-finite
+/// corner, μ ≤ 0, μ < voxel size, exp_n ≤ 0 / non-finite (for kExp), max_weight < 0 / non-finite;
+/// Error{kUnknownMergeScheme} for a scheme value outside the enum.
+void validate(const VolumeConfig& config);
+
+/// Per-frame integration parameters.
+struct IntegrationParams {
+  double min_depth_m = 0.0;   // pixels with depth ≤ this are invalid
+  double max_depth_m = 10.0;  // pixels with depth > this are invalid (beyond max range)
+};
+void validate(const IntegrationParams& params);
+
+/// Host copy of a box of the volume (or all of it): tsdf in metres, truncated to ±μ and equal to
+/// μ where unobserved; weight 0 where unobserved. C order over the box, k fastest.
+struct VolumeData {
+  std::array<int64_t, 3> origin{0, 0, 0};  // first voxel index of the box
+  std::array<int64_t, 3> dims{0, 0, 0};    // box size in voxels
+  std::vector<float> tsdf_m;
+  std::vector<float> weight;
+  int64_t index(int64_t i, int64_t j, int64_t k) const { return (i * dims[1] + j) * dims[2] + k; }
+};
+
+}  // namespace forcefield

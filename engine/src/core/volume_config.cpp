@@ -1,0 +1,84 @@
+#include "forcefield/volume_config.h"
+
+#include <cmath>
+#include <sstream>
+
+#include "forcefield/error.h"
+
+namespace forcefield {
+
+MergeScheme parse_merge_scheme(std::string_view name) {
+  if (name == "average") return MergeScheme::kAverage;
+  if (name == "minimum") return MergeScheme::kMinimum;
+  if (name == "exp") return MergeScheme::kExp;
+  throw Error(ErrorCode::kUnknownMergeScheme,
+              "unknown merge scheme '" + std::string(name) + "' (expected average, minimum or exp)");
+}
+
+const char* to_string(MergeScheme scheme) noexcept {
+  switch (scheme) {
+    case MergeScheme::kAverage: return "average";
+    case MergeScheme::kMinimum: return "minimum";
+    case MergeScheme::kExp: return "exp";
+  }
+  return "unknown";
+}
+
+VolumeConfig VolumeConfig::cube(int64_t resolution, double size_m, double truncation_m,
+                                const Eigen::Vector3d& min_corner_m) {
+  VolumeConfig c;
+  c.dims = {resolution, resolution, resolution};
+  c.voxel_size_m = resolution > 0 ? size_m / static_cast<double>(resolution) : 0.0;
+  c.min_corner_m = min_corner_m;
+  c.truncation_distance_m = truncation_m;
+  return c;
+}
+
+void validate(const VolumeConfig& c) {
+  auto fail = [](const std::string& what) { throw Error(ErrorCode::kInvalidArgument, what); };
+  for (int a = 0; a < 3; ++a) {
+    if (c.dims[a] <= 0) {
+      fail("volume dims must be positive, got " + std::to_string(c.dims[0]) + "," +
+           std::to_string(c.dims[1]) + "," + std::to_string(c.dims[2]));
+    }
+  }
+  if (!std::isfinite(c.voxel_size_m) || c.voxel_size_m <= 0) {
+    fail("voxel_size_m must be finite and > 0, got " + std::to_string(c.voxel_size_m));
+  }
+  if (!c.min_corner_m.allFinite()) fail("min_corner_m must be finite");
+  if (!std::isfinite(c.truncation_distance_m) || c.truncation_distance_m <= 0) {
+    fail("truncation distance must be finite and > 0, got " + std::to_string(c.truncation_distance_m));
+  }
+  if (c.truncation_distance_m < c.voxel_size_m) {
+    std::ostringstream os;
+    os << "truncation distance " << c.truncation_distance_m << " m is smaller than one voxel ("
+       << c.voxel_size_m << " m)";
+    fail(os.str());
+  }
+  switch (c.merge) {
+    case MergeScheme::kAverage:
+    case MergeScheme::kMinimum:
+      break;
+    case MergeScheme::kExp:
+      if (!std::isfinite(c.exp_n) || c.exp_n <= 0) {
+        fail("exp merge parameter n must be finite and > 0, got " + std::to_string(c.exp_n));
+      }
+      break;
+    default:
+      throw Error(ErrorCode::kUnknownMergeScheme,
+                  "unknown merge scheme value " + std::to_string(static_cast<uint32_t>(c.merge)));
+  }
+  if (!std::isfinite(c.max_weight) || c.max_weight < 0) {
+    fail("max_weight must be finite and >= 0 (0 = no cap), got " + std::to_string(c.max_weight));
+  }
+}
+
+void validate(const IntegrationParams& p) {
+  if (!std::isfinite(p.min_depth_m) || p.min_depth_m < 0 || std::isnan(p.max_depth_m) ||
+      p.max_depth_m <= p.min_depth_m) {
+    throw Error(ErrorCode::kInvalidArgument,
+                "integration depth range must satisfy 0 <= min_depth_m < max_depth_m");
+  }
+}
+
+}  // namespace forcefield

@@ -1,0 +1,19 @@
+# Host-side libraries (no Vulkan): dataset readers/writers and the analytic scene renderer.
+function(forcefield_host_lib name dir)
+  file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/*.cpp)
+  add_library(${name} STATIC ${sources})
+  target_include_directories(${name} PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+  target_include_directories(${name} SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+  target_link_libraries(${name} PUBLIC forcefield_core nlohmann_json::nlohmann_json
+                        ${OpenCV_LIBS} PRIVATE forcefield_warnings)
+endfunction()
+forcefield_host_lib(forcefield_io dataset)
+forcefield_host_lib(forcefield_scene scene)
+
+add_library(forcefield_host INTERFACE)
+target_link_libraries(forcefield_host INTERFACE forcefield_io forcefield_scene)
+
+file(GLOB FORCEFIELD_CLI_SOURCES CONFIGURE_DEPENDS cli/*.cpp)
+add_executable(forcefield ${FORCEFIELD_CLI_SOURCES})
+target_link_libraries(forcefield PRIVATE forcefield_engine forcefield_host forcefield_warnings
+                      spdlog::spdlog Threads::Threads)

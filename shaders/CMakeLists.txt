@@ -1,0 +1,13 @@
+# Every *.comp here becomes build/generated/shaders/<name>.spv.h holding `<name>_spv[]`.
+add_library(forcefield_shaders INTERFACE)
+file(GLOB FORCEFIELD_COMPUTE_SHADERS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.comp)
+set(FORCEFIELD_SHADER_HEADERS "")
+foreach(shader ${FORCEFIELD_COMPUTE_SHADERS})
+  get_filename_component(base "${shader}" NAME_WE)
+  forcefield_compile_shader(SOURCE "${shader}" NAME "${base}_spv" OUT_HEADER header)
+  list(APPEND FORCEFIELD_SHADER_HEADERS "${header}")
+endforeach()
+add_custom_target(forcefield_shader_headers DEPENDS ${FORCEFIELD_SHADER_HEADERS})
+add_dependencies(forcefield_shaders forcefield_shader_headers)
+target_include_directories(forcefield_shaders INTERFACE ${CMAKE_BINARY_DIR}/generated
+                           ${CMAKE_CURRENT_SOURCE_DIR})

@@ -1,0 +1,25 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# One executable per area; tests/<area>/*.cpp are globbed so new test files need no edit here.
+# test_core: CPU integration math; test_forces: CPU force reference; test_dataset: file
+# formats; test_scene: analytic scenes and rendering (none of these use Vulkan). test_engine: Vulkan on
+# the chosen device (lavapipe in CI) with the Khronos validation layer on.
+function(forcefield_test_area area)
+  file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${area}/*.cpp)
+  if(NOT sources)
+    return()
+  endif()
+  add_executable(test_${area} ${sources} ${CMAKE_CURRENT_SOURCE_DIR}/support/test_main.cpp)
+  target_include_directories(test_${area} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/support)
+  target_link_libraries(test_${area} PRIVATE ${ARGN} GTest::gtest forcefield_warnings
+                        Threads::Threads)
+  gtest_discover_tests(test_${area} DISCOVERY_TIMEOUT 60
+                       PROPERTIES LABELS ${area} ENVIRONMENT "FORCEFIELD_TEST=1")
+endfunction()
+
+forcefield_test_area(core forcefield_core)
+forcefield_test_area(forces forcefield_forces forcefield_core)
+forcefield_test_area(dataset forcefield_io forcefield_core)
+forcefield_test_area(scene forcefield_scene forcefield_core)
+forcefield_test_area(engine forcefield_engine forcefield_host forcefield_core)
