@@ -20,7 +20,14 @@ include(ForcefieldShaders)
 find_package(Vulkan REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(spdlog REQUIRED)
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+# OpenCV: the Debian -dev packages of the three modules we use ship no CMake config (only the
+# libopencv-dev meta-package does, which pulls in every module), so find them directly.
+find_path(OpenCV_INCLUDE_DIRS opencv2/core.hpp PATH_SUFFIXES opencv4 REQUIRED)
+set(OpenCV_LIBS "")
+foreach(module core imgproc imgcodecs)
+  find_library(OpenCV_${module}_LIBRARY opencv_${module} REQUIRED)
+  list(APPEND OpenCV_LIBS ${OpenCV_${module}_LIBRARY})
+endforeach()
 find_package(nlohmann_json 3.10 REQUIRED)
 find_package(Threads REQUIRED)
 

@@ -10,12 +10,10 @@ target_link_libraries(forcefield_core PUBLIC Eigen3::Eigen forcefield_sanitizers
 file(GLOB FORCEFIELD_FORCES_SOURCES CONFIGURE_DEPENDS src/forces/*.cpp)
 if(FORCEFIELD_FORCES_SOURCES)
   add_library(forcefield_forces STATIC ${FORCEFIELD_FORCES_SOURCES})
+  target_link_libraries(forcefield_forces PUBLIC forcefield_core PRIVATE forcefield_warnings)
 else()
   add_library(forcefield_forces INTERFACE)
-endif()
-target_link_libraries(forcefield_forces PUBLIC forcefield_core)
-if(FORCEFIELD_FORCES_SOURCES)
-  target_link_libraries(forcefield_forces PRIVATE forcefield_warnings)
+  target_link_libraries(forcefield_forces INTERFACE forcefield_core)
 endif()
 
 # forcefield_engine: the Vulkan layer and one class per GPU pass.

@@ -1,0 +1,89 @@
+#pragma once
+// The Engine owns the Vulkan instance, the chosen device and its compute queue. There is no
+// global GPU state: tests create isolated engines. Device selection is headless (no surface,
+// no display): discrete GPU > integrated GPU > virtual GPU > CPU (lavapipe), or the first
+// device whose name contains a substring (EngineOptions::device_substring, else the
+// FORCEFIELD_DEVICE environment variable). When nothing is suitable the error lists every
+// candidate and why it was rejected (as vk-bootstrap does).
+
+#include <chrono>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace forcefield {
+
+/// The device limits that size forcefield's resources, read once at device selection.
+struct DeviceLimits {
+  uint64_t max_storage_buffer_range = 0;      // bytes one storage-buffer binding may cover
+  uint64_t max_memory_allocation_size = 0;    // bytes one allocation may have
+  uint64_t max_buffer_size = 0;               // bytes one VkBuffer may have
+  uint64_t device_local_heap_bytes = 0;       // largest device-local heap
+  uint32_t max_push_constants_size = 0;       // bytes
+  uint32_t max_compute_workgroup_invocations = 0;
+  uint32_t max_per_stage_storage_buffers = 0;
+  uint32_t subgroup_size = 0;
+  uint64_t min_storage_buffer_offset_alignment = 0;
+  bool timestamps = false;                    // compute queue supports timestamps
+  double timestamp_period_ns = 0;             // ns per timestamp tick
+};
+
+struct DeviceInfo {
+  uint32_t index = 0;          // index in vkEnumeratePhysicalDevices order
+  std::string name;
+  std::string type;            // "discrete GPU" | "integrated GPU" | "virtual GPU" | "CPU" | "other"
+  std::string driver_name;     // e.g. "llvmpipe" (VK_KHR_driver_properties / Vulkan 1.2)
+  std::string driver_info;     // e.g. "Mesa 22.3.6 (LLVM 15.0.6)"
+  std::string api_version;     // "1.3.230"
+  DeviceLimits limits;
+  bool suitable = false;
+  std::string rejection;       // why not suitable (empty when suitable)
+};
+
+struct EngineOptions {
+  /// Choose the first suitable device whose name contains this (case-insensitive). Empty: use
+  /// FORCEFIELD_DEVICE from the environment if set, else the best-ranked device.
+  std::string device_substring;
+  /// Enable VK_LAYER_KHRONOS_validation and record every warning/error it reports. Requesting
+  /// it when the layer is not installed is an error (tests must not silently run without it).
+  /// FORCEFIELD_VALIDATION=1 in the environment also enables it.
+  bool enable_validation = false;
+  /// Upper bound on any fence wait; a GPU job running past it throws Error{kTimeout}.
+  std::chrono::milliseconds fence_timeout{std::chrono::minutes(5)};
+  /// Testing aid: when > 0, pretend the device's maxStorageBufferRange is at most this many
+  /// bytes, so small volumes exercise the multi-slab path that large ones take.
+  uint64_t max_storage_buffer_range_override = 0;
+};
+
+/// Lists every Vulkan device with its limits and whether/why it is (un)suitable under `options`.
+std::vector<DeviceInfo> enumerate_devices(const EngineOptions& options = {});
+
+namespace vk_detail {
+struct EngineImpl;
+}
+
+class Engine {
+ public:
+  explicit Engine(const EngineOptions& options = {});
+  ~Engine();
+  Engine(const Engine&) = delete;
+  Engine& operator=(const Engine&) = delete;
+
+  const DeviceInfo& device() const;
+  const EngineOptions& options() const;
+
+  /// Validation-layer messages (warnings and errors) recorded since creation or the last clear.
+  std::vector<std::string> validation_messages() const;
+  size_t validation_message_count() const;
+  void clear_validation_messages();
+  bool validation_enabled() const;
+
+  vk_detail::EngineImpl& impl() { return *impl_; }
+  const vk_detail::EngineImpl& impl() const { return *impl_; }
+
+ private:
+  std::unique_ptr<vk_detail::EngineImpl> impl_;
+};
+
+}  // namespace forcefield

@@ -1,0 +1,158 @@
+#pragma once
+// Double-precision CPU reference of the force computation of Bien et al. 2024: the neighbourhood
+// gather with step s and the wavefront fill (§III-A.3), the Gaussian derivative kernels and the
+// force vector (§III-B, eq. 6–15), and the wrench of several control points (§III-C, eq. 16–18).
+// A GLSL compute shader mirrors it: every struct here is plain numbers with a fixed size, and
+// docs/forces.md states each reading of the paper, the defaults and the layouts.
+//
+// Frames: W = world (the TSDF's frame), R = the reference frame of the wrench (robot root or end
+// effector), given as T_W_R. Units: metres for positions and distances, the TSDF gradient ∇C is
+// metres per metre (≈ 1 for an exact signed distance), forces are Ψ(1/d) in 1/m (the paper's
+// "inverse distance" force; scale it into newtons downstream).
+
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "forcefield/volume_config.h"
+
+namespace forcefield {
+
+/// Largest neighbourhood size n (odd): n³ ≤ 729 cells fit a fixed per-invocation array on a GPU.
+inline constexpr int kMaxNeighbourhoodSize = 9;
+inline constexpr int kMaxNeighbourhoodCells =
+    kMaxNeighbourhoodSize * kMaxNeighbourhoodSize * kMaxNeighbourhoodSize;
+/// Most control points one call accepts (the size of the GPU's fixed result buffer).
+inline constexpr std::size_t kMaxControlPoints = 1024;
+/// ‖∇C‖ below this (m/m, dimensionless) is a flat neighbourhood: no direction, zero force.
+/// An exact signed distance has ‖∇C‖ = 1; float rounding on the GPU stays below 1e-6.
+inline constexpr double kMinGradientNorm = 1e-4;
+/// With ForceParams::truncated_as_unobserved, a cell with |tsdf| ≥ μ·(1 − this) counts as
+/// truncated (float storage of μ is within 1e-7 relative of μ).
+inline constexpr double kTruncatedRelativeTolerance = 1e-5;
+
+/// Ψ of eq. 6, applied to the magnitude 1/d; the direction is kept.
+enum class ForceClamp : uint32_t {
+  kHard = 0,  // Ψ = min(1/d, F_max)
+  kTanh = 1,  // Ψ = F_max · tanh((1/d) / F_max): ≈ 1/d far away, → F_max smoothly (default)
+};
+
+/// How d (eq. 6) is read at the control point.
+enum class DistanceSampling : uint32_t {
+  kTrilinear = 0,  // trilinear over the 8 voxels around p; nearest when one is unusable (default)
+  kNearest = 1,    // the value of the voxel holding p (the paper's "current voxel")
+};
+
+/// Which observed cell a wavefront-filled cell takes its value from (§III-A.3).
+enum class FillRule : uint32_t {
+  kNearestSource = 0,  // the nearest observed cell, ties → lowest linear index (the paper; default)
+  kMinArrival = 1,     // the observed cell minimising value + distance, ties → lowest index
+};
+
+/// Parameters of the force computation. Field order is the layout the GPU mirrors (see
+/// docs/forces.md); validate() names the offending field.
+struct ForceParams {
+  int32_t n = 3;                     // neighbourhood and kernel size (odd, 3 … kMaxNeighbourhoodSize)
+  int32_t step = 2;                  // s: read every s-th voxel (≥ 1); the paper uses 2
+  double sigma_samples = 0.5;        // σ of eq. 9–10 in samples (> 0); default n/6, see below
+  double min_observed_fraction = 0.5;  // v: observed cells / n³ needed to compute (0, 1]
+  double f_max = 100.0;              // F_max of Ψ in 1/m (> 0): 1/d saturates near d = 1 cm
+  ForceClamp clamp = ForceClamp::kTanh;
+  DistanceSampling distance = DistanceSampling::kTrilinear;
+  FillRule fill = FillRule::kNearestSource;
+  uint32_t truncated_as_unobserved = 0;  // 1: cells at ±μ are treated as unobserved (and filled)
+};
+
+/// σ that puts the kernel's support [−n/2, n/2] (n unit-wide samples) at ±3σ: σ = n / 6.
+constexpr double default_sigma_samples(int n) { return static_cast<double>(n) / 6.0; }
+
+/// Throws Error{kInvalidArgument} naming the field: n even, < 3 or > kMaxNeighbourhoodSize;
+/// step < 1; σ, v, F_max not finite or out of range; an enum value outside its enum;
+/// truncated_as_unobserved not 0/1.
+void validate(const ForceParams& params);
+
+/// Observed cells needed for the force: ceil(v · n³) (the integer the GPU compares against).
+uint32_t min_observed_cells(const ForceParams& params);
+
+/// Status bits of ForceResult::status.
+namespace force_status {
+inline constexpr uint32_t kOk = 1u << 0;                  // a force was produced (counts in eq. 16)
+inline constexpr uint32_t kOutsideVolume = 1u << 1;       // p is outside the volume: zero force
+inline constexpr uint32_t kInsufficientlyObserved = 1u << 2;  // observed < ceil(v·n³): zero force
+inline constexpr uint32_t kInsideObject = 1u << 3;        // d ≤ 0: force F_max along ĝ (with kOk)
+inline constexpr uint32_t kZeroGradient = 1u << 4;        // ‖∇C‖ < kMinGradientNorm: zero force
+inline constexpr uint32_t kDistanceFallback = 1u << 5;    // trilinear asked, nearest used
+}  // namespace force_status
+
+/// Result for one control point. Fixed size (80 bytes); the GPU mirrors it as
+/// vec4 (force, d), vec4 (gradient, observed_fraction), uvec4 (status, filled, observed_count, 0).
+struct ForceResult {
+  Eigen::Vector3d force_W = Eigen::Vector3d::Zero();     // F of eq. 6, world axes, 1/m
+  double distance_m = 0.0;                               // d at p (after the fill), metres
+  Eigen::Vector3d gradient_W = Eigen::Vector3d::Zero();  // ∇C of eq. 7, world axes, m/m
+  double observed_fraction = 0.0;                        // observed cells / n³, before the fill
+  uint32_t status = 0;                                   // force_status bits
+  uint32_t filled = 0;                                   // 1 when the wavefront fill ran
+  uint32_t observed_count = 0;                           // observed cells before the fill
+  uint32_t reserved = 0;
+};
+
+/// eq. 11: smoothing kernel k_j = G(j) / Σ_i G(i), j = −(n−1)/2 … (n−1)/2; sums to 1.
+std::vector<double> smoothing_kernel_1d(int n, double sigma_samples);
+
+/// eq. 12: derivative kernel as correlation weights, dk_j = j·G(j) / Σ_i i²·G(i): the convolution
+/// of eq. 8 with dG/dt, flipped, normalised so that Σ_j dk_j · f(j) is the slope of f (a unit ramp
+/// gives exactly +1, a constant 0, the even part of f drops out).
+std::vector<double> derivative_kernel_1d(int n, double sigma_samples);
+
+/// eq. 13–15: K_x = dk ⊗ k ⊗ k (derivative along x, smoothing along y and z), K_y, K_z alike.
+/// Each is n³ values in C order with the z offset fastest: K[(a·n + b)·n + c] weighs the cell at
+/// offsets (a − h, b − h, c − h)·s voxels along (x, y, z), h = (n − 1)/2 — the volume's order.
+struct GradientKernels {
+  int n = 0;
+  std::vector<double> x, y, z;
+};
+GradientKernels gradient_kernels_3d(int n, double sigma_samples);
+
+/// Ψ (eq. 6) of the magnitude 1/d for a distance d in metres: finite for every d; d ≤ 0 gives
+/// F_max. Throws Error{kInvalidArgument} for F_max ≤ 0 / non-finite or an unknown shape.
+double clamp_force(double d_m, ForceClamp shape, double f_max);
+
+/// §III-A.3 wavefront fill of an n³ neighbourhood (C order, z fastest, cells spacing_m apart):
+/// every cell with observed[i] == 0 gets (Euclidean distance to its source) + (source value),
+/// the source being an observed cell chosen by `rule`. Only originally observed cells are
+/// sources. Needs at least one observed cell (else Error{kInvalidArgument}).
+void wavefront_fill(int n, double spacing_m, FillRule rule, std::span<double> values_m,
+                    std::span<const uint8_t> observed);
+
+/// Force at one control point p_cp_W (world, metres). See compute_forces_cpu.
+ForceResult compute_force_cpu(const VolumeConfig& config, const VolumeData& data,
+                              const Eigen::Vector3d& p_cp_W, const ForceParams& params);
+
+/// Forces at up to kMaxControlPoints control points. `data` must cover the whole volume (origin 0,
+/// dims = config.dims, tsdf and weight of voxel_count() entries). Throws Error{kInvalidArgument}
+/// for bad params, config or data, a non-finite control point (naming its index) or too many
+/// points; a point outside the volume is a status, not an error.
+std::vector<ForceResult> compute_forces_cpu(const VolumeConfig& config, const VolumeData& data,
+                                            std::span<const Eigen::Vector3d> p_cp_W,
+                                            const ForceParams& params);
+
+/// External wrench [F_ext, T_ext] of eq. 16–18, in the axes of R, torque about R's origin.
+struct Wrench {
+  Eigen::Vector3d force_R = Eigen::Vector3d::Zero();   // units of ForceResult::force_W
+  Eigen::Vector3d torque_R = Eigen::Vector3d::Zero();  // force units · m
+  uint32_t n_cp = 0;                                   // control points that contributed (kOk)
+  double scale = 1.0;                                  // clamping factor applied (1 = none)
+};
+
+/// eq. 16–18: ^R F_i = R_R_W · ^W F_i, ^R T_i = ^R p_i × ^R F_i, both averaged over the n_cp points
+/// whose status has kOk. The wrench is then scaled by one factor α ≤ 1 so that ‖F‖ ≤ f_max and
+/// ‖T‖ ≤ f_max · r_max (r_max = the longest lever arm ‖^R p_i‖ among them), keeping its line of
+/// action. f_max is in force units (1/m here). Throws Error{kInvalidArgument} for f_max ≤ 0 /
+/// non-finite, mismatched sizes or a non-finite contributing point; Error{kInvalidPose} for T_W_R.
+Wrench combine_wrench(std::span<const ForceResult> results, std::span<const Eigen::Vector3d> p_cp_W,
+                      const Eigen::Matrix4d& T_W_R, double f_max);
+
+}  // namespace forcefield

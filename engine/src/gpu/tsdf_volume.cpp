@@ -1,0 +1,279 @@
+// The volume's GPU resources and the integration pass (shaders/integrate.comp).
+#include "forcefield/tsdf_volume.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <optional>
+#include <sstream>
+
+#include "forcefield/cpu_integrator.h"
+#include "forcefield/error.h"
+#include "shared_types.h"
+#include "shaders/integrate.spv.h"
+#include "vk/buffer.h"
+#include "vk/commands.h"
+#include "vk/pipeline.h"
+
+namespace forcefield {
+namespace {
+
+using vk_detail::Buffer;
+using vk_detail::MemoryUse;
+
+constexpr uint64_t kBytesPerVoxel = 2 * sizeof(float);  // (tsdf_m, weight)
+constexpr uint64_t kReadbackChunkBytes = 64ull << 20;   // staging buffer for readback: 64 MiB
+
+std::string mib(uint64_t bytes) {
+  std::ostringstream os;
+  os.precision(1);
+  os << std::fixed << static_cast<double>(bytes) / (1024.0 * 1024.0) << " MiB";
+  return os.str();
+}
+
+uint32_t div_up(uint64_t a, uint64_t b) { return static_cast<uint32_t>((a + b - 1) / b); }
+
+}  // namespace
+
+VolumeLayout plan_volume_layout(const VolumeConfig& config, const DeviceLimits& limits) {
+  validate(config);
+  VolumeLayout layout;
+  layout.bytes_per_voxel = kBytesPerVoxel;
+  const uint64_t nx = static_cast<uint64_t>(config.dims[0]);
+  const uint64_t ny = static_cast<uint64_t>(config.dims[1]);
+  const uint64_t nz = static_cast<uint64_t>(config.dims[2]);
+  layout.plane_bytes = ny * nz * kBytesPerVoxel;
+  layout.total_bytes = nx * layout.plane_bytes;
+  // Indices in the shader are 32-bit and each dim goes into a uint push constant.
+  for (int a = 0; a < 3; ++a) {
+    if (config.dims[a] > (int64_t{1} << 20)) {
+      throw Error(ErrorCode::kDeviceLimit, "volume dim " + std::to_string(config.dims[a]) + " exceeds 2^20 voxels");
+    }
+  }
+  const uint64_t slab_limit =
+      std::min({limits.max_storage_buffer_range, limits.max_memory_allocation_size, limits.max_buffer_size});
+  if (layout.plane_bytes > slab_limit) {
+    throw Error(ErrorCode::kDeviceLimit,
+                "one x-plane of " + std::to_string(ny) + "x" + std::to_string(nz) + " voxels needs " +
+                    mib(layout.plane_bytes) + " but one storage-buffer binding/allocation may cover at most " +
+                    mib(slab_limit) + " (maxStorageBufferRange " + mib(limits.max_storage_buffer_range) +
+                    ", maxMemoryAllocationSize " + mib(limits.max_memory_allocation_size) + ")");
+  }
+  layout.planes_per_slab = static_cast<int64_t>(std::min<uint64_t>(slab_limit / layout.plane_bytes, nx));
+  layout.slab_count = (config.dims[0] + layout.planes_per_slab - 1) / layout.planes_per_slab;
+  layout.slab_bytes = static_cast<uint64_t>(layout.planes_per_slab) * layout.plane_bytes;
+  if (layout.slab_count > kMaxVolumeSlabs) {
+    throw Error(ErrorCode::kDeviceLimit,
+                "volume of " + mib(layout.total_bytes) + " needs " + std::to_string(layout.slab_count) +
+                    " slabs of at most " + mib(slab_limit) + " (maxStorageBufferRange), more than the " +
+                    std::to_string(kMaxVolumeSlabs) + " a pass can bind");
+  }
+  if (limits.device_local_heap_bytes > 0 && layout.total_bytes > limits.device_local_heap_bytes) {
+    throw Error(ErrorCode::kDeviceLimit, "volume needs " + mib(layout.total_bytes) +
+                                             " but the largest device-local memory heap has " +
+                                             mib(limits.device_local_heap_bytes));
+  }
+  return layout;
+}
+
+struct TsdfVolume::Impl {
+  vk_detail::EngineImpl& engine;
+  std::vector<Buffer> slabs;
+  std::optional<Buffer> depth;  // host-visible, read by the shader directly
+  vk_detail::ComputePipeline pipeline;
+  vk::raii::DescriptorPool descriptor_pool{nullptr};
+  std::vector<vk::raii::DescriptorSet> sets;  // one per slab
+  vk::raii::QueryPool timestamps{nullptr};
+  vk_detail::CommandContext commands;
+
+  Impl(vk_detail::EngineImpl& e, const VolumeLayout& layout, int64_t nx)
+      : engine(e),
+        pipeline(e, integrate_spv, std::array<uint32_t, 2>{1, 1}, sizeof(gpu::IntegratePush)),
+        commands(e) {
+    vk_detail::vk_call("allocate volume", [&] {
+      for (int64_t s = 0; s < layout.slab_count; ++s) {
+        const int64_t planes = std::min(layout.planes_per_slab, nx - s * layout.planes_per_slab);
+        slabs.emplace_back(e, static_cast<uint64_t>(planes) * layout.plane_bytes,
+                           vk::BufferUsageFlagBits::eStorageBuffer | vk::BufferUsageFlagBits::eTransferSrc |
+                               vk::BufferUsageFlagBits::eTransferDst,
+                           MemoryUse::kDeviceLocal);
+      }
+      const vk::DescriptorPoolSize size(vk::DescriptorType::eStorageBuffer, static_cast<uint32_t>(2 * slabs.size()));
+      descriptor_pool = vk::raii::DescriptorPool(
+          e.device, vk::DescriptorPoolCreateInfo(vk::DescriptorPoolCreateFlagBits::eFreeDescriptorSet,
+                                                 static_cast<uint32_t>(slabs.size()), size));
+      std::vector<vk::DescriptorSetLayout> layouts(slabs.size(), *pipeline.set_layout());
+      sets = vk::raii::DescriptorSets(e.device, vk::DescriptorSetAllocateInfo(*descriptor_pool, layouts));
+      if (e.info.limits.timestamps) {
+        timestamps = vk::raii::QueryPool(e.device, vk::QueryPoolCreateInfo({}, vk::QueryType::eTimestamp, 2));
+      }
+    });
+  }
+
+  /// (Re)creates the depth buffer when the image size changes and points every set at it.
+  void ensure_depth_buffer(uint64_t pixels) {
+    const uint64_t bytes = pixels * sizeof(float);
+    if (depth && depth->size() == bytes) return;
+    depth.reset();
+    depth.emplace(engine, bytes, vk::BufferUsageFlagBits::eStorageBuffer, MemoryUse::kHostVisible);
+    for (size_t s = 0; s < slabs.size(); ++s) {
+      const vk::DescriptorBufferInfo depth_info(*depth->buffer(), 0, VK_WHOLE_SIZE);
+      const vk::DescriptorBufferInfo slab_info(*slabs[s].buffer(), 0, VK_WHOLE_SIZE);
+      const std::array writes{
+          vk::WriteDescriptorSet(*sets[s], gpu::kIntegrateBindingDepth, 0, vk::DescriptorType::eStorageBuffer, {}, depth_info),
+          vk::WriteDescriptorSet(*sets[s], gpu::kIntegrateBindingVoxels, 0, vk::DescriptorType::eStorageBuffer, {}, slab_info)};
+      engine.device.updateDescriptorSets(writes, {});
+    }
+  }
+};
+
+TsdfVolume::TsdfVolume(Engine& engine, const VolumeConfig& config)
+    : engine_(engine), config_(config), layout_(plan_volume_layout(config, engine.device().limits)) {
+  impl_ = std::make_unique<Impl>(engine.impl(), layout_, config_.dims[0]);
+  reset();
+}
+
+TsdfVolume::~TsdfVolume() = default;
+
+void TsdfVolume::reset() {
+  impl_->commands.run([&](const vk::raii::CommandBuffer& cmd) {
+    // Earlier shader reads/writes and transfers of the volume → the fill below.
+    vk_detail::memory_barrier(cmd, vk::PipelineStageFlagBits::eComputeShader | vk::PipelineStageFlagBits::eTransfer,
+                              vk::AccessFlagBits::eShaderRead | vk::AccessFlagBits::eShaderWrite |
+                                  vk::AccessFlagBits::eTransferRead | vk::AccessFlagBits::eTransferWrite,
+                              vk::PipelineStageFlagBits::eTransfer, vk::AccessFlagBits::eTransferWrite);
+    // All-zero bits = (tsdf 0.0, weight 0.0): weight 0 marks unobserved; tsdf is ignored there.
+    for (const auto& slab : impl_->slabs) cmd.fillBuffer(*slab.buffer(), 0, VK_WHOLE_SIZE, 0u);
+  });
+  frames_ = 0;
+}
+
+void TsdfVolume::integrate(const DepthImage& depth, const Intrinsics& K, const Eigen::Matrix4d& T_W_C,
+                           const IntegrationParams& params) {
+  validate_frame(depth, K, T_W_C, params);
+  Impl& impl = *impl_;
+  const uint64_t pixels = depth.depth_m.size();
+  impl.ensure_depth_buffer(pixels);
+  // Upload, mapping every invalid depth (NaN, ±inf, ≤ min, > max) to 0 so the shader needs a
+  // single comparison and the CPU reference and the GPU agree on what is invalid.
+  auto* dst = static_cast<float*>(impl.depth->mapped());
+  const float min_d = static_cast<float>(params.min_depth_m);
+  const float max_d = static_cast<float>(std::min(params.max_depth_m, 3.0e38));
+  for (uint64_t p = 0; p < pixels; ++p) {
+    const float d = depth.depth_m[p];
+    dst[p] = (std::isfinite(d) && d > min_d && d <= max_d) ? d : 0.0f;
+  }
+
+  const Eigen::Matrix4d T_C_W = T_W_C.inverse();
+  gpu::IntegratePush push{};
+  auto row = [&](int r) {
+    return gpu::vec4{float(T_C_W(r, 0)), float(T_C_W(r, 1)), float(T_C_W(r, 2)), float(T_C_W(r, 3))};
+  };
+  push.T_C_W_row0 = row(0);
+  push.T_C_W_row1 = row(1);
+  push.T_C_W_row2 = row(2);
+  push.intrinsics = {float(K.fx), float(K.fy), float(K.cx), float(K.cy)};
+  push.min_corner_voxel = {float(config_.min_corner_m.x()), float(config_.min_corner_m.y()),
+                           float(config_.min_corner_m.z()), float(config_.voxel_size_m)};
+  push.params = {float(config_.truncation_distance_m), float(config_.exp_n), float(config_.max_weight), 0.0f};
+  const auto ny = static_cast<uint32_t>(config_.dims[1]);
+  const auto nz = static_cast<uint32_t>(config_.dims[2]);
+
+  impl.commands.run([&](const vk::raii::CommandBuffer& cmd) {
+    // Previous integration / clear / readback of the volume → this pass's reads and writes.
+    vk_detail::memory_barrier(cmd, vk::PipelineStageFlagBits::eComputeShader | vk::PipelineStageFlagBits::eTransfer,
+                              vk::AccessFlagBits::eShaderWrite | vk::AccessFlagBits::eTransferWrite |
+                                  vk::AccessFlagBits::eTransferRead,
+                              vk::PipelineStageFlagBits::eComputeShader,
+                              vk::AccessFlagBits::eShaderRead | vk::AccessFlagBits::eShaderWrite);
+    if (*impl.timestamps) {
+      cmd.resetQueryPool(*impl.timestamps, 0, 2);
+      cmd.writeTimestamp(vk::PipelineStageFlagBits::eTopOfPipe, *impl.timestamps, 0);
+    }
+    cmd.bindPipeline(vk::PipelineBindPoint::eCompute, *impl.pipeline.pipeline());
+    for (size_t s = 0; s < impl.slabs.size(); ++s) {
+      const int64_t first_i = static_cast<int64_t>(s) * layout_.planes_per_slab;
+      const int64_t planes = std::min(layout_.planes_per_slab, config_.dims[0] - first_i);
+      push.dims_first_i = {static_cast<uint32_t>(config_.dims[0]), ny, nz, static_cast<uint32_t>(first_i)};
+      push.image_planes_merge = {static_cast<uint32_t>(K.width), static_cast<uint32_t>(K.height),
+                                 static_cast<uint32_t>(planes), static_cast<uint32_t>(config_.merge)};
+      cmd.bindDescriptorSets(vk::PipelineBindPoint::eCompute, *impl.pipeline.layout(), 0, *impl.sets[s], {});
+      cmd.pushConstants<gpu::IntegratePush>(*impl.pipeline.layout(), vk::ShaderStageFlagBits::eCompute, 0, push);
+      // One invocation per (k, j) column; see integrate.comp.
+      cmd.dispatch(div_up(nz, gpu::kIntegrateLocalSizeX), ny, 1);
+    }
+    if (*impl.timestamps) cmd.writeTimestamp(vk::PipelineStageFlagBits::eBottomOfPipe, *impl.timestamps, 1);
+  });
+  if (*impl.timestamps) {
+    const auto [result, ticks] = impl.timestamps.getResults<uint64_t>(0, 2, 2 * sizeof(uint64_t), sizeof(uint64_t),
+                                                                      vk::QueryResultFlagBits::e64);
+    if (result == vk::Result::eSuccess && ticks[1] >= ticks[0]) {
+      last_gpu_ms_ = static_cast<double>(ticks[1] - ticks[0]) * engine_.device().limits.timestamp_period_ns * 1e-6;
+    }
+  }
+  ++frames_;
+}
+
+VolumeData TsdfVolume::read(const std::array<int64_t, 3>& origin, const std::array<int64_t, 3>& dims) const {
+  validate_box(config_, origin, dims);
+  Impl& impl = *impl_;
+  VolumeData out;
+  out.origin = origin;
+  out.dims = dims;
+  const size_t count = static_cast<size_t>(dims[0] * dims[1] * dims[2]);
+  out.tsdf_m.resize(count);
+  out.weight.resize(count);
+  const uint64_t row_bytes = static_cast<uint64_t>(dims[2]) * kBytesPerVoxel;  // contiguous along k
+  const uint64_t box_plane_bytes = row_bytes * static_cast<uint64_t>(dims[1]);
+  const uint64_t chunk_bytes = std::max(kReadbackChunkBytes, box_plane_bytes);
+  Buffer staging(impl.engine, std::min<uint64_t>(chunk_bytes, box_plane_bytes * static_cast<uint64_t>(dims[0])),
+                 vk::BufferUsageFlagBits::eTransferDst, MemoryUse::kHostVisible);
+  const int64_t planes_per_chunk = static_cast<int64_t>(staging.size() / box_plane_bytes);
+  const float mu = static_cast<float>(config_.truncation_distance_m);
+
+  for (int64_t i0 = 0; i0 < dims[0]; i0 += planes_per_chunk) {
+    const int64_t planes = std::min(planes_per_chunk, dims[0] - i0);
+    impl.commands.run([&](const vk::raii::CommandBuffer& cmd) {
+      // Shader writes of integration / fill → transfer reads of this copy.
+      vk_detail::memory_barrier(cmd, vk::PipelineStageFlagBits::eComputeShader | vk::PipelineStageFlagBits::eTransfer,
+                                vk::AccessFlagBits::eShaderWrite | vk::AccessFlagBits::eTransferWrite,
+                                vk::PipelineStageFlagBits::eTransfer, vk::AccessFlagBits::eTransferRead);
+      uint64_t dst_offset = 0;
+      for (int64_t p = 0; p < planes; ++p) {
+        const int64_t i = origin[0] + i0 + p;
+        const auto slab = static_cast<size_t>(i / layout_.planes_per_slab);
+        const int64_t local_i = i - static_cast<int64_t>(slab) * layout_.planes_per_slab;
+        std::vector<vk::BufferCopy> regions;
+        const bool whole_rows = dims[2] == config_.dims[2];
+        if (whole_rows) {  // the box's part of this plane is one contiguous run
+          const int64_t first = (local_i * config_.dims[1] + origin[1]) * config_.dims[2];
+          regions.emplace_back(static_cast<uint64_t>(first) * kBytesPerVoxel, dst_offset, box_plane_bytes);
+        } else {
+          for (int64_t j = 0; j < dims[1]; ++j) {
+            const int64_t first = (local_i * config_.dims[1] + origin[1] + j) * config_.dims[2] + origin[2];
+            regions.emplace_back(static_cast<uint64_t>(first) * kBytesPerVoxel,
+                                 dst_offset + static_cast<uint64_t>(j) * row_bytes, row_bytes);
+          }
+        }
+        cmd.copyBuffer(*impl.slabs[slab].buffer(), *staging.buffer(), regions);
+        dst_offset += box_plane_bytes;
+      }
+      // Transfer writes → host reads of the mapped staging memory.
+      vk_detail::memory_barrier(cmd, vk::PipelineStageFlagBits::eTransfer, vk::AccessFlagBits::eTransferWrite,
+                                vk::PipelineStageFlagBits::eHost, vk::AccessFlagBits::eHostRead);
+    });
+    const auto* src = static_cast<const float*>(staging.mapped());
+    const size_t first_voxel = static_cast<size_t>(i0 * dims[1] * dims[2]);
+    const size_t voxels = static_cast<size_t>(planes * dims[1] * dims[2]);
+    for (size_t v = 0; v < voxels; ++v) {
+      const float weight = src[2 * v + 1];
+      out.tsdf_m[first_voxel + v] = weight > 0.0f ? src[2 * v] : mu;
+      out.weight[first_voxel + v] = weight;
+    }
+  }
+  return out;
+}
+
+VolumeData TsdfVolume::read_all() const { return read({0, 0, 0}, config_.dims); }
+
+}  // namespace forcefield

@@ -1,0 +1,28 @@
+#pragma once
+// Private: a compute pipeline with its descriptor-set layout (storage buffers only, bindings
+// 0..n−1) and one push-constant range, built from SPIR-V words embedded at build time.
+#include <cstdint>
+#include <span>
+
+#include "vk/engine_impl.h"
+
+namespace forcefield::vk_detail {
+
+class ComputePipeline {
+ public:
+  /// binding_counts[b] = descriptor count of storage-buffer binding b (1, or an array size).
+  ComputePipeline(EngineImpl& engine, std::span<const uint32_t> spirv, std::span<const uint32_t> binding_counts,
+                  uint32_t push_constant_bytes);
+
+  const vk::raii::DescriptorSetLayout& set_layout() const { return set_layout_; }
+  const vk::raii::PipelineLayout& layout() const { return layout_; }
+  const vk::raii::Pipeline& pipeline() const { return pipeline_; }
+
+ private:
+  vk::raii::DescriptorSetLayout set_layout_{nullptr};
+  vk::raii::PipelineLayout layout_{nullptr};
+  vk::raii::ShaderModule module_{nullptr};
+  vk::raii::Pipeline pipeline_{nullptr};
+};
+
+}  // namespace forcefield::vk_detail

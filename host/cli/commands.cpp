@@ -1,0 +1,25 @@
+#include "cli/commands.h"
+
+#include "forcefield/error.h"
+
+namespace forcefield::cli {
+
+std::string usage() {
+  return "usage: forcefield <command> [options]\n"
+         "\n"
+         "commands:\n"
+         "  devices   list Vulkan devices, their type, driver and the limits forcefield uses\n"
+         "  fuse      fuse a TUM-layout depth dataset into a TSDF volume (tsdf.npy, weight.npy)\n"
+         "  demo      fuse a small built-in synthetic scene and report its accuracy\n"
+         "\n"
+         "run 'forcefield <command> --help' for a command's options.\n";
+}
+
+int run(const std::string& command, const std::vector<std::string>& args) {
+  if (command == "devices") return cmd_devices(args);
+  if (command == "fuse") return cmd_fuse(args);
+  if (command == "demo") return cmd_demo(args);
+  throw Error(ErrorCode::kInvalidArgument, "unknown command '" + command + "'\n" + usage());
+}
+
+}  // namespace forcefield::cli

@@ -1,0 +1,26 @@
+// forcefield command-line program: one subcommand per job. Catches forcefield::Error once here.
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "cli/commands.h"
+#include "forcefield/error.h"
+
+int main(int argc, char** argv) {
+  std::vector<std::string> args(argv + 1, argv + argc);
+  if (args.empty() || args[0] == "-h" || args[0] == "--help" || args[0] == "help") {
+    std::fputs(forcefield::cli::usage().c_str(), stdout);
+    return args.empty() ? 2 : 0;
+  }
+  const std::string command = args[0];
+  args.erase(args.begin());
+  try {
+    return forcefield::cli::run(command, args);
+  } catch (const forcefield::Error& e) {
+    std::fprintf(stderr, "forcefield %s: error (%s): %s\n", command.c_str(), forcefield::to_string(e.code()), e.what());
+    return 1;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "forcefield %s: error: %s\n", command.c_str(), e.what());
+    return 1;
+  }
+}

@@ -1,0 +1,59 @@
+#version 450
+// Projective TSDF integration of one depth frame into one slab of the volume (paper §III-A).
+// Each invocation owns one (j, k) column of the slab and walks its x-planes; the camera-frame
+// position of the voxel centre advances by a constant vector per plane, so the per-voxel work is
+// one fma, one projection, one depth read and the merge.
+#extension GL_GOOGLE_include_directive : require
+#include "shared_types.h"
+
+layout(local_size_x = kIntegrateLocalSizeX, local_size_y = 1, local_size_z = 1) in;
+
+layout(set = 0, binding = kIntegrateBindingDepth, std430) readonly buffer DepthBuffer {
+  float depth_m[];
+};
+layout(set = 0, binding = kIntegrateBindingVoxels, std430) buffer VoxelSlab {
+  vec2 voxels[];  // (tsdf_m, weight); weight 0 = unobserved
+};
+layout(push_constant, std430) uniform Push { IntegratePush pc; };
+
+#include "merge.glsl"
+
+void main() {
+  const uint k = gl_GlobalInvocationID.x;
+  const uint j = gl_GlobalInvocationID.y;
+  const uint nx = pc.dims_first_i.x, ny = pc.dims_first_i.y, nz = pc.dims_first_i.z;
+  if (k >= nz || j >= ny) return;
+  const uint first_i = pc.dims_first_i.w;
+  const uint planes = pc.image_planes_merge.z;
+  const uint width = pc.image_planes_merge.x, height = pc.image_planes_merge.y;
+  const uint scheme = pc.image_planes_merge.w;
+  const float mu_m = pc.params.x;
+  const float voxel_m = pc.min_corner_voxel.w;
+
+  // voxel → metres (world) for the column's first plane, then world → camera.
+  const vec3 p0_W = pc.min_corner_voxel.xyz + voxel_m * (vec3(float(first_i), float(j), float(k)) + 0.5);
+  const mat3x4 T_C_W = mat3x4(pc.T_C_W_row0, pc.T_C_W_row1, pc.T_C_W_row2);  // rows as columns
+  const vec3 p0_C = vec4(p0_W, 1.0) * T_C_W;
+  // One step along +x in the world is the rotation's first column times the voxel size.
+  const vec3 dx_C = voxel_m * vec3(pc.T_C_W_row0.x, pc.T_C_W_row1.x, pc.T_C_W_row2.x);
+
+  const vec4 K = pc.intrinsics;  // fx, fy, cx, cy
+  for (uint li = 0; li < planes; ++li) {
+    const vec3 p_C = p0_C + float(li) * dx_C;
+    if (p_C.z <= 0.0) continue;  // behind the camera
+    // camera → pixel, nearest pixel with centres at integer coordinates.
+    const float inv_z = 1.0 / p_C.z;
+    const float u_px = K.x * p_C.x * inv_z + K.z;
+    const float v_px = K.y * p_C.y * inv_z + K.w;
+    if (!(u_px >= -0.5 && u_px < float(width) - 0.5 && v_px >= -0.5 && v_px < float(height) - 0.5)) continue;
+    const uint u = uint(u_px + 0.5);
+    const uint v = uint(v_px + 0.5);
+    const float d_m = depth_m[v * width + u];
+    if (!(d_m > 0.0)) continue;  // invalid pixel (the host maps every invalid depth to 0)
+    // Projective signed distance along the ray through the voxel centre.
+    const float sdf_m = (d_m - p_C.z) * length(p_C) * inv_z;
+    if (sdf_m < -mu_m) continue;  // more than μ behind the surface: unchanged
+    const uint index = (li * ny + j) * nz + k;
+    voxels[index] = ff_merge(voxels[index], min(sdf_m, mu_m), scheme, mu_m, pc.params.y, pc.params.z);
+  }
+}
