@@ -46,7 +46,8 @@ struct DepthImage {
 
 /// Converts raw uint16 depth (e.g. TUM PNG, Kinect/RealSense) to metres: depth_m = raw / depth_scale.
 /// depth_scale is raw units per metre (1000 for mm, 5000 for TUM). raw = 0 becomes 0 (invalid).
-/// Throws Error{kInvalidArgument} for depth_scale ≤ 0 / non-finite or a size mismatch.
+/// Throws Error{kInvalidArgument} for depth_scale ≤ 0 / non-finite, Error{kImageSizeMismatch}
+/// when raw.size() != width·height.
 DepthImage depth_from_u16(std::span<const uint16_t> raw, int width, int height, double depth_scale);
 
 }  // namespace forcefield

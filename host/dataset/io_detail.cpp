@@ -1,0 +1,128 @@
+#include "dataset/io_detail.h"
+
+#include <charconv>
+#include <cmath>
+#include <fstream>
+#include <sstream>
+#include <system_error>
+
+namespace forcefield::io_detail {
+
+namespace fs = std::filesystem;
+
+void fail(ErrorCode code, const fs::path& file, const std::string& what) {
+  throw Error(code, file.string() + ": " + what);
+}
+
+void fail_line(const fs::path& file, size_t line, const std::string& what) {
+  throw Error(ErrorCode::kDataset, file.string() + ", line " + std::to_string(line) + ": " + what);
+}
+
+std::vector<TableRow> read_table(const fs::path& file) {
+  std::error_code ec;
+  if (!fs::is_regular_file(file, ec)) fail(ErrorCode::kDataset, file, "file not found");
+  std::ifstream in(file);
+  if (!in) fail(ErrorCode::kDataset, file, "cannot open file for reading");
+  std::vector<TableRow> rows;
+  std::string text;
+  for (size_t line = 1; std::getline(in, text); ++line) {
+    TableRow row{line, {}};
+    std::string field;
+    for (const char c : text) {
+      if (c == ' ' || c == '\t' || c == ',' || c == '\r') {
+        if (!field.empty()) row.fields.push_back(std::move(field));
+        field.clear();
+      } else {
+        field.push_back(c);
+      }
+    }
+    if (!field.empty()) row.fields.push_back(std::move(field));
+    if (row.fields.empty() || row.fields.front().front() == '#') continue;
+    rows.push_back(std::move(row));
+  }
+  if (in.bad()) fail(ErrorCode::kDataset, file, "read error");
+  return rows;
+}
+
+double parse_double(const std::string& field, const fs::path& file, size_t line, const char* what) {
+  double value = 0;
+  const char* end = field.data() + field.size();
+  const auto [ptr, ec] = std::from_chars(field.data(), end, value);
+  if (ec != std::errc() || ptr != end || !std::isfinite(value)) {
+    fail_line(file, line, std::string(what) + " '" + field + "' is not a finite number");
+  }
+  return value;
+}
+
+nlohmann::json read_json_object(const fs::path& file) {
+  std::error_code ec;
+  if (!fs::is_regular_file(file, ec)) fail(ErrorCode::kDataset, file, "file not found");
+  std::ifstream in(file);
+  if (!in) fail(ErrorCode::kDataset, file, "cannot open file for reading");
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(in);
+  } catch (const nlohmann::json::exception& e) {
+    fail(ErrorCode::kDataset, file, std::string("invalid JSON: ") + e.what());
+  }
+  if (!j.is_object()) fail(ErrorCode::kDataset, file, "top level must be a JSON object");
+  return j;
+}
+
+static const nlohmann::json& member(const nlohmann::json& obj, const char* key, const fs::path& file) {
+  const auto it = obj.find(key);
+  if (it == obj.end()) fail(ErrorCode::kDataset, file, std::string("missing key '") + key + "'");
+  return *it;
+}
+
+double json_number(const nlohmann::json& obj, const char* key, const fs::path& file) {
+  const nlohmann::json& v = member(obj, key, file);
+  if (!v.is_number()) fail(ErrorCode::kDataset, file, std::string("key '") + key + "' must be a number");
+  const double d = v.get<double>();
+  if (!std::isfinite(d)) fail(ErrorCode::kDataset, file, std::string("key '") + key + "' must be finite");
+  return d;
+}
+
+int64_t json_integer(const nlohmann::json& obj, const char* key, const fs::path& file) {
+  const nlohmann::json& v = member(obj, key, file);
+  if (v.is_number_unsigned() && v.get<uint64_t>() > static_cast<uint64_t>(INT64_MAX)) {
+    fail(ErrorCode::kDataset, file, std::string("key '") + key + "' is out of range");
+  }
+  if (!v.is_number_integer()) {
+    fail(ErrorCode::kDataset, file, std::string("key '") + key + "' must be an integer");
+  }
+  return v.get<int64_t>();
+}
+
+void json_reject_unknown_keys(const nlohmann::json& obj, const std::vector<std::string_view>& allowed,
+                              const fs::path& file) {
+  for (const auto& [key, value] : obj.items()) {
+    bool known = false;
+    for (const std::string_view a : allowed) known = known || a == key;
+    if (!known) {
+      std::string list;
+      for (const std::string_view a : allowed) list += (list.empty() ? "" : ", ") + std::string(a);
+      fail(ErrorCode::kDataset, file, "unknown key '" + key + "' (allowed: " + list + ")");
+    }
+  }
+}
+
+void create_directories(const fs::path& dir) {
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec || !fs::is_directory(dir)) {
+    fail(ErrorCode::kIo, dir, "cannot create directory" + (ec ? ": " + ec.message() : std::string()));
+  }
+}
+
+void write_file(const fs::path& file, std::initializer_list<std::string_view> parts) {
+  std::ofstream out(file, std::ios::binary | std::ios::trunc);
+  if (!out) fail(ErrorCode::kIo, file, "cannot open file for writing");
+  for (const std::string_view bytes : parts) {
+    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+  }
+  out.close();
+  if (!out) fail(ErrorCode::kIo, file, "write failed");
+}
+
+}  // namespace forcefield::io_detail
