@@ -25,3 +25,9 @@ forcefield_test_area(scene forcefield_scene forcefield_core)
 forcefield_test_area(engine forcefield_engine forcefield_host forcefield_core)
 # Longer tests at the paper's full scale (512³), labelled apart: ctest -L engine_long / -LE engine_long.
 forcefield_test_area(engine_long forcefield_engine forcefield_host forcefield_core)
+
+# The command line end to end (demo → fuse → NumPy), run by bash with the system python3.
+find_program(FORCEFIELD_SYSTEM_PYTHON python3 PATHS /usr/bin NO_DEFAULT_PATH)
+add_test(NAME cli.end_to_end COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_cli.sh $<TARGET_FILE:forcefield>)
+set_tests_properties(cli.end_to_end PROPERTIES LABELS cli
+                     ENVIRONMENT "PATH=/usr/bin:$ENV{PATH};FORCEFIELD_VALIDATION=1")

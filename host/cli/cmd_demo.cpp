@@ -26,6 +26,7 @@ int cmd_demo(const std::vector<std::string>& argv) {
   args.option("resolution", "N", "N³ voxels over 1.2 m (default 256; the paper uses 512)");
   args.flag("no-noise", "render noise-free depth");
   args.option("device", "SUBSTRING", "use the Vulkan device whose name contains SUBSTRING");
+  args.flag("validate", "enable the Khronos validation layer (or FORCEFIELD_VALIDATION=1)");
   if (!args.parse(argv)) return 0;
   const std::filesystem::path out_dir = args.get("out", "out/demo");
   const long long frames = args.get_int("frames").value_or(30);
@@ -66,6 +67,7 @@ int cmd_demo(const std::vector<std::string>& argv) {
 
   EngineOptions engine_options;
   engine_options.device_substring = args.get("device", "");
+  engine_options.enable_validation = args.has("validate");
   Engine engine(engine_options);
   std::printf("demo: device %s (%s)\n", engine.device().name.c_str(), engine.device().type.c_str());
   IntegrationParams params{min_depth_m, max_depth_m};
@@ -104,6 +106,7 @@ int cmd_demo(const std::vector<std::string>& argv) {
                 100.0 * double(observed) / double(config.voxel_count()), 1e3 * sum_band / double(std::max<int64_t>(n_band, 1)),
                 1e3 * sum_near / double(std::max<int64_t>(n_near, 1)));
   }
+  fail_on_validation_messages(engine);
   std::printf("\ndemo: wrote the dataset to %s/dataset and each volume to %s/<merge>/ (tsdf.npy, weight.npy, "
               "volume.json)\n",
               out_dir.string().c_str(), out_dir.string().c_str());

@@ -106,6 +106,7 @@ int cmd_fuse(const std::vector<std::string>& argv) {
   const double total_s = now_s() - t0;
   const VolumeData data = volume.read_all();
   write_volume_dir(out_dir, config, data, volume.frames_integrated());
+  fail_on_validation_messages(engine);
   int64_t observed = 0;
   for (float w : data.weight) observed += w > 0;
   std::printf("fuse: %lld frames in %.2f s: %.2f frames/s overall (reading PNGs included), %.2f frames/s integration "

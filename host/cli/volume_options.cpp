@@ -81,3 +81,15 @@ void Progress::update(size_t done) {
 }
 
 }  // namespace forcefield::cli
+
+namespace forcefield::cli {
+
+void fail_on_validation_messages(const Engine& engine) {
+  const auto messages = engine.validation_messages();
+  if (messages.empty()) return;
+  std::string text = std::to_string(messages.size()) + " Vulkan validation message(s):";
+  for (const auto& m : messages) text += "\n  " + m;
+  throw Error(ErrorCode::kVulkan, text);
+}
+
+}  // namespace forcefield::cli

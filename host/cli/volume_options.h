@@ -35,4 +35,7 @@ class Progress {
 
 double now_s();
 
+/// With validation on, any recorded validation message fails the command (Error{kVulkan}).
+void fail_on_validation_messages(const Engine& engine);
+
 }  // namespace forcefield::cli

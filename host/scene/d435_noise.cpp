@@ -1,0 +1,106 @@
+#include "scene/d435_noise.h"
+
+#include <cmath>
+#include <limits>
+#include <numbers>
+#include <random>
+#include <vector>
+
+#include "forcefield/error.h"
+
+namespace forcefield {
+namespace {
+
+uint64_t splitmix64(uint64_t x) {
+  x += 0x9E3779B97F4A7C15ull;
+  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
+  x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
+  return x ^ (x >> 31);
+}
+
+// Standard normals by the Box–Muller transform, two per pair of 53-bit uniforms.
+class NormalStream {
+ public:
+  explicit NormalStream(uint64_t seed) : engine_(seed) {}
+  double next() {
+    if (has_spare_) {
+      has_spare_ = false;
+      return spare_;
+    }
+    constexpr double kScale = 1.0 / 9007199254740992.0;  // 2^-53
+    const double u1 = (double(engine_() >> 11) + 1.0) * kScale;  // (0, 1]
+    const double u2 = double(engine_() >> 11) * kScale;          // [0, 1)
+    const double r = std::sqrt(-2.0 * std::log(u1));
+    const double phi = 2.0 * std::numbers::pi * u2;
+    spare_ = r * std::sin(phi);
+    has_spare_ = true;
+    return r * std::cos(phi);
+  }
+
+ private:
+  std::mt19937_64 engine_;
+  double spare_ = 0;
+  bool has_spare_ = false;
+};
+
+bool valid_depth(float z) { return std::isfinite(z) && z > 0; }
+
+}  // namespace
+
+double d435_depth_sigma_m(double z_m, double f_px, const D435NoiseParams& params) {
+  return z_m * z_m * params.subpixel / (f_px * params.baseline_m);
+}
+
+DepthImage apply_d435_noise(const DepthImage& clean, double f_px, const D435NoiseParams& params,
+                            uint64_t frame_index) {
+  auto fail = [](const char* what) { throw Error(ErrorCode::kInvalidArgument, what); };
+  if (!std::isfinite(f_px) || f_px <= 0) fail("apply_d435_noise: f_px must be finite and > 0");
+  if (!std::isfinite(params.baseline_m) || params.baseline_m <= 0) {
+    fail("apply_d435_noise: baseline_m must be finite and > 0");
+  }
+  if (!std::isfinite(params.subpixel) || params.subpixel < 0) {
+    fail("apply_d435_noise: subpixel must be finite and >= 0");
+  }
+  if (!std::isfinite(params.quantisation_m) || params.quantisation_m < 0) {
+    fail("apply_d435_noise: quantisation_m must be finite and >= 0");
+  }
+  if (clean.width < 0 || clean.height < 0 ||
+      clean.depth_m.size() != static_cast<size_t>(clean.width) * static_cast<size_t>(clean.height)) {
+    fail("apply_d435_noise: depth buffer size does not match width*height");
+  }
+
+  const int W = clean.width;
+  const double fB = f_px * params.baseline_m;
+  DepthImage out = clean;
+  std::vector<bool> invalid(static_cast<size_t>(W));
+  for (int v = 0; v < clean.height; ++v) {
+    const float* row = clean.depth_m.data() + static_cast<size_t>(v) * W;
+    // Stereo visibility in the right imager, from the clean depth (see the header).
+    double min_x_right = std::numeric_limits<double>::infinity();  // min x_R over u' > u
+    for (int u = W - 1; u >= 0; --u) {
+      const float z = row[u];
+      if (!valid_depth(z)) {
+        invalid[u] = true;
+        continue;
+      }
+      const double x_right = u - fB / z;
+      invalid[u] = (params.left_band && x_right < -0.5) || (params.shadows && min_x_right <= x_right);
+      min_x_right = std::min(min_x_right, x_right);
+    }
+    for (int u = 0; u < W; ++u) {
+      if (invalid[u]) out.depth_m[static_cast<size_t>(v) * W + u] = 0.0f;
+    }
+  }
+
+  NormalStream normals(splitmix64(params.seed ^ splitmix64(frame_index)));
+  for (float& z : out.depth_m) {
+    const double n = normals.next();
+    if (z == 0.0f) continue;
+    double noisy = z + d435_depth_sigma_m(z, f_px, params) * n;
+    if (params.quantisation_m > 0) noisy = std::round(noisy / params.quantisation_m) * params.quantisation_m;
+    z = noisy > 0 ? static_cast<float>(noisy) : 0.0f;
+  }
+  return out;
+}
+
+}  // namespace forcefield

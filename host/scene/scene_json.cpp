@@ -1,0 +1,259 @@
+#include "scene/scene_json.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <fstream>
+#include <initializer_list>
+#include <numbers>
+#include <sstream>
+#include <string>
+
+#include <Eigen/Geometry>
+#include <nlohmann/json.hpp>
+
+#include "forcefield/error.h"
+
+namespace forcefield {
+namespace {
+
+using json = nlohmann::json;
+
+[[noreturn]] void fail(const std::string& path, const std::string& problem) {
+  throw Error(ErrorCode::kInvalidArgument, "scene: " + path + ": " + problem);
+}
+
+std::string child(const std::string& path, std::string_view key) {
+  return path.empty() ? std::string(key) : path + "." + std::string(key);
+}
+std::string element(const std::string& path, size_t i) {
+  return path + "[" + std::to_string(i) + "]";
+}
+
+void check_object(const json& j, const std::string& path,
+                  std::initializer_list<std::string_view> allowed) {
+  if (!j.is_object()) fail(path.empty() ? "(top level)" : path, "must be an object");
+  for (auto it = j.begin(); it != j.end(); ++it) {
+    if (std::find(allowed.begin(), allowed.end(), it.key()) == allowed.end()) {
+      fail(child(path, it.key()), "unknown key");
+    }
+  }
+}
+
+const json& required(const json& obj, const std::string& path, std::string_view key) {
+  const auto it = obj.find(key);
+  if (it == obj.end()) fail(child(path, key), "missing required key");
+  return *it;
+}
+
+double number(const json& j, const std::string& path) {
+  if (!j.is_number()) fail(path, "must be a number");
+  const double x = j.get<double>();
+  if (!std::isfinite(x)) fail(path, "must be finite");
+  return x;
+}
+double number(const json& obj, const std::string& path, std::string_view key) {
+  return number(required(obj, path, key), child(path, key));
+}
+double positive(const json& obj, const std::string& path, std::string_view key) {
+  const double x = number(obj, path, key);
+  if (x <= 0) fail(child(path, key), "must be > 0");
+  return x;
+}
+
+int64_t integer(const json& obj, const std::string& path, std::string_view key) {
+  const json& j = required(obj, path, key);
+  if (!j.is_number_integer()) fail(child(path, key), "must be an integer");
+  if (j.is_number_unsigned() && j.get<uint64_t>() > uint64_t(INT64_MAX)) {
+    fail(child(path, key), "is too large");
+  }
+  return j.get<int64_t>();
+}
+int positive_int(const json& obj, const std::string& path, std::string_view key) {
+  const int64_t x = integer(obj, path, key);
+  if (x <= 0 || x > 1'000'000'000) fail(child(path, key), "must be an integer in [1, 1e9]");
+  return static_cast<int>(x);
+}
+
+std::string string_at(const json& obj, const std::string& path, std::string_view key) {
+  const json& j = required(obj, path, key);
+  if (!j.is_string()) fail(child(path, key), "must be a string");
+  return j.get<std::string>();
+}
+
+Eigen::Vector3d vec3(const json& obj, const std::string& path, std::string_view key) {
+  const json& j = required(obj, path, key);
+  const std::string p = child(path, key);
+  if (!j.is_array() || j.size() != 3) fail(p, "must be an array of 3 numbers");
+  return {number(j[0], element(p, 0)), number(j[1], element(p, 1)), number(j[2], element(p, 2))};
+}
+
+Eigen::Matrix3d rotation_from_rpy_deg(const Eigen::Vector3d& rpy_deg) {
+  const Eigen::Vector3d r = rpy_deg * (std::numbers::pi / 180.0);
+  return (Eigen::AngleAxisd(r.z(), Eigen::Vector3d::UnitZ()) *
+          Eigen::AngleAxisd(r.y(), Eigen::Vector3d::UnitY()) *
+          Eigen::AngleAxisd(r.x(), Eigen::Vector3d::UnitX()))
+      .toRotationMatrix();
+}
+
+Solid parse_solid(const json& j, const std::string& path) {
+  if (!j.is_object()) fail(path, "must be an object");
+  const std::string type = string_at(j, path, "type");
+  Solid solid;
+  if (type == "box") {
+    check_object(j, path, {"type", "center", "size", "rpy_deg"});
+    Box b;
+    b.center_W = vec3(j, path, "center");
+    b.size_m = vec3(j, path, "size");
+    if (j.contains("rpy_deg")) b.R_W_B = rotation_from_rpy_deg(vec3(j, path, "rpy_deg"));
+    solid = b;
+  } else if (type == "sphere") {
+    check_object(j, path, {"type", "center", "radius"});
+    solid = Sphere{vec3(j, path, "center"), number(j, path, "radius")};
+  } else if (type == "cylinder") {
+    check_object(j, path, {"type", "base_center", "axis", "radius", "height"});
+    solid = Cylinder{vec3(j, path, "base_center"), vec3(j, path, "axis"),
+                     number(j, path, "radius"), number(j, path, "height")};
+  } else if (type == "plane") {
+    check_object(j, path, {"type", "point", "normal"});
+    solid = Plane{vec3(j, path, "point"), vec3(j, path, "normal")};
+  } else {
+    fail(child(path, "type"), "must be box|sphere|cylinder|plane, got '" + type + "'");
+  }
+  try {
+    return normalized(solid);  // messages are "<field>: <problem>" with the JSON key names
+  } catch (const Error& e) {
+    throw Error(ErrorCode::kInvalidArgument, "scene: " + child(path, e.what()));
+  }
+}
+
+void parse_camera(const json& j, SceneSpec& spec) {
+  const std::string path = "camera";
+  check_object(j, path, {"width", "height", "fx", "fy", "cx", "cy", "min_depth_m", "max_depth_m"});
+  spec.K.width = positive_int(j, path, "width");
+  spec.K.height = positive_int(j, path, "height");
+  spec.K.fx = positive(j, path, "fx");
+  spec.K.fy = positive(j, path, "fy");
+  spec.K.cx = number(j, path, "cx");
+  spec.K.cy = number(j, path, "cy");
+  spec.min_depth_m = number(j, path, "min_depth_m");
+  if (spec.min_depth_m < 0) fail("camera.min_depth_m", "must be >= 0");
+  spec.max_depth_m = number(j, path, "max_depth_m");
+  if (spec.max_depth_m <= spec.min_depth_m) fail("camera.max_depth_m", "must be > min_depth_m");
+}
+
+void read_tum_poses(const std::filesystem::path& file, SceneSpec& spec) {
+  std::ifstream in(file);
+  if (!in) throw Error(ErrorCode::kDataset, "poses file " + file.string() + ": cannot open");
+  std::string line;
+  for (int line_no = 1; std::getline(in, line); ++line_no) {
+    const size_t first = line.find_first_not_of(" \t\r");
+    if (first == std::string::npos || line[first] == '#') continue;
+    std::istringstream fields(line);
+    double v[8];
+    std::string extra;
+    bool ok = true;
+    for (double& x : v) ok = ok && static_cast<bool>(fields >> x) && std::isfinite(x);
+    if (!ok || (fields >> extra)) {
+      throw Error(ErrorCode::kDataset, "poses file " + file.string() + ":" + std::to_string(line_no) +
+                                           ": expected 'timestamp tx ty tz qx qy qz qw'");
+    }
+    try {
+      spec.T_W_C.push_back(pose_from_tum({v[1], v[2], v[3]}, v[4], v[5], v[6], v[7]));
+    } catch (const Error& e) {
+      throw Error(ErrorCode::kDataset,
+                  "poses file " + file.string() + ":" + std::to_string(line_no) + ": " + e.what());
+    }
+    spec.timestamps_s.push_back(v[0]);
+  }
+  if (spec.T_W_C.empty()) throw Error(ErrorCode::kDataset, "poses file " + file.string() + ": no poses");
+}
+
+void parse_trajectory(const json& j, const std::filesystem::path& base_dir, SceneSpec& spec) {
+  const std::string path = "trajectory";
+  if (!j.is_object()) fail(path, "must be an object");
+  const std::string type = string_at(j, path, "type");
+  if (type == "orbit") {
+    check_object(j, path,
+                 {"type", "center", "radius_m", "height_m", "start_deg", "end_deg", "frames"});
+    const Eigen::Vector3d center = vec3(j, path, "center");
+    const double radius = positive(j, path, "radius_m");
+    const double height = number(j, path, "height_m");
+    const double start = number(j, path, "start_deg"), end = number(j, path, "end_deg");
+    const int frames = positive_int(j, path, "frames");
+    spec.T_W_C = orbit_trajectory(center, radius, height, start, end, frames);
+    for (int i = 0; i < frames; ++i) spec.timestamps_s.push_back(i / 30.0);
+  } else if (type == "poses") {
+    check_object(j, path, {"type", "file"});
+    const std::filesystem::path file = string_at(j, path, "file");
+    read_tum_poses(file.is_absolute() ? file : base_dir / file, spec);
+  } else {
+    fail("trajectory.type", "must be orbit|poses, got '" + type + "'");
+  }
+}
+
+void parse_noise(const json& j, SceneSpec& spec) {
+  const std::string path = "noise";
+  if (!j.is_object()) fail(path, "must be an object");
+  const std::string model = string_at(j, path, "model");
+  if (model == "none") {
+    check_object(j, path, {"model"});
+    spec.noise = NoiseModel::kNone;
+    return;
+  }
+  if (model != "d435") fail("noise.model", "must be none|d435, got '" + model + "'");
+  check_object(j, path,
+               {"model", "subpixel", "baseline_m", "seed", "quantisation_m", "left_band", "shadows"});
+  spec.noise = NoiseModel::kD435;
+  D435NoiseParams& p = spec.d435;
+  if (j.contains("subpixel")) {
+    p.subpixel = number(j, path, "subpixel");
+    if (p.subpixel < 0) fail("noise.subpixel", "must be >= 0");
+  }
+  if (j.contains("baseline_m")) p.baseline_m = positive(j, path, "baseline_m");
+  if (j.contains("seed")) {
+    const json& s = j["seed"];
+    if (!s.is_number_unsigned()) fail("noise.seed", "must be a non-negative integer");
+    p.seed = s.get<uint64_t>();
+  }
+  if (j.contains("quantisation_m")) {
+    p.quantisation_m = number(j, path, "quantisation_m");
+    if (p.quantisation_m < 0) fail("noise.quantisation_m", "must be >= 0 (0 = off)");
+  }
+  for (const char* key : {"left_band", "shadows"}) {
+    if (!j.contains(key)) continue;
+    if (!j[key].is_boolean()) fail(child(path, key), "must be true or false");
+    (std::string_view(key) == "left_band" ? p.left_band : p.shadows) = j[key].get<bool>();
+  }
+}
+
+}  // namespace
+
+SceneSpec parse_scene_spec(std::string_view json_text, const std::filesystem::path& base_dir) {
+  json root;
+  try {
+    root = json::parse(json_text);
+  } catch (const json::parse_error& e) {
+    throw Error(ErrorCode::kInvalidArgument, std::string("scene: JSON syntax error: ") + e.what());
+  }
+  check_object(root, "", {"solids", "camera", "trajectory", "noise"});
+  SceneSpec spec;
+  const json& solids = required(root, "", "solids");
+  if (!solids.is_array()) fail("solids", "must be an array");
+  for (size_t i = 0; i < solids.size(); ++i) spec.scene.add(parse_solid(solids[i], element("solids", i)));
+  parse_camera(required(root, "", "camera"), spec);
+  parse_trajectory(required(root, "", "trajectory"), base_dir, spec);
+  if (root.contains("noise")) parse_noise(root["noise"], spec);
+  return spec;
+}
+
+SceneSpec load_scene_spec(const std::filesystem::path& scene_file) {
+  std::ifstream in(scene_file, std::ios::binary);
+  if (!in) throw Error(ErrorCode::kIo, "scene file " + scene_file.string() + ": cannot open");
+  std::ostringstream text;
+  text << in.rdbuf();
+  if (in.bad()) throw Error(ErrorCode::kIo, "scene file " + scene_file.string() + ": read failed");
+  return parse_scene_spec(text.str(), scene_file.parent_path());
+}
+
+}  // namespace forcefield

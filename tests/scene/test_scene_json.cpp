@@ -1,0 +1,184 @@
+// Scene files.
+#include <gtest/gtest.h>
+
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "forcefield/error.h"
+#include "scene/scene_json.h"
+
+namespace forcefield {
+namespace {
+
+using json = nlohmann::json;
+
+json valid_scene() {
+  return json::parse(R"({
+    "solids": [
+      {"type": "plane", "point": [0, 0, 0], "normal": [0, 0, 2]},
+      {"type": "box", "center": [0, 0, 0.1], "size": [0.2, 0.1, 0.2], "rpy_deg": [0, 0, 90]},
+      {"type": "sphere", "center": [0.3, 0, 0.1], "radius": 0.1},
+      {"type": "cylinder", "base_center": [0, 0.3, 0], "axis": [0, 0, 3], "radius": 0.025, "height": 0.1}
+    ],
+    "camera": {"width": 640, "height": 480, "fx": 600, "fy": 601, "cx": 319.5, "cy": 239.5,
+               "min_depth_m": 0.1, "max_depth_m": 3.0},
+    "trajectory": {"type": "orbit", "center": [0, 0, 0], "radius_m": 0.8, "height_m": 0.5,
+                   "start_deg": 0, "end_deg": 90, "frames": 4},
+    "noise": {"model": "d435", "subpixel": 0.1, "baseline_m": 0.055, "seed": 42, "shadows": false}
+  })");
+}
+
+SceneSpec parse(const json& j) { return parse_scene_spec(j.dump(), "."); }
+
+// A per-test scratch directory (process id in the name: ctest may run tests in parallel).
+std::filesystem::path scratch_dir() {
+  const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() /
+                                    ("forcefield_test_scene_" + std::string(info->name()) + "_" +
+                                     std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  return dir;
+}
+
+void write(const std::filesystem::path& file, const std::string& text) {
+  std::ofstream(file) << text;
+}
+
+TEST(SceneJson, ParsesAValidScene) {
+  const SceneSpec spec = parse(valid_scene());
+  ASSERT_EQ(spec.scene.solids().size(), 4u);
+  const auto& plane = std::get<Plane>(spec.scene.solids()[0]);
+  EXPECT_TRUE(plane.normal_W.isApprox(Eigen::Vector3d::UnitZ()));
+  const auto& box = std::get<Box>(spec.scene.solids()[1]);
+  EXPECT_TRUE((box.R_W_B * Eigen::Vector3d::UnitX()).isApprox(Eigen::Vector3d::UnitY()));  // yaw 90°
+  EXPECT_DOUBLE_EQ(std::get<Sphere>(spec.scene.solids()[2]).radius_m, 0.1);
+  EXPECT_TRUE(std::get<Cylinder>(spec.scene.solids()[3]).axis_W.isApprox(Eigen::Vector3d::UnitZ()));
+  EXPECT_EQ(spec.K.width, 640);
+  EXPECT_EQ(spec.K.height, 480);
+  EXPECT_DOUBLE_EQ(spec.K.fy, 601);
+  EXPECT_DOUBLE_EQ(spec.K.cy, 239.5);
+  EXPECT_DOUBLE_EQ(spec.min_depth_m, 0.1);
+  EXPECT_DOUBLE_EQ(spec.max_depth_m, 3.0);
+  ASSERT_EQ(spec.T_W_C.size(), 4u);
+  ASSERT_EQ(spec.timestamps_s.size(), 4u);
+  EXPECT_TRUE(spec.T_W_C.back().col(3).head<3>().isApprox(Eigen::Vector3d(0, 0.8, 0.5), 1e-12));
+  EXPECT_EQ(spec.noise, NoiseModel::kD435);
+  EXPECT_DOUBLE_EQ(spec.d435.subpixel, 0.1);
+  EXPECT_DOUBLE_EQ(spec.d435.baseline_m, 0.055);
+  EXPECT_EQ(spec.d435.seed, 42u);
+  EXPECT_DOUBLE_EQ(spec.d435.quantisation_m, 0.001);  // default
+  EXPECT_TRUE(spec.d435.left_band);
+  EXPECT_FALSE(spec.d435.shadows);
+
+  json j = valid_scene();
+  j.erase("noise");
+  EXPECT_EQ(parse(j).noise, NoiseModel::kNone);
+  j["noise"] = {{"model", "none"}};
+  EXPECT_EQ(parse(j).noise, NoiseModel::kNone);
+}
+
+TEST(SceneJson, ReadsTumPosesRelativeToTheSceneFile) {
+  const auto dir = scratch_dir();
+  std::filesystem::create_directories(dir / "traj");
+  write(dir / "traj" / "gt.txt",
+        "# timestamp tx ty tz qx qy qz qw\n"
+        "\n"
+        "1.5 0.1 0.2 0.3 0 0 0 1\n"
+        "1.6 0.4 0.5 0.6 0 0 0.7071067811865476 0.7071067811865476\n");
+  json j = valid_scene();
+  j["trajectory"] = {{"type", "poses"}, {"file", "traj/gt.txt"}};
+  write(dir / "scene.json", j.dump(2));
+  const SceneSpec spec = load_scene_spec(dir / "scene.json");
+  ASSERT_EQ(spec.T_W_C.size(), 2u);
+  EXPECT_EQ(spec.timestamps_s, (std::vector<double>{1.5, 1.6}));
+  EXPECT_TRUE(spec.T_W_C[0].col(3).head<3>().isApprox(Eigen::Vector3d(0.1, 0.2, 0.3)));
+  EXPECT_TRUE(Eigen::Vector3d(spec.T_W_C[1].col(0).head<3>()).isApprox(Eigen::Vector3d::UnitY()));
+
+  // Malformed line → kDataset naming file and line; missing file → kDataset.
+  write(dir / "traj" / "gt.txt", "# header\n1.5 0.1 0.2 0.3 0 0 0 1\n1.6 0.4 0.5 0.6 0 0 1\n");
+  try {
+    load_scene_spec(dir / "scene.json");
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ErrorCode::kDataset);
+    EXPECT_NE(std::string(e.what()).find("gt.txt:3"), std::string::npos) << e.what();
+  }
+  std::filesystem::remove(dir / "traj" / "gt.txt");
+  try {
+    load_scene_spec(dir / "scene.json");
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ErrorCode::kDataset);
+  }
+  try {
+    load_scene_spec(dir / "missing.json");
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ErrorCode::kIo);
+  }
+  std::filesystem::remove_all(dir);
+}
+
+TEST(SceneJson, ErrorsNameTheKeyPath) {
+  struct Case {
+    const char* key_path;
+    std::function<void(json&)> mutate;
+  };
+  const std::vector<Case> cases{
+      {"solids[2].radius", [](json& j) { j["solids"][2]["radius"] = -0.1; }},
+      {"solids[3].axis", [](json& j) { j["solids"][3]["axis"] = {0, 0, 0}; }},
+      {"solids[3].height", [](json& j) { j["solids"][3].erase("height"); }},
+      {"solids[1].size", [](json& j) { j["solids"][1]["size"] = {1, 0, 1}; }},
+      {"solids[1].center", [](json& j) { j["solids"][1]["center"] = {1, 2}; }},
+      {"solids[1].center[2]", [](json& j) { j["solids"][1]["center"][2] = "z"; }},
+      {"solids[0].colour", [](json& j) { j["solids"][0]["colour"] = "red"; }},
+      {"solids[0].type", [](json& j) { j["solids"][0]["type"] = "torus"; }},
+      {"solids[0].normal", [](json& j) { j["solids"][0]["normal"] = {0, 0, 0}; }},
+      {"solids[2]", [](json& j) { j["solids"][2] = 5; }},
+      {"solids", [](json& j) { j["solids"] = json::object(); }},
+      {"lights", [](json& j) { j["lights"] = json::array(); }},
+      {"camera.fx", [](json& j) { j["camera"]["fx"] = "600"; }},
+      {"camera.cy", [](json& j) { j["camera"].erase("cy"); }},
+      {"camera.width", [](json& j) { j["camera"]["width"] = 640.5; }},
+      {"camera.height", [](json& j) { j["camera"]["height"] = 0; }},
+      {"camera.max_depth_m", [](json& j) { j["camera"]["max_depth_m"] = 0.05; }},
+      {"camera", [](json& j) { j.erase("camera"); }},
+      {"trajectory.frames", [](json& j) { j["trajectory"]["frames"] = 0; }},
+      {"trajectory.radius_m", [](json& j) { j["trajectory"]["radius_m"] = -1; }},
+      {"trajectory.type", [](json& j) { j["trajectory"]["type"] = "spline"; }},
+      {"trajectory.speed", [](json& j) { j["trajectory"]["speed"] = 1; }},
+      {"noise.seed", [](json& j) { j["noise"]["seed"] = -1; }},
+      {"noise.baseline_m", [](json& j) { j["noise"]["baseline_m"] = 0; }},
+      {"noise.left_band", [](json& j) { j["noise"]["left_band"] = 1; }},
+      {"noise.model", [](json& j) { j["noise"]["model"] = "kinect"; }},
+      {"noise.seed", [](json& j) { j["noise"] = {{"model", "none"}, {"seed", 1}}; }},
+  };
+  for (const Case& c : cases) {
+    json j = valid_scene();
+    c.mutate(j);
+    try {
+      parse(j);
+      ADD_FAILURE() << c.key_path << ": no error";
+    } catch (const Error& e) {
+      EXPECT_EQ(e.code(), ErrorCode::kInvalidArgument) << c.key_path;
+      const std::string expected = std::string("scene: ") + c.key_path + ":";
+      EXPECT_EQ(std::string(e.what()).rfind(expected, 0), 0u) << "got: " << e.what();
+    }
+  }
+  try {
+    parse_scene_spec("{\"solids\": [", ".");
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ErrorCode::kInvalidArgument);
+  }
+}
+
+}  // namespace
+}  // namespace forcefield
