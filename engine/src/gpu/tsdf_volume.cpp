@@ -10,10 +10,8 @@
 #include "forcefield/cpu_integrator.h"
 #include "forcefield/error.h"
 #include "shared_types.h"
+#include "gpu/tsdf_volume_impl.h"
 #include "shaders/integrate.spv.h"
-#include "vk/buffer.h"
-#include "vk/commands.h"
-#include "vk/pipeline.h"
 
 namespace forcefield {
 namespace {
@@ -76,17 +74,7 @@ VolumeLayout plan_volume_layout(const VolumeConfig& config, const DeviceLimits& 
   return layout;
 }
 
-struct TsdfVolume::Impl {
-  vk_detail::EngineImpl& engine;
-  std::vector<Buffer> slabs;
-  std::optional<Buffer> depth;  // host-visible, read by the shader directly
-  vk_detail::ComputePipeline pipeline;
-  vk::raii::DescriptorPool descriptor_pool{nullptr};
-  std::vector<vk::raii::DescriptorSet> sets;  // one per slab
-  vk::raii::QueryPool timestamps{nullptr};
-  vk_detail::CommandContext commands;
-
-  Impl(vk_detail::EngineImpl& e, const VolumeLayout& layout, int64_t nx)
+TsdfVolume::Impl::Impl(vk_detail::EngineImpl& e, const VolumeLayout& layout, int64_t nx)
       : engine(e),
         pipeline(e, integrate_spv, std::array<uint32_t, 2>{1, 1}, sizeof(gpu::IntegratePush)),
         commands(e) {
@@ -110,8 +98,7 @@ struct TsdfVolume::Impl {
     });
   }
 
-  /// (Re)creates the depth buffer when the image size changes and points every set at it.
-  void ensure_depth_buffer(uint64_t pixels) {
+void TsdfVolume::Impl::ensure_depth_buffer(uint64_t pixels) {
     const uint64_t bytes = pixels * sizeof(float);
     if (depth && depth->size() == bytes) return;
     depth.reset();
@@ -125,7 +112,6 @@ struct TsdfVolume::Impl {
       engine.device.updateDescriptorSets(writes, {});
     }
   }
-};
 
 TsdfVolume::TsdfVolume(Engine& engine, const VolumeConfig& config)
     : engine_(engine), config_(config), layout_(plan_volume_layout(config, engine.device().limits)) {

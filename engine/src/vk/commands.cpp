@@ -1,5 +1,6 @@
 #include "vk/commands.h"
 
+#include <mutex>
 #include <string>
 
 namespace forcefield::vk_detail {
@@ -22,6 +23,7 @@ void CommandContext::run(const std::function<void(const vk::raii::CommandBuffer&
     cmd_.end();
     engine_->device.resetFences(*fence_);
     const vk::CommandBuffer cmd = *cmd_;
+    std::lock_guard lock(engine_->queue_mutex);
     engine_->queue.submit(vk::SubmitInfo({}, {}, cmd), *fence_);
   });
   const auto timeout_ns = static_cast<uint64_t>(

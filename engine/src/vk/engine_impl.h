@@ -27,6 +27,9 @@ struct EngineImpl {
   uint32_t queue_family = 0;
   vk::raii::Device device{nullptr};
   vk::raii::Queue queue{nullptr};
+  /// vkQueueSubmit needs external synchronisation of the queue: every submit holds this, so
+  /// passes owned by different threads (integration, force queries) may share the one queue.
+  std::mutex queue_mutex;
   vk::PhysicalDeviceMemoryProperties memory_properties;
 
   /// A memory type index with all `required` and, if possible, all `preferred` properties.
