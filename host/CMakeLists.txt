@@ -9,9 +9,10 @@ function(forcefield_host_lib name dir)
 endfunction()
 forcefield_host_lib(forcefield_io dataset)
 forcefield_host_lib(forcefield_scene scene)
+forcefield_host_lib(forcefield_figures figures)
 
 add_library(forcefield_host INTERFACE)
-target_link_libraries(forcefield_host INTERFACE forcefield_io forcefield_scene)
+target_link_libraries(forcefield_host INTERFACE forcefield_io forcefield_scene forcefield_figures)
 
 file(GLOB FORCEFIELD_CLI_SOURCES CONFIGURE_DEPENDS cli/*.cpp)
 add_executable(forcefield ${FORCEFIELD_CLI_SOURCES})

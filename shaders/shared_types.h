@@ -37,7 +37,52 @@ struct IntegratePush {
   vec4 params;            // μ (m), exp n, max weight (0 = none), unused
 };
 
+// --- force.comp -------------------------------------------------------------------------------
+// One workgroup per control point: its invocations gather the n³ neighbourhood into shared
+// memory, complete it (wavefront fill or plane fit), reduce the gradient, and invocation 0
+// writes the result. The constants mirror engine/include/forcefield/force.h.
+FF_CONST kForceLocalSize = 64;
+FF_CONST kForceMaxN = 15;                        // kMaxNeighbourhoodSize
+FF_CONST kForceMaxCells = 15 * 15 * 15;          // kMaxNeighbourhoodCells
+FF_CONST kForceMaskWords = (kForceMaxCells + 31) / 32;
+FF_CONST kForceMaxSlabs = 16;                    // kMaxVolumeSlabs
+FF_CONST kForceBindingPoints = 0;   // vec4 p_cp_W[] (xyz, metres)
+FF_CONST kForceBindingResults = 1;  // ForceResultGpu results[]
+FF_CONST kForceBindingKernels = 2;  // float k[kForceMaxN], dk[kForceMaxN] (eq. 11–12)
+FF_CONST kForceBindingSlabs = 3;    // vec2 voxels[] per slab, kForceMaxSlabs descriptors
+
+FF_CONST kFillNearestSource = 0;
+FF_CONST kFillMinArrival = 1;
+FF_CONST kFillPlaneFit = 2;
+FF_CONST kClampHard = 0;
+FF_CONST kClampTanh = 1;
+FF_CONST kDistanceTrilinear = 0;
+FF_CONST kDistanceNearest = 1;
+
+FF_CONST kStatusOk = 1u;
+FF_CONST kStatusOutsideVolume = 2u;
+FF_CONST kStatusInsufficientlyObserved = 4u;
+FF_CONST kStatusInsideObject = 8u;
+FF_CONST kStatusZeroGradient = 16u;
+FF_CONST kStatusDistanceFallback = 32u;
+
+struct ForcePush {
+  vec4 min_corner_voxel;     // xyz: world min corner of voxel [0,0,0] (m); w: voxel size (m)
+  uvec4 dims_planes;         // nx, ny, nz, x-planes per slab
+  uvec4 n_step_count_cells;  // n, step s, control points, observed cells needed (ceil(v·n³))
+  uvec4 clamp_distance_fill_truncated;  // ForceClamp, DistanceSampling, FillRule, 0/1
+  vec4 params;               // F_max (1/m), truncation test |tsdf| ≥ this (m), min ‖∇C‖, pivot
+};
+
+struct ForceResultGpu {
+  vec4 force_d;            // F (1/m, world axes), d (m)
+  vec4 gradient_fraction;  // ∇C (m/m, world axes), observed fraction
+  uvec4 status_filled_count;  // status bits, fill ran, observed cells, 0
+};
+
 #ifdef __cplusplus
+static_assert(sizeof(ForcePush) <= 128, "push constants must fit the Vulkan minimum");
+static_assert(sizeof(ForceResultGpu) == 48, "std430 layout of ForceResultGpu");
 static_assert(sizeof(IntegratePush) <= 128, "push constants must fit the Vulkan minimum");
 }  // namespace forcefield::gpu
 #endif

@@ -22,6 +22,7 @@ forcefield_test_area(core forcefield_core)
 forcefield_test_area(forces forcefield_forces forcefield_core)
 forcefield_test_area(dataset forcefield_io forcefield_core)
 forcefield_test_area(scene forcefield_scene forcefield_core)
+forcefield_test_area(figures forcefield_figures forcefield_scene forcefield_core)
 forcefield_test_area(engine forcefield_engine forcefield_host forcefield_core)
 # Longer tests at the paper's full scale (512³), labelled apart: ctest -L engine_long / -LE engine_long.
 forcefield_test_area(engine_long forcefield_engine forcefield_host forcefield_core)

@@ -10,6 +10,7 @@
 // metres per metre (≈ 1 for an exact signed distance), forces are Ψ(1/d) in 1/m (the paper's
 // "inverse distance" force; scale it into newtons downstream).
 
+#include <cstddef>
 #include <cstdint>
 #include <span>
 #include <vector>
@@ -20,8 +21,9 @@
 
 namespace forcefield {
 
-/// Largest neighbourhood size n (odd): n³ ≤ 729 cells fit a fixed per-invocation array on a GPU.
-inline constexpr int kMaxNeighbourhoodSize = 9;
+/// Largest neighbourhood size n (odd): 15³ = 3375 cells fit one workgroup's shared memory on the GPU
+/// (13.5 KiB of values), and n = 15 is the largest size the benchmarks use.
+inline constexpr int kMaxNeighbourhoodSize = 15;
 inline constexpr int kMaxNeighbourhoodCells =
     kMaxNeighbourhoodSize * kMaxNeighbourhoodSize * kMaxNeighbourhoodSize;
 /// Most control points one call accepts (the size of the GPU's fixed result buffer).
@@ -29,6 +31,9 @@ inline constexpr std::size_t kMaxControlPoints = 1024;
 /// ‖∇C‖ below this (m/m, dimensionless) is a flat neighbourhood: no direction, zero force.
 /// An exact signed distance has ‖∇C‖ = 1; float rounding on the GPU stays below 1e-6.
 inline constexpr double kMinGradientNorm = 1e-4;
+/// FillRule::kPlaneFit treats its 4×4 normal matrix as singular (no direction) when a Cholesky
+/// pivot falls below this fraction of its diagonal entry; large enough to hold in float on a GPU.
+inline constexpr double kPlaneFitRelativePivot = 1e-5;
 /// With ForceParams::truncated_as_unobserved, a cell with |tsdf| ≥ μ·(1 − this) counts as
 /// truncated (float storage of μ is within 1e-7 relative of μ).
 inline constexpr double kTruncatedRelativeTolerance = 1e-5;
@@ -45,10 +50,20 @@ enum class DistanceSampling : uint32_t {
   kNearest = 1,    // the value of the voxel holding p (the paper's "current voxel")
 };
 
-/// Which observed cell a wavefront-filled cell takes its value from (§III-A.3).
+/// How a neighbourhood with unobserved cells (but at least ceil(v·n³) observed) is completed
+/// (§III-A.3). A complete neighbourhood is never touched: every rule then gives eq. 7–8 exactly.
 enum class FillRule : uint32_t {
-  kNearestSource = 0,  // the nearest observed cell, ties → lowest linear index (the paper; default)
-  kMinArrival = 1,     // the observed cell minimising value + distance, ties → lowest index
+  // The paper's wavefront fill, then eq. 8: an unobserved cell takes (distance to the nearest
+  // observed cell) + (that cell's value), ties → lowest linear index. An upper bound of the
+  // distance, exact only where the source lies straight "downhill".
+  kNearestSource = 0,
+  // Wavefront first arrival: the observed cell minimising value + distance (the tightest upper
+  // bound the triangle inequality allows), ties → lowest linear index; then eq. 8.
+  kMinArrival = 1,
+  // Gaussian-weighted least-squares plane C ≈ c₀ + ∇C·x through the observed cells (weights
+  // k⊗k⊗k); unobserved cells take the plane's value. With no cell missing this *is* eq. 7–8
+  // (K_x, K_y, K_z are the weighted least-squares slopes); robust to any occluded side (default).
+  kPlaneFit = 2,
 };
 
 /// Parameters of the force computation. Field order is the layout the GPU mirrors (see
@@ -56,14 +71,18 @@ enum class FillRule : uint32_t {
 struct ForceParams {
   int32_t n = 3;                     // neighbourhood and kernel size (odd, 3 … kMaxNeighbourhoodSize)
   int32_t step = 2;                  // s: read every s-th voxel (≥ 1); the paper uses 2
-  double sigma_samples = 0.5;        // σ of eq. 9–10 in samples (> 0); default n/6, see below
+  double sigma_samples = 0.5;        // σ of eq. 9–10 in samples (> 0); default_sigma_samples(3)
   double min_observed_fraction = 0.5;  // v: observed cells / n³ needed to compute (0, 1]
   double f_max = 100.0;              // F_max of Ψ in 1/m (> 0): 1/d saturates near d = 1 cm
   ForceClamp clamp = ForceClamp::kTanh;
   DistanceSampling distance = DistanceSampling::kTrilinear;
-  FillRule fill = FillRule::kNearestSource;
+  FillRule fill = FillRule::kPlaneFit;
   uint32_t truncated_as_unobserved = 0;  // 1: cells at ±μ are treated as unobserved (and filled)
 };
+
+static_assert(sizeof(ForceParams) == 48 && offsetof(ForceParams, sigma_samples) == 8 &&
+                  offsetof(ForceParams, clamp) == 32,
+              "ForceParams layout is mirrored by the GPU (docs/forces.md)");
 
 /// σ that puts the kernel's support [−n/2, n/2] (n unit-wide samples) at ±3σ: σ = n / 6.
 constexpr double default_sigma_samples(int n) { return static_cast<double>(n) / 6.0; }
@@ -82,7 +101,8 @@ inline constexpr uint32_t kOk = 1u << 0;                  // a force was produce
 inline constexpr uint32_t kOutsideVolume = 1u << 1;       // p is outside the volume: zero force
 inline constexpr uint32_t kInsufficientlyObserved = 1u << 2;  // observed < ceil(v·n³): zero force
 inline constexpr uint32_t kInsideObject = 1u << 3;        // d ≤ 0: force F_max along ĝ (with kOk)
-inline constexpr uint32_t kZeroGradient = 1u << 4;        // ‖∇C‖ < kMinGradientNorm: zero force
+inline constexpr uint32_t kZeroGradient = 1u << 4;        // ‖∇C‖ < kMinGradientNorm (or a
+                                                          // degenerate plane fit): zero force
 inline constexpr uint32_t kDistanceFallback = 1u << 5;    // trilinear asked, nearest used
 }  // namespace force_status
 
@@ -91,13 +111,18 @@ inline constexpr uint32_t kDistanceFallback = 1u << 5;    // trilinear asked, ne
 struct ForceResult {
   Eigen::Vector3d force_W = Eigen::Vector3d::Zero();     // F of eq. 6, world axes, 1/m
   double distance_m = 0.0;                               // d at p (after the fill), metres
-  Eigen::Vector3d gradient_W = Eigen::Vector3d::Zero();  // ∇C of eq. 7, world axes, m/m
+  Eigen::Vector3d gradient_W = Eigen::Vector3d::Zero();  // ∇C of eq. 7 at the centre of the
+                                                         // voxel holding p, world axes, m/m
   double observed_fraction = 0.0;                        // observed cells / n³, before the fill
   uint32_t status = 0;                                   // force_status bits
-  uint32_t filled = 0;                                   // 1 when the wavefront fill ran
+  uint32_t filled = 0;                                   // 1 when missing cells were completed
   uint32_t observed_count = 0;                           // observed cells before the fill
   uint32_t reserved = 0;
 };
+
+static_assert(sizeof(ForceResult) == 80 && offsetof(ForceResult, distance_m) == 24 &&
+                  offsetof(ForceResult, gradient_W) == 32 && offsetof(ForceResult, status) == 64,
+              "ForceResult layout is mirrored by the GPU (docs/forces.md)");
 
 /// eq. 11: smoothing kernel k_j = G(j) / Σ_i G(i), j = −(n−1)/2 … (n−1)/2; sums to 1.
 std::vector<double> smoothing_kernel_1d(int n, double sigma_samples);
@@ -123,7 +148,8 @@ double clamp_force(double d_m, ForceClamp shape, double f_max);
 /// §III-A.3 wavefront fill of an n³ neighbourhood (C order, z fastest, cells spacing_m apart):
 /// every cell with observed[i] == 0 gets (Euclidean distance to its source) + (source value),
 /// the source being an observed cell chosen by `rule`. Only originally observed cells are
-/// sources. Needs at least one observed cell (else Error{kInvalidArgument}).
+/// sources. rule is kNearestSource or kMinArrival; needs at least one observed cell (else
+/// Error{kInvalidArgument}).
 void wavefront_fill(int n, double spacing_m, FillRule rule, std::span<double> values_m,
                     std::span<const uint8_t> observed);
 

@@ -55,6 +55,11 @@ class TsdfVolume {
   VolumeData read(const std::array<int64_t, 3>& origin, const std::array<int64_t, 3>& dims) const;
   VolumeData read_all() const;
 
+  /// Uploads a box of voxels (data.origin, data.dims; weight 0 = unobserved), e.g. a volume read
+  /// back from disk or an analytic field. Validates first (box inside the volume, sizes, finite
+  /// values, weight ≥ 0, |tsdf| ≤ μ where observed) and changes nothing on error.
+  void write(const VolumeData& data);
+
   /// Marks every voxel unobserved again.
   void reset();
 

@@ -21,6 +21,7 @@ using vk_detail::MemoryUse;
 
 constexpr uint64_t kBytesPerVoxel = 2 * sizeof(float);  // (tsdf_m, weight)
 constexpr uint64_t kReadbackChunkBytes = 64ull << 20;   // staging buffer for readback: 64 MiB
+constexpr uint64_t kMaxPlanesPerSlab = 4096;
 
 std::string mib(uint64_t bytes) {
   std::ostringstream os;
@@ -57,7 +58,10 @@ VolumeLayout plan_volume_layout(const VolumeConfig& config, const DeviceLimits& 
                     mib(slab_limit) + " (maxStorageBufferRange " + mib(limits.max_storage_buffer_range) +
                     ", maxMemoryAllocationSize " + mib(limits.max_memory_allocation_size) + ")");
   }
-  layout.planes_per_slab = static_cast<int64_t>(std::min<uint64_t>(slab_limit / layout.plane_bytes, nx));
+  // At most kMaxPlanesPerSlab planes: integrate.comp walks a slab's planes in one loop, and
+  // llvmpipe silently stops loops after a fixed iteration count (see force.comp).
+  layout.planes_per_slab =
+      static_cast<int64_t>(std::min<uint64_t>({slab_limit / layout.plane_bytes, nx, kMaxPlanesPerSlab}));
   layout.slab_count = (config.dims[0] + layout.planes_per_slab - 1) / layout.planes_per_slab;
   layout.slab_bytes = static_cast<uint64_t>(layout.planes_per_slab) * layout.plane_bytes;
   if (layout.slab_count > kMaxVolumeSlabs) {
@@ -258,6 +262,62 @@ VolumeData TsdfVolume::read(const std::array<int64_t, 3>& origin, const std::arr
     }
   }
   return out;
+}
+
+void TsdfVolume::write(const VolumeData& data) {
+  validate_box(config_, data.origin, data.dims);
+  const size_t count = static_cast<size_t>(data.dims[0] * data.dims[1] * data.dims[2]);
+  if (data.tsdf_m.size() != count || data.weight.size() != count) {
+    throw Error(ErrorCode::kInvalidArgument, "VolumeData holds " + std::to_string(data.tsdf_m.size()) + " tsdf and " +
+                                                 std::to_string(data.weight.size()) + " weight values for a box of " +
+                                                 std::to_string(count) + " voxels");
+  }
+  const double mu_limit = config_.truncation_distance_m * (1.0 + 1e-6);
+  for (size_t v = 0; v < count; ++v) {
+    const float w = data.weight[v], t = data.tsdf_m[v];
+    if (!std::isfinite(w) || w < 0 || (w > 0 && !(std::isfinite(t) && std::abs(double(t)) <= mu_limit))) {
+      throw Error(ErrorCode::kInvalidArgument, "VolumeData voxel " + std::to_string(v) +
+                                                   ": weight must be finite and >= 0 and an observed tsdf within ±μ");
+    }
+  }
+  Impl& impl = *impl_;
+  const uint64_t row_bytes = static_cast<uint64_t>(data.dims[2]) * kBytesPerVoxel;
+  const uint64_t box_plane_bytes = row_bytes * static_cast<uint64_t>(data.dims[1]);
+  Buffer staging(impl.engine, std::min<uint64_t>(std::max(kReadbackChunkBytes, box_plane_bytes),
+                                                 box_plane_bytes * static_cast<uint64_t>(data.dims[0])),
+                 vk::BufferUsageFlagBits::eTransferSrc, MemoryUse::kHostVisible);
+  const int64_t planes_per_chunk = static_cast<int64_t>(staging.size() / box_plane_bytes);
+  for (int64_t i0 = 0; i0 < data.dims[0]; i0 += planes_per_chunk) {
+    const int64_t planes = std::min(planes_per_chunk, data.dims[0] - i0);
+    auto* dst = static_cast<float*>(staging.mapped());
+    const size_t first_voxel = static_cast<size_t>(i0 * data.dims[1] * data.dims[2]);
+    const size_t voxels = static_cast<size_t>(planes * data.dims[1] * data.dims[2]);
+    for (size_t v = 0; v < voxels; ++v) {
+      dst[2 * v] = data.weight[first_voxel + v] > 0 ? data.tsdf_m[first_voxel + v] : 0.0f;
+      dst[2 * v + 1] = data.weight[first_voxel + v];
+    }
+    impl.commands.run([&](const vk::raii::CommandBuffer& cmd) {
+      // Earlier shader reads/writes and transfers of the volume → the copy's writes.
+      vk_detail::memory_barrier(cmd, vk::PipelineStageFlagBits::eComputeShader | vk::PipelineStageFlagBits::eTransfer,
+                                vk::AccessFlagBits::eShaderRead | vk::AccessFlagBits::eShaderWrite |
+                                    vk::AccessFlagBits::eTransferRead | vk::AccessFlagBits::eTransferWrite,
+                                vk::PipelineStageFlagBits::eTransfer, vk::AccessFlagBits::eTransferWrite);
+      uint64_t src_offset = 0;
+      for (int64_t p = 0; p < planes; ++p) {
+        const int64_t i = data.origin[0] + i0 + p;
+        const auto slab = static_cast<size_t>(i / layout_.planes_per_slab);
+        const int64_t local_i = i - static_cast<int64_t>(slab) * layout_.planes_per_slab;
+        std::vector<vk::BufferCopy> regions;
+        for (int64_t j = 0; j < data.dims[1]; ++j) {
+          const int64_t first = (local_i * config_.dims[1] + data.origin[1] + j) * config_.dims[2] + data.origin[2];
+          regions.emplace_back(src_offset + static_cast<uint64_t>(j) * row_bytes,
+                               static_cast<uint64_t>(first) * kBytesPerVoxel, row_bytes);
+        }
+        cmd.copyBuffer(*staging.buffer(), *impl.slabs[slab].buffer(), regions);
+        src_offset += box_plane_bytes;
+      }
+    });
+  }
 }
 
 VolumeData TsdfVolume::read_all() const { return read({0, 0, 0}, config_.dims); }

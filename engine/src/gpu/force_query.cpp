@@ -1,0 +1,208 @@
+// The force pass (shaders/force.comp) and its resources.
+#include "forcefield/force_query.h"
+
+#include <cmath>
+#include <cstring>
+#include <string>
+
+#include "forcefield/camera.h"
+#include "forcefield/error.h"
+#include "gpu/tsdf_volume_impl.h"
+#include "shaders/force.spv.h"
+#include "shared_types.h"
+
+namespace forcefield {
+namespace {
+
+static_assert(gpu::kForceMaxN == kMaxNeighbourhoodSize, "shader and CPU neighbourhood bounds differ");
+static_assert(gpu::kForceMaxSlabs == kMaxVolumeSlabs, "shader and volume slab bounds differ");
+static_assert(gpu::kStatusOk == force_status::kOk && gpu::kStatusOutsideVolume == force_status::kOutsideVolume &&
+                  gpu::kStatusInsufficientlyObserved == force_status::kInsufficientlyObserved &&
+                  gpu::kStatusInsideObject == force_status::kInsideObject &&
+                  gpu::kStatusZeroGradient == force_status::kZeroGradient &&
+                  gpu::kStatusDistanceFallback == force_status::kDistanceFallback,
+              "status bits differ between shader and CPU");
+
+// Shared memory of force.comp: cell values, the observed mask, the reduction scratch and a count.
+constexpr uint64_t kForceSharedBytes =
+    gpu::kForceMaxCells * 4 + gpu::kForceMaskWords * 4 + gpu::kForceLocalSize * 16 + 4;
+constexpr uint32_t kForceStorageBuffers = 3 + gpu::kForceMaxSlabs;
+
+}  // namespace
+
+struct ForceQuery::Impl {
+  vk_detail::EngineImpl& engine;
+  vk_detail::ComputePipeline pipeline;
+  vk_detail::Buffer points;   // host-visible: the host writes control points
+  vk_detail::Buffer results;  // host-visible: the shader writes results the host reads
+  vk_detail::Buffer kernels;  // host-visible: k and dk
+  vk::raii::DescriptorPool pool{nullptr};
+  vk::raii::DescriptorSet set{nullptr};
+  vk::raii::QueryPool timestamps{nullptr};
+  vk_detail::CommandContext commands;
+  ForceParams kernel_params{};  // the params `kernels` was last filled for
+  bool kernels_valid = false;
+
+  Impl(vk_detail::EngineImpl& e, const TsdfVolume::Impl& volume)
+      : engine(e),
+        pipeline(e, force_spv, std::array<uint32_t, 4>{1, 1, 1, gpu::kForceMaxSlabs}, sizeof(gpu::ForcePush)),
+        points(e, kMaxControlPoints * 16, vk::BufferUsageFlagBits::eStorageBuffer, vk_detail::MemoryUse::kHostVisible),
+        results(e, kMaxControlPoints * sizeof(gpu::ForceResultGpu), vk::BufferUsageFlagBits::eStorageBuffer,
+                vk_detail::MemoryUse::kHostVisible),
+        kernels(e, 2 * gpu::kForceMaxN * sizeof(float), vk::BufferUsageFlagBits::eStorageBuffer,
+                vk_detail::MemoryUse::kHostVisible),
+        commands(e) {
+    vk_detail::vk_call("create force pass descriptors", [&] {
+      const vk::DescriptorPoolSize size(vk::DescriptorType::eStorageBuffer, kForceStorageBuffers);
+      pool = vk::raii::DescriptorPool(
+          e.device, vk::DescriptorPoolCreateInfo(vk::DescriptorPoolCreateFlagBits::eFreeDescriptorSet, 1, size));
+      const vk::DescriptorSetLayout layout = *pipeline.set_layout();
+      set = std::move(vk::raii::DescriptorSets(e.device, vk::DescriptorSetAllocateInfo(*pool, layout))[0]);
+      const vk::DescriptorBufferInfo p(*points.buffer(), 0, VK_WHOLE_SIZE);
+      const vk::DescriptorBufferInfo r(*results.buffer(), 0, VK_WHOLE_SIZE);
+      const vk::DescriptorBufferInfo k(*kernels.buffer(), 0, VK_WHOLE_SIZE);
+      // Every element of the slab array must be valid: unused ones repeat slab 0 (never read).
+      std::vector<vk::DescriptorBufferInfo> slabs;
+      for (uint32_t s = 0; s < gpu::kForceMaxSlabs; ++s) {
+        const auto& buffer = volume.slabs[s < volume.slabs.size() ? s : 0].buffer();
+        slabs.emplace_back(*buffer, 0, VK_WHOLE_SIZE);
+      }
+      const std::array writes{
+          vk::WriteDescriptorSet(*set, gpu::kForceBindingPoints, 0, vk::DescriptorType::eStorageBuffer, {}, p),
+          vk::WriteDescriptorSet(*set, gpu::kForceBindingResults, 0, vk::DescriptorType::eStorageBuffer, {}, r),
+          vk::WriteDescriptorSet(*set, gpu::kForceBindingKernels, 0, vk::DescriptorType::eStorageBuffer, {}, k),
+          vk::WriteDescriptorSet(*set, gpu::kForceBindingSlabs, 0, vk::DescriptorType::eStorageBuffer, {}, slabs)};
+      e.device.updateDescriptorSets(writes, {});
+      if (e.info.limits.timestamps) {
+        timestamps = vk::raii::QueryPool(e.device, vk::QueryPoolCreateInfo({}, vk::QueryType::eTimestamp, 2));
+      }
+    });
+  }
+};
+
+static void check_force_limits(const Engine& engine) {
+  const auto& pd = engine.impl().physical_device;
+  const auto limits = pd.getProperties().limits;
+  if (limits.maxComputeSharedMemorySize < kForceSharedBytes) {
+    throw Error(ErrorCode::kDeviceLimit, "the force pass needs " + std::to_string(kForceSharedBytes) +
+                                             " bytes of shared memory, maxComputeSharedMemorySize is " +
+                                             std::to_string(limits.maxComputeSharedMemorySize));
+  }
+  if (limits.maxPerStageDescriptorStorageBuffers < kForceStorageBuffers) {
+    throw Error(ErrorCode::kDeviceLimit, "the force pass binds " + std::to_string(kForceStorageBuffers) +
+                                             " storage buffers, maxPerStageDescriptorStorageBuffers is " +
+                                             std::to_string(limits.maxPerStageDescriptorStorageBuffers));
+  }
+}
+
+ForceQuery::ForceQuery(Engine& engine, const TsdfVolume& volume) : engine_(engine), volume_(volume) {
+  check_force_limits(engine);
+  impl_ = std::make_unique<Impl>(engine.impl(), const_cast<TsdfVolume&>(volume).impl());
+}
+
+ForceQuery::~ForceQuery() = default;
+
+std::vector<ForceResult> ForceQuery::compute(std::span<const Eigen::Vector3d> p_cp_W, const ForceParams& params) {
+  validate(params);
+  if (p_cp_W.size() > kMaxControlPoints) {
+    throw Error(ErrorCode::kInvalidArgument, std::to_string(p_cp_W.size()) +
+                                                 " control points exceed kMaxControlPoints = " +
+                                                 std::to_string(kMaxControlPoints));
+  }
+  for (size_t i = 0; i < p_cp_W.size(); ++i) {
+    if (!p_cp_W[i].allFinite()) {
+      throw Error(ErrorCode::kInvalidArgument, "control point " + std::to_string(i) + " is not finite");
+    }
+  }
+  if (p_cp_W.empty()) return {};
+  Impl& impl = *impl_;
+  const VolumeConfig& config = volume_.config();
+
+  // Upload: points, and the 1-D kernels (eq. 11–12) when n or σ changed.
+  auto* points = static_cast<float*>(impl.points.mapped());
+  for (size_t i = 0; i < p_cp_W.size(); ++i) {
+    for (int a = 0; a < 3; ++a) points[4 * i + size_t(a)] = static_cast<float>(p_cp_W[i][a]);
+    points[4 * i + 3] = 0.0f;
+  }
+  if (!impl.kernels_valid || impl.kernel_params.n != params.n ||
+      impl.kernel_params.sigma_samples != params.sigma_samples) {
+    const auto k = smoothing_kernel_1d(params.n, params.sigma_samples);
+    const auto dk = derivative_kernel_1d(params.n, params.sigma_samples);
+    auto* dst = static_cast<float*>(impl.kernels.mapped());
+    std::memset(dst, 0, impl.kernels.size());
+    for (size_t j = 0; j < k.size(); ++j) {
+      dst[j] = static_cast<float>(k[j]);
+      dst[gpu::kForceMaxN + j] = static_cast<float>(dk[j]);
+    }
+    impl.kernel_params = params;
+    impl.kernels_valid = true;
+  }
+
+  gpu::ForcePush push{};
+  push.min_corner_voxel = {float(config.min_corner_m.x()), float(config.min_corner_m.y()),
+                           float(config.min_corner_m.z()), float(config.voxel_size_m)};
+  push.dims_planes = {uint32_t(config.dims[0]), uint32_t(config.dims[1]), uint32_t(config.dims[2]),
+                      uint32_t(volume_.layout().planes_per_slab)};
+  push.n_step_count_cells = {uint32_t(params.n), uint32_t(params.step), uint32_t(p_cp_W.size()),
+                             min_observed_cells(params)};
+  push.clamp_distance_fill_truncated = {uint32_t(params.clamp), uint32_t(params.distance), uint32_t(params.fill),
+                                        params.truncated_as_unobserved};
+  push.params = {float(params.f_max), float(config.truncation_distance_m * (1.0 - kTruncatedRelativeTolerance)),
+                 float(kMinGradientNorm), float(kPlaneFitRelativePivot)};
+
+  impl.commands.run([&](const vk::raii::CommandBuffer& cmd) {
+    // Integration/clear writes of the volume and host writes of points → this pass's reads.
+    vk_detail::memory_barrier(cmd, vk::PipelineStageFlagBits::eComputeShader | vk::PipelineStageFlagBits::eTransfer,
+                              vk::AccessFlagBits::eShaderWrite | vk::AccessFlagBits::eTransferWrite,
+                              vk::PipelineStageFlagBits::eComputeShader, vk::AccessFlagBits::eShaderRead);
+    if (*impl.timestamps) {
+      cmd.resetQueryPool(*impl.timestamps, 0, 2);
+      cmd.writeTimestamp(vk::PipelineStageFlagBits::eTopOfPipe, *impl.timestamps, 0);
+    }
+    cmd.bindPipeline(vk::PipelineBindPoint::eCompute, *impl.pipeline.pipeline());
+    cmd.bindDescriptorSets(vk::PipelineBindPoint::eCompute, *impl.pipeline.layout(), 0, *impl.set, {});
+    cmd.pushConstants<gpu::ForcePush>(*impl.pipeline.layout(), vk::ShaderStageFlagBits::eCompute, 0, push);
+    cmd.dispatch(static_cast<uint32_t>(p_cp_W.size()), 1, 1);  // one workgroup per control point
+    if (*impl.timestamps) cmd.writeTimestamp(vk::PipelineStageFlagBits::eBottomOfPipe, *impl.timestamps, 1);
+    // Shader writes of the results → host reads of the mapped buffer.
+    vk_detail::memory_barrier(cmd, vk::PipelineStageFlagBits::eComputeShader, vk::AccessFlagBits::eShaderWrite,
+                              vk::PipelineStageFlagBits::eHost, vk::AccessFlagBits::eHostRead);
+  });
+  if (*impl.timestamps) {
+    const auto [result, ticks] = impl.timestamps.getResults<uint64_t>(0, 2, 2 * sizeof(uint64_t), sizeof(uint64_t),
+                                                                      vk::QueryResultFlagBits::e64);
+    if (result == vk::Result::eSuccess && ticks[1] >= ticks[0]) {
+      last_gpu_ms_ = double(ticks[1] - ticks[0]) * engine_.device().limits.timestamp_period_ns * 1e-6;
+    }
+  }
+
+  std::vector<ForceResult> out(p_cp_W.size());
+  const auto* gpu_results = static_cast<const gpu::ForceResultGpu*>(impl.results.mapped());
+  for (size_t i = 0; i < out.size(); ++i) {
+    const gpu::ForceResultGpu& g = gpu_results[i];
+    out[i].force_W = Eigen::Vector3d(g.force_d.x, g.force_d.y, g.force_d.z);
+    out[i].distance_m = g.force_d.w;
+    out[i].gradient_W = Eigen::Vector3d(g.gradient_fraction.x, g.gradient_fraction.y, g.gradient_fraction.z);
+    out[i].observed_fraction = g.gradient_fraction.w;
+    out[i].status = g.status_filled_count.x;
+    out[i].filled = g.status_filled_count.y;
+    out[i].observed_count = g.status_filled_count.z;
+  }
+  return out;
+}
+
+ForceQueryResult ForceQuery::query(std::span<const Eigen::Vector3d> p_cp_W, const ForceParams& params,
+                                   const Eigen::Matrix4d& T_W_R, double f_max) {
+  // Validate the wrench inputs before running anything, so a bad pose or f_max changes nothing.
+  validate_pose(T_W_R);
+  if (!std::isfinite(f_max) || f_max <= 0) {
+    throw Error(ErrorCode::kInvalidArgument, "wrench f_max must be finite and > 0");
+  }
+  ForceQueryResult r;
+  r.points = compute(p_cp_W, params);
+  r.wrench = combine_wrench(r.points, p_cp_W, T_W_R, f_max);
+  r.gpu_ms = last_gpu_ms_;
+  return r;
+}
+
+}  // namespace forcefield

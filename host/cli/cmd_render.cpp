@@ -1,0 +1,71 @@
+// forcefield render: a scene file (host/scene/scene_json.h) → a synthetic depth dataset in the TUM
+// layout that `forcefield fuse` reads. Every pose of the scene's trajectory is ray-cast with
+// render_depth (z-depth in metres, 0 = no hit / outside the camera's range); with "noise":
+// {"model": "d435"} the D435 model is applied per frame (apply_d435_noise with K.fx and the frame
+// index, so frames are reproducible). Depth PNGs are 16-bit millimetres (depth_scale 1000); the
+// camera's min/max depth go into camera.json; timestamps are the scene's (i/30 s for an orbit).
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <utility>
+#include <vector>
+
+#include "cli/commands.h"
+#include "cli/volume_options.h"
+#include "dataset/tum_dataset.h"
+#include "forcefield/error.h"
+#include "scene/d435_noise.h"
+#include "scene/scene.h"
+#include "scene/scene_json.h"
+
+namespace forcefield::cli {
+
+int cmd_render(const std::vector<std::string>& argv) {
+  ArgParser args("render", "Ray-cast a scene file's trajectory into a depth dataset in the TUM RGB-D layout\n"
+                           "(depth/*.png in mm, depth.txt, groundtruth.txt, camera.json) that 'forcefield fuse' reads.");
+  args.option("scene", "FILE", "scene file (JSON; see host/scene/scene_json.h and host/scenes/) (required)");
+  args.option("out", "DIR", "output dataset directory (required)");
+  args.flag("no-noise", "write noise-free depth even if the scene asks for a noise model");
+  args.option("max-frames", "N", "render at most the first N poses");
+  if (!args.parse(argv)) return 0;
+  const std::filesystem::path scene_file = args.require("scene");
+  const std::filesystem::path out_dir = args.require("out");
+  const SceneSpec spec = load_scene_spec(scene_file);
+  size_t frames = spec.T_W_C.size();
+  if (const auto max_frames = args.get_int("max-frames")) {
+    if (*max_frames < 1) throw Error(ErrorCode::kInvalidArgument, "--max-frames must be >= 1");
+    frames = std::min(frames, static_cast<size_t>(*max_frames));
+  }
+  if (frames == 0) throw Error(ErrorCode::kInvalidArgument, scene_file.string() + ": the trajectory has no poses");
+  const bool noisy = spec.noise == NoiseModel::kD435 && !args.has("no-noise");
+  char noise_text[160] = "noise-free";
+  if (noisy) {
+    std::snprintf(noise_text, sizeof noise_text, "D435 noise (subpixel %g px, baseline %g m, seed %llu)",
+                  spec.d435.subpixel, spec.d435.baseline_m, static_cast<unsigned long long>(spec.d435.seed));
+  }
+  std::printf("render: %zu frames of %zu solid(s), %dx%d, fx %.1f, depth %.2f … %.2f m, %s\n", frames,
+              spec.scene.solids().size(), spec.K.width, spec.K.height, spec.K.fx, spec.min_depth_m, spec.max_depth_m,
+              noise_text);
+
+  std::vector<DepthImage> depth;
+  std::vector<std::pair<double, Eigen::Matrix4d>> stamped;
+  depth.reserve(frames);
+  stamped.reserve(frames);
+  size_t valid_pixels = 0;
+  Progress progress("render: frame", frames);
+  for (size_t f = 0; f < frames; ++f) {
+    DepthImage clean = render_depth(spec.scene, spec.K, spec.T_W_C[f], spec.min_depth_m, spec.max_depth_m);
+    depth.push_back(noisy ? apply_d435_noise(clean, spec.K.fx, spec.d435, f) : std::move(clean));
+    for (float d : depth.back().depth_m) valid_pixels += std::isfinite(d) && d > 0;
+    stamped.emplace_back(spec.timestamps_s[f], spec.T_W_C[f]);
+    progress.update(f + 1);
+  }
+  const CameraInfo camera{spec.K, 1000.0, spec.min_depth_m, spec.max_depth_m};
+  write_tum_dataset(out_dir, camera, stamped, depth);
+  const double total_pixels = double(frames) * double(spec.K.width) * double(spec.K.height);
+  std::printf("render: %.1f %% of pixels have depth; wrote %s/{depth/,depth.txt,groundtruth.txt,camera.json}\n",
+              100.0 * double(valid_pixels) / total_pixels, out_dir.string().c_str());
+  return 0;
+}
+
+}  // namespace forcefield::cli
