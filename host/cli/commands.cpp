@@ -10,6 +10,7 @@ std::string usage() {
          "commands:\n"
          "  devices   list Vulkan devices, their type, driver and the limits forcefield uses\n"
          "  fuse      fuse a TUM-layout depth dataset into a TSDF volume (tsdf.npy, weight.npy)\n"
+         "  query     force vectors and their wrench at control points of a fused volume\n"
          "  demo      fuse a small built-in synthetic scene and report its accuracy\n"
          "  render    ray-cast a scene file (JSON) into a depth dataset that 'fuse' reads\n"
          "\n"
@@ -19,6 +20,7 @@ std::string usage() {
 int run(const std::string& command, const std::vector<std::string>& args) {
   if (command == "devices") return cmd_devices(args);
   if (command == "fuse") return cmd_fuse(args);
+  if (command == "query") return cmd_query(args);
   if (command == "demo") return cmd_demo(args);
   if (command == "render") return cmd_render(args);
   throw Error(ErrorCode::kInvalidArgument, "unknown command '" + command + "'\n" + usage());

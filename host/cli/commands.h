@@ -10,6 +10,7 @@ int run(const std::string& command, const std::vector<std::string>& args);
 
 int cmd_devices(const std::vector<std::string>& args);
 int cmd_fuse(const std::vector<std::string>& args);
+int cmd_query(const std::vector<std::string>& args);
 int cmd_demo(const std::vector<std::string>& args);
 int cmd_render(const std::vector<std::string>& args);
 

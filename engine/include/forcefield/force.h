@@ -13,6 +13,8 @@
 #include <cstddef>
 #include <cstdint>
 #include <span>
+#include <string>
+#include <string_view>
 #include <vector>
 
 #include <Eigen/Core>
@@ -104,7 +106,14 @@ inline constexpr uint32_t kInsideObject = 1u << 3;        // d ≤ 0: force F_ma
 inline constexpr uint32_t kZeroGradient = 1u << 4;        // ‖∇C‖ < kMinGradientNorm (or a
                                                           // degenerate plane fit): zero force
 inline constexpr uint32_t kDistanceFallback = 1u << 5;    // trilinear asked, nearest used
+/// The set bits as names joined by '|', e.g. "ok|inside_object" ("none" for 0).
+std::string names(uint32_t status);
 }  // namespace force_status
+
+/// Parsers for the enum options (command line, config files); throw Error{kInvalidArgument}.
+ForceClamp parse_force_clamp(std::string_view name);        // "hard" | "tanh"
+DistanceSampling parse_distance_sampling(std::string_view name);  // "trilinear" | "nearest"
+FillRule parse_fill_rule(std::string_view name);            // "nearest" | "arrival" | "plane"
 
 /// Result for one control point. Fixed size (80 bytes); the GPU mirrors it as
 /// vec4 (force, d), vec4 (gradient, observed_fraction), uvec4 (status, filled, observed_count, 0).
