@@ -1,0 +1,213 @@
+// Force-query latency: host call → results on the host, for 1, 16 and 64 control points,
+// n ∈ {7, 15}, s ∈ {1, 2}, paced at 1 kHz like a control loop, once on an idle engine and once
+// while frames are integrated continuously at camera rate into the same volume.
+// Writes query.json and query.md to --out. Measures; asserts nothing about time.
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "forcefield/error.h"
+#include "forcefield/force_query.h"
+#include "forcefield/tsdf_volume.h"
+#include "scene/d435_noise.h"
+#include "scene/scene.h"
+
+namespace ff = forcefield;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+// Workload. FROZEN: do not modify, or results stop being comparable.
+constexpr int kResolution = 256;          // voxels per axis over kVolumeEdge_m
+constexpr double kVolumeEdge_m = 1.2;
+constexpr double kTruncation_m = 0.15;
+constexpr int kFrames = 12;               // fused before the queries; cycled while integrating
+constexpr double kCameraRate_hz = 30.0;   // integration rate of the "integrating" mode
+constexpr double kLoopRate_hz = 1000.0;   // query pacing
+constexpr uint64_t kPointSeed = 11;
+
+struct Stats {
+  double median_us = 0, p99_us = 0, p999_us = 0, max_us = 0;
+  int over_1ms = 0, queries = 0;
+  double mean_gpu_us = -1;
+};
+
+double percentile(std::vector<double> v, double q) {
+  std::sort(v.begin(), v.end());
+  const size_t i = std::min(v.size() - 1, static_cast<size_t>(std::ceil(q * double(v.size())) - 1));
+  return v[i];
+}
+
+Stats run_queries(ff::ForceQuery& query, const std::vector<Eigen::Vector3d>& points, const ff::ForceParams& params,
+                  int count) {
+  std::vector<double> us;
+  us.reserve(size_t(count));
+  double gpu_sum = 0;
+  int gpu_n = 0;
+  const auto period = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / kLoopRate_hz));
+  auto next = Clock::now();
+  for (int q = 0; q < count; ++q) {
+    std::this_thread::sleep_until(next);
+    const auto t0 = Clock::now();
+    const auto results = query.compute(points, params);
+    const auto t1 = Clock::now();
+    us.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());
+    if (query.last_gpu_ms() >= 0) gpu_sum += 1e3 * query.last_gpu_ms(), ++gpu_n;
+    next += period;
+    if (next < t1) next = t1;  // a late query does not make the next ones burst
+    if (results.size() != points.size()) throw ff::Error(ff::ErrorCode::kInvalidArgument, "result count");
+  }
+  Stats s;
+  s.queries = count;
+  s.median_us = percentile(us, 0.5);
+  s.p99_us = percentile(us, 0.99);
+  s.p999_us = percentile(us, 0.999);
+  s.max_us = *std::max_element(us.begin(), us.end());
+  s.over_1ms = int(std::count_if(us.begin(), us.end(), [](double v) { return v > 1000.0; }));
+  if (gpu_n) s.mean_gpu_us = gpu_sum / gpu_n;
+  return s;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::filesystem::path out_dir = "out/bench";
+  int queries = 10000;
+  bool quick = false;
+  std::string device;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--out" && i + 1 < argc) out_dir = argv[++i];
+    else if (a == "--queries" && i + 1 < argc) queries = std::stoi(argv[++i]);
+    else if (a == "--device" && i + 1 < argc) device = argv[++i];
+    else if (a == "--quick") quick = true;
+    else {
+      std::fprintf(stderr, "usage: bench_query [--out DIR] [--queries N] [--quick] [--device SUBSTRING]\n");
+      return 2;
+    }
+  }
+  if (quick) queries = std::min(queries, 50);
+  try {
+    ff::EngineOptions options;
+    options.device_substring = device;
+    ff::Engine engine(options);
+    // The scene: table top z = 0 and a 5 cm × 10 cm cylinder, seen along an arc.
+    ff::Plane table;
+    ff::Cylinder cylinder;
+    cylinder.radius_m = 0.025;
+    cylinder.height_m = 0.10;
+    const ff::Scene scene({ff::Solid(table), ff::Solid(cylinder)});
+    ff::Intrinsics K;
+    K.width = 640;
+    K.height = 480;
+    K.fx = K.fy = 615.0;
+    K.cx = 319.5;
+    K.cy = 239.5;
+    const auto poses = ff::orbit_trajectory({0, 0, 0.05}, 0.45, 0.30, -165, -15, kFrames);
+    std::vector<ff::DepthImage> frames;
+    for (size_t f = 0; f < poses.size(); ++f) {
+      frames.push_back(ff::apply_d435_noise(ff::render_depth(scene, K, poses[f], 0.1, 3.0), K.fx, {}, f));
+    }
+    const int resolution = quick ? 64 : kResolution;
+    ff::VolumeConfig config = ff::VolumeConfig::cube(resolution, kVolumeEdge_m, kTruncation_m, {-0.6, -0.6, -0.3});
+    config.merge = ff::MergeScheme::kExp;
+    ff::TsdfVolume volume(engine, config);
+    for (size_t f = 0; f < poses.size(); ++f) volume.integrate(frames[f], K, poses[f]);
+    ff::ForceQuery query(engine, volume);
+
+    // Control points 2–8 cm from the cylinder, around its upper half (like a gripper's).
+    std::mt19937_64 rng(kPointSeed);
+    std::uniform_real_distribution<double> angle(0, 2 * M_PI), radius(0.045, 0.105), height(0.05, 0.14);
+    std::vector<Eigen::Vector3d> all_points;
+    for (int i = 0; i < 64; ++i) {
+      const double a = angle(rng), r = radius(rng);
+      all_points.emplace_back(r * std::cos(a), r * std::sin(a), height(rng));
+    }
+
+    nlohmann::json report;
+    report["device"] = engine.device().name;
+    report["driver"] = engine.device().driver_info;
+    report["volume"] = {{"resolution", resolution}, {"edge_m", kVolumeEdge_m}, {"truncation_m", kTruncation_m}};
+    report["queries_per_case"] = queries;
+    report["loop_rate_hz"] = kLoopRate_hz;
+    std::string md = "# Force-query latency\n\nDevice: " + engine.device().name + " (" + engine.device().driver_info +
+                     "). Volume " + std::to_string(resolution) + "³ over 1.2 m, μ = 0.15 m. " +
+                     std::to_string(queries) + " queries per case paced at 1 kHz; latency = host call → results "
+                     "on the host. Fill: plane fit (default); Ψ tanh; trilinear d.\n\n"
+                     "| mode | points | n | s | median µs | p99 µs | p99.9 µs | max µs | > 1 ms | GPU µs (mean) |\n"
+                     "|---|---|---|---|---|---|---|---|---|---|\n";
+    for (const bool integrating : {false, true}) {
+      std::atomic<bool> stop{false};
+      std::atomic<int> integrated{0};
+      std::thread integrator;
+      if (integrating) {
+        integrator = std::thread([&] {
+          const auto period = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / kCameraRate_hz));
+          auto next = Clock::now();
+          for (size_t f = 0; !stop; ++f) {
+            std::this_thread::sleep_until(next);
+            volume.integrate(frames[f % frames.size()], K, poses[f % poses.size()]);
+            ++integrated;
+            next += period;
+            if (next < Clock::now()) next = Clock::now();
+          }
+        });
+      }
+      const auto t0 = Clock::now();
+      for (const int count : {1, 16, 64}) {
+        for (const int n : {7, 15}) {
+          for (const int s : {1, 2}) {
+            ff::ForceParams params;
+            params.n = n;
+            params.step = s;
+            params.sigma_samples = ff::default_sigma_samples(n);
+            const std::vector<Eigen::Vector3d> points(all_points.begin(), all_points.begin() + count);
+            (void)query.compute(points, params);  // warm-up
+            const Stats st = run_queries(query, points, params, queries);
+            const char* mode = integrating ? "integrating" : "idle";
+            std::fprintf(stderr, "bench_query: %-11s %2d points n=%2d s=%d: median %.0f us, p99 %.0f us, p99.9 %.0f us, "
+                                 "%d over 1 ms\n", mode, count, n, s, st.median_us, st.p99_us, st.p999_us, st.over_1ms);
+            report["cases"].push_back({{"mode", mode}, {"points", count}, {"n", n}, {"step", s},
+                                       {"median_us", st.median_us}, {"p99_us", st.p99_us}, {"p999_us", st.p999_us},
+                                       {"max_us", st.max_us}, {"over_1ms", st.over_1ms}, {"queries", st.queries},
+                                       {"mean_gpu_us", st.mean_gpu_us}});
+            char row[256];
+            std::snprintf(row, sizeof row, "| %s | %d | %d | %d | %.0f | %.0f | %.0f | %.0f | %d | %.0f |\n", mode, count,
+                          n, s, st.median_us, st.p99_us, st.p999_us, st.max_us, st.over_1ms, st.mean_gpu_us);
+            md += row;
+          }
+        }
+      }
+      stop = true;
+      if (integrator.joinable()) integrator.join();
+      if (integrating) {
+        const double seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+        report["integration_rate_hz"] = integrated / seconds;
+        md += "\nWhile integrating: " + std::to_string(integrated.load()) + " frames fused in " +
+              std::to_string(seconds) + " s (" + std::to_string(integrated / seconds) + " Hz; target 30 Hz).\n";
+      }
+    }
+    std::filesystem::create_directories(out_dir);
+    std::ofstream(out_dir / "query.json") << report.dump(2) << '\n';
+    std::ofstream(out_dir / "query.md") << md;
+    std::fprintf(stderr, "bench_query: wrote %s/query.json and query.md\n", out_dir.string().c_str());
+    if (engine.validation_message_count() > 0) {
+      std::fprintf(stderr, "bench_query: %zu validation messages\n", engine.validation_message_count());
+      return 1;
+    }
+  } catch (const ff::Error& e) {
+    std::fprintf(stderr, "bench_query: error: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}
