@@ -21,7 +21,7 @@ layout(push_constant, std430) uniform Push { IntegratePush pc; };
 void main() {
   const uint k = gl_GlobalInvocationID.x;
   const uint j = gl_GlobalInvocationID.y;
-  const uint nx = pc.dims_first_i.x, ny = pc.dims_first_i.y, nz = pc.dims_first_i.z;
+  const uint ny = pc.dims_first_i.y, nz = pc.dims_first_i.z;
   if (k >= nz || j >= ny) return;
   const uint first_i = pc.dims_first_i.w;
   const uint planes = pc.image_planes_merge.z;
@@ -38,7 +38,36 @@ void main() {
   const vec3 dx_C = voxel_m * vec3(pc.T_C_W_row0.x, pc.T_C_W_row1.x, pc.T_C_W_row2.x);
 
   const vec4 K = pc.intrinsics;  // fx, fy, cx, cy
-  for (uint li = 0; li < planes; ++li) {
+  // Cull before touching memory: along the column p_C is linear in the plane index li, so
+  // "in front of the camera", "inside the image" and "z ≤ the frame's largest depth + μ" are each
+  // a half-line in li. Their intersection, widened by one plane against rounding, bounds the
+  // loop; the per-voxel tests below still decide exactly.
+  float lo = 0.0, hi = float(planes) - 1.0;
+  const float z_max = pc.params.w;
+  // Each constraint: a + b·li ≥ 0.
+  const vec2 constraints[6] = vec2[6](
+      vec2(p0_C.z, dx_C.z),                                                            // z > 0
+      vec2(z_max - p0_C.z, -dx_C.z),                                                   // z ≤ z_max
+      vec2(K.x * p0_C.x + (K.z + 0.5) * p0_C.z, K.x * dx_C.x + (K.z + 0.5) * dx_C.z),  // u ≥ −½
+      vec2((float(width) - 0.5 - K.z) * p0_C.z - K.x * p0_C.x,
+           (float(width) - 0.5 - K.z) * dx_C.z - K.x * dx_C.x),                        // u < W − ½
+      vec2(K.y * p0_C.y + (K.w + 0.5) * p0_C.z, K.y * dx_C.y + (K.w + 0.5) * dx_C.z),  // v ≥ −½
+      vec2((float(height) - 0.5 - K.w) * p0_C.z - K.y * p0_C.y,
+           (float(height) - 0.5 - K.w) * dx_C.z - K.y * dx_C.y));                      // v < H − ½
+  for (int c = 0; c < 6; ++c) {
+    const float a = constraints[c].x, b = constraints[c].y;
+    if (b > 0.0) {
+      lo = max(lo, floor(-a / b) - 1.0);
+    } else if (b < 0.0) {
+      hi = min(hi, ceil(-a / b) + 1.0);
+    } else if (a < 0.0) {
+      hi = -1.0;  // never satisfied along this column
+    }
+  }
+  if (hi < lo) return;
+  const uint first = uint(max(lo, 0.0));
+  const uint last = uint(min(hi, float(planes) - 1.0));
+  for (uint li = first; li <= last; ++li) {
     const vec3 p_C = p0_C + float(li) * dx_C;
     if (p_C.z <= 0.0) continue;  // behind the camera
     // camera → pixel, nearest pixel with centres at integer coordinates.

@@ -34,7 +34,7 @@ struct IntegratePush {
   vec4 min_corner_voxel;  // xyz: world min corner of voxel [0,0,0] (m); w: voxel size (m)
   uvec4 dims_first_i;     // nx, ny, nz, first x-plane of this slab
   uvec4 image_planes_merge;  // width, height, x-planes in this slab, merge scheme
-  vec4 params;            // μ (m), exp n, max weight (0 = none), unused
+  vec4 params;            // μ (m), exp n, max weight (0 = none), cull: largest valid depth + μ (m)
 };
 
 // --- force.comp -------------------------------------------------------------------------------

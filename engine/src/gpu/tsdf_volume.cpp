@@ -149,9 +149,12 @@ void TsdfVolume::integrate(const DepthImage& depth, const Intrinsics& K, const E
   auto* dst = static_cast<float*>(impl.depth->mapped());
   const float min_d = static_cast<float>(params.min_depth_m);
   const float max_d = static_cast<float>(std::min(params.max_depth_m, 3.0e38));
+  float largest_depth_m = 0.0f;
   for (uint64_t p = 0; p < pixels; ++p) {
     const float d = depth.depth_m[p];
-    dst[p] = (std::isfinite(d) && d > min_d && d <= max_d) ? d : 0.0f;
+    const bool valid = std::isfinite(d) && d > min_d && d <= max_d;
+    dst[p] = valid ? d : 0.0f;
+    if (valid) largest_depth_m = std::max(largest_depth_m, d);
   }
 
   const Eigen::Matrix4d T_C_W = T_W_C.inverse();
@@ -165,7 +168,10 @@ void TsdfVolume::integrate(const DepthImage& depth, const Intrinsics& K, const E
   push.intrinsics = {float(K.fx), float(K.fy), float(K.cx), float(K.cy)};
   push.min_corner_voxel = {float(config_.min_corner_m.x()), float(config_.min_corner_m.y()),
                            float(config_.min_corner_m.z()), float(config_.voxel_size_m)};
-  push.params = {float(config_.truncation_distance_m), float(config_.exp_n), float(config_.max_weight), 0.0f};
+  // Voxels deeper than the frame's largest valid depth + μ cannot change (integrate.comp culls).
+  const double cull_depth_m = double(largest_depth_m) + config_.truncation_distance_m;
+  push.params = {float(config_.truncation_distance_m), float(config_.exp_n), float(config_.max_weight),
+                 float(cull_depth_m * (1.0 + 1e-6) + 1e-6)};
   const auto ny = static_cast<uint32_t>(config_.dims[1]);
   const auto nz = static_cast<uint32_t>(config_.dims[2]);
 
