@@ -120,7 +120,8 @@ TEST_F(ForceQueryTest, GpuMatchesCpuReferenceOnFusedVolumes) {
     TsdfVolume volume(*engine, config);
     for (const auto& T_W_C : three_views()) volume.integrate(render_depth(ts.scene, K, T_W_C, 0.1, 3.0), K, T_W_C);
     const VolumeData data = volume.read_all();
-    ForceQuery query(*engine, volume);
+    ForceQuery query(*engine, volume, ForceQueryOptions{ForceBackend::kDevice});
+    EXPECT_EQ(query.backend(), ForceBackend::kDevice);
     const auto points = random_points(config, 256, 7);
     for (const auto& pc : param_cases()) {
       const auto gpu = query.compute(points, pc.params);
@@ -158,7 +159,7 @@ TEST_F(ForceQueryTest, PlaneFieldGivesTheNormalAndPsiOfInverseDistance) {
       }
   TsdfVolume volume(*engine, config);
   volume.write(field);
-  ForceQuery query(*engine, volume);
+  ForceQuery query(*engine, volume, ForceQueryOptions{ForceBackend::kDevice});
   ForceParams params;
   params.n = 7;
   params.step = 1;
@@ -181,7 +182,7 @@ TEST_F(ForceQueryTest, WrenchOfTheGpuForcesMatchesTheCpuWrench) {
   const VolumeConfig config = small_volume(MergeScheme::kAverage);
   TsdfVolume volume(*engine, config);
   for (const auto& T_W_C : three_views()) volume.integrate(render_depth(ts.scene, K, T_W_C, 0.1, 3.0), K, T_W_C);
-  ForceQuery query(*engine, volume);
+  ForceQuery query(*engine, volume, ForceQueryOptions{ForceBackend::kDevice});
   ForceParams params;
   // Off the voxel boundaries (multiples of 1 cm here): a point exactly on one may fall into
   // different voxels in float and double, and the neighbourhood is centred on that voxel.
@@ -202,7 +203,7 @@ TEST_F(ForceQueryTest, WrenchOfTheGpuForcesMatchesTheCpuWrench) {
 TEST_F(ForceQueryTest, BadInputIsATypedErrorAndChangesNothing) {
   const VolumeConfig config = small_volume(MergeScheme::kAverage);
   TsdfVolume volume(*engine, config);
-  ForceQuery query(*engine, volume);
+  ForceQuery query(*engine, volume, ForceQueryOptions{ForceBackend::kDevice});
   const std::vector<Eigen::Vector3d> points{{0, 0, 0}, {0.1, 0.1, 0.1}};
   const auto before = query.compute(points, ForceParams{});
   auto expect_invalid = [&](const ForceParams& p, const char* what) {
@@ -245,6 +246,34 @@ TEST_F(ForceQueryTest, BadInputIsATypedErrorAndChangesNothing) {
   const auto outside = query.compute(std::vector<Eigen::Vector3d>{{5.0, 0, 0}}, ForceParams{});
   EXPECT_EQ(outside[0].status, force_status::kOutsideVolume);
   EXPECT_EQ(outside[0].force_W.norm(), 0.0);
+}
+
+// The host path (kHost, the default on lavapipe) runs the double-precision reference on the
+// volume's memory in place: it must give exactly what the reference gives on read_all().
+TEST_F(ForceQueryTest, HostPathEqualsTheReferenceOnTheSameVoxels) {
+  const Intrinsics K = small_camera();
+  const auto ts = analytic_scenes()[2];
+  const VolumeConfig config = small_volume(MergeScheme::kMinimum);
+  TsdfVolume volume(*engine, config);
+  for (const auto& T_W_C : three_views()) volume.integrate(render_depth(ts.scene, K, T_W_C, 0.1, 3.0), K, T_W_C);
+  const bool cpu_device = engine->device().type == "CPU";
+  ForceQuery automatic(*engine, volume);
+  if (!cpu_device) {
+    EXPECT_EQ(automatic.backend(), ForceBackend::kDevice);
+    GTEST_SKIP() << "the host path applies to CPU devices with host-visible volume memory";
+  }
+  EXPECT_EQ(automatic.backend(), ForceBackend::kHost);
+  const auto points = random_points(config, 256, 3);
+  const VolumeData data = volume.read_all();
+  for (const auto& pc : param_cases()) {
+    const auto host = automatic.compute(points, pc.params);
+    const auto cpu = compute_forces_cpu(config, data, points, pc.params);
+    for (size_t i = 0; i < points.size(); ++i) {
+      ASSERT_EQ(host[i].status, cpu[i].status) << pc.name << " point " << i;
+      ASSERT_EQ(host[i].force_W, cpu[i].force_W) << pc.name << " point " << i;
+      ASSERT_EQ(host[i].distance_m, cpu[i].distance_m) << pc.name << " point " << i;
+    }
+  }
 }
 
 }  // namespace

@@ -174,6 +174,13 @@ std::vector<ForceResult> compute_forces_cpu(const VolumeConfig& config, const Vo
                                             std::span<const Eigen::Vector3d> p_cp_W,
                                             const ForceParams& params);
 
+/// The same computation reading the volume in place: `slabs[s]` points at slab s's interleaved
+/// (tsdf_m, weight) floats in TsdfVolume's layout (x-planes of ny·nz voxels, k fastest). This is
+/// the host path of ForceQuery on devices whose volume memory the host can read.
+std::vector<ForceResult> compute_forces_from_slabs(const VolumeConfig& config, std::span<const float* const> slabs,
+                                                   int64_t planes_per_slab, std::span<const Eigen::Vector3d> p_cp_W,
+                                                   const ForceParams& params);
+
 /// External wrench [F_ext, T_ext] of eq. 16–18, in the axes of R, torque about R's origin.
 struct Wrench {
   Eigen::Vector3d force_R = Eigen::Vector3d::Zero();   // units of ForceResult::force_W

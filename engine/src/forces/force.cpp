@@ -51,9 +51,21 @@ struct Neighbourhood {
   uint32_t observed_count = 0;
 };
 
+// Reads voxels of a VolumeData that covers the whole volume.
+struct VolumeDataSource {
+  const VolumeConfig& config;
+  const VolumeData& data;
+  void read(int64_t i, int64_t j, int64_t k, float& tsdf_m, float& weight) const {
+    const auto index = static_cast<size_t>(config.linear_index(i, j, k));
+    tsdf_m = data.tsdf_m[index];
+    weight = data.weight[index];
+  }
+};
+
+template <typename Source>
 class ForceEvaluator {
  public:
-  ForceEvaluator(const VolumeConfig& config, const VolumeData& data, const ForceParams& params)
+  ForceEvaluator(const VolumeConfig& config, const Source& data, const ForceParams& params)
       : config_(config),
         data_(data),
         params_(params),
@@ -141,9 +153,9 @@ class ForceEvaluator {
         k >= config_.dims[2]) {
       return false;  // outside the volume counts as unobserved
     }
-    const auto index = static_cast<size_t>(config_.linear_index(i, j, k));
-    tsdf_m = data_.tsdf_m[index];
-    return usable_voxel(tsdf_m, data_.weight[index], truncated_at_m_,
+    float weight = 0.0f;
+    data_.read(i, j, k, tsdf_m, weight);
+    return usable_voxel(tsdf_m, weight, truncated_at_m_,
                         params_.truncated_as_unobserved != 0);
   }
 
@@ -255,7 +267,7 @@ class ForceEvaluator {
   }
 
   const VolumeConfig& config_;
-  const VolumeData& data_;
+  const Source& data_;
   const ForceParams& params_;
   GradientKernels kernels_;
   std::vector<double> smooth_;  // k of eq. 11, the plane fit's weights
@@ -382,7 +394,46 @@ std::vector<ForceResult> compute_forces_cpu(const VolumeConfig& config, const Vo
   for (size_t i = 0; i < p_cp_W.size(); ++i) {
     if (!p_cp_W[i].allFinite()) invalid("control point " + str(i) + " is not finite");
   }
-  const ForceEvaluator evaluate(config, data, params);
+  const VolumeDataSource source{config, data};
+  const ForceEvaluator<VolumeDataSource> evaluate(config, source, params);
+  std::vector<ForceResult> results;
+  results.reserve(p_cp_W.size());
+  for (const Eigen::Vector3d& p : p_cp_W) results.push_back(evaluate(p));
+  return results;
+}
+
+namespace {
+// Reads voxels straight from the slabs of a volume in host-visible memory.
+struct SlabSource {
+  const VolumeConfig& config;
+  std::span<const float* const> slabs;
+  int64_t planes_per_slab;
+  void read(int64_t i, int64_t j, int64_t k, float& tsdf_m, float& weight) const {
+    const int64_t slab = i / planes_per_slab;
+    const int64_t local_i = i - slab * planes_per_slab;
+    const float* voxel = slabs[static_cast<size_t>(slab)] + 2 * ((local_i * config.dims[1] + j) * config.dims[2] + k);
+    tsdf_m = voxel[0];
+    weight = voxel[1];
+  }
+};
+}  // namespace
+
+std::vector<ForceResult> compute_forces_from_slabs(const VolumeConfig& config, std::span<const float* const> slabs,
+                                                   int64_t planes_per_slab, std::span<const Eigen::Vector3d> p_cp_W,
+                                                   const ForceParams& params) {
+  validate(params);
+  validate(config);
+  if (planes_per_slab <= 0 || static_cast<int64_t>(slabs.size()) * planes_per_slab < config.dims[0]) {
+    invalid("compute_forces_from_slabs: the slabs do not cover the volume");
+  }
+  if (p_cp_W.size() > kMaxControlPoints) {
+    invalid(str(p_cp_W.size()) + " control points exceed kMaxControlPoints = " + str(kMaxControlPoints));
+  }
+  for (size_t i = 0; i < p_cp_W.size(); ++i) {
+    if (!p_cp_W[i].allFinite()) invalid("control point " + str(i) + " is not finite");
+  }
+  const SlabSource source{config, slabs, planes_per_slab};
+  const ForceEvaluator<SlabSource> evaluate(config, source, params);
   std::vector<ForceResult> results;
   results.reserve(p_cp_W.size());
   for (const Eigen::Vector3d& p : p_cp_W) results.push_back(evaluate(p));

@@ -1,6 +1,7 @@
 // The force pass (shaders/force.comp) and its resources.
 #include "forcefield/force_query.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <string>
@@ -95,7 +96,31 @@ static void check_force_limits(const Engine& engine) {
   }
 }
 
-ForceQuery::ForceQuery(Engine& engine, const TsdfVolume& volume) : engine_(engine), volume_(volume) {
+const char* to_string(ForceBackend backend) noexcept {
+  switch (backend) {
+    case ForceBackend::kAuto: return "auto";
+    case ForceBackend::kDevice: return "device";
+    case ForceBackend::kHost: return "host";
+  }
+  return "unknown";
+}
+
+ForceQuery::ForceQuery(Engine& engine, const TsdfVolume& volume, const ForceQueryOptions& options)
+    : engine_(engine), volume_(volume) {
+  const auto& slabs = const_cast<TsdfVolume&>(volume).impl().slabs;
+  const bool host_readable = std::all_of(slabs.begin(), slabs.end(), [](const auto& b) { return b.mapped() != nullptr; });
+  backend_ = options.backend;
+  if (backend_ == ForceBackend::kAuto) {
+    backend_ = host_readable && engine.device().type == "CPU" ? ForceBackend::kHost : ForceBackend::kDevice;
+  }
+  if (backend_ == ForceBackend::kHost) {
+    if (!host_readable) {
+      throw Error(ErrorCode::kDeviceLimit, "the host force path needs the volume in host-visible memory; " +
+                                               engine.device().name + " keeps it in device-only memory");
+    }
+    for (const auto& b : slabs) host_slabs_.push_back(static_cast<const float*>(b.mapped()));
+    return;
+  }
   check_force_limits(engine);
   impl_ = std::make_unique<Impl>(engine.impl(), const_cast<TsdfVolume&>(volume).impl());
 }
@@ -115,6 +140,10 @@ std::vector<ForceResult> ForceQuery::compute(std::span<const Eigen::Vector3d> p_
     }
   }
   if (p_cp_W.empty()) return {};
+  if (backend_ == ForceBackend::kHost) {
+    last_gpu_ms_ = -1.0;
+    return compute_forces_from_slabs(volume_.config(), host_slabs_, volume_.layout().planes_per_slab, p_cp_W, params);
+  }
   Impl& impl = *impl_;
   const VolumeConfig& config = volume_.config();
 

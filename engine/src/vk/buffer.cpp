@@ -15,7 +15,13 @@ Buffer::Buffer(EngineImpl& engine, uint64_t size_bytes, vk::BufferUsageFlags usa
                                       vk::MemoryPropertyFlagBits::eHostCached);
     memory_ = vk::raii::DeviceMemory(engine.device, vk::MemoryAllocateInfo(req.size, type));
     buffer_.bindMemory(*memory_, 0);
-    if (use == MemoryUse::kHostVisible) mapped_ = memory_.mapMemory(0, VK_WHOLE_SIZE);
+    // Host-visible memory stays mapped: staging buffers always, device-local ones where the
+    // device is unified or CPU-backed (lavapipe), so the host can read the volume in place.
+    const auto flags = engine.memory_properties.memoryTypes[type].propertyFlags;
+    if (use == MemoryUse::kHostVisible ||
+        (flags & vk::MemoryPropertyFlagBits::eHostVisible && flags & vk::MemoryPropertyFlagBits::eHostCoherent)) {
+      mapped_ = memory_.mapMemory(0, VK_WHOLE_SIZE);
+    }
   });
 }
 

@@ -20,7 +20,8 @@ class Buffer {
 
   const vk::raii::Buffer& buffer() const { return buffer_; }
   uint64_t size() const { return size_; }
-  /// Host pointer of a kHostVisible buffer (nullptr otherwise).
+  /// Host pointer of a kHostVisible buffer, or of a kDeviceLocal one whose memory is also
+  /// host-visible and coherent (unified / CPU devices); nullptr otherwise.
   void* mapped() const { return mapped_; }
 
  private:
