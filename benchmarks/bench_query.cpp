@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <memory>
 #include <random>
 #include <string>
 #include <thread>
@@ -35,6 +36,7 @@ constexpr int kFrames = 12;               // fused before the queries; cycled wh
 constexpr double kCameraRate_hz = 30.0;   // integration rate of the "integrating" mode
 constexpr double kLoopRate_hz = 1000.0;   // query pacing
 constexpr uint64_t kPointSeed = 11;
+constexpr int kDeviceQueriesOnCpu = 500;  // device-pass queries per case on a CPU device
 
 struct Stats {
   double median_us = 0, p99_us = 0, p999_us = 0, max_us = 0;
@@ -123,7 +125,16 @@ int main(int argc, char** argv) {
     config.merge = ff::MergeScheme::kExp;
     ff::TsdfVolume volume(engine, config);
     for (size_t f = 0; f < poses.size(); ++f) volume.integrate(frames[f], K, poses[f]);
-    ff::ForceQuery query(engine, volume);
+    // Both paths where both exist: the device pass (force.comp) and, on CPU devices, the host
+    // path over the volume's memory. On a CPU device the device pass is slow (it is lavapipe
+    // emulating a GPU), so it runs kDeviceQueriesOnCpu queries per case to keep the suite short.
+    std::vector<std::unique_ptr<ff::ForceQuery>> backends;
+    backends.push_back(std::make_unique<ff::ForceQuery>(engine, volume, ff::ForceQueryOptions{ff::ForceBackend::kDevice}));
+    {
+      auto automatic = std::make_unique<ff::ForceQuery>(engine, volume);
+      if (automatic->backend() == ff::ForceBackend::kHost) backends.push_back(std::move(automatic));
+    }
+    const bool cpu_device = engine.device().type == "CPU";
 
     // Control points 2–8 cm from the cylinder, around its upper half (like a gripper's).
     std::mt19937_64 rng(kPointSeed);
@@ -144,8 +155,8 @@ int main(int argc, char** argv) {
                      "). Volume " + std::to_string(resolution) + "³ over 1.2 m, μ = 0.15 m. " +
                      std::to_string(queries) + " queries per case paced at 1 kHz; latency = host call → results "
                      "on the host. Fill: plane fit (default); Ψ tanh; trilinear d.\n\n"
-                     "| mode | points | n | s | median µs | p99 µs | p99.9 µs | max µs | > 1 ms | GPU µs (mean) |\n"
-                     "|---|---|---|---|---|---|---|---|---|---|\n";
+                     "| path | mode | points | n | s | queries | median µs | p99 µs | p99.9 µs | max µs | > 1 ms | GPU µs (mean) |\n"
+                     "|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     for (const bool integrating : {false, true}) {
       std::atomic<bool> stop{false};
       std::atomic<int> integrated{0};
@@ -164,6 +175,11 @@ int main(int argc, char** argv) {
         });
       }
       const auto t0 = Clock::now();
+      for (auto& query_ptr : backends) {
+      ff::ForceQuery& query = *query_ptr;
+      const char* path = ff::to_string(query.backend());
+      const int case_queries =
+          query.backend() == ff::ForceBackend::kDevice && cpu_device ? std::min(queries, kDeviceQueriesOnCpu) : queries;
       for (const int count : {1, 16, 64}) {
         for (const int n : {7, 15}) {
           for (const int s : {1, 2}) {
@@ -173,20 +189,22 @@ int main(int argc, char** argv) {
             params.sigma_samples = ff::default_sigma_samples(n);
             const std::vector<Eigen::Vector3d> points(all_points.begin(), all_points.begin() + count);
             (void)query.compute(points, params);  // warm-up
-            const Stats st = run_queries(query, points, params, queries);
+            const Stats st = run_queries(query, points, params, case_queries);
             const char* mode = integrating ? "integrating" : "idle";
-            std::fprintf(stderr, "bench_query: %-11s %2d points n=%2d s=%d: median %.0f us, p99 %.0f us, p99.9 %.0f us, "
-                                 "%d over 1 ms\n", mode, count, n, s, st.median_us, st.p99_us, st.p999_us, st.over_1ms);
-            report["cases"].push_back({{"mode", mode}, {"points", count}, {"n", n}, {"step", s},
+            std::fprintf(stderr, "bench_query: %-6s %-11s %2d points n=%2d s=%d: median %.0f us, p99 %.0f us, p99.9 %.0f us, "
+                                 "%d over 1 ms\n", path, mode, count, n, s, st.median_us, st.p99_us, st.p999_us, st.over_1ms);
+            report["cases"].push_back({{"path", path}, {"mode", mode}, {"points", count}, {"n", n}, {"step", s},
                                        {"median_us", st.median_us}, {"p99_us", st.p99_us}, {"p999_us", st.p999_us},
                                        {"max_us", st.max_us}, {"over_1ms", st.over_1ms}, {"queries", st.queries},
                                        {"mean_gpu_us", st.mean_gpu_us}});
             char row[256];
-            std::snprintf(row, sizeof row, "| %s | %d | %d | %d | %.0f | %.0f | %.0f | %.0f | %d | %.0f |\n", mode, count,
-                          n, s, st.median_us, st.p99_us, st.p999_us, st.max_us, st.over_1ms, st.mean_gpu_us);
+            std::snprintf(row, sizeof row, "| %s | %s | %d | %d | %d | %d | %.0f | %.0f | %.0f | %.0f | %d | %.0f |\n",
+                          path, mode, count, n, s, st.queries, st.median_us, st.p99_us, st.p999_us, st.max_us,
+                          st.over_1ms, st.mean_gpu_us);
             md += row;
           }
         }
+      }
       }
       stop = true;
       if (integrator.joinable()) integrator.join();

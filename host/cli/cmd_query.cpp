@@ -94,7 +94,9 @@ int cmd_query(const std::vector<std::string>& argv) {
   args.option("distance", "trilinear|nearest", "how d is read at the point (default trilinear)");
   args.option("fill", "plane|nearest|arrival", "completion of unobserved cells (default plane; nearest = paper)");
   args.flag("truncated-unobserved", "treat cells at +-mu as unobserved (and fill them)");
-  args.flag("cpu", "use the double-precision CPU reference instead of the GPU");
+  args.flag("cpu", "use the double-precision CPU reference on a host copy of the volume (no Vulkan)");
+  args.option("backend", "auto|device|host", "force pass on the device or on the host over the volume's memory "
+                                             "(default auto: host on CPU devices such as lavapipe)");
   args.option("device", "SUBSTRING", "use the Vulkan device whose name contains SUBSTRING");
   args.flag("validate", "enable the Khronos validation layer");
   if (!args.parse(argv)) return 0;
@@ -127,10 +129,15 @@ int cmd_query(const std::vector<std::string>& argv) {
     engine = std::make_unique<Engine>(engine_options_from(args));
     TsdfVolume volume(*engine, file.config);
     volume.write(file.data);
-    ForceQuery query(*engine, volume);
+    ForceQueryOptions query_options;
+    const std::string backend = args.get("backend", "auto");
+    if (backend == "device") query_options.backend = ForceBackend::kDevice;
+    else if (backend == "host") query_options.backend = ForceBackend::kHost;
+    else if (backend != "auto") throw Error(ErrorCode::kInvalidArgument, "--backend must be auto, device or host");
+    ForceQuery query(*engine, volume, query_options);
     results = query.compute(points, params);
     gpu_ms = query.last_gpu_ms();
-    device = engine->device().name;
+    device = engine->device().name + std::string(" (") + to_string(query.backend()) + " path)";
     fail_on_validation_messages(*engine);
   }
   const Wrench wrench = combine_wrench(results, points, T_W_R, wrench_max);
