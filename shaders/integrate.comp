@@ -38,6 +38,7 @@ void main() {
   const vec3 dx_C = voxel_m * vec3(pc.T_C_W_row0.x, pc.T_C_W_row1.x, pc.T_C_W_row2.x);
 
   const vec4 K = pc.intrinsics;  // fx, fy, cx, cy
+  const float w_free = exp(-pc.params.y);  // eq. 5 weight at f = μ (see merge.glsl)
   // Cull before touching memory: along the column p_C is linear in the plane index li, so
   // "in front of the camera", "inside the image" and "z ≤ the frame's largest depth + μ" are each
   // a half-line in li. Their intersection, widened by one plane against rounding, bounds the
@@ -83,6 +84,6 @@ void main() {
     const float sdf_m = (d_m - p_C.z) * length(p_C) * inv_z;
     if (sdf_m < -mu_m) continue;  // more than μ behind the surface: unchanged
     const uint index = (li * ny + j) * nz + k;
-    voxels[index] = ff_merge(voxels[index], min(sdf_m, mu_m), scheme, mu_m, pc.params.y, pc.params.z);
+    voxels[index] = ff_merge(voxels[index], min(sdf_m, mu_m), scheme, mu_m, pc.params.y, pc.params.z, w_free);
   }
 }
