@@ -19,7 +19,9 @@ TEST(DeviceSelection, EnumeratesDevicesWithTheLimitsThatSizeResources) {
     EXPECT_GT(d.limits.max_memory_allocation_size, 0u);
     EXPECT_GE(d.limits.max_push_constants_size, 128u);
     any_suitable = any_suitable || d.suitable;
-    if (!d.suitable) EXPECT_FALSE(d.rejection.empty());
+    if (!d.suitable) {
+      EXPECT_FALSE(d.rejection.empty());
+    }
   }
   EXPECT_TRUE(any_suitable);
 }

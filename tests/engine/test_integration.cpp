@@ -55,6 +55,10 @@ struct ParityCase {
   MergeScheme merge;
   double max_weight;
 };
+// Printed in ctest's test names instead of the bytes of the struct.
+void PrintTo(const ParityCase& c, std::ostream* os) {
+  *os << to_string(c.merge) << (c.max_weight > 0 ? " capped" : "");
+}
 
 class IntegrationParity : public testing::VulkanTest, public ::testing::WithParamInterface<ParityCase> {};
 
@@ -87,9 +91,9 @@ INSTANTIATE_TEST_SUITE_P(Schemes, IntegrationParity,
                                            ParityCase{MergeScheme::kExp, 0.0},
                                            ParityCase{MergeScheme::kAverage, 2.0},
                                            ParityCase{MergeScheme::kExp, 1.5}),
-                         [](const auto& info) {
-                           return std::string(to_string(info.param.merge)) +
-                                  (info.param.max_weight > 0 ? "_capped" : "");
+                         [](const ::testing::TestParamInfo<ParityCase>& param_info) {
+                           return std::string(to_string(param_info.param.merge)) +
+                                  (param_info.param.max_weight > 0 ? "_capped" : "");
                          });
 
 // A device whose bindings hold only 8 x-planes of the 64³ volume: 8 slabs, same answer.
