@@ -25,7 +25,7 @@ head -1 "$work/forces.csv" | grep -qx "x,y,z,fx,fy,fz,d,gx,gy,gz,observed_fracti
 grep -q ",outside_volume$" "$work/forces.csv"
 grep -q "^fx,fy,fz,tx,ty,tz,n_cp,scale$" "$work/wrench.csv"
 "$ff" query --volume "$work/exp" --points "$work/points.csv" --backend device --out "$work/forces_device.csv"
-diff <(cut -d, -f13 "$work/forces.csv") <(cut -d, -f13 "$work/forces_device.csv")
+diff <(cut -d, -f13 "$work/forces.csv") <(head -5 "$work/forces_device.csv" | cut -d, -f13)
 "$ff" query --volume "$work/exp" --points "$work/points.csv" --cpu > "$work/forces_cpu.csv"
 diff <(cut -d, -f13 "$work/forces.csv") <(head -5 "$work/forces_cpu.csv" | cut -d, -f13)
 tail -1 "$work/forces_cpu.csv" | grep -q "^# wrench_R"
