@@ -10,11 +10,18 @@ endfunction()
 forcefield_host_lib(forcefield_io dataset)
 forcefield_host_lib(forcefield_scene scene)
 forcefield_host_lib(forcefield_figures figures)
+# Robot and operator side (Panda kinematics, impedance control, TTI haptics, closed-loop simulation).
+forcefield_host_lib(forcefield_control control)
+target_link_libraries(forcefield_control PUBLIC forcefield_scene)
+# The paper's experiment (forcefield demo): uses the GPU engine and every host library.
+forcefield_host_lib(forcefield_demo demo)
+target_link_libraries(forcefield_demo PUBLIC forcefield_engine forcefield_io forcefield_scene forcefield_figures)
 
 add_library(forcefield_host INTERFACE)
-target_link_libraries(forcefield_host INTERFACE forcefield_io forcefield_scene forcefield_figures)
+target_link_libraries(forcefield_host INTERFACE forcefield_io forcefield_scene forcefield_figures forcefield_demo
+                      forcefield_control)
 
 file(GLOB FORCEFIELD_CLI_SOURCES CONFIGURE_DEPENDS cli/*.cpp)
 add_executable(forcefield ${FORCEFIELD_CLI_SOURCES})
-target_link_libraries(forcefield PRIVATE forcefield_engine forcefield_host forcefield_warnings
+target_link_libraries(forcefield PRIVATE forcefield_engine forcefield_host forcefield_demo forcefield_warnings
                       spdlog::spdlog Threads::Threads)

@@ -26,6 +26,10 @@ forcefield_test_area(figures forcefield_figures forcefield_scene forcefield_core
 forcefield_test_area(engine forcefield_engine forcefield_host forcefield_core)
 # Longer tests at the paper's full scale (512³), labelled apart: ctest -L engine_long / -LE engine_long.
 forcefield_test_area(engine_long forcefield_engine forcefield_host forcefield_core)
+forcefield_test_area(control forcefield_control forcefield_core)
+# Closed-loop simulation on a fused scene (Vulkan, like test_engine).
+forcefield_test_area(simulate forcefield_control forcefield_engine forcefield_host forcefield_core)
+forcefield_test_area(demo forcefield_demo forcefield_engine forcefield_host forcefield_core)
 
 # The command line end to end (demo → fuse → NumPy), run by bash with the system python3.
 find_program(FORCEFIELD_SYSTEM_PYTHON python3 PATHS /usr/bin NO_DEFAULT_PATH)

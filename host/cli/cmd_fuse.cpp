@@ -1,4 +1,6 @@
-// forcefield fuse: a TUM-layout depth dataset → TSDF volume (tsdf.npy, weight.npy, volume.json).
+// forcefield fuse: a TUM-layout depth dataset → TSDF volume (tsdf.npy, weight.npy, volume.json),
+// optionally with colour-mapped slice PNGs (--slices, --slices-csv) and a binary PLY mesh of the
+// zero crossing (--mesh), both from host/figures and checked before anything is fused.
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -7,6 +9,8 @@
 #include "cli/volume_options.h"
 #include "dataset/tum_dataset.h"
 #include "dataset/volume_io.h"
+#include "figures/mesh.h"
+#include "figures/slices.h"
 #include "forcefield/error.h"
 #include "forcefield/tsdf_volume.h"
 
@@ -53,6 +57,11 @@ int cmd_fuse(const std::vector<std::string>& argv) {
   args.option("max-depth-m", "METRES", "pixels beyond this depth are invalid (default camera.json or 10)");
   args.option("max-frames", "N", "fuse at most N frames");
   args.option("stride", "N", "fuse every N-th frame (default 1)");
+  args.option("slices", "LIST",
+              "also write colour-mapped slice PNGs, comma-separated AXIS:INDEX (voxel index) or AXIS@METRES\n"
+              "(world coordinate), e.g. x:256,z@0.05 -> <out>/slice_x_256.png ... (colour scale +/-mu)");
+  args.flag("slices-csv", "with --slices, also write each slice as CSV (i,j,tsdf_m,weight) next to its PNG");
+  args.flag("mesh", "also write <out>/mesh.ply: binary PLY triangle mesh of the zero crossing (unobserved voxels skipped)");
   if (!args.parse(argv)) return 0;
 
   const std::filesystem::path dataset_dir = args.require("dataset");
@@ -82,6 +91,12 @@ int cmd_fuse(const std::vector<std::string>& argv) {
 
   const DepthImage first = load_depth_png(frames.front()->depth_path, dataset.camera.depth_scale, &K);
   const VolumeConfig config = volume_config_from(args, first_frame_center_W(first, K, frames.front()->T_W_C), 256);
+  // The outputs asked for besides the volume, validated against the volume before fusing.
+  std::vector<SliceSpec> slices;
+  if (const auto text = args.get("slices")) slices = parse_slice_specs(*text, config);
+  if (args.has("slices-csv") && slices.empty()) {
+    throw Error(ErrorCode::kInvalidArgument, "--slices-csv needs --slices");
+  }
   Engine engine(engine_options_from(args));
   TsdfVolume volume(engine, config);
   std::printf("fuse: %zu frames from %s (%zu without a pose within 20 ms dropped)\n", frames.size(),
@@ -107,6 +122,21 @@ int cmd_fuse(const std::vector<std::string>& argv) {
   const VolumeData data = volume.read_all();
   write_volume_dir(out_dir, config, data, volume.frames_integrated());
   fail_on_validation_messages(engine);
+  for (const SliceSpec& spec : slices) {
+    SliceFigureOptions options;
+    options.scale_m = config.truncation_distance_m;
+    options.write_csv = args.has("slices-csv");
+    const std::filesystem::path png = out_dir / ("slice_" + std::string(to_string(spec.axis)) + "_" +
+                                                 std::to_string(spec.index) + ".png");
+    write_slice_png(png, config, data, spec, options);
+    std::printf("fuse: wrote %s%s\n", png.string().c_str(), options.write_csv ? " (and .csv)" : "");
+  }
+  if (args.has("mesh")) {
+    const std::filesystem::path ply = out_dir / "mesh.ply";
+    const TriangleMesh mesh = write_mesh_ply(ply, config, data);
+    std::printf("fuse: wrote %s (%zu vertices, %zu triangles)\n", ply.string().c_str(), mesh.vertices_W.size(),
+                mesh.faces.size());
+  }
   int64_t observed = 0;
   for (float w : data.weight) observed += w > 0;
   std::printf("fuse: %lld frames in %.2f s: %.2f frames/s overall (reading PNGs included), %.2f frames/s integration "

@@ -13,6 +13,7 @@ std::string usage() {
          "  query     force vectors and their wrench at control points of a fused volume\n"
          "  demo      fuse a small built-in synthetic scene and report its accuracy\n"
          "  render    ray-cast a scene file (JSON) into a depth dataset that 'fuse' reads\n"
+         "  simulate  closed-loop arm + haptics simulation in a fused scene, forces off and on\n"
          "\n"
          "run 'forcefield <command> --help' for a command's options.\n";
 }
@@ -23,6 +24,7 @@ int run(const std::string& command, const std::vector<std::string>& args) {
   if (command == "query") return cmd_query(args);
   if (command == "demo") return cmd_demo(args);
   if (command == "render") return cmd_render(args);
+  if (command == "simulate") return cmd_simulate(args);
   throw Error(ErrorCode::kInvalidArgument, "unknown command '" + command + "'\n" + usage());
 }
 

@@ -1,0 +1,71 @@
+#pragma once
+// The two closed-loop scenarios of `forcefield simulate`, as data: the analytic scene (ground
+// truth for the clearance and the source of the rendered depth frames), the camera views and
+// volume to fuse it into, and the simulation config.
+//
+//  (a) reach: the hand moves on a straight line to a goal; a vertical cylinder stands so that
+//      the hand body's side would cut `overlap_m` into it on the straight path.
+//  (b) packing: a scripted operator on a haptic device drives the hand, holding a 4 cm cube,
+//      into one of three square openings in the lid of a box (the paper's user study); the
+//      operator misjudges where the opening is by `aim_error_W_m`, so the fingers would land on
+//      the lid's edge.
+//
+// World W: the table top is z = 0 (solid below), the scene around the origin; the robot base
+// stands on the table at (−0.5, 0, 0), axes aligned with W.
+
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "control/simulation.h"
+#include "forcefield/camera.h"
+#include "forcefield/volume_config.h"
+#include "scene/scene.h"
+
+namespace forcefield::control {
+
+struct Scenario {
+  std::string name;         // "reach" | "packing"
+  std::string description;
+  Scene scene;              // analytic, world frame
+  Intrinsics K;             // the depth camera (a D435 depth stream at 640×480)
+  std::vector<Eigen::Matrix4d> camera_poses_W;
+  double min_depth_m = 0.1, max_depth_m = 3.0;
+  VolumeConfig volume;
+  ForceParams force_params;
+  double wrench_f_max_inv_m = 100.0;  // combine_wrench's clamp (1/m)
+  SimConfig sim;            // robot_forces / haptics as asked
+};
+
+struct ScenarioOptions {
+  bool forces = true;             // robot 𝓕_ext (and, for packing, the haptic force) on
+  int64_t resolution = 128;       // voxels along each axis of the 0.8 m volume
+  int frames = 24;                // depth views to fuse
+  double robot_force_gain_Nm = 0.4;   // N per (1/m), see docs/control.md
+  double tti_gain_Ns_per_m = 40.0;
+  double tti_reference_inv_m = 0.0;   // ‖f‖ of eq. 22 (0: ‖F‖)
+  double overlap_m = 0.015;       // (a) how far the straight path cuts into the cylinder
+  int opening = 2;                // (b) which opening, 0 … 2 (along +y)
+  Eigen::Vector3d aim_error_W_m = Eigen::Vector3d(0.02, 0.035, 0.0);  // (b) operator's misjudgement
+  bool haptics_with_forces = true;  // (b) forces on also turns the haptic force on
+};
+
+Scenario reach_scenario(const ScenarioOptions& options);
+Scenario packing_scenario(const ScenarioOptions& options);
+
+/// The box with three openings of scenario (b): lid top at z = lid_top_m, openings
+/// opening_m × opening_m centred at (0, y_i) with y_i = (i − 1)·pitch_m.
+struct PackingBox {
+  double lid_top_m = 0.20;
+  double lid_thickness_m = 0.02;
+  double wall_m = 0.02;
+  double opening_m = 0.10;
+  double pitch_m = 0.13;
+  double half_x_m = 0.12;     // outer half size along x
+  double half_y_m = 0.21;     // outer half size along y
+  Eigen::Vector3d opening_center_W(int i) const;
+  std::vector<Solid> solids() const;
+};
+
+}  // namespace forcefield::control

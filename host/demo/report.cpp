@@ -1,0 +1,676 @@
+// Writers of the demo's outputs and the comparison with the paper's findings.
+#include "demo/report.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdarg>
+#include <cstdio>
+#include <fstream>
+#include <functional>
+#include <limits>
+#include <numeric>
+#include <optional>
+
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "figures/plots.h"
+#include "forcefield/error.h"
+
+namespace forcefield::demo {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+std::string format(const char* fmt, ...) __attribute__((format(printf, 1, 2)));
+std::string format(const char* fmt, ...) {
+  char buffer[1024];
+  va_list args;
+  va_start(args, fmt);
+  std::vsnprintf(buffer, sizeof buffer, fmt, args);
+  va_end(args);
+  return buffer;
+}
+
+/// A number for a table: `decimals` places, "n/a" for NaN.
+std::string num(double v, int decimals) {
+  if (!std::isfinite(v)) return "n/a";
+  return format("%.*f", decimals, v);
+}
+
+/// A number for the CSV: full precision, "nan" for NaN.
+std::string csv_num(double v) { return std::isfinite(v) ? format("%.9g", v) : "nan"; }
+
+std::string vec(const Eigen::Vector3d& v, int decimals) {
+  return "(" + num(v.x(), decimals) + ", " + num(v.y(), decimals) + ", " + num(v.z(), decimals) + ")";
+}
+
+void write_image(const std::filesystem::path& file, const cv::Mat& image) {
+  if (file.has_parent_path()) std::filesystem::create_directories(file.parent_path());
+  bool ok = false;
+  try {
+    ok = cv::imwrite(file.string(), image);
+  } catch (const cv::Exception&) {
+    ok = false;
+  }
+  if (!ok) throw Error(ErrorCode::kIo, "cannot write " + file.string());
+}
+
+void put_text(cv::Mat& image, const std::string& text, cv::Point at, double scale, int thickness,
+              const cv::Scalar& colour) {
+  cv::putText(image, text, at, cv::FONT_HERSHEY_SIMPLEX, scale, colour, thickness, cv::LINE_AA);
+}
+
+const SchemeOutcome* find_scheme(const DemoResult& r, const std::string& name) {
+  for (const auto& s : r.schemes) {
+    if (s.spec.name == name) return &s;
+  }
+  return nullptr;
+}
+
+const SchemeOutcome* twin_of(const DemoResult& r) {
+  for (const auto& s : r.schemes) {
+    if (s.spec.noise_free) return &s;
+  }
+  return nullptr;
+}
+
+bool has_force(const ForceResult& f) { return (f.status & force_status::kOk) && f.force_W.norm() > 0; }
+
+/// The reference a force is compared with.
+enum class Reference {
+  kTwin,          // the twin: average merging on noise-free depth (the paper's simulation)
+  kAnalytic,      // Ψ(1/d_true)·∇sdf
+  kOwnNoiseFree,  // the same scheme on noise-free depth (the detail box)
+};
+
+/// The reference force at position p for scheme s; nullopt when the reference has no force there.
+std::optional<Eigen::Vector3d> reference_force(const DemoResult& r, const SchemeOutcome& s, size_t p, Reference ref) {
+  switch (ref) {
+    case Reference::kTwin: {
+      const SchemeOutcome* twin = twin_of(r);
+      if (!twin || !has_force(twin->points[p].force)) return std::nullopt;
+      return twin->points[p].force.force_W;
+    }
+    case Reference::kAnalytic:
+      if (!(r.analytic_force_W[p].norm() > 0)) return std::nullopt;
+      return r.analytic_force_W[p];
+    case Reference::kOwnNoiseFree:
+      if (p >= s.noise_free_forces.size() || !has_force(s.noise_free_forces[p])) return std::nullopt;
+      return s.noise_free_forces[p].force_W;
+  }
+  return std::nullopt;
+}
+
+/// Mean over the positions where the reference has a force: cosine (a missing force scores 0) and
+/// |‖F‖ − ‖F_ref‖|.
+struct Means {
+  double cosine = kNaN, abs_norm_diff = kNaN;
+  int positions = 0;
+};
+
+Means means(const DemoResult& r, const SchemeOutcome& s, Reference ref) {
+  double c = 0, d = 0;
+  int n = 0;
+  for (size_t p = 0; p < s.points.size(); ++p) {
+    const auto f_ref = reference_force(r, s, p, ref);
+    if (!f_ref) continue;
+    const ForceComparison cmp = compare_forces(s.points[p].force.force_W, *f_ref);
+    c += std::isfinite(cmp.cosine) ? cmp.cosine : 0.0;
+    d += std::abs(cmp.norm_diff);
+    ++n;
+  }
+  Means m;
+  m.positions = n;
+  if (n > 0) {
+    m.cosine = c / n;
+    m.abs_norm_diff = d / n;
+  }
+  return m;
+}
+
+/// "agrees" when both references give the same verdict, else both named.
+std::string combine_verdicts(const std::string& vs_analytic, const std::string& vs_twin) {
+  if (vs_analytic == vs_twin) return vs_analytic;
+  return vs_analytic + " against the analytic scene, " + vs_twin + " against the twin";
+}
+
+std::vector<const SchemeOutcome*> noisy_schemes(const DemoResult& r) {
+  std::vector<const SchemeOutcome*> out;
+  for (const auto& s : r.schemes) {
+    if (!s.spec.noise_free) out.push_back(&s);
+  }
+  return out;
+}
+
+/// Schemes sorted by key, best first (higher_is_better picks the order); NaN keys last.
+std::vector<const SchemeOutcome*> ranked(std::vector<const SchemeOutcome*> schemes,
+                                         const std::function<double(const SchemeOutcome&)>& key, bool higher_is_better) {
+  std::stable_sort(schemes.begin(), schemes.end(), [&](const SchemeOutcome* a, const SchemeOutcome* b) {
+    const double ka = key(*a), kb = key(*b);
+    if (!std::isfinite(ka)) return false;
+    if (!std::isfinite(kb)) return true;
+    return higher_is_better ? ka > kb : ka < kb;
+  });
+  return schemes;
+}
+
+int rank_of(const std::vector<const SchemeOutcome*>& order, const std::string& name) {
+  for (size_t i = 0; i < order.size(); ++i) {
+    if (order[i]->spec.name == name) return static_cast<int>(i) + 1;
+  }
+  return 0;
+}
+
+std::string ranking_text(const std::vector<const SchemeOutcome*>& order,
+                         const std::function<double(const SchemeOutcome&)>& key, int decimals, double scale = 1.0) {
+  std::string out;
+  for (const auto* s : order) {
+    if (!out.empty()) out += ", ";
+    out += s->spec.name + " " + num(scale * key(*s), decimals);
+  }
+  return out;
+}
+
+}  // namespace
+
+std::vector<Finding> compare_with_paper(const DemoResult& r) {
+  std::vector<Finding> out;
+  const auto schemes = noisy_schemes(r);
+  const SchemeOutcome* twin = twin_of(r);
+  const SchemeOutcome* minimum = find_scheme(r, "minimum");
+  const SchemeOutcome* exp3 = find_scheme(r, "exp n=3");
+  if (schemes.empty() || !twin || !minimum || !exp3 || r.points.size() < 4) return out;
+  const std::pair<Reference, const char*> references[] = {{Reference::kAnalytic, "the analytic scene"},
+                                                          {Reference::kTwin, "the twin"}};
+
+  // 1. exp n = 3 best on average (Fig. 3c/d).
+  {
+    Finding f;
+    f.claim = "exp merging with n = 3 performs best on average";
+    std::string verdicts[2];
+    for (int k = 0; k < 2; ++k) {
+      const Reference ref = references[k].first;
+      auto cos_key = [&](const SchemeOutcome& s) { return means(r, s, ref).cosine; };
+      auto norm_key = [&](const SchemeOutcome& s) { return means(r, s, ref).abs_norm_diff; };
+      const auto by_cos = ranked(schemes, cos_key, true);
+      const auto by_norm = ranked(schemes, norm_key, false);
+      const int rc = rank_of(by_cos, "exp n=3"), rn = rank_of(by_norm, "exp n=3");
+      verdicts[k] = rc == 1 ? "agrees" : (rn == 1 ? "partly agrees" : "disagrees");
+      f.evidence += format("Against %s (over the %d positions where it has a force), mean cosine: exp n=3 ranks %d of %zu (",
+                           references[k].second, means(r, *exp3, ref).positions, rc, schemes.size()) +
+                    ranking_text(by_cos, cos_key, 4) + "); mean |norm difference| [1/m]: exp n=3 ranks " +
+                    std::to_string(rn) + " (" + ranking_text(by_norm, norm_key, 2) + "). ";
+    }
+    f.verdict = combine_verdicts(verdicts[0], verdicts[1]);
+    out.push_back(f);
+  }
+  // 2. Minimum merging is the most sensitive to noise (Fig. 2's spikes, the low cosine at position 1).
+  {
+    Finding f;
+    f.claim = "minimum merging is the most sensitive to noise";
+    if (!r.noisy) {
+      f.verdict = "not tested";
+      f.evidence = "The run used noise-free depth.";
+    } else {
+      auto ns_key = [](const SchemeOutcome& s) { return s.noise_sensitivity_m; };
+      const auto by_ns = ranked(schemes, ns_key, false);  // least sensitive first
+      const bool most = by_ns.back()->spec.name == "minimum";
+      // Position 1 (the flat table), the noisy force against the same scheme without noise.
+      auto own1_key = [&](const SchemeOutcome& s) {
+        const auto ref = reference_force(r, s, 0, Reference::kOwnNoiseFree);
+        if (!ref) return kNaN;
+        const double c = compare_forces(s.points[0].force.force_W, *ref).cosine;
+        return std::isfinite(c) ? c : 0.0;
+      };
+      const auto by_own1 = ranked(schemes, own1_key, true);
+      const bool lowest_at_1 = by_own1.back()->spec.name == "minimum";
+      auto twin1_key = [](const SchemeOutcome& s) {
+        const double c = s.points[0].vs_twin.cosine;
+        return std::isfinite(c) ? c : 0.0;
+      };
+      const auto by_twin1 = ranked(schemes, twin1_key, true);
+      auto own_key = [&](const SchemeOutcome& s) { return means(r, s, Reference::kOwnNoiseFree).cosine; };
+      const auto by_own = ranked(schemes, own_key, true);
+      f.verdict = most && lowest_at_1 ? "agrees" : (most || lowest_at_1 ? "partly agrees" : "disagrees");
+      f.evidence = "TSDF noise sensitivity (mean |TSDF with noise - TSDF without noise| of the same scheme over the "
+                   "band voxels of the box around the cylinder) [mm], least first: " +
+                   ranking_text(by_ns, ns_key, 3, 1e3) + (most ? " - minimum is the largest. " : " - minimum is not the largest. ") +
+                   "Force at position 1 (the table) with noise against the same scheme without noise, cosine, best first: " +
+                   ranking_text(by_own1, own1_key, 4) + (lowest_at_1 ? " - minimum is the lowest. " : " - minimum is not the lowest. ") +
+                   "The paper's measure, the cosine against the twin at position 1: " + ranking_text(by_twin1, twin1_key, 4) +
+                   " (this mixes the scheme's own bias with noise: the twin averages). Not part of the verdict: the mean "
+                   "over all four positions of the cosine between each scheme's forces with and without noise, best first: " +
+                   ranking_text(by_own, own_key, 4) + ".";
+    }
+    out.push_back(f);
+  }
+  // 3. Minimum merging believes position 4 is inside the cylinder.
+  {
+    const ForceResult& m4 = minimum->points[3].force;
+    const bool inside = m4.status & force_status::kInsideObject;
+    std::string others;
+    for (const auto* s : schemes) {
+      if (s != minimum && (s->points[3].force.status & force_status::kInsideObject)) {
+        others += (others.empty() ? "" : ", ") + s->spec.name;
+      }
+    }
+    Finding f;
+    f.claim = "minimum merging wrongly places position 4 (near the top rim) inside the object";
+    f.verdict = inside ? "agrees" : "disagrees";
+    f.evidence = format("Minimum at position 4: status %s, d = %.1f mm (true %.1f mm), cosine %s against the analytic "
+                        "force and %s against the twin's. ",
+                        status_text(m4).c_str(), 1e3 * m4.distance_m, 1e3 * r.true_distance_m[3],
+                        num(minimum->points[3].vs_analytic.cosine, 3).c_str(),
+                        num(minimum->points[3].vs_twin.cosine, 3).c_str()) +
+                 (others.empty() ? "No other scheme is inside there." : "Also inside there: " + others + ".");
+    if (minimum->noise_free_forces.size() > 3) {
+      const ForceResult& c4 = minimum->noise_free_forces[3];
+      f.evidence += format(" Minimum on noise-free depth: status %s, d = %.1f mm.", status_text(c4).c_str(), 1e3 * c4.distance_m);
+    }
+    out.push_back(f);
+  }
+  // 4. All schemes underestimate the proximity: weaker forces than the reference's.
+  {
+    Finding f;
+    f.claim = "all merging schemes underestimate the proximity of the obstacle (a weaker force than the reference)";
+    std::string verdicts[2];
+    for (int k = 0; k < 2; ++k) {
+      int weaker = 0, total = 0;
+      for (const auto* s : schemes) {
+        for (size_t p = 0; p < s->points.size(); ++p) {
+          const auto ref = reference_force(r, *s, p, references[k].first);
+          if (!ref) continue;
+          ++total;
+          weaker += s->points[p].force.force_W.norm() < ref->norm();
+        }
+      }
+      verdicts[k] = total > 0 && weaker == total ? "agrees" : (2 * weaker > total ? "partly agrees" : "disagrees");
+      f.evidence += format("Against %s: %d of %d (scheme, position) pairs have the weaker force. ", references[k].second,
+                           weaker, total);
+    }
+    f.verdict = combine_verdicts(verdicts[0], verdicts[1]);
+    out.push_back(f);
+  }
+  // 5. Minimum merging estimates the proximity marginally better (the smallest norm difference).
+  {
+    Finding f;
+    f.claim = "minimum merging has the smallest norm difference";
+    std::string verdicts[2];
+    for (int k = 0; k < 2; ++k) {
+      const Reference ref = references[k].first;
+      auto norm_key = [&](const SchemeOutcome& s) { return means(r, s, ref).abs_norm_diff; };
+      const auto by_norm = ranked(schemes, norm_key, false);
+      verdicts[k] = by_norm.front()->spec.name == "minimum" ? "agrees" : "disagrees";
+      f.evidence += std::string("Mean |norm difference| against ") + references[k].second + " [1/m], smallest first: " +
+                    ranking_text(by_norm, norm_key, 2) + ". ";
+    }
+    f.verdict = combine_verdicts(verdicts[0], verdicts[1]);
+    out.push_back(f);
+  }
+  // 6. Fig. 2: minimum merging most closely approximates the ideal TSDF.
+  {
+    Finding f;
+    f.claim = "minimum merging most closely approximates the ideal TSDF (Fig. 2)";
+    auto mae_key = [](const SchemeOutcome& s) { return s.mae_band_m; };
+    auto twin_key = [](const SchemeOutcome& s) { return s.mae_vs_twin_m; };
+    const auto by_mae = ranked(schemes, mae_key, false);
+    const auto by_twin = ranked(schemes, twin_key, false);
+    f.verdict = combine_verdicts(by_mae.front()->spec.name == "minimum" ? "agrees" : "disagrees",
+                                 by_twin.front()->spec.name == "minimum" ? "agrees" : "disagrees");
+    f.evidence = "MAE against the analytic distance over the band [mm], smallest first: " +
+                 ranking_text(by_mae, mae_key, 2, 1e3) + ". Mean |tsdf - twin| [mm]: " + ranking_text(by_twin, twin_key, 2, 1e3) +
+                 ".";
+    out.push_back(f);
+  }
+  // 7. Fig. 2: higher n brings exp merging closer to minimum merging.
+  {
+    Finding f;
+    f.claim = "higher n brings exp merging closer to minimum merging (Fig. 2)";
+    std::vector<double> d;
+    std::string text;
+    for (const char* name : {"average", "exp n=1", "exp n=2", "exp n=3", "exp n=4", "exp n=5"}) {
+      const SchemeOutcome* s = find_scheme(r, name);
+      if (!s) continue;
+      d.push_back(s->mae_vs_minimum_m);
+      text += (text.empty() ? "" : ", ") + std::string(name) + " " + num(1e3 * s->mae_vs_minimum_m, 2);
+    }
+    bool decreasing = d.size() >= 2;
+    for (size_t i = 1; i < d.size(); ++i) decreasing = decreasing && d[i] < d[i - 1];
+    f.verdict = decreasing ? "agrees" : "disagrees";
+    f.evidence = "Mean |tsdf - tsdf_minimum| over band voxels observed in both [mm] (average is exp with n -> 0): " + text +
+                 (decreasing ? " - falling with n." : " - not falling with n throughout.");
+    out.push_back(f);
+  }
+  return out;
+}
+
+void write_slice_figure(const std::filesystem::path& png_file, const std::vector<TitledSlice>& panels,
+                        const DemoResult& result, const SliceSpec& slice, const VolumeConfig& config) {
+  SliceFigureOptions options;
+  options.scale_m = config.truncation_distance_m;
+  options.columns = 4;
+  const double x_m = panels.front().slice.position_m;
+  options.title = format("Fig. 2 (simulation): TSDF slice x = %.4f m through the cylinder, %lld voxels/edge, %d frames, %s; "
+                         "dots = control points",
+                         x_m, (long long)result.resolution, result.frames, result.noisy ? "D435 noise" : "no noise");
+  (void)slice;
+  SliceFigure figure = render_slice_figure(panels, options);
+  const int s = figure.pixels_per_voxel;
+  const double beta = config.voxel_size_m;
+  for (size_t p = 0; p < panels.size(); ++p) {
+    const VolumeSlice& sl = panels[p].slice;
+    const cv::Rect& rect = figure.panels_px[p];
+    for (const ControlPoint& cp : result.points) {
+      if (std::abs(cp.p_W[sl.axis == SliceAxis::kX ? 0 : sl.axis == SliceAxis::kY ? 1 : 2] - sl.position_m) > beta) continue;
+      const double u = cp.p_W[sl.u_axis], v = cp.p_W[sl.v_axis];
+      const cv::Point at(rect.x + static_cast<int>(std::lround((u - sl.u_edge_min_m) / beta * s)),
+                         rect.y + rect.height - static_cast<int>(std::lround((v - sl.v_edge_min_m) / beta * s)));
+      if (!rect.contains(at)) continue;
+      const int radius = std::max(4, rect.width / 100);
+      cv::circle(figure.image_bgr, at, radius + 2, cv::Scalar(255, 255, 255), cv::FILLED, cv::LINE_AA);
+      cv::circle(figure.image_bgr, at, radius, cv::Scalar(0, 0, 0), cv::FILLED, cv::LINE_AA);
+      const cv::Point label(at.x + radius + 4, at.y - radius - 2);
+      put_text(figure.image_bgr, std::to_string(cp.number), label, 0.6, 4, cv::Scalar(255, 255, 255));
+      put_text(figure.image_bgr, std::to_string(cp.number), label, 0.6, 1, cv::Scalar(0, 0, 0));
+    }
+  }
+  write_image(png_file, figure.image_bgr);
+}
+
+void write_force_figure(const std::filesystem::path& png_file, const DemoResult& result) {
+  std::vector<std::string> groups;
+  for (const auto& cp : result.points) groups.push_back(cp.label);
+  auto chart = [&](bool vs_twin, bool cosine) {
+    BarChart c;
+    const std::string ref = vs_twin ? "twin" : "analytic";
+    c.title = cosine ? "Cosine similarity of F vs the " + ref + (vs_twin ? " (the paper's Fig. 3c)" : " force")
+                     : "Norm difference ||F|| - ||F_" + ref + "||" + (vs_twin ? " (the paper's Fig. 3d)" : "");
+    c.x_label = "control point";
+    c.y_label = cosine ? "cosine similarity" : "||F|| - ||F_" + ref + "|| [1/m]";
+    c.groups = groups;
+    for (const auto& s : result.schemes) {
+      if (vs_twin && s.spec.noise_free) continue;  // the twin against itself: nothing to show
+      BarSeries b;
+      b.name = s.spec.name;
+      for (const auto& p : s.points) {
+        const ForceComparison& cmp = vs_twin ? p.vs_twin : p.vs_analytic;
+        b.values.push_back(cosine ? cmp.cosine : cmp.norm_diff);
+      }
+      c.series.push_back(b);
+    }
+    if (cosine) c.y_max = 1.0;
+    return render_bar_chart(c);
+  };
+  cv::Mat top, bottom, all;
+  cv::hconcat(chart(true, true), chart(false, true), top);
+  cv::hconcat(chart(true, false), chart(false, false), bottom);
+  cv::vconcat(top, bottom, all);
+  const int header = 50;
+  cv::Mat image(all.rows + header, all.cols, CV_8UC3, cv::Scalar(255, 255, 255));
+  all.copyTo(image(cv::Rect(0, header, all.cols, all.rows)));
+  const std::string title =
+      format("Fig. 3 (simulation): forces at the control points, %lld voxels/edge, mu = 0.15 m, n = %d, s = %d, %d frames, %s. "
+             "No bar: no force",
+             (long long)result.resolution, result.force.n, result.force.step, result.frames,
+             result.noisy ? "D435 noise" : "no noise");
+  put_text(image, title, cv::Point(20, 32), 0.7, 2, cv::Scalar(0, 0, 0));
+  write_image(png_file, image);
+}
+
+void write_results_csv(const std::filesystem::path& csv_file, const DemoResult& r) {
+  if (csv_file.has_parent_path()) std::filesystem::create_directories(csv_file.parent_path());
+  std::ofstream out(csv_file);
+  if (!out) throw Error(ErrorCode::kIo, "cannot write " + csv_file.string());
+  out << "scheme,merge,exp_n,input,position,x_m,y_m,z_m,d_true_m,d_m,distance_error_m,status,observed_fraction,"
+         "fx_per_m,fy_per_m,fz_per_m,force_norm_per_m,cos_vs_analytic,norm_diff_vs_analytic_per_m,cos_vs_twin,"
+         "norm_diff_vs_twin_per_m,noise_free_status,noise_free_cos_vs_analytic,mae_band_m,mae_near_m,"
+         "observed_band_fraction,noise_sensitivity_m,fuse_s\n";
+  for (size_t p = 0; p < r.points.size(); ++p) {
+    const auto& cp = r.points[p];
+    const Eigen::Vector3d& F = r.analytic_force_W[p];
+    out << "analytic,,," << "exact," << cp.number << ',' << csv_num(cp.p_W.x()) << ',' << csv_num(cp.p_W.y()) << ','
+        << csv_num(cp.p_W.z()) << ',' << csv_num(r.true_distance_m[p]) << ',' << csv_num(r.true_distance_m[p]) << ",0,ok,1,"
+        << csv_num(F.x()) << ',' << csv_num(F.y()) << ',' << csv_num(F.z()) << ',' << csv_num(F.norm())
+        << ",1,0,nan,nan,,nan,0,0,1,0,0\n";
+  }
+  for (const auto& s : r.schemes) {
+    for (size_t p = 0; p < s.points.size(); ++p) {
+      const auto& cp = r.points[p];
+      const PointOutcome& o = s.points[p];
+      const ForceResult& f = o.force;
+      const bool has_clean = p < s.noise_free_forces.size();
+      out << s.spec.name << ',' << to_string(s.spec.merge) << ','
+          << (s.spec.merge == MergeScheme::kExp ? csv_num(s.spec.exp_n) : "") << ','
+          << (s.spec.noise_free || !r.noisy ? "noise-free" : "d435") << ',' << cp.number << ',' << csv_num(cp.p_W.x())
+          << ',' << csv_num(cp.p_W.y()) << ',' << csv_num(cp.p_W.z()) << ',' << csv_num(r.true_distance_m[p]) << ','
+          << csv_num(f.distance_m) << ',' << csv_num(o.distance_error_m) << ',' << status_text(f) << ','
+          << csv_num(f.observed_fraction) << ',' << csv_num(f.force_W.x()) << ',' << csv_num(f.force_W.y()) << ','
+          << csv_num(f.force_W.z()) << ',' << csv_num(f.force_W.norm()) << ',' << csv_num(o.vs_analytic.cosine) << ','
+          << csv_num(o.vs_analytic.norm_diff) << ',' << csv_num(o.vs_twin.cosine) << ',' << csv_num(o.vs_twin.norm_diff)
+          << ',' << (has_clean ? status_text(s.noise_free_forces[p]) : "") << ','
+          << (has_clean ? csv_num(compare_forces(s.noise_free_forces[p].force_W, r.analytic_force_W[p]).cosine) : "nan")
+          << ',' << csv_num(s.mae_band_m) << ',' << csv_num(s.mae_near_m) << ',' << csv_num(s.observed_band_fraction)
+          << ',' << csv_num(s.noise_sensitivity_m) << ',' << csv_num(s.fuse_s) << '\n';
+    }
+  }
+  out.flush();
+  if (!out) throw Error(ErrorCode::kIo, "cannot write " + csv_file.string());
+}
+
+void write_report_md(const std::filesystem::path& md_file, const DemoResult& r, const DemoOptions& options) {
+  std::string md;
+  auto line = [&](const std::string& text = "") { md += text + "\n"; };
+  const ForceParams& fp = r.force;
+  line("# forcefield demo: the merging-scheme experiment of Bien et al. 2024 (IV-A) in simulation");
+  line();
+  line(format("Run: `forcefield demo%s` — %lld³ voxels, %d frames, %s. Device: %s. Wall time %.1f s "
+              "(rendering and writing the datasets %.1f s).",
+              options.quick ? " --quick" : "", (long long)r.resolution, r.frames,
+              r.noisy ? "D435 noise" : "noise-free depth", r.device.c_str(), r.wall_s, r.render_s));
+  line();
+  line("## Settings");
+  line();
+  const Eigen::Vector3d corner_W = volume_min_corner_W(r.resolution);
+  line(format("* Volume: %lld³ voxels of %.4f mm over a %.1f m cube, min corner (%.9g, %.9g, %.9g) m (half a voxel "
+              "off -0.6 in x and y, so that x = 0 and y = 0 run through voxel centres), μ = %.2f m "
+              "(the paper's 512 voxels, 1.2 m, μ = 0.15 m).",
+              (long long)r.resolution, 1e3 * r.voxel_size_m, kVolumeSize_m, corner_W.x(), corner_W.y(), corner_W.z(),
+              kTruncation_m));
+  line("* Merge schemes (docs/merging.md): average, minimum, exp with n = 1 … 5 (eq. 5 read as w = exp(−n·|f|/μ)); "
+       "no weight cap.");
+  line("* Twin (the paper's Gazebo digital twin): the same pipeline, average merging, on the noise-free rendering of "
+       "the same trajectory.");
+  line(format("* Force query (docs/forces.md), on the device (ForceQuery, backend kDevice: shaders/force.comp): n = %d, step s = %d (the paper's), σ = %.3g samples, "
+              "v = %.2f, Ψ = F_max·tanh((1/d)/F_max) with F_max = %.0f 1/m, d trilinear, missing cells by the "
+              "plane fit.",
+              fp.n, fp.step, fp.sigma_samples, fp.min_observed_fraction, fp.f_max));
+  line("* Scene: " + r.scene_source + ".");
+  for (const auto& s : r.scene_lines) line("  * " + s);
+  line(format("* Noise sensitivity: each noisy scheme is also fused from the noise-free frames in a %.2f m box around "
+              "(%.2f, %.2f, %.2f) m on the same voxel grid; the mean |difference| over band voxels observed in both.",
+              2 * kDetailBoxHalfEdge_m, kDetailBoxCenter_W.x(), kDetailBoxCenter_W.y(), kDetailBoxCenter_W.z()));
+  line(format("* Band: voxels with |sdf_true| < μ; \"near the cylinder\": band voxels within %.0f cm of the cylinder.",
+              1e2 * kNearObjectDistance_m));
+  line();
+  line("## Control points (in the spirit of Fig. 3b)");
+  line();
+  line("| # | where | position (x, y, z) [m] | true distance [cm] | true direction ∇sdf | analytic ‖F‖ [1/m] | frames seeing it within μ |");
+  line("|---|---|---|---|---|---|---|");
+  for (size_t p = 0; p < r.points.size(); ++p) {
+    const auto& cp = r.points[p];
+    line(format("| %d | %s | %s | %.2f | %s | %.2f | %d of %d (observed in %d) |", cp.number, cp.description.c_str(),
+                vec(cp.p_W, 4).c_str(), 1e2 * r.true_distance_m[p], vec(r.true_gradient_W[p], 3).c_str(),
+                r.analytic_force_W[p].norm(), r.frames_within_mu[p], r.frames, r.frames_observing[p]));
+  }
+  line();
+  const double half_reach_m = 0.5 * (fp.n - 1) * fp.step * r.voxel_size_m;
+  line(format("The neighbourhood reaches ±%.1f mm (%d cells, %d voxels apart), so every cell of a point at 1.5 … 5 cm "
+              "lies on the free side of the surface and within μ − %.1f mm: the usable band of n = %d, s = %d. "
+              "\"Frames seeing it within μ\": frames whose ray through the point meets a surface less than μ behind it "
+              "(noise-free); the other observing frames see free space beyond μ and store μ there.",
+              1e3 * half_reach_m, fp.n, fp.step, 1e3 * half_reach_m, fp.n, fp.step));
+  line();
+
+  line("## TSDF accuracy per scheme");
+  line();
+  line("| scheme | MAE in the band [mm] | MAE in the shell [mm] | MAE near the cylinder [mm] | mean \\|tsdf − twin\\| [mm] | "
+       "mean \\|tsdf − minimum\\| [mm] | band voxels observed [%] | noise sensitivity [mm] |");
+  line("|---|---|---|---|---|---|---|---|");
+  for (const auto& s : r.schemes) {
+    line(format("| %s | %s | %s | %s | %s | %s | %.1f | %s |", s.spec.name.c_str(), num(1e3 * s.mae_band_m, 2).c_str(),
+                num(1e3 * s.mae_shell_m, 2).c_str(), num(1e3 * s.mae_near_m, 2).c_str(),
+                s.spec.noise_free ? "" : num(1e3 * s.mae_vs_twin_m, 2).c_str(), num(1e3 * s.mae_vs_minimum_m, 2).c_str(),
+                1e2 * s.observed_band_fraction, num(1e3 * s.noise_sensitivity_m, 3).c_str()));
+  }
+  line();
+  line(format("MAE: mean |tsdf − sdf_true| over observed voxels of the band |sdf_true| < μ; the shell is |sdf_true| < %.0f cm, "
+              "\"near the cylinder\" within %.0f cm of it. The projective TSDF stores the distance along the camera ray, "
+              "which exceeds the Euclidean distance off the surface normal (and is cut at μ), so no scheme reaches 0 far "
+              "from the surface. The differences to the twin and to minimum merging are over band voxels observed in both. "
+              "Noise sensitivity: the same scheme fused from the noise-free frames in the box around the cylinder, mean "
+              "|difference| over its band voxels observed in both.",
+              1e2 * kSurfaceShell_m, 1e2 * kNearObjectDistance_m));
+  line();
+  line("## Time");
+  line();
+  line(format("Wall time %.1f s in all: rendering and writing the datasets %.1f s, the analytic distance of every voxel "
+              "%.1f s, then per volume:",
+              r.wall_s, r.render_s, r.band_s));
+  line();
+  line("| volume | fusion of all frames [s] | per frame [ms] | whole volume [s] |");
+  line("|---|---|---|---|");
+  for (const auto& s : r.schemes) {
+    line(format("| %s | %.1f | %.0f | %.1f |", s.spec.name.c_str(), s.fuse_s, 1e3 * s.fuse_s / std::max(1, r.frames),
+                s.total_s));
+  }
+  line();
+  line("\"Whole volume\": allocation, fusion, force query, readback, the measures above, the CPU cross-check, writing "
+       "(if asked) and the noise-free box.");
+  line();
+
+  line("## Forces per control point");
+  line();
+  line("F is Ψ(1/d) along ∇C (1/m). Cosine: cos ∠(F, F_ref), n/a when a force is zero. Δ‖F‖ = ‖F‖ − ‖F_ref‖: "
+       "negative means the obstacle seems farther than it is. Status: ok, inside (d ≤ 0: F_max along ∇C), "
+       "flat (zero gradient: no force), unobserved (too few observed cells: no force), filled (missing cells completed).");
+  line();
+  for (size_t p = 0; p < r.points.size(); ++p) {
+    const auto& cp = r.points[p];
+    line(format("### Position %d: %s, %s m", cp.number, cp.description.c_str(), vec(cp.p_W, 4).c_str()));
+    line();
+    line("| scheme | status | d [cm] | d − d_true [mm] | F direction | ‖F‖ [1/m] | cos vs analytic | Δ‖F‖ vs analytic | cos vs twin | Δ‖F‖ vs twin |");
+    line("|---|---|---|---|---|---|---|---|---|---|");
+    line(format("| analytic | exact | %.2f | 0 | %s | %.2f | 1 | 0 | | |", 1e2 * r.true_distance_m[p],
+                vec(r.true_gradient_W[p], 3).c_str(), r.analytic_force_W[p].norm()));
+    for (const auto& s : r.schemes) {
+      const PointOutcome& o = s.points[p];
+      const Eigen::Vector3d dir = o.force.force_W.norm() > 0 ? Eigen::Vector3d(o.force.force_W.normalized())
+                                                             : Eigen::Vector3d(kNaN, kNaN, kNaN);
+      line(format("| %s | %s | %.2f | %.1f | %s | %.2f | %s | %s | %s | %s |", s.spec.name.c_str(),
+                  status_text(o.force).c_str(), 1e2 * o.force.distance_m, 1e3 * o.distance_error_m,
+                  o.force.force_W.norm() > 0 ? vec(dir, 3).c_str() : "none", o.force.force_W.norm(),
+                  num(o.vs_analytic.cosine, 4).c_str(), num(o.vs_analytic.norm_diff, 2).c_str(),
+                  s.spec.noise_free ? "" : num(o.vs_twin.cosine, 4).c_str(),
+                  s.spec.noise_free ? "" : num(o.vs_twin.norm_diff, 2).c_str()));
+    }
+    line();
+  }
+
+  line("## Means over the positions");
+  line();
+  line("Over the positions where the reference has a force (a scheme without a force there scores cosine 0).");
+  line();
+  line("| scheme | mean cos vs analytic | mean \\|Δ‖F‖\\| vs analytic [1/m] | mean cos vs twin | mean \\|Δ‖F‖\\| vs twin [1/m] | "
+       "mean cos vs itself without noise |");
+  line("|---|---|---|---|---|---|");
+  for (const auto& s : r.schemes) {
+    const Means t = means(r, s, Reference::kTwin), a = means(r, s, Reference::kAnalytic),
+                o = means(r, s, Reference::kOwnNoiseFree);
+    line(format("| %s | %s | %s | %s | %s | %s |", s.spec.name.c_str(), num(a.cosine, 4).c_str(),
+                num(a.abs_norm_diff, 2).c_str(), s.spec.noise_free ? "" : num(t.cosine, 4).c_str(),
+                s.spec.noise_free ? "" : num(t.abs_norm_diff, 2).c_str(), num(o.cosine, 4).c_str()));
+  }
+  line();
+  if (r.noisy) {
+    line("## The same schemes on noise-free depth (box around the cylinder)");
+    line();
+    line("Status and cosine against the analytic force, per position: what each scheme gives without noise.");
+    line();
+    std::string head = "| scheme |", rule = "|---|";
+    for (const auto& cp : r.points) {
+      head += " " + cp.label + " |";
+      rule += "---|";
+    }
+    line(head);
+    line(rule);
+    for (const auto& s : r.schemes) {
+      if (s.noise_free_forces.empty()) continue;
+      std::string row = "| " + s.spec.name + " |";
+      for (size_t p = 0; p < s.noise_free_forces.size(); ++p) {
+        const ForceResult& f = s.noise_free_forces[p];
+        row += " " + status_text(f) + ", " + num(compare_forces(f.force_W, r.analytic_force_W[p]).cosine, 4) + " |";
+      }
+      line(row);
+    }
+    line();
+  }
+  line("## GPU against the CPU reference");
+  line();
+  line(format("compute_forces_cpu (double precision) on each read-back volume at the same %d points (all volumes): "
+              "max ‖F_gpu − F_cpu‖ = %.3g 1/m, max |d_gpu − d_cpu| = %.3g mm, %d status mismatches.",
+              r.cpu_check_points, r.cpu_check_max_force_diff, 1e3 * r.cpu_check_max_distance_diff_m,
+              r.cpu_check_status_mismatches));
+  line();
+  line("## Do we agree with the paper?");
+  line();
+  line("Each finding is judged against both references where it compares forces (the paper had one, its simulated "
+       "twin); the rules are in docs/validation.md. The numbers decide: the scene and the positions were not tuned.");
+  line();
+  for (const Finding& f : compare_with_paper(r)) {
+    line("* **" + f.claim + "**: " + f.verdict + ". " + f.evidence);
+  }
+  line();
+  line("Note: the twin uses average merging, so comparisons against it favour schemes that behave like average "
+       "merging without noise; the analytic columns have no such bias.");
+  line();
+  line("## Figures");
+  line();
+  line("![Fig. 2: TSDF slices](fig_slices.png)");
+  line();
+  line("![Fig. 3: forces](fig_forces.png)");
+  line();
+  line("## What differs from the paper's experiment");
+  line();
+  line("* Simulation, not a robot: depth is ray-cast from an analytic scene and degraded by a D435 model (axial noise "
+       "σ_z = z²·subpixel/(f·B), 1 mm steps, the left invalid band, occlusion shadows); poses are exact. A real D435 "
+       "also has multipath, flying pixels at edges, speckle of the projector, temporal correlation and pose errors "
+       "from the arm's kinematics and hand-eye calibration, none of which is modelled.");
+  line("* The trajectory is an orbit arc (150°, 0.45 m out, 0.30 m up), not the arm's path; the control point is a "
+       "fixed point, not the gripper's tip moved by the robot, and the positions' coordinates are ours.");
+  line("* The twin is our own pipeline on noise-free depth with average merging, not Gazebo + KinectFusion.");
+  line("* Forces use this project's defaults where the paper is silent (σ = n/6, v = 0.5, tanh clamp, trilinear d, "
+       "plane-fit completion; docs/forces.md).");
+  line();
+  line("## Files");
+  line();
+  line("* `results.csv`: one row per (scheme, position) plus the analytic rows; distances in metres, forces in 1/m.");
+  line("* `fig_slices.png`, `fig_forces.png`, this report.");
+  if (options.write_datasets) {
+    line("* `dataset/` (noisy) and `dataset_twin/` (noise-free): the rendered frames in the layout `forcefield fuse` reads.");
+  }
+  if (options.quick || options.write_volumes) {
+    line("* `volumes/<scheme>/`: each volume as `forcefield fuse` writes it (tsdf.npy, weight.npy, volume.json).");
+  } else {
+    line("* Volumes: not written in a full run (8 × 1 GiB); pass `--write-volumes` to write them to `volumes/<scheme>/`, "
+         "or run `forcefield fuse` on `dataset/`. `--quick` always writes them.");
+  }
+  if (md_file.has_parent_path()) std::filesystem::create_directories(md_file.parent_path());
+  std::ofstream out(md_file);
+  out << md;
+  out.flush();
+  if (!out) throw Error(ErrorCode::kIo, "cannot write " + md_file.string());
+}
+
+}  // namespace forcefield::demo
