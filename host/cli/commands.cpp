@@ -11,7 +11,7 @@ std::string usage() {
          "  devices   list Vulkan devices, their type, driver and the limits forcefield uses\n"
          "  fuse      fuse a TUM-layout depth dataset into a TSDF volume (tsdf.npy, weight.npy)\n"
          "  query     force vectors and their wrench at control points of a fused volume\n"
-         "  demo      fuse a small built-in synthetic scene and report its accuracy\n"
+         "  demo      the paper's validation experiment: merging schemes vs analytic and twin, figures\n"
          "  render    ray-cast a scene file (JSON) into a depth dataset that 'fuse' reads\n"
          "  simulate  closed-loop arm + haptics simulation in a fused scene, forces off and on\n"
          "\n"
