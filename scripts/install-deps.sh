@@ -7,7 +7,7 @@ packages=(
   libvulkan-dev mesa-vulkan-drivers vulkan-validationlayers vulkan-tools glslang-tools
   libeigen3-dev libglm-dev libspdlog-dev libfmt-dev nlohmann-json3-dev
   libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev
-  libgtest-dev libbenchmark-dev python3-numpy
+  libgtest-dev libbenchmark-dev python3-numpy python3-open3d
 )
 # Optional peers for the benchmarks (issue: benchmarks); the suite builds without them.
 if [[ "${FORCEFIELD_WITH_PEERS:-0}" == "1" ]]; then
