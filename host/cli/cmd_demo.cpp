@@ -25,7 +25,7 @@ int cmd_demo(const std::vector<std::string>& argv) {
   args.option("resolution", "N", "N^3 voxels over 1.2 m (default 512, the paper's; 128 with --quick)");
   args.option("frames", "N", "fuse N evenly spaced poses of the trajectory (default all 30; 10 with --quick)");
   args.flag("no-noise", "the schemes fuse noise-free depth too (a check of the pipeline)");
-  args.flag("write-volumes", "write each volume to DIR/volumes/<scheme>/ (1 GiB each at 512^3)");
+  args.flag("no-volumes", "do not write each volume to DIR/volumes/<scheme>/ (1 GiB each at 512^3, 8 GiB in all)");
   args.flag("no-datasets", "do not write the rendered datasets DIR/dataset and DIR/dataset_twin");
   args.option("device", "SUBSTRING", "use the Vulkan device whose name contains SUBSTRING (or FORCEFIELD_DEVICE)");
   args.flag("validate", "enable the Khronos validation layer (or FORCEFIELD_VALIDATION=1)");
@@ -41,7 +41,7 @@ int cmd_demo(const std::vector<std::string>& argv) {
     options.frames = static_cast<int>(*frames);
   }
   options.noise = !args.has("no-noise");
-  options.write_volumes = args.has("write-volumes");
+  options.write_volumes = !args.has("no-volumes");
   options.write_datasets = !args.has("no-datasets");
   if (options.scene_file && !std::filesystem::exists(*options.scene_file)) {
     throw Error(ErrorCode::kIo, "--scene: " + options.scene_file->string() + " does not exist");

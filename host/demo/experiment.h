@@ -13,7 +13,7 @@
 // noise: the same scheme is also fused from the noise-free frames in a box around the cylinder
 // (cheap: the box has the full volume's voxel grid), and the noisy and noise-free volumes are
 // compared voxel by voxel. Outputs: results.csv, report.md, fig_slices.png, fig_forces.png,
-// the datasets and (with --quick or --write-volumes) each volume as `forcefield fuse` writes it.
+// the datasets and (unless --no-volumes) each volume as `forcefield fuse` writes it.
 //
 // Frames and units: world frame W with z up, the table top at z = 0 and the cylinder's axis on
 // the z axis; metres; forces are Ψ(1/d) in 1/m (forcefield/force.h).
@@ -106,7 +106,7 @@ struct DemoOptions {
   std::optional<int64_t> resolution;               // overrides the voxels per edge
   std::optional<int> frames;                       // overrides the frame count (evenly spaced poses)
   bool noise = true;            // false: the schemes also fuse noise-free depth
-  bool write_volumes = false;   // write each volume (always with quick)
+  bool write_volumes = true;    // write each volume (always with quick)
   bool write_datasets = true;   // write the rendered datasets (dataset/, dataset_twin/)
   bool show_progress = true;    // progress lines on stderr
   ForceParams force;            // the force query (defaults: n = 3, s = 2, the paper's)

@@ -663,8 +663,8 @@ void write_report_md(const std::filesystem::path& md_file, const DemoResult& r, 
   if (options.quick || options.write_volumes) {
     line("* `volumes/<scheme>/`: each volume as `forcefield fuse` writes it (tsdf.npy, weight.npy, volume.json).");
   } else {
-    line("* Volumes: not written in a full run (8 × 1 GiB); pass `--write-volumes` to write them to `volumes/<scheme>/`, "
-         "or run `forcefield fuse` on `dataset/`. `--quick` always writes them.");
+    line("* Volumes: not written (`--no-volumes`); run `forcefield fuse` on `dataset/` to rebuild any of them. "
+         "`--quick` always writes them.");
   }
   if (md_file.has_parent_path()) std::filesystem::create_directories(md_file.parent_path());
   std::ofstream out(md_file);
