@@ -107,12 +107,7 @@ void CpuTsdfVolume::integrate(const DepthImage& depth, const Intrinsics& K, cons
 
 VolumeData CpuTsdfVolume::read(const std::array<int64_t, 3>& origin, const std::array<int64_t, 3>& dims) const {
   validate_box(config_, origin, dims);
-  VolumeData out;
-  out.origin = origin;
-  out.dims = dims;
-  const size_t count = static_cast<size_t>(dims[0] * dims[1] * dims[2]);
-  out.tsdf_m.resize(count);
-  out.weight.resize(count);
+  VolumeData out = VolumeData::box(origin, dims);
   for (int64_t i = 0; i < dims[0]; ++i) {
     for (int64_t j = 0; j < dims[1]; ++j) {
       for (int64_t k = 0; k < dims[2]; ++k) {

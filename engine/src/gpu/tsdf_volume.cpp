@@ -213,12 +213,7 @@ void TsdfVolume::integrate(const DepthImage& depth, const Intrinsics& K, const E
 VolumeData TsdfVolume::read(const std::array<int64_t, 3>& origin, const std::array<int64_t, 3>& dims) const {
   validate_box(config_, origin, dims);
   Impl& impl = *impl_;
-  VolumeData out;
-  out.origin = origin;
-  out.dims = dims;
-  const size_t count = static_cast<size_t>(dims[0] * dims[1] * dims[2]);
-  out.tsdf_m.resize(count);
-  out.weight.resize(count);
+  VolumeData out = VolumeData::box(origin, dims);
   const uint64_t row_bytes = static_cast<uint64_t>(dims[2]) * kBytesPerVoxel;  // contiguous along k
   const uint64_t box_plane_bytes = row_bytes * static_cast<uint64_t>(dims[1]);
   const uint64_t chunk_bytes = std::max(kReadbackChunkBytes, box_plane_bytes);
