@@ -19,6 +19,16 @@ enum class MergeScheme : uint32_t {
   kExp = 2,      // eq. 1 with the observation weight of eq. 5 (see docs/merging.md)
 };
 
+/// How each voxel is stored on the device (see forcefield/voxel_codec.h for the exact encoding).
+enum class VoxelStorage : uint32_t {
+  kFloat32 = 0,    // (tsdf_m, weight) as two floats: 8 bytes per voxel
+  kCompact16 = 1,  // one uint32: int16 tsdf/μ (snorm, low half) | float16 weight (high half): 4 bytes
+};
+
+/// "float32" | "compact16"; throws Error{kInvalidArgument} otherwise.
+VoxelStorage parse_voxel_storage(std::string_view name);
+const char* to_string(VoxelStorage storage) noexcept;
+
 /// "average" | "minimum" | "exp"; throws Error{kUnknownMergeScheme} otherwise.
 MergeScheme parse_merge_scheme(std::string_view name);
 const char* to_string(MergeScheme scheme) noexcept;
@@ -31,6 +41,7 @@ struct VolumeConfig {
   MergeScheme merge = MergeScheme::kAverage;
   double exp_n = 3.0;                              // n of eq. 5 (used by kExp), paper's best
   double max_weight = 0.0;                         // cap on the accumulated weight; 0 = no cap
+  VoxelStorage storage = VoxelStorage::kFloat32;   // device storage of each voxel
 
   int64_t voxel_count() const { return dims[0] * dims[1] * dims[2]; }
   Eigen::Vector3d voxel_center_m(int64_t i, int64_t j, int64_t k) const {
