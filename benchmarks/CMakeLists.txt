@@ -8,48 +8,78 @@ foreach(src ${FORCEFIELD_BENCH_SOURCES})
 endforeach()
 
 # bench_fusion: the fusion-throughput suite. Its peers are optional: each is compiled in only when
-# its headers (and library) are found here, and the suite reports "skipped: not built" otherwise.
+# its headers and library are found here (Debian: libopencv-contrib-dev, libopen3d-dev; installed by
+# FORCEFIELD_WITH_PEERS=1 scripts/install-deps.sh), and the suite reports "skipped: not built"
+# otherwise. -DFORCEFIELD_BENCH_KINFU=OFF / -DFORCEFIELD_BENCH_OPEN3D=OFF leave a peer out even when
+# it is installed; pointing FORCEFIELD_KINFU_INCLUDE_DIR or FORCEFIELD_OPEN3D_INCLUDE_DIR at a folder
+# without the headers does the same (the header is checked, not just the variable).
+option(FORCEFIELD_BENCH_KINFU "bench_fusion: build the OpenCV kinfu peer when found" ON)
+option(FORCEFIELD_BENCH_OPEN3D "bench_fusion: build the Open3D peers when found" ON)
 if(TARGET bench_fusion)
   target_compile_definitions(bench_fusion PRIVATE FORCEFIELD_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 
   # OpenCV's KinectFusion TSDF volume (Debian libopencv-contrib-dev: opencv2/rgbd, libopencv_rgbd).
-  find_path(FORCEFIELD_KINFU_INCLUDE_DIR opencv2/rgbd/volume.hpp
-            HINTS ${OpenCV_INCLUDE_DIRS} PATH_SUFFIXES opencv4)
-  find_library(FORCEFIELD_OPENCV_RGBD_LIBRARY opencv_rgbd)
-  if(FORCEFIELD_KINFU_INCLUDE_DIR AND FORCEFIELD_OPENCV_RGBD_LIBRARY)
+  set(forcefield_kinfu OFF)
+  set(forcefield_kinfu_why "opencv2/rgbd/volume.hpp or libopencv_rgbd not found")
+  if(FORCEFIELD_BENCH_KINFU)
+    find_path(FORCEFIELD_KINFU_INCLUDE_DIR opencv2/rgbd/volume.hpp
+              HINTS ${OpenCV_INCLUDE_DIRS} PATH_SUFFIXES opencv4)
+    find_library(FORCEFIELD_OPENCV_RGBD_LIBRARY opencv_rgbd)
+    if(FORCEFIELD_KINFU_INCLUDE_DIR AND EXISTS "${FORCEFIELD_KINFU_INCLUDE_DIR}/opencv2/rgbd/volume.hpp"
+       AND FORCEFIELD_OPENCV_RGBD_LIBRARY AND EXISTS "${FORCEFIELD_OPENCV_RGBD_LIBRARY}")
+      set(forcefield_kinfu ON)
+    endif()
+  else()
+    set(forcefield_kinfu_why "FORCEFIELD_BENCH_KINFU=OFF")
+  endif()
+  if(forcefield_kinfu)
     message(STATUS "bench_fusion: peer opencv-kinfu enabled (${FORCEFIELD_OPENCV_RGBD_LIBRARY})")
     target_compile_definitions(bench_fusion PRIVATE FORCEFIELD_HAVE_KINFU=1)
     target_include_directories(bench_fusion SYSTEM PRIVATE ${FORCEFIELD_KINFU_INCLUDE_DIR})
     target_link_libraries(bench_fusion PRIVATE ${FORCEFIELD_OPENCV_RGBD_LIBRARY})
   else()
-    message(STATUS "bench_fusion: peer opencv-kinfu not built (opencv2/rgbd/volume.hpp or libopencv_rgbd not found)")
-    target_compile_definitions(bench_fusion PRIVATE FORCEFIELD_HAVE_KINFU=0)
+    message(STATUS "bench_fusion: peer opencv-kinfu not built (${forcefield_kinfu_why})")
+    target_compile_definitions(bench_fusion PRIVATE FORCEFIELD_HAVE_KINFU=0
+                               FORCEFIELD_KINFU_NOT_BUILT="${forcefield_kinfu_why}")
   endif()
 
   # Open3D's legacy TSDF integration (Debian libopen3d-dev): UniformTSDFVolume, ScalableTSDFVolume.
   # Found by header and library rather than find_package(Open3D): its exported targets only add the
   # include dir, Eigen and fmt (both linked here already), and a partial install of them makes
   # find_package fail the whole configure.
-  find_path(FORCEFIELD_OPEN3D_INCLUDE_DIR open3d/pipelines/integration/UniformTSDFVolume.h)
-  find_library(FORCEFIELD_OPEN3D_LIBRARY NAMES Open3D)
-  set(forcefield_open3d_link "")
-  if(FORCEFIELD_OPEN3D_INCLUDE_DIR AND FORCEFIELD_OPEN3D_LIBRARY)
-    set(forcefield_open3d_link ${FORCEFIELD_OPEN3D_LIBRARY})
-  endif()
-  if(forcefield_open3d_link)
-    message(STATUS "bench_fusion: peers open3d-uniform, open3d-scalable enabled (${forcefield_open3d_link})")
-    target_compile_definitions(bench_fusion PRIVATE FORCEFIELD_HAVE_OPEN3D=1)
-    target_include_directories(bench_fusion SYSTEM PRIVATE ${FORCEFIELD_OPEN3D_INCLUDE_DIR})
-    target_link_libraries(bench_fusion PRIVATE ${forcefield_open3d_link})
-    # Open3D parallelises with OpenMP: link it so the suite can give Open3D the same thread count.
-    find_package(OpenMP COMPONENTS CXX QUIET)
-    if(OpenMP_CXX_FOUND)
-      target_compile_definitions(bench_fusion PRIVATE FORCEFIELD_HAVE_OPENMP=1)
-      target_link_libraries(bench_fusion PRIVATE OpenMP::OpenMP_CXX)
+  set(forcefield_open3d OFF)
+  set(forcefield_open3d_why "open3d/pipelines/integration/UniformTSDFVolume.h or libOpen3D not found")
+  if(FORCEFIELD_BENCH_OPEN3D)
+    find_path(FORCEFIELD_OPEN3D_INCLUDE_DIR open3d/pipelines/integration/UniformTSDFVolume.h)
+    find_library(FORCEFIELD_OPEN3D_LIBRARY NAMES Open3D)
+    if(FORCEFIELD_OPEN3D_INCLUDE_DIR
+       AND EXISTS "${FORCEFIELD_OPEN3D_INCLUDE_DIR}/open3d/pipelines/integration/UniformTSDFVolume.h"
+       AND FORCEFIELD_OPEN3D_LIBRARY AND EXISTS "${FORCEFIELD_OPEN3D_LIBRARY}")
+      set(forcefield_open3d ON)
     endif()
   else()
-    message(STATUS "bench_fusion: peers open3d-uniform, open3d-scalable not built (Open3D headers or library not found)")
-    target_compile_definitions(bench_fusion PRIVATE FORCEFIELD_HAVE_OPEN3D=0)
+    set(forcefield_open3d_why "FORCEFIELD_BENCH_OPEN3D=OFF")
+  endif()
+  if(forcefield_open3d)
+    target_compile_definitions(bench_fusion PRIVATE FORCEFIELD_HAVE_OPEN3D=1)
+    target_include_directories(bench_fusion SYSTEM PRIVATE ${FORCEFIELD_OPEN3D_INCLUDE_DIR})
+    target_link_libraries(bench_fusion PRIVATE ${FORCEFIELD_OPEN3D_LIBRARY})
+    # Open3D's legacy integration parallelises with OpenMP (Debian's libOpen3D links libgomp): link
+    # the same runtime so the suite can give Open3D the same thread count (omp_set_num_threads).
+    find_package(OpenMP COMPONENTS CXX QUIET)
+    if(OpenMP_CXX_FOUND)
+      set(forcefield_open3d_threads "threads set with OpenMP ${OpenMP_CXX_VERSION}")
+      target_compile_definitions(bench_fusion PRIVATE FORCEFIELD_HAVE_OPENMP=1)
+      target_link_libraries(bench_fusion PRIVATE OpenMP::OpenMP_CXX)
+    else()
+      set(forcefield_open3d_threads "OpenMP not found: Open3D keeps its default thread count")
+    endif()
+    message(STATUS "bench_fusion: peers open3d-uniform, open3d-scalable enabled (${FORCEFIELD_OPEN3D_LIBRARY}; "
+                   "${forcefield_open3d_threads})")
+  else()
+    message(STATUS "bench_fusion: peers open3d-uniform, open3d-scalable not built (${forcefield_open3d_why})")
+    target_compile_definitions(bench_fusion PRIVATE FORCEFIELD_HAVE_OPEN3D=0
+                               FORCEFIELD_OPEN3D_NOT_BUILT="${forcefield_open3d_why}")
   endif()
 
   # CI smoke run: tiny sizes, few frames, validation on, no timing assertions. It lives here rather

@@ -7,7 +7,7 @@
 // vkCmdCopyBuffer on the device). It writes bench.json (every figure) and bench.md (the tables).
 //
 //   bench_fusion [--out DIR] [--quick] [--sizes 128,256,512] [--frames N] [--cpu-frames N]
-//                [--device SUBSTRING] [--peers LIST] [--validate]
+//                [--device SUBSTRING] [--peers LIST] [--validate] [--render-from bench.json]
 //
 // It never asserts a timing. It exits 1 when a volume fails its verification (that engine is then
 // not timed), when a built peer raises an error, when a Vulkan validation message was recorded, or
@@ -29,6 +29,10 @@
 // on its own. "wall" is host steady_clock around the engine's integrate call, submit to
 // completion (for ours: validation, the depth upload into mapped memory, record, submit, fence
 // wait). "gpu" is TsdfVolume::last_integration_gpu_ms() (timestamps around the dispatches).
+// Peers: their integrate call alone (Peer::timed_call says what it includes); their inputs
+// (kinfu's cv::Mat, Open3D's RGBDImage) are built untimed in Peer::create(), and Open3D's
+// RGBDImage construction is timed separately for the record. The peers run in the average case
+// of each size only (they have no other merge rule); the tables compare every scheme with it.
 // Figures are medians over frames; the JSON keeps every frame.
 //
 // ---- Touched voxels and the bytes model ---------------------------------------------------------
@@ -36,8 +40,8 @@
 // camera, inside the image, valid depth, sdf ≥ −μ). Measured for ours on the GPU: read the volume
 // back before and after the last verification frame and count voxels whose weight changed (every
 // scheme adds a positive weight to each observed voxel, no cap). Measured the same way on the CPU
-// reference's own volume. Peers use the CPU reference's fraction of the same frame (their own
-// validity tests differ slightly: bilinear depth in kinfu, block allocation in Scalable).
+// reference's own volume, and on Open3D's own voxels (Uniform and Scalable expose them). kinfu
+// (no voxel access) uses the CPU reference's fraction of the same frame.
 // Effective bytes per frame = touched voxels × (bytes read + written per touched voxel) + one read
 // of the depth image (640·480·4 B). Per touched voxel: ours 8 B read + 8 B written (float tsdf,
 // weight); CPU reference 16 + 16 (double, double); kinfu 2 + 2 (int8 tsdf, uint8 weight); Open3D
@@ -62,36 +66,48 @@
 //    are observed with |Δtsdf| ≤ 1e-4 m and |Δweight| ≤ 1e-4·max(1, w). ≥ 99.8 % of all voxels
 //    must agree (the rest: float vs double at pixel boundaries and at sdf = −μ).
 //  * peers: the surface points they extract (kinfu fetchPointsNormals, Open3D ExtractPointCloud)
-//    must lie on the analytic surface: ≥ 100 points, median |d| ≤ ¼ voxel (a voxel-convention
-//    mismatch of half a voxel fails it; the per-axis offsets in the JSON say which axis).
+//    must lie on the analytic surface: ≥ 100 points, median |d| ≤ ¼ voxel (half a voxel between
+//    where a peer samples a voxel and where it reports it fails it; the per-axis offsets in the
+//    JSON say which axis; a self-consistently shifted grid passes it, the voxel check does not).
+//  * Open3D's voxels, read onto our grid (Uniform: all; Scalable: its allocated blocks, when its
+//    world-anchored grid coincides with ours), vs the CPU reference's on the same V frames (the
+//    average case): a voxel agrees when both leave it unobserved, or both observe it with the same
+//    weight and |Δtsdf| ≤ 0.2 mm. Pass: ≥ 98 % of the band (reference |tsdf| < μ) agrees, ≥ 99 %
+//    of the voxels both observed equally often, ≥ 99 % coverage of the reference's |tsdf| ≤ μ/2
+//    voxels, and for Uniform ≥ 99 % of every voxel either observed. Negative controls run while
+//    writing this (not part of the suite): Uniform's origin moved by s/2 along x passes the surface
+//    check (a self-consistent grid) but fails the band (9.8 % agree at 128³, 13.4 % at 512³); Scalable read one voxel off
+//    fails it (8 %); extrinsic = T_W_C instead of T_C_W fails both checks for both.
+//    Kinfu exposes no voxels: surface points only.
 //
 // ---- Conventions mapped for the peers -----------------------------------------------------------
-//  pose:   ours takes T_W_C (camera → world); kinfu's cameraPose is camera → world too (Matx44f
-//          of T_W_C); Open3D's extrinsic is world → camera (T_C_W = T_W_C⁻¹).
+// kConventionsMarkdown (bench.md's last section, and docs/bench.md) is the full list. In short:
+//  pose:   ours and kinfu camera → world (T_W_C); Open3D's extrinsic world → camera (T_C_W).
 //  depth:  metres, float, invalid = 0 (what our upload also maps NaN/±inf/≤ min/> max to):
-//          kinfu gets a CV_32FC1 Mat with depthFactor 1; Open3D a 1-channel 4-byte Image (the
-//          float path, no depth_scale applied), with an unused 3×8-bit colour image (NoColor).
+//          kinfu a CV_32FC1 Mat with depthFactor 1; Open3D an RGBDImage from
+//          CreateFromColorAndDepth(dummy 3×8-bit colour, float depth, depth_scale 1, depth_trunc
+//          3.0 m + 1 ulp), NoColor volumes. Built untimed in Peer::create().
 //  truncation: μ = 0.15 m everywhere. Ours stores metres clamped to ≤ μ and skips sdf < −μ;
-//          kinfu and Open3D store sdf/μ clamped to ≤ 1 and skip sdf < −μ (kinfu as int8).
-//  voxel centre: ours min_corner + s·(i + ½); Open3D Uniform identical (origin = min corner, it
-//          adds half a voxel). kinfu 4.6's CPU integration samples voxel (i, j, k) at
-//          pose·(s·(i, j, k + 1)) (its z loop adds the step before use), so its volume pose is a pure
-//          translation to min_corner + s·(½, ½, −½); its fetchPointsNormals reports voxel (i, j, k)
-//          at pose·(s·(i + ½, j + ½, k + ½)), so the check moves those points by s·(−½, −½, +½).
-//          Both found with the check's per-axis offsets. Storage order: all C order, z (k) fastest.
-//  projection: ours and Open3D nearest pixel (Open3D floor(u + ½) with its own border margin);
-//          kinfu bilinear depth interpolation. sdf: ours (d − z)·‖p_C‖/z per voxel; kinfu and
-//          Open3D (d − z)·(per-pixel ray-length factor).
+//          Open3D (sdf_trunc = μ) skips sdf ≤ −μ, stores min(1, sdf/μ); kinfu (truncDist = μ,
+//          internally max(μ, 2.1 voxels)) skips sdf < −μ, stores min(1, sdf/μ) as int8.
+//  voxel centre: ours min_corner + s·(i + ½); Open3D Uniform identical (origin = min corner);
+//          Open3D Scalable is anchored at the world origin (s·(g + ½)) and coincides with ours when
+//          min_corner/s is integral (N divisible by 4 here); kinfu 4.6's CPU integration samples
+//          voxel (i, j, k) at pose·(s·(i, j, k + 1)), so its volume pose is a translation to
+//          min_corner + s·(½, ½, −½) and its fetchPointsNormals points are moved by s·(−½, −½, +½).
+//  projection: ours and Open3D nearest pixel; kinfu bilinear depth. sdf: ours (d − z)·‖p_C‖/z per
+//          voxel; Open3D the pixel's ray-length factor; kinfu (SIMD path) the voxel's.
 //  merge:  kinfu and Open3D only have the running average (weight 1 per observation; kinfu caps
-//          the uint8 weight at 255, more than the frames used); they run in the "average" cases
-//          only. Ratios against them in the other schemes use their average run (marked).
-//  extent: Uniform and kinfu cover exactly our cube. Scalable is unbounded: it is given depth
-//          images with the pixels whose back-projected point lies outside the cube grown by μ
-//          set to 0, so it allocates blocks for the same region (it only ever touches blocks
-//          near surface points, so this drops nothing inside the cube).
+//          the uint8 weight at 254, more than the frames used; Open3D does not cap); they run in
+//          the "average" case of each size, and every scheme of ours is compared with that run.
+//  extent: Uniform and kinfu cover exactly our cube. Scalable is unbounded: its depth has the
+//          pixels whose back-projected point lies outside the cube grown by μ set to 0.
 //  threads: lavapipe uses LP_NUM_THREADS (default: all cores); kinfu (cv::setNumThreads) and
-//          Open3D (omp_set_num_threads / OMP_NUM_THREADS) are given that same count; the CPU
-//          reference is single-threaded. kinfu runs with OpenCL off (cv::ocl::setUseOpenCL).
+//          Open3D (OMP_NUM_THREADS set in-process + omp_set_num_threads: its loops take
+//          num_threads(EstimateMaxThreads()), the physical core count unless that variable is set)
+//          get that count; the CPU reference is single-threaded. kinfu runs with OpenCL off.
+//  reset:  Open3D 0.16's UniformTSDFVolume::Reset() clears its voxel vector (a following Integrate
+//          writes past it), so its reset is a new volume.
 #include <algorithm>
 #include <barrier>
 #include <chrono>
@@ -140,6 +156,12 @@
 #ifndef FORCEFIELD_HAVE_OPENMP
 #define FORCEFIELD_HAVE_OPENMP 0
 #endif
+#ifndef FORCEFIELD_KINFU_NOT_BUILT
+#define FORCEFIELD_KINFU_NOT_BUILT "headers not found at configure time"
+#endif
+#ifndef FORCEFIELD_OPEN3D_NOT_BUILT
+#define FORCEFIELD_OPEN3D_NOT_BUILT "headers not found at configure time"
+#endif
 #ifndef FORCEFIELD_SOURCE_DIR
 #define FORCEFIELD_SOURCE_DIR "."
 #endif
@@ -156,6 +178,7 @@
 #include <open3d/geometry/RGBDImage.h>
 #include <open3d/pipelines/integration/ScalableTSDFVolume.h>
 #include <open3d/pipelines/integration/UniformTSDFVolume.h>
+#include <open3d/utility/Parallel.h>
 #if __has_include(<open3d/Open3DConfig.h>)
 #include <open3d/Open3DConfig.h>
 #endif
@@ -208,6 +231,14 @@ constexpr double kMinAgreeFraction = 0.998;
 constexpr double kMinSignAgreement = 0.90;           // CPU reference vs the analytic scene
 constexpr int64_t kAnalyticSamples = 1000000;
 constexpr int64_t kMinSurfacePoints = 100;
+// Peer voxels vs the CPU reference (Open3D, whose grid coincides with ours): float vs double,
+// Open3D's ray-length factor of the pixel instead of the voxel's ray (≤ 0.1 mm at |sdf| ≤ μ) and
+// its incremental float walk along z. A half-voxel grid offset moves |Δ| by up to s/2 (≥ 1.2 mm at
+// 512³) in the band and fails it.
+constexpr double kPeerAgreeToleranceM = 2e-4;
+constexpr double kPeerMinAgreeObserved = 0.99;     // of the voxels either engine observed
+constexpr double kPeerMinAgreeBand = 0.98;         // of the voxels with |tsdf| < μ (not clamped)
+constexpr double kPeerMinCoverage = 0.99;          // of the reference's voxels with |tsdf| ≤ μ/2
 constexpr uint64_t kHostCopyBytes = 256ull << 20;    // per array
 constexpr uint64_t kDeviceCopyBytes = 128ull << 20;
 constexpr int kCopyRepeats = 5;
@@ -254,6 +285,7 @@ struct Options {
   std::string device;
   std::set<std::string> peers{kPeerKinfu, kPeerO3dUniform, kPeerO3dScalable};
   bool validate = false;
+  std::filesystem::path render_from;  // --render-from: only rewrite bench.md from this bench.json
   std::string command_line;
 };
 
@@ -269,7 +301,8 @@ void usage(FILE* to) {
                "  --device SUBSTRING  Vulkan device whose name contains SUBSTRING\n"
                "  --peers LIST        optional peers: kinfu,open3d-uniform,open3d-scalable, all or none\n"
                "                      (default all; our CPU reference always runs)\n"
-               "  --validate          enable the Khronos validation layer (or FORCEFIELD_VALIDATION=1)\n",
+               "  --validate          enable the Khronos validation layer (or FORCEFIELD_VALIDATION=1)\n"
+               "  --render-from FILE  run nothing: write bench.md into --out from an earlier run's bench.json\n",
                kMaxFrames);
 }
 
@@ -345,6 +378,8 @@ bool parse_options(int argc, char** argv, Options& o) {
           throw ff::Error(ff::ErrorCode::kInvalidArgument, "--peers: unknown peer '" + p + "'");
         }
       }
+    } else if (arg == "--render-from") {
+      o.render_from = value();
     } else if (arg == "--validate") {
       o.validate = true;
     } else {
@@ -689,6 +724,95 @@ json surface_points_check(const std::vector<Eigen::Vector3d>& points, const ff::
   return j;
 }
 
+// A peer's voxels on our grid (where its grid coincides with ours): what the voxel check reads.
+struct PeerVoxels {
+  ff::VolumeData data;          // tsdf_m in metres (the peer's sdf/μ × μ), weight (0 = not observed)
+  std::vector<uint8_t> stored;  // 1 where the peer holds the voxel (dense: all; Scalable: allocated blocks)
+  int64_t stored_inside = 0;    // voxels the peer holds inside our cube
+  int64_t stored_outside = 0;   // voxels it holds outside (Scalable only; not compared)
+  // Sparse (Scalable): each frame updates only the blocks near that frame's surface points, so a
+  // free-space voxel of a block one frame skips legitimately misses that observation.
+  bool sparse = false;
+};
+
+// The peer's voxels against the CPU reference's on the same V frames (average scheme). A voxel the
+// peer stores agrees when both leave it unobserved, or both observe it with the same weight and
+// |Δtsdf| ≤ kPeerAgreeToleranceM. Judged: agreement in the band (reference observed, |tsdf| < μ:
+// not clamped, so a grid offset or a wrong pose shows), agreement of the voxels both observed the
+// same number of times, coverage (the reference's voxels with |tsdf| ≤ μ/2 the peer observed: a
+// sparse peer that skipped blocks fails it) and, for a dense peer, agreement over every voxel
+// either observed (a sparse one skips free space by design: reported, not judged).
+json peer_voxel_check(const PeerVoxels& p, const ff::VolumeData& ref, const ff::VolumeConfig& c, bool& passed) {
+  const double mu = c.truncation_distance_m;
+  int64_t observed_either = 0, agree_observed = 0, band = 0, agree_band = 0, weight_mismatch = 0;
+  int64_t peer_only = 0, ref_only = 0, cover_ref = 0, cover_peer = 0, same_weight = 0, same_weight_agree = 0;
+  double max_band_diff = 0;
+  std::vector<float> band_diff;
+  for (size_t v = 0; v < ref.weight.size(); ++v) {
+    const bool r_obs = ref.weight[v] > 0, p_obs = p.data.weight[v] > 0;
+    if (r_obs && std::abs(ref.tsdf_m[v]) <= 0.5 * mu) {
+      ++cover_ref;
+      cover_peer += p_obs;
+    }
+    if (!p.stored[v] || !(r_obs || p_obs)) continue;
+    ++observed_either;
+    const double diff = std::abs(double(p.data.tsdf_m[v]) - double(ref.tsdf_m[v]));
+    const bool same_w = std::abs(double(p.data.weight[v]) - double(ref.weight[v])) <=
+                        kAgreeWeightRelTolerance * std::max(1.0, double(ref.weight[v]));
+    const bool ok = r_obs && p_obs && same_w && diff <= kPeerAgreeToleranceM;
+    agree_observed += ok;
+    peer_only += p_obs && !r_obs;
+    ref_only += r_obs && !p_obs;
+    weight_mismatch += r_obs && p_obs && !same_w;
+    if (r_obs && p_obs && same_w) {
+      ++same_weight;
+      same_weight_agree += ok;
+    }
+    if (r_obs && std::abs(ref.tsdf_m[v]) < mu * (1 - 1e-6)) {
+      ++band;
+      agree_band += ok;
+      if (p_obs) {
+        band_diff.push_back(static_cast<float>(diff));
+        max_band_diff = std::max(max_band_diff, diff);
+      }
+    }
+  }
+  double median_band_diff = NAN;
+  if (!band_diff.empty()) {
+    auto mid = band_diff.begin() + static_cast<std::ptrdiff_t>(band_diff.size() / 2);
+    std::nth_element(band_diff.begin(), mid, band_diff.end());
+    median_band_diff = *mid;
+  }
+  json j;
+  j["method"] = "the peer's voxels on our grid vs the CPU reference's (same frames), voxels the peer stores";
+  j["stored_voxels_inside_cube"] = p.stored_inside;
+  j["stored_voxels_outside_cube"] = p.stored_outside;
+  j["observed_either"] = observed_either;
+  j["agree_fraction_observed"] = observed_either ? to_d(agree_observed) / to_d(observed_either) : 0.0;
+  j["band_voxels"] = band;
+  j["band_definition"] = "reference observed, |tsdf| < mu (not clamped)";
+  j["agree_fraction_band"] = band ? to_d(agree_band) / to_d(band) : 0.0;
+  j["median_abs_diff_band_m"] = std::isfinite(median_band_diff) ? json(median_band_diff) : json(nullptr);
+  j["max_abs_diff_band_m"] = max_band_diff;
+  j["peer_only_observed"] = peer_only;
+  j["reference_only_observed"] = ref_only;
+  j["weight_mismatch"] = weight_mismatch;
+  j["both_observed_same_weight"] = same_weight;
+  j["agree_fraction_same_weight"] = same_weight ? to_d(same_weight_agree) / to_d(same_weight) : 0.0;
+  j["sparse"] = p.sparse;
+  j["coverage_definition"] = "reference observed, |tsdf| <= mu/2";
+  j["coverage"] = cover_ref ? to_d(cover_peer) / to_d(cover_ref) : 0.0;
+  j["tolerance_m"] = kPeerAgreeToleranceM;
+  j["criteria"] = std::string("agree_fraction_band >= 0.98, agree_fraction_same_weight >= 0.99, coverage >= 0.99") +
+                  (p.sparse ? " (sparse: agree_fraction_observed reported, not judged)" : ", agree_fraction_observed >= 0.99");
+  passed = observed_either > 0 && band > 0 && same_weight > 0 && to_d(agree_band) >= kPeerMinAgreeBand * to_d(band) &&
+           to_d(same_weight_agree) >= kPeerMinAgreeObserved * to_d(same_weight) &&
+           to_d(cover_peer) >= kPeerMinCoverage * to_d(cover_ref) &&
+           (p.sparse || to_d(agree_observed) >= kPeerMinAgreeObserved * to_d(observed_either));
+  j["passed"] = passed;
+  return j;
+}
+
 // ---- metrics -----------------------------------------------------------------------------------
 struct Limits {
   double host_copy_1t_gbps = 0, host_copy_all_gbps = 0, device_copy_gbps = 0;
@@ -744,17 +868,26 @@ void time_frames(const std::string& label, int n, const std::function<void(size_
 }
 
 // ---- peers -------------------------------------------------------------------------------------
-// A peer fuses the workload's frames into a volume of a given config; the harness times it.
+// A peer fuses the workload's frames into a volume of a given config; the harness verifies and
+// times it. Everything a peer needs per frame that is not its integration call (input images in
+// its format, poses in its convention) is built in create(), untimed; prepare_ms_per_frame() says
+// what that costs, for the record.
 class Peer {
  public:
   virtual ~Peer() = default;
   virtual void create(const ff::VolumeConfig& config) = 0;
-  virtual void integrate(size_t frame) = 0;
-  virtual void reset() = 0;
+  virtual void integrate(size_t frame) = 0;  // the timed call
+  virtual void reset() = 0;                  // an empty volume of the same config (untimed)
   virtual std::vector<Eigen::Vector3d> surface_points() = 0;
+  // The peer's voxels on our grid, when it exposes them and its voxel centres coincide with ours
+  // (false otherwise: then only its surface points are checked).
+  virtual bool read_voxels(const ff::VolumeConfig&, PeerVoxels&) { return false; }
   virtual void destroy() = 0;
   virtual double bytes_per_touched_voxel() const = 0;
   virtual std::string description() const = 0;
+  virtual std::string timed_call() const = 0;  // what one timed frame includes
+  virtual json grid_mapping(const ff::VolumeConfig& config) const = 0;
+  virtual double prepare_ms_per_frame() const { return NAN; }
 };
 
 #if FORCEFIELD_HAVE_KINFU
@@ -762,6 +895,7 @@ class Peer {
 // Translating its pose by min corner + s·(½, ½, −½) makes that our centre. Found with the surface
 // check's per-axis offsets (OpenCV 4.6.0, Debian 4.6.0+dfsg-12).
 constexpr double kKinfuSampleShift[3] = {0.5, 0.5, -0.5};
+constexpr int kKinfuMaxWeight = 254;  // its uint8 weight: maxWeight must stay < 255
 
 // OpenCV 4.6 KinectFusion TSDF volume (cv::kinfu::Volume of VolumeType::TSDF, CPU path).
 class KinfuPeer final : public Peer {
@@ -769,7 +903,9 @@ class KinfuPeer final : public Peer {
   KinfuPeer(const Workload& w, int threads) : w_(w), threads_(threads) {
     cv::ocl::setUseOpenCL(false);  // the CPU TSDFVolume, not the OpenCL one
     cv::setNumThreads(threads);
+    cv_threads_ = cv::getNumThreads();
     for (const auto& f : w.frames) {
+      // CV_32FC1 metres with depthFactor 1: kinfu's Depth type, so integrate() converts nothing.
       depth_.push_back(cv::Mat(w.K.height, w.K.width, CV_32FC1, const_cast<float*>(f.peer_m.data())).clone());
       cv::Matx44f T = cv::Matx44f::eye();
       for (int r = 0; r < 4; ++r)
@@ -786,9 +922,8 @@ class KinfuPeer final : public Peer {
     cv::Matx44f pose = cv::Matx44f::eye();
     for (int a = 0; a < 3; ++a) pose(a, 3) = static_cast<float>(c.min_corner_m[a] + kKinfuSampleShift[a] * c.voxel_size_m);
     constexpr float kRaycastStepFactor = 0.25f;  // raycasting only; unused by integration
-    constexpr int kMaxWeight = 254;              // uint8 weight, must be < 255; more than the frames fused
     volume_ = cv::kinfu::makeVolume(cv::kinfu::VolumeType::TSDF, static_cast<float>(c.voxel_size_m), pose,
-                                    kRaycastStepFactor, static_cast<float>(c.truncation_distance_m), kMaxWeight,
+                                    kRaycastStepFactor, static_cast<float>(c.truncation_distance_m), kKinfuMaxWeight,
                                     static_cast<float>(workload::kMaxDepth_m),
                                     cv::Vec3i(static_cast<int>(c.dims[0]), static_cast<int>(c.dims[1]),
                                               static_cast<int>(c.dims[2])));
@@ -816,13 +951,26 @@ class KinfuPeer final : public Peer {
   void destroy() override { volume_ = cv::Ptr<cv::kinfu::Volume>(); }
   double bytes_per_touched_voxel() const override { return 4.0; }  // int8 tsdf + uint8 weight, read + written
   std::string description() const override {
-    return "cv::kinfu::makeVolume(VolumeType::TSDF), CPU (OpenCL off), " + std::to_string(threads_) +
-           " threads (cv::setNumThreads), OpenCV " CV_VERSION;
+    return "cv::kinfu::makeVolume(VolumeType::TSDF), CPU (OpenCL off), " + std::to_string(cv_threads_) +
+           " threads (cv::setNumThreads(" + std::to_string(threads_) + "), cv::getNumThreads() = " +
+           std::to_string(cv_threads_) + "), truncDist = mu, maxWeight " + std::to_string(kKinfuMaxWeight) +
+           ", OpenCV " CV_VERSION;
+  }
+  std::string timed_call() const override {
+    return "Volume::integrate(depth CV_32FC1 metres, depthFactor 1, cameraPose, intrinsics): the whole dense sweep";
+  }
+  json grid_mapping(const ff::VolumeConfig& c) const override {
+    return {{"voxel_centres_coincide", true},
+            {"how", "volume pose = translation to min_corner + s*(1/2, 1/2, -1/2) (its integration samples "
+                    "pose*(s*(i, j, k+1))); surface points moved by s*(-1/2, -1/2, +1/2)"},
+            {"voxel_check", "not possible: cv::kinfu::Volume exposes no voxels (surface points only)"},
+            {"truncDist_m", std::max(c.truncation_distance_m, 2.1 * c.voxel_size_m)}};
   }
 
  private:
   const Workload& w_;
   int threads_;
+  int cv_threads_ = 0;
   std::vector<cv::Mat> depth_;
   std::vector<cv::Matx44f> poses_;
   cv::kinfu::Intr intr_;
@@ -832,6 +980,12 @@ class KinfuPeer final : public Peer {
 #endif
 
 #if FORCEFIELD_HAVE_OPEN3D
+constexpr double kO3dDepthScale = 1.0;  // its depth image holds metres already (float)
+// RGBDImage::CreateFromColorAndDepth zeroes depth >= depth_trunc: just above our 3.0 m maximum.
+const double kO3dDepthTrunc_m = std::nextafter(workload::kMaxDepth_m, 2 * workload::kMaxDepth_m);
+constexpr int kO3dUnitResolution = 16;    // ScalableTSDFVolume's volume_unit_resolution (its default)
+constexpr int kO3dDepthSamplingStride = 4;  // ScalableTSDFVolume's depth_sampling_stride (its default)
+
 // Open3D 0.16 legacy integration pipeline: UniformTSDFVolume (dense) or ScalableTSDFVolume
 // (hashed blocks of 16³).
 class Open3dPeer final : public Peer {
@@ -839,29 +993,83 @@ class Open3dPeer final : public Peer {
   Open3dPeer(const Workload& w, bool scalable, int threads)
       : w_(w), scalable_(scalable), threads_(threads),
         intr_(w.K.width, w.K.height, w.K.fx, w.K.fy, w.K.cx, w.K.cy) {
+    // Open3D 0.16's integration loops are `omp parallel for num_threads(EstimateMaxThreads())`, and
+    // EstimateMaxThreads() is the number of physical cores unless OMP_NUM_THREADS (or OMP_DYNAMIC)
+    // is set, when it is omp_get_max_threads(). So: the variable for Open3D's test (libgomp read
+    // its environment at start-up already) and omp_set_num_threads for the count it then returns.
+    setenv("OMP_NUM_THREADS", std::to_string(threads).c_str(), 1);
 #if FORCEFIELD_HAVE_OPENMP
-    omp_set_num_threads(threads);
+    omp_set_num_threads(threads);  // the calling thread's nthreads ICV: Open3D runs on this thread
 #endif
-    for (const auto& f : w.frames) extrinsics_.push_back(f.T_W_C.inverse());  // world → camera
+    o3d_threads_ = open3d::utility::EstimateMaxThreads();
+    for (const auto& f : w.frames) extrinsics_.push_back(f.T_W_C.inverse());  // world → camera (T_C_W)
   }
   void create(const ff::VolumeConfig& c) override {
-    namespace integ = open3d::pipelines::integration;
+    config_ = c;
     images_.clear();
-    for (size_t f = 0; f < w_.frames.size(); ++f) images_.push_back(make_image(f, c));
+    std::vector<double> prepare_ms;
+    cropped_pixels_ = valid_pixels_ = 0;
+    for (size_t f = 0; f < w_.frames.size(); ++f) images_.push_back(make_image(f, c, prepare_ms));
+    std::sort(prepare_ms.begin(), prepare_ms.end());
+    prepare_ms_ = prepare_ms.empty() ? NAN : prepare_ms[prepare_ms.size() / 2];  // median: the first call warms up
+    make_volume();
+  }
+  void integrate(size_t f) override { volume_->Integrate(*images_[f], intr_, extrinsics_[f]); }
+  void reset() override {
     if (scalable_) {
-      volume_ = std::make_unique<integ::ScalableTSDFVolume>(c.voxel_size_m, c.truncation_distance_m,
-                                                            integ::TSDFVolumeColorType::NoColor, 16, 4);
+      volume_->Reset();  // drops every block
     } else {
-      volume_ = std::make_unique<integ::UniformTSDFVolume>(c.voxel_size_m * static_cast<double>(c.dims[0]),
-                                                           static_cast<int>(c.dims[0]), c.truncation_distance_m,
-                                                           integ::TSDFVolumeColorType::NoColor, c.min_corner_m);
+      // Open3D 0.16's UniformTSDFVolume::Reset() is voxels_.clear(): the next Integrate would write
+      // past an empty vector. A new volume is the reset (allocated and zeroed untimed, as ours).
+      volume_.reset();
+      make_volume();
     }
   }
-  void integrate(size_t f) override { volume_->Integrate(images_[f], intr_, extrinsics_[f]); }
-  void reset() override { volume_->Reset(); }
   std::vector<Eigen::Vector3d> surface_points() override {
     const auto cloud = volume_->ExtractPointCloud();
     return cloud ? cloud->points_ : std::vector<Eigen::Vector3d>{};
+  }
+  bool read_voxels(const ff::VolumeConfig& c, PeerVoxels& out) override {
+    std::array<int64_t, 3> offset{};
+    if (!grid_offset(c, offset)) return false;
+    const double mu = c.truncation_distance_m;
+    out.data = ff::VolumeData::box({0, 0, 0}, c.dims);
+    out.stored.assign(out.data.weight.size(), 0);
+    out.stored_inside = out.stored_outside = 0;
+    out.sparse = scalable_;
+    auto put = [&](int64_t i, int64_t j, int64_t k, const open3d::geometry::TSDFVoxel& vox) {
+      if (i < 0 || j < 0 || k < 0 || i >= c.dims[0] || j >= c.dims[1] || k >= c.dims[2]) {
+        ++out.stored_outside;
+        return;
+      }
+      const auto n = static_cast<size_t>(out.data.index(i, j, k));
+      out.data.tsdf_m[n] = vox.weight_ > 0 ? static_cast<float>(vox.tsdf_ * mu) : static_cast<float>(mu);
+      out.data.weight[n] = vox.weight_;
+      out.stored[n] = 1;
+      ++out.stored_inside;
+    };
+    if (!scalable_) {
+      const auto& u = static_cast<const open3d::pipelines::integration::UniformTSDFVolume&>(*volume_);
+      const int64_t r = u.resolution_;
+      for (int64_t i = 0; i < r; ++i)
+        for (int64_t j = 0; j < r; ++j)
+          for (int64_t k = 0; k < r; ++k) put(i, j, k, u.voxels_[static_cast<size_t>(u.IndexOf(int(i), int(j), int(k)))]);
+      return true;
+    }
+    // Scalable: block b holds global voxels 16·b + (0 … 15); global voxel g has its centre at
+    // s·(g + ½), ours i at min_corner + s·(i + ½), so i = g − min_corner/s = g + offset.
+    const auto& sc = static_cast<const open3d::pipelines::integration::ScalableTSDFVolume&>(*volume_);
+    for (const auto& [index, unit] : sc.volume_units_) {
+      if (!unit.volume_) continue;
+      const auto& u = *unit.volume_;
+      const int64_t r = u.resolution_;
+      for (int64_t a = 0; a < r; ++a)
+        for (int64_t b = 0; b < r; ++b)
+          for (int64_t d = 0; d < r; ++d)
+            put(index.x() * r + a + offset[0], index.y() * r + b + offset[1], index.z() * r + d + offset[2],
+                u.voxels_[static_cast<size_t>(u.IndexOf(int(a), int(b), int(d)))]);
+    }
+    return true;
   }
   void destroy() override {
     volume_.reset();
@@ -869,21 +1077,93 @@ class Open3dPeer final : public Peer {
   }
   double bytes_per_touched_voxel() const override { return 16.0; }  // float tsdf_ + weight_, read + written
   std::string description() const override {
-    std::string s = scalable_ ? "open3d::pipelines::integration::ScalableTSDFVolume (16^3 blocks, depth stride 4)"
-                              : "open3d::pipelines::integration::UniformTSDFVolume";
-    s += ", NoColor, " + std::to_string(threads_) + " OpenMP threads requested";
+    std::string s = scalable_ ? "open3d::pipelines::integration::ScalableTSDFVolume(voxel_length s, sdf_trunc mu, NoColor, "
+                                "volume_unit_resolution " + std::to_string(kO3dUnitResolution) +
+                                    ", depth_sampling_stride " + std::to_string(kO3dDepthSamplingStride) + ")"
+                              : "open3d::pipelines::integration::UniformTSDFVolume(length N*s, resolution N, sdf_trunc mu, "
+                                "NoColor, origin min_corner)";
+    s += ", " + std::to_string(o3d_threads_) + " OpenMP threads (OMP_NUM_THREADS=" + std::to_string(threads_) +
+#if FORCEFIELD_HAVE_OPENMP
+         " and omp_set_num_threads(" + std::to_string(threads_) + ")" +
+#else
+         " only: OpenMP not found at configure time" +
+#endif
+         "; open3d::utility::EstimateMaxThreads() = " + std::to_string(o3d_threads_) + ")";
+    s += ", TSDFVoxel " + std::to_string(sizeof(open3d::geometry::TSDFVoxel)) + " B";
 #ifdef OPEN3D_VERSION
     s += ", Open3D " OPEN3D_VERSION;
 #endif
     return s;
   }
+  std::string timed_call() const override {
+    return scalable_ ? "ScalableTSDFVolume::Integrate(RGBDImage, intrinsic, extrinsic): its distance-multiplier "
+                       "image, the point cloud of every 4th pixel, block lookup and allocation, and the sweep of "
+                       "every touched 16^3 block; the RGBD image construction is excluded"
+                     : "UniformTSDFVolume::Integrate(RGBDImage, intrinsic, extrinsic): its distance-multiplier "
+                       "image and the whole dense sweep; the RGBD image construction is excluded";
+  }
+  json grid_mapping(const ff::VolumeConfig& c) const override {
+    json j;
+    std::array<int64_t, 3> offset{};
+    const bool ok = grid_offset(c, offset);
+    j["voxel_centres_coincide"] = ok;
+    if (scalable_) {
+      j["how"] = "Scalable's grid is fixed at the world origin: global voxel g has its centre at s*(g + 1/2); "
+                 "it coincides with ours (min_corner + s*(i + 1/2)) when min_corner/s is an integer vector, "
+                 "then i = g - min_corner/s";
+      if (ok) j["global_voxel_of_our_voxel_0"] = {-offset[0], -offset[1], -offset[2]};
+      j["extent"] = "unbounded: depth pixels whose point lies outside the cube grown by mu are set to 0 "
+                    "(so it allocates blocks for our region only); blocks it allocates outside are not compared";
+      j["cropped_valid_pixels_fraction"] = valid_pixels_ ? to_d(cropped_pixels_) / to_d(valid_pixels_) : 0.0;
+    } else {
+      j["how"] = "origin = min_corner, length = N*s: its voxel (x, y, z) has its centre at origin + s*(x + 1/2, "
+                 "y + 1/2, z + 1/2), x-major with z fastest, exactly ours";
+    }
+    j["voxel_check"] = ok ? "every voxel it stores vs the CPU reference" : "not possible (grids differ): surface points only";
+    j["rgbd_image"] = "RGBDImage::CreateFromColorAndDepth(dummy 3x8-bit colour, float depth in metres, depth_scale " +
+                      fmt_num(kO3dDepthScale) + ", depth_trunc " + fmt_num(kO3dDepthTrunc_m) +
+                      " m, convert_rgb_to_intensity false), built before timing (median ms per frame)";
+    j["prepare_ms_per_frame"] = prepare_ms_;
+    return j;
+  }
+  double prepare_ms_per_frame() const override { return prepare_ms_; }
 
  private:
-  open3d::geometry::RGBDImage make_image(size_t f, const ff::VolumeConfig& c) const {
+  static std::string fmt_num(double v) {
+    std::ostringstream os;
+    os.precision(17);
+    os << v;
+    return os.str();
+  }
+  // The shift from Open3D's global voxel index to ours, when the grids coincide (Uniform: always,
+  // offset 0).
+  bool grid_offset(const ff::VolumeConfig& c, std::array<int64_t, 3>& offset) const {
+    offset = {0, 0, 0};
+    if (!scalable_) return true;
+    for (int a = 0; a < 3; ++a) {
+      const double g = -c.min_corner_m[a] / c.voxel_size_m;
+      offset[a] = std::llround(g);
+      if (std::abs(g - to_d(offset[a])) > 1e-6) return false;
+    }
+    return true;
+  }
+  void make_volume() {
+    namespace integ = open3d::pipelines::integration;
+    const ff::VolumeConfig& c = config_;
+    if (c.dims[0] != c.dims[1] || c.dims[0] != c.dims[2]) throw std::runtime_error("Open3D peers need a cubic volume");
+    if (scalable_) {
+      volume_ = std::make_unique<integ::ScalableTSDFVolume>(c.voxel_size_m, c.truncation_distance_m,
+                                                            integ::TSDFVolumeColorType::NoColor, kO3dUnitResolution,
+                                                            kO3dDepthSamplingStride);
+    } else {
+      volume_ = std::make_unique<integ::UniformTSDFVolume>(c.voxel_size_m * to_d(c.dims[0]), static_cast<int>(c.dims[0]),
+                                                           c.truncation_distance_m, integ::TSDFVolumeColorType::NoColor,
+                                                           c.min_corner_m);
+    }
+  }
+  std::shared_ptr<open3d::geometry::RGBDImage> make_image(size_t f, const ff::VolumeConfig& c,
+                                                         std::vector<double>& prepare_ms) {
     const Frame& fr = w_.frames[f];
-    open3d::geometry::Image depth, color;
-    depth.Prepare(w_.K.width, w_.K.height, 1, 4);
-    color.Prepare(w_.K.width, w_.K.height, 3, 1);
     std::vector<float> d = fr.peer_m;
     if (scalable_) {
       // Unbounded volume: drop the pixels whose surface point lies outside our cube grown by μ.
@@ -895,23 +1175,41 @@ class Open3dPeer final : public Peer {
         for (int u = 0; u < w_.K.width; ++u) {
           float& z = d[static_cast<size_t>(v) * static_cast<size_t>(w_.K.width) + static_cast<size_t>(u)];
           if (z <= 0) continue;
+          ++valid_pixels_;
           const Eigen::Vector3d p_C((u - w_.K.cx) / w_.K.fx * z, (v - w_.K.cy) / w_.K.fy * z, z);
           const Eigen::Vector3d p_W = fr.T_W_C.topLeftCorner<3, 3>() * p_C + fr.T_W_C.topRightCorner<3, 1>();
-          if ((p_W.array() < lo.array()).any() || (p_W.array() > hi.array()).any()) z = 0;
+          if ((p_W.array() < lo.array()).any() || (p_W.array() > hi.array()).any()) {
+            z = 0;
+            ++cropped_pixels_;
+          }
         }
       }
     }
+    // What a caller hands Open3D: a colour image (unused with NoColor, but RGBDImage has one) and
+    // a depth image in its units, made into an RGBDImage with depth_scale / depth_trunc.
+    open3d::geometry::Image depth, color;
+    depth.Prepare(w_.K.width, w_.K.height, 1, 4);
+    color.Prepare(w_.K.width, w_.K.height, 3, 1);
     std::memcpy(depth.data_.data(), d.data(), d.size() * sizeof(float));
-    return open3d::geometry::RGBDImage(color, depth);
+    const double t0 = now_ms();
+    auto rgbd = open3d::geometry::RGBDImage::CreateFromColorAndDepth(color, depth, kO3dDepthScale, kO3dDepthTrunc_m,
+                                                                     /*convert_rgb_to_intensity=*/false);
+    prepare_ms.push_back(now_ms() - t0);
+    if (!rgbd || rgbd->depth_.bytes_per_channel_ != 4) throw std::runtime_error("CreateFromColorAndDepth failed");
+    return rgbd;
   }
 
   const Workload& w_;
   bool scalable_;
   int threads_;
+  int o3d_threads_ = 0;
+  ff::VolumeConfig config_;
   open3d::camera::PinholeCameraIntrinsic intr_;
   std::vector<Eigen::Matrix4d> extrinsics_;
-  std::vector<open3d::geometry::RGBDImage> images_;
+  std::vector<std::shared_ptr<open3d::geometry::RGBDImage>> images_;
   std::unique_ptr<open3d::pipelines::integration::TSDFVolume> volume_;
+  double prepare_ms_ = NAN;
+  int64_t cropped_pixels_ = 0, valid_pixels_ = 0;
 };
 #endif
 
@@ -923,13 +1221,14 @@ struct PeerSlot {
 
 std::vector<PeerSlot> make_peers(const Options& o, const Workload& w, int threads) {
   std::vector<PeerSlot> peers;
-  auto add = [&](const char* name, bool built, const std::function<std::unique_ptr<Peer>()>& make) {
+  auto add = [&](const char* name, bool built, const std::function<std::unique_ptr<Peer>()>& make,
+                 const char* why_not_built = "") {
     PeerSlot slot;
     slot.name = name;
     if (!o.peers.count(name)) {
       slot.status = "skipped: not requested (--peers)";
     } else if (!built) {
-      slot.status = "skipped: not built (headers not found at configure time)";
+      slot.status = std::string("skipped: not built (") + why_not_built + ")";
     } else {
       try {
         slot.peer = make();
@@ -945,14 +1244,14 @@ std::vector<PeerSlot> make_peers(const Options& o, const Workload& w, int thread
 #if FORCEFIELD_HAVE_KINFU
   add(kPeerKinfu, true, [&] { return std::unique_ptr<Peer>(new KinfuPeer(w, threads)); });
 #else
-  add(kPeerKinfu, false, {});
+  add(kPeerKinfu, false, {}, FORCEFIELD_KINFU_NOT_BUILT);
 #endif
 #if FORCEFIELD_HAVE_OPEN3D
   add(kPeerO3dUniform, true, [&] { return std::unique_ptr<Peer>(new Open3dPeer(w, false, threads)); });
   add(kPeerO3dScalable, true, [&] { return std::unique_ptr<Peer>(new Open3dPeer(w, true, threads)); });
 #else
-  add(kPeerO3dUniform, false, {});
-  add(kPeerO3dScalable, false, {});
+  add(kPeerO3dUniform, false, {}, FORCEFIELD_OPEN3D_NOT_BUILT);
+  add(kPeerO3dScalable, false, {}, FORCEFIELD_OPEN3D_NOT_BUILT);
 #endif
   return peers;
 }
@@ -975,6 +1274,68 @@ const std::vector<std::string>& engine_order() {
 double jnum(const json& j, const char* key, double fallback = NAN) {
   return j.contains(key) && j[key].is_number() ? j[key].get<double>() : fallback;
 }
+
+// The conventions each peer was mapped to (bench.md's last section; docs/bench.md carries it).
+const char* const kConventionsMarkdown =
+    "## Conventions mapped\n\n"
+    "Every engine fuses the same frames (same depth values, same poses) into the same N³ grid over the "
+    "same 1.2 m cube; where a peer's API differs, this is how it was mapped.\n\n"
+    "- **Pose:** ours takes T_W_C (camera → world). kinfu's cameraPose is camera → world too (a Matx44f "
+    "of T_W_C). Open3D's extrinsic is world → camera: T_C_W = T_W_C⁻¹, inverted in double.\n"
+    "- **Depth and its units:** float metres, invalid = 0 (non-finite, ≤ 0.1 m or > 3.0 m) for every "
+    "engine. kinfu: a CV_32FC1 Mat with depthFactor 1 (its own depth type, so integrate converts "
+    "nothing); truncateThreshold 3.0 m, which cuts nothing. Open3D: a 1-channel float Image in metres "
+    "made into an RGBDImage with CreateFromColorAndDepth(dummy 640×480 3×8-bit colour, depth, "
+    "depth_scale = 1, depth_trunc = 3.0 m + 1 ulp — it zeroes depth ≥ depth_trunc, so a 3.0 m pixel "
+    "survives —, convert_rgb_to_intensity = false), volumes with TSDFVolumeColorType::NoColor.\n"
+    "- **Truncation (μ = 0.15 m):** ours skips sdf < −μ and stores min(sdf, μ) in metres. Open3D "
+    "sdf_trunc = μ: it integrates when sdf > −sdf_trunc and stores min(1, sdf/sdf_trunc) (compared × μ). "
+    "kinfu truncDist = μ (it uses max(truncDist, 2.1 voxels), which is μ for N ≥ 17): it integrates "
+    "when sdf ≥ −truncDist and stores min(1, sdf/truncDist) as int8. Only the sdf = −μ boundary "
+    "differs.\n"
+    "- **Voxel centres:** ours min_corner + s·(i + ½), x-major, z fastest. Open3D Uniform: origin = "
+    "min_corner, length = N·s, resolution N; its voxel (x, y, z) has its centre at origin + s·(x + ½, "
+    "y + ½, z + ½) in the same order: identical. Open3D Scalable (voxel_length s, "
+    "volume_unit_resolution 16, depth_sampling_stride 4, its defaults) has no origin parameter: its "
+    "blocks sit on a grid anchored at the world origin, global voxel g at s·(g + ½). That coincides "
+    "with ours when min_corner/s is an integer vector; here min_corner/s = (−N/2, −N/2, −N/4), so for "
+    "every N divisible by 4 (all sizes run by default and by --quick) our voxel i is its global voxel "
+    "i − N·(½, ½, ¼). For other N the grids differ by a fraction of a voxel: its voxel check is then "
+    "skipped (bench.json says so) and only its surface points are checked. kinfu 4.6's CPU "
+    "integration samples voxel (i, j, k) at pose·(s·(i, j, k + 1)), so its volume pose is a "
+    "translation to min_corner + s·(½, ½, −½); its fetchPointsNormals reports voxel (i, j, k) at "
+    "pose·(s·(i + ½, j + ½, k + ½)), so the check moves those points by s·(−½, −½, +½) (both found "
+    "from the per-axis offsets of its surface points).\n"
+    "- **Projection and sdf:** ours: nearest pixel floor(u + ½), sdf = (d − z)·‖p_C‖/z along the ray "
+    "through the voxel centre. Open3D: nearest pixel floor(u + ½) (a 0.0001 px margin at the image "
+    "border), sdf = (d − z)·‖((u − cx)/fx, (v − cy)/fy, 1)‖ of the pixel (≤ 0.1 mm from ours at "
+    "|sdf| ≤ μ). kinfu: bilinear depth of the four neighbouring pixels (all four valid), sdf = "
+    "(d − z)·‖p_C‖/z of the voxel in its SIMD path (the x86-64 build), of the pixel in its scalar path.\n"
+    "- **Merge and weights:** ours by scheme, no weight cap (max_weight 0). Open3D: running average, "
+    "float weight + 1 per observation, no cap. kinfu: running average, uint8 weight + 1, capped at "
+    "maxWeight = 254 (more than the frames fused, never reached). The peers have no other merge rule: "
+    "they run in the average case of each size, and the ratios compare each of our schemes with that "
+    "run.\n"
+    "- **Extent:** Uniform and kinfu cover exactly the cube. Scalable is unbounded: it gets depth with "
+    "the pixels whose back-projected point lies outside the cube grown by μ set to 0 (the fraction is "
+    "in bench.json), so it allocates blocks for our region only; blocks it holds outside the cube are "
+    "not compared, and voxels in its blocks that look through a zeroed pixel stay unobserved.\n"
+    "- **Threads:** lavapipe LP_NUM_THREADS (default: all cores) = n; kinfu cv::setNumThreads(n) "
+    "(Debian's OpenCV runs it on TBB); Open3D OMP_NUM_THREADS = n set in the process plus "
+    "omp_set_num_threads(n) (the libgomp Open3D links): its 0.16 integration loops use "
+    "num_threads(EstimateMaxThreads()), which is the physical core count unless OMP_NUM_THREADS is "
+    "set, and omp_get_max_threads() when it is. Each engine's line above gives the count it reported "
+    "back. Our CPU reference is single-threaded (a double-precision reference, not a tuned CPU "
+    "engine).\n"
+    "- **What a timed frame includes:** ours: validation, the depth upload into mapped memory, record, "
+    "submit, fence wait (GPU timestamps separately). CPU reference: integrate(). kinfu: "
+    "Volume::integrate() (the dense sweep; its depth is already CV_32F). Open3D Uniform: Integrate() "
+    "(its per-call distance-multiplier image and the dense sweep). Open3D Scalable: Integrate() (the "
+    "multiplier image, a point cloud of every 4th pixel, block lookup and allocation, the sweep of every "
+    "touched 16³ block). Excluded for Open3D: the RGBDImage construction (timed separately, under "
+    "Engines) and Scalable's crop. Every engine: a fresh volume, one untimed warm-up frame, a reset, "
+    "then the timed frames; Open3D Uniform's reset is a new volume, because Open3D 0.16's "
+    "UniformTSDFVolume::Reset() empties its voxel vector and a following Integrate would write past it.\n";
 
 std::string write_markdown(const json& r) {
   std::ostringstream md;
@@ -1021,48 +1382,95 @@ std::string write_markdown(const json& r) {
      << " MiB, GPU timestamps, best of " << lim["device_copy"]["repeats"].get<int>() << ", read + written bytes |\n\n";
 
   md << "## Verification (before timing)\n\n";
+  md << "Every engine is verified on the first " << r["options"]["verify_frames"].get<int>()
+     << " frames of the case before it is timed; one that fails is not timed and says so in every "
+        "table below. One row per check.\n\n";
   md << "| size | scheme | engine | check | figure | pass |\n|---|---|---|---|---|---|\n";
+  auto mm = [](const json& j, const char* key, int precision) {
+    return j.contains(key) && j[key].is_number() ? fmt(j[key].get<double>() * 1e3, precision) : std::string("–");
+  };
   for (const auto& c : r["cases"]) {
     const std::string size = std::to_string(c["size"].get<int>()) + "³";
     for (const std::string& name : engine_order()) {
-      if (!c["engines"].contains(name) || !c["engines"][name].contains("verification")) continue;
-      const json& v = c["engines"][name]["verification"];
-      std::string check, figure;
+      if (!c["engines"].contains(name)) continue;
+      const json& e = c["engines"][name];
+      auto row = [&](const std::string& check, const std::string& figure, bool passed) {
+        md << "| " << size << " | " << c["scheme"].get<std::string>() << " | " << name << " | " << check << " | " << figure
+           << " | " << (passed ? "yes" : "**NO — failed**") << " |\n";
+      };
+      if (!e.contains("verification")) {
+        if (e.contains("status") && e["status"].get<std::string>().rfind("error", 0) == 0) {
+          row("could not run", e["status"].get<std::string>(), false);
+        }
+        continue;
+      }
+      const json& v = e["verification"];
       if (v.contains("vs_cpu_reference")) {
         const json& a = v["vs_cpu_reference"];
-        check = "vs CPU reference, every voxel";
-        figure = pct(a["agree_fraction"].get<double>(), 3) + " agree (" + pct(a["agree_fraction_observed"].get<double>(), 2) +
-                 " of observed), max \\|Δ\\| " + fmt(a["max_abs_diff_m"].get<double>() * 1e3, 4) + " mm";
+        row("vs CPU reference, every voxel",
+            pct(a["agree_fraction"].get<double>(), 3) + " agree (" + pct(a["agree_fraction_observed"].get<double>(), 2) +
+                " of observed), max \\|Δ\\| " + fmt(a["max_abs_diff_m"].get<double>() * 1e3, 4) + " mm",
+            v["passed"].get<bool>());
       } else if (v.contains("vs_analytic")) {
         const json& a = v["vs_analytic"];
-        check = "vs analytic scene";
-        figure = "sign " + pct(a["band_sign_agreement"].get<double>(), 2) + " (1 voxel ≤ \\|d\\| ≤ μ/2), median \\|error\\| " +
-                 fmt(a["near_surface_median_abs_error_m"].get<double>() * 1e3, 1) + " mm at \\|d\\| ≤ voxel/2";
-      } else if (v.contains("surface_points")) {
-        const json& a = v["surface_points"];
-        check = "surface points vs analytic";
-        figure = std::to_string(a["points"].get<int64_t>()) + " points, median \\|d\\| " +
-                 (a["median_abs_distance_m"].is_number() ? fmt(a["median_abs_distance_m"].get<double>() * 1e3, 2) : "–") +
-                 " mm";
+        row("vs analytic scene",
+            "sign " + pct(a["band_sign_agreement"].get<double>(), 2) + " (1 voxel ≤ \\|d\\| ≤ μ/2), median \\|error\\| " +
+                fmt(a["near_surface_median_abs_error_m"].get<double>() * 1e3, 1) + " mm at \\|d\\| ≤ voxel/2",
+            v["passed"].get<bool>());
       }
-      md << "| " << size << " | " << c["scheme"].get<std::string>() << " | " << name << " | " << check << " | " << figure
-         << " | " << (v["passed"].get<bool>() ? "yes" : "**NO**") << " |\n";
+      if (v.contains("surface_points")) {
+        const json& a = v["surface_points"];
+        row("surface points vs analytic",
+            std::to_string(a["points"].get<int64_t>()) + " points, median \\|d\\| " + mm(a, "median_abs_distance_m", 2) +
+                " mm",
+            a["passed"].get<bool>());
+      }
+      if (e.contains("grid_mapping") && !e["grid_mapping"]["voxel_centres_coincide"].get<bool>()) {
+        md << "| " << size << " | " << c["scheme"].get<std::string>() << " | " << name
+           << " | voxels vs CPU reference | not compared: its voxel centres do not coincide with ours at this size | – |\n";
+      }
+      if (v.contains("voxels_vs_cpu_reference")) {
+        const json& a = v["voxels_vs_cpu_reference"];
+        row("voxels vs CPU reference (" + std::to_string(a["stored_voxels_inside_cube"].get<int64_t>()) + " stored)",
+            "agree: " + pct(a["agree_fraction_band"].get<double>(), 2) + " of \\|tsdf\\| < μ (median \\|Δ\\| " +
+                mm(a, "median_abs_diff_band_m", 3) + " mm), " + pct(a["agree_fraction_same_weight"].get<double>(), 2) +
+                " of same-weight, " + pct(a["agree_fraction_observed"].get<double>(), 2) + " of observed" +
+                (a["sparse"].get<bool>() ? " (not judged: sparse)" : "") + "; coverage " +
+                pct(a["coverage"].get<double>(), 2),
+            a["passed"].get<bool>());
+      }
     }
   }
   md << "\nA GPU voxel agrees when both volumes leave it unobserved, or both observe it with |Δtsdf| ≤ 0.1 mm "
         "and the same weight (relative 1e-4). Max |Δ| is over voxels both observe: the few whose centre "
         "projects within float rounding of a pixel border take the neighbouring pixel's depth, which "
         "differs by centimetres at depth edges. The analytic check's error near the surface is that of "
-        "the projective distance (the far table is seen at a grazing angle), reported, not judged.\n\n";
+        "the projective distance (the far table is seen at a grazing angle), reported, not judged.\n\n"
+        "Peers: their extracted surface points (kinfu fetchPointsNormals, Open3D ExtractPointCloud) must "
+        "lie on the analytic surface (≥ 100 points, median |d| ≤ voxel/4; half a voxel between where a "
+        "peer samples a voxel and where it reports it fails it, a self-consistently shifted grid does "
+        "not). Open3D's voxels are also compared with the CPU reference's on our grid "
+        "(average scheme, same frames), over the voxels the peer stores: a voxel agrees when both leave "
+        "it unobserved, or both observe it with the same weight and |Δtsdf| ≤ 0.2 mm (Open3D stores sdf/μ; "
+        "compared as metres). Pass: ≥ 98 % of the voxels with |tsdf| < μ agree (where a grid offset or a "
+        "wrong pose shows; the clamped free space agrees anyway), ≥ 99 % of those both observed equally "
+        "often, the peer observed ≥ 99 % of the reference's voxels with |tsdf| ≤ μ/2 (coverage: "
+        "Scalable's blocks must hold the surface) and, for Uniform, ≥ 99 % of all voxels either "
+        "observed. Scalable integrates each frame only into the blocks near that frame's surface "
+        "points, so free-space voxels of a block a frame skips miss that observation: its "
+        "all-observed figure is reported, not judged. kinfu exposes no voxels, so only its surface "
+        "points are checked.\n\n";
 
   md << "## Integration throughput\n\n";
   md << "ms/frame: GPU = timestamps around the dispatches, wall = host submit → completion of one "
         "integrate call. Throughput and bandwidth use GPU time for ours, wall time otherwise. Touched "
         "= voxels a frame changes. Effective GB/s = touched × bytes per touched voxel + the depth "
-        "image, per second (see below).\n\n";
-  md << "| size | scheme | engine | ms/frame GPU | ms/frame wall | Gvox/s (volume) | Gvox/s (touched) | touched | "
-        "eff. GB/s | of device copy | of host copy 1 thr | of host copy all thr |\n";
-  md << "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
+        "image, per second (see below). Open3D Scalable runs one OpenMP parallel region per touched 16³ "
+        "block (hundreds to thousands per frame), so when other work shares the cores its frames spread "
+        "over orders of magnitude (min–max); the medians below are what the ratios use.\n\n";
+  md << "| size | scheme | engine | ms/frame GPU | ms/frame wall | wall min–max | Gvox/s (volume) | Gvox/s (touched) | "
+        "touched | eff. GB/s | of device copy | of host copy 1 thr | of host copy all thr |\n";
+  md << "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
   for (const auto& c : r["cases"]) {
     const std::string size = std::to_string(c["size"].get<int>()) + "³";
     for (const std::string& name : engine_order()) {
@@ -1070,7 +1478,9 @@ std::string write_markdown(const json& r) {
       const json& m = c["engines"][name]["metrics"];
       const double gpu = m["ms_per_frame_gpu"].is_object() ? m["ms_per_frame_gpu"]["median"].get<double>() : NAN;
       md << "| " << size << " | " << c["scheme"].get<std::string>() << " | " << name << " | " << fmt_ms(gpu) << " | "
-         << fmt_ms(m["ms_per_frame_wall"]["median"].get<double>()) << " | " << fmt(jnum(m, "volume_gvoxels_per_s"), 3)
+         << fmt_ms(m["ms_per_frame_wall"]["median"].get<double>()) << " | "
+         << fmt_ms(m["ms_per_frame_wall"]["min"].get<double>()) << "–" << fmt_ms(m["ms_per_frame_wall"]["max"].get<double>())
+         << " | " << fmt(jnum(m, "volume_gvoxels_per_s"), 3)
          << " | " << fmt(jnum(m, "touched_gvoxels_per_s"), 3) << " | " << pct(jnum(m, "touched_fraction")) << " | "
          << fmt(jnum(m, "effective_gb_per_s"), 2) << " | " << pct(jnum(m, "fraction_of_device_copy")) << " | "
          << pct(jnum(m, "fraction_of_host_copy_1_thread")) << " | " << pct(jnum(m, "fraction_of_host_copy_all_threads"))
@@ -1079,44 +1489,92 @@ std::string write_markdown(const json& r) {
   }
   md << "\n";
 
-  // Ratios: peer wall ms / our wall ms (> 1: ours is faster).
-  std::vector<std::string> others{kEngineCpu, kPeerKinfu, kPeerO3dUniform, kPeerO3dScalable};
-  md << "## Ours vs each peer\n\n";
-  md << "Host wall ms/frame for every engine (the same clock for all); ratio = peer ÷ ours, so > 1 "
-        "means ours is faster. † = the peer only has the running average: its average-scheme run is "
-        "used.\n\n";
-  md << "| size | scheme | ours (ms) |";
-  for (const auto& o : others) md << " " << o << " (ms) | ratio |";
-  md << "\n|---|---|---:|";
-  for (size_t i = 0; i < others.size(); ++i) md << "---:|---:|";
-  md << "\n";
+  // Ratios: peer wall ms / our wall ms (> 1: ours is faster), each of our schemes against each
+  // peer's average run of the same size (the peers have no other merge rule), and against the
+  // fastest verified peer of that size.
+  const std::vector<std::string> peer_names{kPeerKinfu, kPeerO3dUniform, kPeerO3dScalable};
   auto wall_of = [](const json& c, const std::string& name) -> double {
     if (!c["engines"].contains(name)) return NAN;
     const json& e = c["engines"][name];
     return e.contains("metrics") ? e["metrics"]["ms_per_frame_wall"]["median"].get<double>() : NAN;
   };
+  // The case a peer ran in for case c: the average case of the same size.
+  auto peer_case = [&](const json& c) -> const json* {
+    for (const auto& c2 : r["cases"]) {
+      if (c2["size"] == c["size"] && c2["scheme"] == "average") return &c2;
+    }
+    return nullptr;
+  };
+  // Why a peer has no time in case c (short, for a table cell).
+  auto why_not = [&](const json* pc, const std::string& name) -> std::string {
+    if (!pc || !(*pc)["engines"].contains(name)) return "–";
+    const json& e = (*pc)["engines"][name];
+    const std::string st = e.contains("status") ? e["status"].get<std::string>() : "";
+    if (e.contains("verification") && !e["verification"]["passed"].get<bool>()) return "**failed verification**";
+    if (st.rfind("error", 0) == 0) return "**error**";
+    if (st.find("not built") != std::string::npos) return "not built";
+    if (st.find("not requested") != std::string::npos) return "not run";
+    return "–";
+  };
+  md << "## Ours vs each peer\n\n";
+  md << "Host wall ms/frame for every engine (the same clock for all: submit → completion for ours); "
+        "ratio = peer ÷ ours, so > 1 means ours is faster. The peers only have the running average "
+        "(weight 1 per observation), so each of our schemes is compared with each peer's one run at the "
+        "same size (its average case), and with the fastest verified peer of that size. The CPU reference "
+        "is ours (double precision, single-threaded), listed last for scale, scheme for scheme.\n\n";
+  md << "| size | scheme | ours (ms) |";
+  for (const auto& p : peer_names) md << " " << p << " (ms) | ratio |";
+  md << " fastest peer | (ms) | ratio | cpu-reference (ms) | ratio |\n|---|---|---:|";
+  for (size_t i = 0; i < peer_names.size(); ++i) md << "---:|---:|";
+  md << "---|---:|---:|---:|---:|\n";
+  auto ratio = [](double peer, double ours) {
+    return std::isfinite(peer) && std::isfinite(ours) ? fmt(peer / ours, 2) + "×" : std::string("–");
+  };
   for (const auto& c : r["cases"]) {
     const double ours = wall_of(c, kEngineOurs);
+    const json* pc = peer_case(c);
     md << "| " << c["size"].get<int>() << "³ | " << c["scheme"].get<std::string>() << " | " << fmt_ms(ours) << " |";
-    for (const auto& o : others) {
-      double peer = wall_of(c, o);
-      bool dagger = false;
-      if (!std::isfinite(peer) && o != kEngineCpu) {
-        for (const auto& c2 : r["cases"]) {
-          if (c2["size"] == c["size"] && c2["scheme"] == "average") peer = wall_of(c2, o);
+    double best = NAN;
+    std::string best_name = "–";
+    for (const auto& p : peer_names) {
+      const double t = pc ? wall_of(*pc, p) : NAN;
+      if (std::isfinite(t)) {
+        md << " " << fmt_ms(t) << " | " << ratio(t, ours) << " |";
+        if (!std::isfinite(best) || t < best) {
+          best = t;
+          best_name = p;
         }
-        dagger = std::isfinite(peer);
+      } else {
+        md << " " << why_not(pc, p) << " | – |";
       }
-      md << " " << fmt_ms(peer) << (dagger ? " †" : "") << " | "
-         << (std::isfinite(peer) && std::isfinite(ours) ? fmt(peer / ours, 2) + "×" : "–") << " |";
     }
-    md << "\n";
+    const double cpu = wall_of(c, kEngineCpu);
+    md << " " << best_name << " | " << fmt_ms(best) << " | " << ratio(best, ours) << " | " << fmt_ms(cpu) << " | "
+       << ratio(cpu, ours) << " |\n";
   }
   md << "\n";
 
   md << "## Engines\n\n";
   for (const std::string& name : engine_order()) {
-    if (r["engines"].contains(name)) md << "- **" << name << "**: " << r["engines"][name].get<std::string>() << "\n";
+    if (!r["engines"].contains(name)) continue;
+    md << "- **" << name << "**: " << r["engines"][name].get<std::string>() << "\n";
+    // What its timed call includes, and what was built before timing (from its first run).
+    for (const auto& c : r["cases"]) {
+      if (!c["engines"].contains(name) || !c["engines"][name].contains("timed_call")) continue;
+      const json& e = c["engines"][name];
+      md << "  - timed: " << e["timed_call"].get<std::string>() << "\n";
+      if (e.contains("grid_mapping") && e["grid_mapping"].contains("rgbd_image")) {
+        md << "  - excluded: " << e["grid_mapping"]["rgbd_image"].get<std::string>() << ":";
+        for (const auto& c2 : r["cases"]) {
+          if (c2["engines"].contains(name) && c2["engines"][name].contains("excluded_prepare_ms_per_frame")) {
+            md << " " << fmt(c2["engines"][name]["excluded_prepare_ms_per_frame"].get<double>(), 2) << " ms/frame at "
+               << c2["size"].get<int>() << "³;";
+          }
+        }
+        md << " not in its time\n";
+      }
+      break;
+    }
   }
   md << "\n";
 
@@ -1124,34 +1582,109 @@ std::string write_markdown(const json& r) {
         "Effective bytes per frame = touched voxels × bytes per touched voxel + 640·480·4 B (one read of "
         "the depth image). Bytes per touched voxel (read + written): forcefield-gpu 8 + 8 (float tsdf, "
         "weight); cpu-reference 16 + 16 (double, double); opencv-kinfu 2 + 2 (int8 tsdf, uint8 weight); "
-        "Open3D 8 + 8 (float tsdf_, weight_; its voxel struct is larger, which this ignores). Voxels that "
-        "are visited but not changed cost nothing in the model (depth reads hit the cache). Touched "
-        "fraction: ours = voxels whose weight changed between two readbacks around one frame (the last "
-        "verification frame); cpu-reference = the same on its own volume; peers = the CPU reference's "
-        "figure. The fraction of a limit is effective GB/s ÷ that limit's GB/s, both counting bytes read "
-        "plus bytes written.\n\n";
-  md << "## Conventions mapped\n\n"
-        "- **Pose:** ours and kinfu take camera → world (T_W_C); Open3D's extrinsic is world → camera "
-        "(T_W_C⁻¹).\n"
-        "- **Depth:** metres as float, invalid = 0 for every engine (kinfu: CV_32FC1 with depthFactor 1; "
-        "Open3D: 1-channel float Image, no depth scale). Valid range 0.1–3.0 m.\n"
-        "- **Truncation:** μ = 0.15 m for all; voxels more than μ behind the surface are left unchanged; "
-        "ours stores metres clamped to ≤ μ, the peers sdf/μ clamped to ≤ 1 (kinfu as int8).\n"
-        "- **Voxel centre:** ours min_corner + s·(i + ½); Open3D Uniform the same (origin = min corner); "
-        "kinfu 4.6's CPU integration samples voxel (i, j, k) at pose·(s·(i, j, k + 1)), so its volume "
-        "pose is a translation to min_corner + s·(½, ½, −½); its fetchPointsNormals reports voxel "
-        "(i, j, k) at pose·(s·(i + ½, j + ½, k + ½)), so the check moves those points by "
-        "s·(−½, −½, +½) (both found from the per-axis offsets of its surface points). All store C "
-        "order with z fastest.\n"
-        "- **Projection / sdf:** ours and Open3D nearest pixel; kinfu bilinear depth. sdf along the ray: "
-        "ours (d − z)·‖p_C‖/z per voxel, the peers (d − z)·(a per-pixel ray-length factor).\n"
-        "- **Merge:** kinfu and Open3D only have the running average (weight 1), so they run in the "
-        "average cases.\n"
-        "- **Extent:** Uniform and kinfu cover exactly the cube; Scalable is unbounded and gets depth with "
-        "the pixels whose point lies outside the cube grown by μ zeroed.\n"
-        "- **Threads:** lavapipe LP_NUM_THREADS (default all cores); kinfu and Open3D the same count; our "
-        "CPU reference is single-threaded (it is a double-precision reference, not a tuned CPU engine).\n";
+        "Open3D 8 + 8 (float tsdf_, weight_; its TSDFVoxel is 48 B with the unused colour and grid index, "
+        "and whole cache lines move, which the model ignores). Voxels that are visited but not changed "
+        "cost nothing in the model (depth reads hit the cache). Touched fraction: voxels whose weight "
+        "changed between two readbacks around one frame (the last verification frame), measured on each "
+        "engine's own volume for ours, the CPU reference and Open3D; kinfu (no voxel access) uses the CPU "
+        "reference's figure. The fraction of a limit is effective GB/s ÷ that limit's GB/s, both counting "
+        "bytes read plus bytes written.\n\n";
+  md << kConventionsMarkdown;
   return md.str();
+}
+
+// ---- the cases ---------------------------------------------------------------------------------
+// One case = one volume configuration every engine runs. A new dimension (say, the voxel storage
+// format) is one more field here and one more loop in make_cases(); the case loop, the JSON and
+// the tables read the fields through CaseSpec.
+struct CaseSpec {
+  int64_t size = 0;
+  ff::MergeScheme scheme = ff::MergeScheme::kAverage;
+
+  ff::VolumeConfig config() const { return make_config(size, scheme); }
+  std::string tag() const { return std::to_string(size) + "^3 " + ff::to_string(scheme); }
+  // The peers only have the running average (weight 1 per observation): they run in the average
+  // case of each size, and the tables compare every scheme of ours with that run.
+  bool peers_run() const { return scheme == ff::MergeScheme::kAverage; }
+  void describe(json& c) const {
+    c["size"] = size;
+    c["scheme"] = ff::to_string(scheme);
+  }
+};
+
+std::vector<CaseSpec> make_cases(const Options& o) {
+  std::vector<CaseSpec> cases;
+  for (const int64_t n : o.sizes) {
+    for (const ff::MergeScheme scheme : {ff::MergeScheme::kAverage, ff::MergeScheme::kMinimum, ff::MergeScheme::kExp}) {
+      cases.push_back(CaseSpec{n, scheme});
+    }
+  }
+  return cases;
+}
+
+// One peer in one case: verification on V frames (surface points vs the analytic scene, and its
+// voxels vs the CPU reference's `ref` where its grid coincides with ours), its own touched
+// fraction where it exposes voxels, then — only if verified — a fresh volume, one untimed warm-up
+// frame, a reset, and the timed frames.
+struct PeerOutcome {
+  bool verified = false;
+  bool error = false;
+};
+
+PeerOutcome run_peer_case(Peer& peer, const std::string& name, const ff::VolumeConfig& config, const std::string& tag,
+                          int V, int timed_frames, const Workload& w, const ff::VolumeData& ref, double cpu_touched,
+                          const Limits& lim, json& pe) {
+  PeerOutcome out;
+  try {
+    progress("%s: %s verification (%d frames)", tag.c_str(), name.c_str(), V);
+    peer.create(config);
+    pe["grid_mapping"] = peer.grid_mapping(config);
+    pe["timed_call"] = peer.timed_call();
+    for (int f = 0; f + 1 < V; ++f) peer.integrate(size_t(f));
+    PeerVoxels vox;
+    std::vector<float> before;
+    const bool has_voxels = peer.read_voxels(config, vox);
+    if (has_voxels) before = std::move(vox.data.weight);
+    vox = PeerVoxels{};  // at 512³ every copy is 0.5–1 GiB next to the peer's own volume
+    peer.integrate(size_t(V - 1));
+    json v;
+    v["frames"] = V;
+    bool surface_ok = false, voxels_ok = true;
+    v["surface_points"] = surface_points_check(peer.surface_points(), w.scene, config.voxel_size_m, surface_ok);
+    double touched = cpu_touched;
+    std::string touched_source = "the CPU reference's measured fraction (same frame)";
+    if (has_voxels && peer.read_voxels(config, vox)) {
+      v["voxels_vs_cpu_reference"] = peer_voxel_check(vox, ref, config, voxels_ok);
+      touched = to_d(count_changed(before, vox.data.weight)) / to_d(config.voxel_count());
+      touched_source = "measured: weight changes of its own voxels around the last verification frame";
+      v["touched_fraction_last_frame"] = touched;
+    }
+    before = {};
+    vox = PeerVoxels{};
+    out.verified = surface_ok && voxels_ok;
+    v["passed"] = out.verified;
+    pe["verification"] = v;
+    progress("%s: %s %s (surface %s%s)", tag.c_str(), name.c_str(), out.verified ? "verified" : "FAILED",
+             surface_ok ? "ok" : "FAILED", has_voxels ? (voxels_ok ? ", voxels ok" : ", voxels FAILED") : "");
+    if (out.verified) {
+      peer.reset();
+      peer.integrate(0);  // warm-up, untimed
+      peer.reset();
+      std::vector<double> wall, gms;
+      time_frames(tag + " " + name, timed_frames, [&](size_t f) { peer.integrate(f); }, [] { return -1.0; }, wall, gms);
+      pe["metrics"] = metrics(wall, {}, config.voxel_count(), touched, touched_source, peer.bytes_per_touched_voxel(), lim);
+      pe["frames_timed"] = timed_frames;
+      if (std::isfinite(peer.prepare_ms_per_frame())) pe["excluded_prepare_ms_per_frame"] = peer.prepare_ms_per_frame();
+    } else {
+      pe["status"] = "not timed: verification failed";
+    }
+  } catch (const std::exception& e) {
+    pe["status"] = std::string("error: ") + e.what();
+    progress("%s: %s error: %s", tag.c_str(), name.c_str(), e.what());
+    out.error = true;  // a built peer that cannot run is a bug in this file
+  }
+  peer.destroy();
+  return out;
 }
 
 // ================================================================================================
@@ -1284,13 +1817,12 @@ int run(const Options& o) {
 
   bool all_verified = true, peer_errors = false;
   r["cases"] = json::array();
-  for (const int64_t n : o.sizes) {
-    for (const ff::MergeScheme scheme : {ff::MergeScheme::kAverage, ff::MergeScheme::kMinimum, ff::MergeScheme::kExp}) {
-      const ff::VolumeConfig config = make_config(n, scheme);
-      const std::string tag = std::to_string(n) + "^3 " + ff::to_string(scheme);
+  for (const CaseSpec& cs : make_cases(o)) {
+    {
+      const ff::VolumeConfig config = cs.config();
+      const std::string tag = cs.tag();
       json c;
-      c["size"] = n;
-      c["scheme"] = ff::to_string(scheme);
+      cs.describe(c);
       c["voxels"] = config.voxel_count();
       c["voxel_size_m"] = config.voxel_size_m;
       json& engines = c["engines"];
@@ -1370,8 +1902,7 @@ int run(const Options& o) {
         }
       }
 
-      // 3. CPU reference timing.
-      ref = ff::VolumeData{};
+      // 3. CPU reference timing (ref, its verification volume, stays for the peers' voxel check).
       if (cpu_ok) {
         ff::CpuTsdfVolume cpu(config);
         std::vector<double> wall, gms;
@@ -1388,44 +1919,16 @@ int run(const Options& o) {
       // 4. Peers (the running average only).
       for (auto& slot : peers) {
         if (!slot.peer) continue;
-        if (scheme != ff::MergeScheme::kAverage) {
-          engines[slot.name]["status"] = "skipped: only the running average is available";
+        if (!cs.peers_run()) {
+          engines[slot.name]["status"] = "skipped: only the running average is available (see the average case)";
           continue;
         }
-        json& pe = engines[slot.name];
-        try {
-          progress("%s: %s verification (%d frames)", tag.c_str(), slot.name.c_str(), V);
-          slot.peer->create(config);
-          for (int f = 0; f < V; ++f) slot.peer->integrate(size_t(f));
-          bool ok = false;
-          json v;
-          v["frames"] = V;
-          v["surface_points"] = surface_points_check(slot.peer->surface_points(), w.scene, config.voxel_size_m, ok);
-          v["passed"] = ok;
-          pe["verification"] = v;
-          progress("%s: %s %s", tag.c_str(), slot.name.c_str(), ok ? "verified" : "FAILED");
-          all_verified = all_verified && ok;
-          if (ok) {
-            slot.peer->reset();
-            slot.peer->integrate(0);  // warm-up, untimed
-            slot.peer->reset();
-            std::vector<double> wall, gms;
-            time_frames(tag + " " + slot.name, o.cpu_frames, [&](size_t f) { slot.peer->integrate(f); },
-                        [] { return -1.0; }, wall, gms);
-            pe["metrics"] = metrics(wall, {}, config.voxel_count(), cpu_touched,
-                                    "the CPU reference's measured fraction (same frame)",
-                                    slot.peer->bytes_per_touched_voxel(), lim);
-            pe["frames_timed"] = o.cpu_frames;
-          } else {
-            pe["status"] = "not timed: verification failed";
-          }
-        } catch (const std::exception& e) {
-          pe["status"] = std::string("error: ") + e.what();
-          progress("%s: %s error: %s", tag.c_str(), slot.name.c_str(), e.what());
-          peer_errors = true;  // a built peer that cannot run is a bug in this file
-        }
-        slot.peer->destroy();
+        const PeerOutcome po = run_peer_case(*slot.peer, slot.name, config, tag, V, o.cpu_frames, w, ref, cpu_touched, lim,
+                                             engines[slot.name]);
+        all_verified = all_verified && (po.verified || po.error);
+        peer_errors = peer_errors || po.error;
       }
+      ref = ff::VolumeData{};
       for (const auto& slot : peers) {
         if (!slot.peer) engines[slot.name]["status"] = slot.status;
       }
@@ -1461,6 +1964,21 @@ int run(const Options& o) {
   return all_verified && validation_clean && !peer_errors ? 0 : 1;
 }
 
+// --render-from: bench.md from a bench.json (the tables and text of this build, the figures of
+// that run).
+int render_only(const Options& o) {
+  std::ifstream in(o.render_from);
+  if (!in) throw ff::Error(ff::ErrorCode::kIo, "could not read " + o.render_from.string());
+  const json r = json::parse(in);
+  std::filesystem::create_directories(o.out_dir);
+  const auto md_path = o.out_dir / "bench.md";
+  std::ofstream out(md_path);
+  out << write_markdown(r);
+  if (!out) throw ff::Error(ff::ErrorCode::kIo, "could not write " + md_path.string());
+  progress("wrote %s from %s", md_path.string().c_str(), o.render_from.string().c_str());
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -1473,6 +1991,7 @@ int main(int argc, char** argv) {
     return 2;
   }
   try {
+    if (!o.render_from.empty()) return render_only(o);
     return run(o);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "bench_fusion: error: %s\n", e.what());

@@ -75,6 +75,9 @@ fi
 say "configuring $build"
 cmake -S "$repo" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release -DFORCEFIELD_BUILD_TESTS=OFF >>"$log" 2>&1 ||
   { tail -30 "$log" >&2; exit 1; }
+# Which peers this machine has (they are optional: kinfu and Open3D only when installed here).
+peer_lines="$(grep -h "bench_fusion: peer" "$log" | sed 's/^-- //' || true)"  # read before say appends
+while read -r line; do [[ -n "$line" ]] && say "$line"; done <<<"$peer_lines"
 say "building bench_fusion (and the forcefield CLI, for its device list) with $jobs jobs"
 ninja -C "$build" -j "$jobs" bench_fusion forcefield >>"$log" 2>&1 || { tail -40 "$log" >&2; exit 1; }
 say "built in $(($(date +%s) - start)) s"

@@ -9,7 +9,10 @@ packages=(
   libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev
   libgtest-dev libbenchmark-dev python3-numpy python3-open3d
 )
-# Optional peers for the benchmarks (issue: benchmarks); the suite builds without them.
+# Optional peers for bench_fusion (issue 5); the suite builds without them and says which it
+# skipped. libopencv-contrib-dev: opencv2/rgbd + libopencv_rgbd (the kinfu TSDF volume);
+# libopen3d-dev: Open3D 0.16's headers + libOpen3D (UniformTSDFVolume, ScalableTSDFVolume). The
+# OpenMP runtime that sets Open3D's thread count is gcc's libgomp (build-essential already has it).
 if [[ "${FORCEFIELD_WITH_PEERS:-0}" == "1" ]]; then
   packages+=(libopencv-contrib-dev libopen3d-dev)
 fi
