@@ -87,16 +87,36 @@ int main(int argc, char** argv) {
   int queries = 10000;
   bool quick = false;
   std::string device;
+  std::string paths = "both";  // which force paths to measure: host, device or both
+  std::string modes = "both";  // idle, integrating or both
+  int only_points = 0, only_n = 0, only_s = 0;  // --only P,N,S: one case (0 = all)
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--out" && i + 1 < argc) out_dir = argv[++i];
     else if (a == "--queries" && i + 1 < argc) queries = std::stoi(argv[++i]);
     else if (a == "--device" && i + 1 < argc) device = argv[++i];
-    else if (a == "--quick") quick = true;
+    else if (a == "--path" && i + 1 < argc) paths = argv[++i];
+    else if (a == "--mode" && i + 1 < argc) modes = argv[++i];
+    else if (a == "--only" && i + 1 < argc) {
+      if (std::sscanf(argv[++i], "%d,%d,%d", &only_points, &only_n, &only_s) != 3) {
+        std::fprintf(stderr, "bench_query: --only takes POINTS,N,S\n");
+        return 2;
+      }
+    } else if (a == "--quick") quick = true;
     else {
-      std::fprintf(stderr, "usage: bench_query [--out DIR] [--queries N] [--quick] [--device SUBSTRING]\n");
-      return 2;
+      std::fprintf(stderr,
+                   "usage: bench_query [--out DIR] [--queries N] [--quick] [--device SUBSTRING]\n"
+                   "                   [--path host|device|both] [--mode idle|integrating|both] [--only POINTS,N,S]\n"
+                   "  --path  which force path to measure (default both; host exists on CPU devices only)\n"
+                   "  --mode  idle engine, integration at camera rate, or both (default)\n"
+                   "  --only  one case, e.g. 16,15,2 (points, n, s); default every case\n");
+      return a == "--help" || a == "-h" ? 0 : 2;
     }
+  }
+  if ((paths != "host" && paths != "device" && paths != "both") ||
+      (modes != "idle" && modes != "integrating" && modes != "both")) {
+    std::fprintf(stderr, "bench_query: --path takes host|device|both, --mode idle|integrating|both\n");
+    return 2;
   }
   if (quick) queries = std::min(queries, 50);
   try {
@@ -129,8 +149,10 @@ int main(int argc, char** argv) {
     // path over the volume's memory. On a CPU device the device pass is slow (it is lavapipe
     // emulating a GPU), so it runs kDeviceQueriesOnCpu queries per case to keep the suite short.
     std::vector<std::unique_ptr<ff::ForceQuery>> backends;
-    backends.push_back(std::make_unique<ff::ForceQuery>(engine, volume, ff::ForceQueryOptions{ff::ForceBackend::kDevice}));
-    {
+    if (paths != "host") {
+      backends.push_back(std::make_unique<ff::ForceQuery>(engine, volume, ff::ForceQueryOptions{ff::ForceBackend::kDevice}));
+    }
+    if (paths != "device") {
       auto automatic = std::make_unique<ff::ForceQuery>(engine, volume);
       if (automatic->backend() == ff::ForceBackend::kHost) backends.push_back(std::move(automatic));
     }
@@ -158,6 +180,7 @@ int main(int argc, char** argv) {
                      "| path | mode | points | n | s | queries | median µs | p99 µs | p99.9 µs | max µs | > 1 ms | GPU µs (mean) |\n"
                      "|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     for (const bool integrating : {false, true}) {
+      if ((integrating && modes == "idle") || (!integrating && modes == "integrating")) continue;
       std::atomic<bool> stop{false};
       std::atomic<int> integrated{0};
       std::thread integrator;
@@ -183,6 +206,7 @@ int main(int argc, char** argv) {
       for (const int count : {1, 16, 64}) {
         for (const int n : {7, 15}) {
           for (const int s : {1, 2}) {
+            if (only_points && (count != only_points || n != only_n || s != only_s)) continue;
             ff::ForceParams params;
             params.n = n;
             params.step = s;
