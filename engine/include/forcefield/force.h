@@ -12,6 +12,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <memory>
 #include <span>
 #include <string>
 #include <string_view>
@@ -174,10 +175,39 @@ std::vector<ForceResult> compute_forces_cpu(const VolumeConfig& config, const Vo
                                             std::span<const Eigen::Vector3d> p_cp_W,
                                             const ForceParams& params);
 
-/// The same computation reading the volume in place: `slabs[s]` points at slab s's interleaved
-/// (tsdf_m, weight) floats in TsdfVolume's layout (x-planes of ny·nz voxels, k fastest). This is
-/// the host path of ForceQuery on devices whose volume memory the host can read.
-std::vector<ForceResult> compute_forces_from_slabs(const VolumeConfig& config, std::span<const float* const> slabs,
+/// Reusable state of the force computation: the 1-D kernels of the last (n, σ) and the scratch
+/// of one neighbourhood. Holding one across calls makes the computation allocation-free in steady
+/// state (ForceQuery's host path keeps one). Not thread-safe: one workspace per thread.
+class ForceWorkspace {
+ public:
+  ForceWorkspace();
+  ~ForceWorkspace();
+  ForceWorkspace(ForceWorkspace&&) noexcept;
+  ForceWorkspace& operator=(ForceWorkspace&&) noexcept;
+  ForceWorkspace(const ForceWorkspace&) = delete;
+  ForceWorkspace& operator=(const ForceWorkspace&) = delete;
+
+  struct Impl;
+  Impl& impl() { return *impl_; }
+
+ private:
+  std::unique_ptr<Impl> impl_;
+};
+
+/// The same computation reading the volume in place: `slabs[s]` points at the first voxel of
+/// slab s in TsdfVolume's layout (x-planes of ny·nz voxels, k fastest; slab s holds planes
+/// [s·planes_per_slab, (s + 1)·planes_per_slab)), each voxel stored as `config.storage` says:
+/// kFloat32 = interleaved (tsdf_m, weight) floats, kCompact16 = one uint32 decoded by
+/// codec::decode_voxel16. This is the host path of ForceQuery on devices whose volume memory the
+/// host can read. It gives exactly what compute_forces_cpu gives on the decoded voxels
+/// (read_all()): both run the same double-precision code. Writes out[i] for every point
+/// (out.size() must equal p_cp_W.size()); validates like compute_forces_cpu.
+void compute_forces_from_slabs(const VolumeConfig& config, std::span<const void* const> slabs,
+                               int64_t planes_per_slab, std::span<const Eigen::Vector3d> p_cp_W,
+                               const ForceParams& params, std::span<ForceResult> out,
+                               ForceWorkspace& workspace);
+/// Convenience overload with its own workspace and result vector (allocates).
+std::vector<ForceResult> compute_forces_from_slabs(const VolumeConfig& config, std::span<const void* const> slabs,
                                                    int64_t planes_per_slab, std::span<const Eigen::Vector3d> p_cp_W,
                                                    const ForceParams& params);
 

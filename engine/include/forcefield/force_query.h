@@ -58,6 +58,10 @@ class ForceQuery {
   /// changes nothing on error; a point outside the volume is a status.
   std::vector<ForceResult> compute(std::span<const Eigen::Vector3d> p_cp_W, const ForceParams& params);
 
+  /// compute() into out[0, p_cp_W.size()) (out.size() must be p_cp_W.size()): on the host path
+  /// this allocates nothing once the workspace has seen (n, σ), for control loops.
+  void compute(std::span<const Eigen::Vector3d> p_cp_W, const ForceParams& params, std::span<ForceResult> out);
+
   /// compute() plus the wrench about the frame R at pose T_W_R, clamped to f_max (eq. 16–18).
   ForceQueryResult query(std::span<const Eigen::Vector3d> p_cp_W, const ForceParams& params,
                          const Eigen::Matrix4d& T_W_R, double f_max);
@@ -72,7 +76,8 @@ class ForceQuery {
   const TsdfVolume& volume_;
   double last_gpu_ms_ = -1.0;
   ForceBackend backend_ = ForceBackend::kDevice;
-  std::vector<const float*> host_slabs_;  // kHost: the volume's mapped slabs
+  std::vector<const void*> host_slabs_;  // kHost: the volume's mapped slabs (layout: config().storage)
+  ForceWorkspace host_workspace_;        // kHost: kernels and scratch reused across calls
   std::unique_ptr<Impl> impl_;
 };
 

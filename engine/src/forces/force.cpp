@@ -4,13 +4,17 @@
 
 #include <algorithm>
 #include <array>
+#include <bit>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <sstream>
 #include <string>
+#include <type_traits>
 
 #include "forcefield/error.h"
 #include "forcefield/force.h"
+#include "forcefield/voxel_codec.h"
 
 namespace forcefield {
 namespace {
@@ -38,43 +42,273 @@ void validate_volume(const VolumeConfig& config, const VolumeData& data) {
   }
 }
 
-// A voxel's value is usable when it was observed (weight > 0) with a finite tsdf and, if asked,
-// is not truncated at ±μ.
-bool usable_voxel(float tsdf_m, float weight, double truncated_at_m, bool truncated_unobserved) {
-  if (!(weight > 0.0f) || !std::isfinite(tsdf_m)) return false;
-  return !(truncated_unobserved && std::abs(double(tsdf_m)) >= truncated_at_m);
-}
-
-struct Neighbourhood {
-  std::array<double, kMaxNeighbourhoodCells> value_m{};
-  std::array<uint8_t, kMaxNeighbourhoodCells> observed{};
-  uint32_t observed_count = 0;
-};
+// ---------------------------------------------------------------------------------------------
+// The evaluator. One implementation serves compute_forces_cpu (a VolumeData) and the host path
+// (slabs in either voxel layout); a Source hides where voxels come from:
+//   Source::Plane plane(i)                        the x-plane i (bounds checked by the caller)
+//   void read(const Plane&, v, tsdf_m, weight)    voxel v = j·nz + k of that plane
+// The math is the reference's (double precision, §III-A.3, eq. 6–15); sums are ordered for speed:
+// the gradient uses the separability of K_x = dk ⊗ k ⊗ k (eq. 13–15) and the plane fit sums its
+// moments row by row. Every per-point buffer lives in the ForceWorkspace: no allocation per point.
 
 // Reads voxels of a VolumeData that covers the whole volume.
 struct VolumeDataSource {
-  const VolumeConfig& config;
-  const VolumeData& data;
-  void read(int64_t i, int64_t j, int64_t k, float& tsdf_m, float& weight) const {
-    const auto index = static_cast<size_t>(config.linear_index(i, j, k));
-    tsdf_m = data.tsdf_m[index];
-    weight = data.weight[index];
+  const float* tsdf_m;
+  const float* weight;
+  int64_t plane_voxels;
+  struct Plane {
+    const float* tsdf_m;
+    const float* weight;
+  };
+  Plane plane(int64_t i) const { return {tsdf_m + i * plane_voxels, weight + i * plane_voxels}; }
+  static void read(const Plane& p, int64_t v, float& tsdf, float& w) {
+    tsdf = p.tsdf_m[v];
+    w = p.weight[v];
   }
 };
 
-template <typename Source>
-class ForceEvaluator {
- public:
-  ForceEvaluator(const VolumeConfig& config, const Source& data, const ForceParams& params)
-      : config_(config),
-        data_(data),
-        params_(params),
-        kernels_(gradient_kernels_3d(params.n, params.sigma_samples)),
-        smooth_(smoothing_kernel_1d(params.n, params.sigma_samples)),
-        min_cells_(min_observed_cells(params)),
-        truncated_at_m_(config.truncation_distance_m * (1.0 - kTruncatedRelativeTolerance)) {}
+// VoxelStorage::kFloat32: interleaved (tsdf_m, weight) floats.
+struct Float32Voxels {
+  static constexpr int64_t kBytes = 2 * sizeof(float);
+  static void load(const std::byte* p, float& tsdf, float& w) {
+    std::memcpy(&tsdf, p, sizeof(float));
+    std::memcpy(&w, p + sizeof(float), sizeof(float));
+  }
+};
 
-  ForceResult operator()(const Eigen::Vector3d& p_W) const {
+// VoxelStorage::kCompact16: one uint32 per voxel (forcefield/voxel_codec.h).
+struct Compact16Voxels {
+  static constexpr int64_t kBytes = sizeof(uint32_t);
+  float mu_m;
+  void load(const std::byte* p, float& tsdf, float& w) const {
+    uint32_t raw;
+    std::memcpy(&raw, p, sizeof raw);
+    codec::decode_voxel16(raw, mu_m, tsdf, w);
+  }
+};
+
+// Reads voxels straight from the slabs of a volume in host-visible memory, through one of the
+// voxel loaders above: the only place that knows the layout.
+template <typename Voxels>
+struct SlabSource {
+  std::span<const void* const> slabs;
+  int64_t planes_per_slab;
+  int64_t plane_voxels;
+  Voxels voxels;
+  struct Plane {
+    const std::byte* base;
+  };
+  Plane plane(int64_t i) const {
+    const int64_t slab = i / planes_per_slab;  // once per plane, not per voxel
+    const auto* base = static_cast<const std::byte*>(slabs[static_cast<size_t>(slab)]);
+    return {base + (i - slab * planes_per_slab) * plane_voxels * Voxels::kBytes};
+  }
+  void read(const Plane& p, int64_t v, float& tsdf, float& w) const { voxels.load(p.base + v * Voxels::kBytes, tsdf, w); }
+};
+
+// A voxel's value is usable when it was observed (weight > 0) with a finite tsdf and, if asked,
+// is not truncated at ±μ (|tsdf| ≥ μ(1 − kTruncatedRelativeTolerance) in double). In float this
+// is exactly weight > 0 && |tsdf| < limit, with limit = +∞ (rejects ∞ and NaN) or the smallest
+// float ≥ the double threshold (so the comparison agrees with the double one for every float).
+float usable_limit(double truncated_at_m, bool truncated_unobserved) {
+  if (!truncated_unobserved) return std::numeric_limits<float>::infinity();
+  float limit = static_cast<float>(truncated_at_m);
+  if (double(limit) < truncated_at_m) limit = std::nextafter(limit, std::numeric_limits<float>::infinity());
+  return limit;
+}
+
+inline bool usable_voxel(float tsdf_m, float weight, float limit) {
+  return (weight > 0.0f) & (std::abs(tsdf_m) < limit);
+}
+
+// Squared sample distances in an n³ neighbourhood stay below 3·14² + 1.
+constexpr int kMaxSquaredSampleDistance = 3 * (kMaxNeighbourhoodSize - 1) * (kMaxNeighbourhoodSize - 1);
+
+// sqrt of every squared sample distance, so the wavefront fill takes no sqrt per pair
+// (std::sqrt is correctly rounded: the table holds exactly what the loop would compute).
+const std::array<double, kMaxSquaredSampleDistance + 1>& sqrt_table() {
+  static const auto table = [] {
+    std::array<double, kMaxSquaredSampleDistance + 1> t{};
+    for (size_t i = 0; i < t.size(); ++i) t[i] = std::sqrt(double(i));
+    return t;
+  }();
+  return table;
+}
+
+struct Source3 {  // an observed cell: coordinates in samples and linear index
+  int16_t a, b, c;
+  uint16_t index;
+};
+
+// §III-A.3 brute-force wavefront fill over the observed cells; see wavefront_fill().
+template <typename Mask>
+void wavefront_fill_impl(int n, double spacing_m, FillRule rule, std::span<double> values_m,
+                         std::span<const Mask> observed, std::vector<Source3>& sources) {
+  sources.clear();
+  for (size_t i = 0, a = 0; a < size_t(n); ++a) {
+    for (size_t b = 0; b < size_t(n); ++b) {
+      for (size_t c = 0; c < size_t(n); ++c, ++i) {
+        if (observed[i]) sources.push_back({int16_t(a), int16_t(b), int16_t(c), uint16_t(i)});
+      }
+    }
+  }
+  if (sources.empty()) invalid("wavefront_fill: no observed cell to fill from");
+  const auto& root = sqrt_table();
+  // Brute force over every (unobserved, observed) pair, as the paper does. Scanning sources in
+  // ascending index with a strict '<' makes ties go to the lowest linear index.
+  for (size_t u = 0, ua = 0; ua < size_t(n); ++ua) {
+    for (size_t ub = 0; ub < size_t(n); ++ub) {
+      for (size_t uc = 0; uc < size_t(n); ++uc, ++u) {
+        if (observed[u]) continue;
+        int best_d2 = std::numeric_limits<int>::max();
+        double best_key = std::numeric_limits<double>::infinity();
+        size_t best = 0;
+        for (const Source3& o : sources) {
+          const int dx = int(ua) - o.a, dy = int(ub) - o.b, dz = int(uc) - o.c;
+          const int d2 = dx * dx + dy * dy + dz * dz;  // squared distance in samples, exact
+          if (rule == FillRule::kNearestSource) {
+            if (d2 < best_d2) best_d2 = d2, best = o.index;
+          } else {
+            const double key = values_m[o.index] + spacing_m * root[size_t(d2)];
+            if (key < best_key) best_key = key, best_d2 = d2, best = o.index;
+          }
+        }
+        values_m[u] = spacing_m * root[size_t(best_d2)] + values_m[best];
+      }
+    }
+  }
+}
+
+// Short vectors (GCC/Clang vector extensions: SSE2 on x86-64, NEON on arm64, scalar code
+// elsewhere). Every operation on them is an element-wise IEEE operation, so results do not depend
+// on the instruction set: the sums below have one fixed order.
+using v4d = double __attribute__((vector_size(32)));
+using v4f = float __attribute__((vector_size(16)));
+using v4i = int32_t __attribute__((vector_size(16)));
+
+// Room after the last cell for the 4-wide stores of a row's last group.
+constexpr size_t kCellPadding = 4;
+
+}  // namespace
+
+struct ForceWorkspace::Impl {
+  // 1-D kernels for (n, sigma): k (eq. 11), dk (eq. 12), and k·j, k·j² (j = offset in samples)
+  // for the plane fit's moments; full_m* = Σ_j k_j·{1, j, j²}, the moments of a complete row.
+  // Padded with zeros to a multiple of 4 for the 4-wide row sums.
+  int n = 0;
+  double sigma = 0.0;
+  alignas(32) std::array<double, kMaxNeighbourhoodSize + 1> k{}, dk{}, k1{}, k2{};
+  double full_m0 = 0, full_m1 = 0, full_m2 = 0;
+
+  // One neighbourhood: the gathered tsdf (floats, exact; 0 where unobserved), the observed mask,
+  // and per row (a, b): observed cells and the row sums Σ_c k_c·C, Σ_c dk_c·C.
+  alignas(64) std::array<float, kMaxNeighbourhoodCells + kCellPadding> value{};
+  alignas(64) std::array<uint32_t, kMaxNeighbourhoodCells + kCellPadding> observed{};  // 1 = observed
+  std::array<uint8_t, kMaxNeighbourhoodSize * kMaxNeighbourhoodSize> row_count{};
+  std::array<double, kMaxNeighbourhoodSize * kMaxNeighbourhoodSize> row_k{}, row_dk{};
+  // The wavefront fill's double copy and source list.
+  std::vector<double> filled;
+  std::vector<Source3> sources;
+
+  Impl() {
+    filled.reserve(kMaxNeighbourhoodCells + kCellPadding);
+    sources.reserve(kMaxNeighbourhoodCells);
+  }
+
+  void prepare(const ForceParams& p) {
+    if (p.n == n && p.sigma_samples == sigma) return;
+    const std::vector<double> ks = smoothing_kernel_1d(p.n, p.sigma_samples);
+    const std::vector<double> dks = derivative_kernel_1d(p.n, p.sigma_samples);
+    const int h = (p.n - 1) / 2;
+    k.fill(0.0), dk.fill(0.0), k1.fill(0.0), k2.fill(0.0);
+    full_m0 = full_m1 = full_m2 = 0;
+    for (size_t c = 0; c < size_t(p.n); ++c) {
+      const double j = double(int(c) - h);
+      k[c] = ks[c];
+      dk[c] = dks[c];
+      k1[c] = ks[c] * j;
+      k2[c] = ks[c] * j * j;
+      full_m0 += k[c];
+      full_m1 += k1[c];
+      full_m2 += k2[c];
+    }
+    n = p.n;
+    sigma = p.sigma_samples;
+  }
+};
+
+ForceWorkspace::ForceWorkspace() : impl_(std::make_unique<Impl>()) {}
+ForceWorkspace::~ForceWorkspace() = default;
+ForceWorkspace::ForceWorkspace(ForceWorkspace&&) noexcept = default;
+ForceWorkspace& ForceWorkspace::operator=(ForceWorkspace&&) noexcept = default;
+
+namespace {
+
+// (Passed by reference: by value, a 32-byte vector's ABI depends on whether AVX is enabled.)
+inline void load4d(const double* p, v4d& x) { std::memcpy(&x, p, sizeof x); }
+inline void load4d(const float* p, v4d& x) {
+  v4f f;
+  std::memcpy(&f, p, sizeof f);
+  x = __builtin_convertvector(f, v4d);
+}
+inline double lane_sum(const v4d& x) { return (x[0] + x[1]) + (x[2] + x[3]); }
+
+// Σ_c w1_c·v_c and Σ_c w2_c·v_c over a row of N cells: cell c goes to lane c mod 4, the lanes are
+// added at the end — one fixed order, the same as gather_row's. w is zero past N; v may be read
+// up to 3 cells past the row (finite values: the next row or the padding).
+template <int N, typename T>
+inline void row_sums(const T* v, const double* w1, const double* w2, double& s1, double& s2) {
+  v4d a1 = {0.0, 0.0, 0.0, 0.0}, a2 = {0.0, 0.0, 0.0, 0.0};
+  for (int c = 0; c < N; c += 4) {
+    v4d x, k1, k2;
+    load4d(v + c, x);
+    load4d(w1 + c, k1);
+    load4d(w2 + c, k2);
+    a1 += k1 * x;
+    a2 += k2 * x;
+  }
+  s1 = lane_sum(a1);
+  s2 = lane_sum(a2);
+}
+
+// ∇C per sample at the centre cell from the row sums R_k = Σ_c k_c C_abc and R_dk = Σ_c dk_c C_abc
+// (eq. 13–15 applied separably): (Σ_a dk_a Σ_b k_b R_k, Σ_a k_a Σ_b dk_b R_k, Σ_a k_a Σ_b k_b R_dk).
+// The same sums as Σ K_x·C etc., in another order.
+template <int N>
+Eigen::Vector3d gradient_from_rows(const double* row_k, const double* row_dk, const double* k, const double* dk) {
+  double gx = 0, gy = 0, gz = 0;
+  for (int a = 0; a < N; ++a, row_k += N, row_dk += N) {
+    double p_kk = 0, p_dkk = 0, p_kdk = 0;
+    for (int b = 0; b < N; ++b) {
+      p_kk += k[b] * row_k[b];
+      p_dkk += dk[b] * row_k[b];
+      p_kdk += k[b] * row_dk[b];
+    }
+    gx += dk[a] * p_kk;
+    gy += k[a] * p_dkk;
+    gz += k[a] * p_kdk;
+  }
+  return {gx, gy, gz};
+}
+
+template <int N>
+class Evaluator {
+ public:
+  static constexpr int kH = (N - 1) / 2;
+  static constexpr int kCells = N * N * N;
+
+  Evaluator(const VolumeConfig& config, const ForceParams& params, ForceWorkspace::Impl& ws)
+      : config_(config),
+        params_(params),
+        ws_(ws),
+        min_cells_(min_observed_cells(params)),
+        limit_(usable_limit(config.truncation_distance_m * (1.0 - kTruncatedRelativeTolerance),
+                            params.truncated_as_unobserved != 0)) {
+    ws_.prepare(params);
+  }
+
+  template <typename Source>
+  ForceResult operator()(const Source& src, const Eigen::Vector3d& p_W) const {
     ForceResult r;
     const double beta = config_.voxel_size_m;
     // Voxel coordinates: voxel i spans [i, i + 1), its centre is at i + ½.
@@ -88,46 +322,57 @@ class ForceEvaluator {
       centre[a] = static_cast<int64_t>(std::floor(u[a]));
     }
 
-    const int n = params_.n;
-    const int cells = n * n * n;
-    Neighbourhood nb = gather(centre);
-    r.observed_count = nb.observed_count;
-    r.observed_fraction = double(nb.observed_count) / double(cells);
-    if (nb.observed_count < min_cells_) {  // §III-A.3: below v the fill does not run
+    const uint32_t observed_count = gather(src, centre);
+    r.observed_count = observed_count;
+    r.observed_fraction = double(observed_count) / double(kCells);
+    if (observed_count < min_cells_) {  // §III-A.3: below v the fill does not run
       r.status = force_status::kInsufficientlyObserved;
       return r;
     }
     const double spacing_m = double(params_.step) * beta;
+    const size_t centre_cell = size_t(kCells / 2);  // offsets (0, 0, 0)
+    double centre_value = ws_.value[centre_cell];  // after completion, below
     Eigen::Vector3d g = Eigen::Vector3d::Zero();
-    const auto values = std::span<double>(nb.value_m.data(), size_t(cells));
-    const auto observed = std::span<const uint8_t>(nb.observed.data(), size_t(cells));
-    if (nb.observed_count < uint32_t(cells)) {
-      r.filled = 1;
-      if (params_.fill == FillRule::kPlaneFit) {
-        Eigen::Vector3d g_per_sample;
-        if (plane_fit(values, observed, g_per_sample)) {
-          g = g_per_sample / spacing_m;
-        } else {  // degenerate cell layout (only possible for v < ½): no direction; d still read
-          wavefront_fill(n, spacing_m, FillRule::kNearestSource, values, observed);
-        }
-      } else {
-        wavefront_fill(n, spacing_m, params_.fill, values, observed);
-      }
-    }
-    if (!r.filled || params_.fill != FillRule::kPlaneFit) {
+    if (observed_count == uint32_t(kCells)) {
       // eq. 7–8: ∇C at the centre cell, per sample → per metre.
-      for (size_t i = 0; i < size_t(cells); ++i) {
-        g += Eigen::Vector3d(kernels_.x[i], kernels_.y[i], kernels_.z[i]) * nb.value_m[i];
+      g = gradient_from_rows<N>(ws_.row_k.data(), ws_.row_dk.data(), ws_.k.data(), ws_.dk.data()) / spacing_m;
+    } else {
+      r.filled = 1;
+      bool wavefront = params_.fill != FillRule::kPlaneFit;
+      if (!wavefront) {
+        Eigen::Vector3d g_per_sample;
+        double c0 = 0.0;
+        if (plane_fit(g_per_sample, c0)) {
+          g = g_per_sample / spacing_m;
+          // The plane's value at offset (0, 0, 0) is c₀; only the centre cell is read after this.
+          if (!ws_.observed[centre_cell]) centre_value = c0;
+        } else {  // degenerate cell layout (only possible for v < ½): no direction; d still read
+          wavefront = true;
+        }
       }
-      g /= spacing_m;
+      if (wavefront) {
+        auto& f = ws_.filled;
+        f.assign(size_t(kCells) + kCellPadding, 0.0);  // row_sums reads up to 3 cells past a row
+        for (size_t i = 0; i < size_t(kCells); ++i) f[i] = ws_.value[i];
+        const FillRule rule = params_.fill == FillRule::kPlaneFit ? FillRule::kNearestSource : params_.fill;
+        wavefront_fill_impl(N, spacing_m, rule, std::span<double>(f.data(), size_t(kCells)),
+                            std::span<const uint32_t>(ws_.observed.data(), size_t(kCells)), ws_.sources);
+        centre_value = f[centre_cell];
+        if (params_.fill != FillRule::kPlaneFit) {  // eq. 7–8 on the completed neighbourhood
+          for (int row = 0; row < N * N; ++row) {
+            row_sums<N>(f.data() + row * N, ws_.k.data(), ws_.dk.data(), ws_.row_k[size_t(row)],
+                        ws_.row_dk[size_t(row)]);
+          }
+          g = gradient_from_rows<N>(ws_.row_k.data(), ws_.row_dk.data(), ws_.k.data(), ws_.dk.data()) / spacing_m;
+        }
+      }
     }
     r.gradient_W = g;
 
-    const size_t centre_cell = size_t(cells / 2);  // offsets (0, 0, 0)
-    double d_m = nb.value_m[centre_cell];
+    double d_m = centre_value;
     if (params_.distance == DistanceSampling::kTrilinear) {
-      if (!trilinear(u, d_m)) {
-        d_m = nb.value_m[centre_cell];
+      if (!trilinear(src, u, d_m)) {
+        d_m = centre_value;
         r.status |= force_status::kDistanceFallback;
       }
     }
@@ -148,98 +393,233 @@ class ForceEvaluator {
   }
 
  private:
-  bool usable(int64_t i, int64_t j, int64_t k, float& tsdf_m) const {
-    if (i < 0 || j < 0 || k < 0 || i >= config_.dims[0] || j >= config_.dims[1] ||
-        k >= config_.dims[2]) {
-      return false;  // outside the volume counts as unobserved
+  // §III-A.3: N³ cells at offsets (a − h, b − h, c − h)·s around the centre voxel, C order with
+  // c fastest. Cells outside the volume are unobserved. Every cell is written (value 0 and mask 0
+  // where unobserved), so nothing needs clearing between points, and each row's sums R_k, R_dk
+  // are taken while it is in L1. Returns the observed count.
+  template <typename Source>
+  uint32_t gather(const Source& src, const std::array<int64_t, 3>& centre) const {
+    const int64_t s = params_.step;
+    // Offsets o ∈ [lo, hi] along each axis land inside the volume.
+    std::array<int, 3> lo{}, hi{};
+    for (int axis = 0; axis < 3; ++axis) {
+      lo[axis] = N;
+      hi[axis] = -1;
+      for (int o = 0; o < N; ++o) {
+        const int64_t idx = centre[axis] + s * (o - kH);
+        if (idx >= 0 && idx < config_.dims[axis]) {
+          lo[axis] = std::min(lo[axis], o);
+          hi[axis] = o;
+        }
+      }
     }
-    float weight = 0.0f;
-    data_.read(i, j, k, tsdf_m, weight);
-    return usable_voxel(tsdf_m, weight, truncated_at_m_,
-                        params_.truncated_as_unobserved != 0);
+    const bool full_rows = lo[2] == 0 && hi[2] == N - 1;
+    const int64_t nz = config_.dims[2];
+    float* value = ws_.value.data();
+    uint32_t* observed = ws_.observed.data();
+    const float limit = limit_;
+    // Row b of every plane starts at voxel row_start[b] of that plane.
+    int64_t row_start[N];
+    for (int b = 0; b < N; ++b) row_start[b] = (centre[1] + s * (b - kH)) * nz + centre[2] + s * (lo[2] - kH);
+    uint32_t total = 0;
+    for (int a = 0; a < N; ++a) {
+      float* plane_value = value + a * N * N;
+      uint32_t* plane_observed = observed + a * N * N;
+      if (a < lo[0] || a > hi[0]) {
+        std::fill_n(plane_value, N * N, 0.0f);
+        std::fill_n(plane_observed, N * N, 0u);
+        for (int b = 0; b < N; ++b) {
+          ws_.row_count[size_t(a * N + b)] = 0;
+          ws_.row_k[size_t(a * N + b)] = ws_.row_dk[size_t(a * N + b)] = 0.0;
+        }
+        continue;
+      }
+      const auto plane = src.plane(centre[0] + s * (a - kH));
+      for (int b = 0; b < N; ++b) {
+        float* row_value = plane_value + b * N;
+        uint32_t* row_observed = plane_observed + b * N;
+        const size_t row = size_t(a * N + b);
+        uint32_t count = 0;
+        if (b < lo[1] || b > hi[1] || lo[2] > hi[2]) {
+          std::fill_n(row_value, N, 0.0f);
+          std::fill_n(row_observed, N, 0u);
+          ws_.row_k[row] = ws_.row_dk[row] = 0.0;
+        } else if (full_rows) {
+          count = gather_row(src, plane, row_start[b], s, limit, row_value, row_observed, ws_.row_k[row],
+                             ws_.row_dk[row]);
+        } else {
+          for (int c = 0; c < lo[2]; ++c) row_value[c] = 0.0f, row_observed[c] = 0;
+          for (int c = hi[2] + 1; c < N; ++c) row_value[c] = 0.0f, row_observed[c] = 0;
+          int64_t v = row_start[b];
+          for (int c = lo[2]; c <= hi[2]; ++c, v += s) {
+            float tsdf_m, weight;
+            src.read(plane, v, tsdf_m, weight);
+            const bool ok = usable_voxel(tsdf_m, weight, limit);
+            row_value[c] = ok ? tsdf_m : 0.0f;
+            row_observed[c] = uint32_t(ok);
+            count += uint32_t(ok);
+          }
+          row_sums<N>(row_value, ws_.k.data(), ws_.dk.data(), ws_.row_k[row], ws_.row_dk[row]);
+        }
+        ws_.row_count[row] = uint8_t(count);
+        total += count;
+      }
+    }
+    return total;
+  }
+
+  // A complete row of N cells from voxel v on, s apart, four at a time: each cell's value if
+  // usable, else 0 (masking the bits: no branch), its mask, and the row sums Σ_c k_c·C and
+  // Σ_c dk_c·C in the order of row_sums() (cell c in lane c mod 4). The last group of
+  // four may write up to 3 cells past the row: they belong to the next row (written after) or
+  // to the padding. Returns the observed count.
+  template <typename Source>
+  uint32_t gather_row(const Source& src, const typename Source::Plane& plane, int64_t v, int64_t s, float limit,
+                      float* value, uint32_t* observed, double& sum_k, double& sum_dk) const {
+    constexpr int kGroups = (N + 3) / 4;
+    const v4f lim = {limit, limit, limit, limit};
+    const v4f zero = {0.0f, 0.0f, 0.0f, 0.0f};
+    const v4i abs_mask = {0x7fffffff, 0x7fffffff, 0x7fffffff, 0x7fffffff};
+    const double* k = ws_.k.data();    // zero past N
+    const double* dk = ws_.dk.data();  // zero past N
+    v4i count = {0, 0, 0, 0};
+    v4d acc_k = {0.0, 0.0, 0.0, 0.0}, acc_dk = {0.0, 0.0, 0.0, 0.0};
+    for (int g = 0; g < kGroups; ++g) {
+      v4f t, w;
+      load4(src, plane, v, s, 4 * g, t, w);
+      const v4i ok = (w > zero) & (((v4f)((v4i)t & abs_mask)) < lim);  // lanes: −1 usable, 0 not
+      const v4f masked = (v4f)((v4i)t & ok);
+      const v4i one = -ok;
+      std::memcpy(value + 4 * g, &masked, sizeof masked);
+      std::memcpy(observed + 4 * g, &one, sizeof one);
+      if (4 * g + 4 <= N) {
+        count += one;
+      } else {
+        for (int l = 0; 4 * g + l < N; ++l) count[l] += one[l];
+      }
+      const v4d x = __builtin_convertvector(masked, v4d);
+      v4d kg, dkg;  // past N the kernels are 0
+      load4d(k + 4 * g, kg);
+      load4d(dk + 4 * g, dkg);
+      acc_k += kg * x;
+      acc_dk += dkg * x;
+    }
+    sum_k = lane_sum(acc_k);
+    sum_dk = lane_sum(acc_dk);
+    return uint32_t(count[0] + count[1] + count[2] + count[3]);
+  }
+
+  // Cells c0 … c0 + 3 of a row (clamped to the last cell) as a tsdf vector and a weight vector.
+  template <typename Source>
+  static void load4(const Source& src, const typename Source::Plane& plane, int64_t v, int64_t s, int c0, v4f& t,
+                    v4f& w) {
+    if constexpr (std::is_same_v<Source, SlabSource<Float32Voxels>>) {
+      // Interleaved pairs: two 8-byte loads per half, then split tsdf and weight lanes.
+      double lo[2], hi[2];  // bit containers for (tsdf, weight) pairs
+      const std::byte* base = plane.base;
+      std::memcpy(&lo[0], base + (v + std::min(c0 + 0, N - 1) * s) * 8, 8);
+      std::memcpy(&lo[1], base + (v + std::min(c0 + 1, N - 1) * s) * 8, 8);
+      std::memcpy(&hi[0], base + (v + std::min(c0 + 2, N - 1) * s) * 8, 8);
+      std::memcpy(&hi[1], base + (v + std::min(c0 + 3, N - 1) * s) * 8, 8);
+      v4f a, b;
+      std::memcpy(&a, lo, sizeof a);
+      std::memcpy(&b, hi, sizeof b);
+      t = __builtin_shufflevector(a, b, 0, 2, 4, 6);
+      w = __builtin_shufflevector(a, b, 1, 3, 5, 7);
+    } else {
+      for (int l = 0; l < 4; ++l) {
+        float tsdf_m, weight;
+        src.read(plane, v + std::min(c0 + l, N - 1) * s, tsdf_m, weight);
+        t[l] = tsdf_m;
+        w[l] = weight;
+      }
+    }
   }
 
   // FillRule::kPlaneFit: minimise Σ_observed w_i (C_i − c₀ − g·x_i)², w_i = k_a k_b k_c, x_i the
-  // cell offset in samples, by Cholesky of the 4×4 normal equations; then give every unobserved
-  // cell the plane's value. False when the normal matrix is singular (coplanar observed cells).
-  bool plane_fit(std::span<double> values_m, std::span<const uint8_t> observed,
-                 Eigen::Vector3d& g_per_sample) const {
-    const int n = params_.n, h = (n - 1) / 2;
+  // cell offset in samples, by Cholesky of the 4×4 normal equations. The moments are summed along
+  // each row first (Σ_c k_c·{1, c, c²} over the observed cells — a complete row's are fixed —
+  // and Σ_c k_c·{1, c}·C; unobserved cells hold 0), then over the rows. False when the normal
+  // matrix is singular (coplanar observed cells). Gives the slope per sample and c₀, the plane's
+  // value at the centre.
+  bool plane_fit(Eigen::Vector3d& g_per_sample, double& c0) const {
+    const double* k = ws_.k.data();
+    const double* k1 = ws_.k1.data();
+    const double* k2 = ws_.k2.data();
     double A[4][4] = {}, rhs[4] = {};
-    size_t cell = 0;
-    for (int a = 0; a < n; ++a) {
-      for (int b = 0; b < n; ++b) {
-        for (int c = 0; c < n; ++c, ++cell) {
-          if (!observed[cell]) continue;
-          const double w = smooth_[size_t(a)] * smooth_[size_t(b)] * smooth_[size_t(c)];
-          const double x[4] = {1.0, double(a - h), double(b - h), double(c - h)};
-          for (int i = 0; i < 4; ++i) {
-            rhs[i] += w * x[i] * values_m[cell];
-            for (int j = 0; j <= i; ++j) A[i][j] += w * x[i] * x[j];
+    const float* v = ws_.value.data();
+    const uint32_t* m = ws_.observed.data();
+    for (int a = 0; a < N; ++a) {
+      const double x1 = double(a - kH);
+      for (int b = 0; b < N; ++b, v += N, m += N) {
+        const size_t row = size_t(a * N + b);
+        const uint32_t count = ws_.row_count[row];
+        if (count == 0) continue;
+        const double x2 = double(b - kH);
+        const double v0 = ws_.row_k[row];  // Σ_c k_c·C
+        double v1, unused;                 // Σ_c k_c·c·C
+        row_sums<N>(v, k1, k1, v1, unused);
+        double m0 = ws_.full_m0, m1 = ws_.full_m1, m2 = ws_.full_m2;
+        if (count != uint32_t(N)) {
+          m0 = m1 = m2 = 0;
+          for (int c = 0; c < N; ++c) {
+            const double mc = double(m[c]);
+            m0 += k[c] * mc;
+            m1 += k1[c] * mc;
+            m2 += k2[c] * mc;
           }
         }
+        const double w = k[a] * k[b];
+        const double w0 = w * m0, w1 = w * m1;
+        A[0][0] += w0;
+        A[1][0] += x1 * w0;
+        A[1][1] += x1 * x1 * w0;
+        A[2][0] += x2 * w0;
+        A[2][1] += x1 * x2 * w0;
+        A[2][2] += x2 * x2 * w0;
+        A[3][0] += w1;
+        A[3][1] += x1 * w1;
+        A[3][2] += x2 * w1;
+        A[3][3] += w * m2;
+        const double r0 = w * v0;
+        rhs[0] += r0;
+        rhs[1] += x1 * r0;
+        rhs[2] += x2 * r0;
+        rhs[3] += w * v1;
       }
     }
     double L[4][4] = {};
     for (int j = 0; j < 4; ++j) {  // A = L Lᵀ (lower triangle of A is filled)
       double pivot = A[j][j];
-      for (int k = 0; k < j; ++k) pivot -= L[j][k] * L[j][k];
+      for (int q = 0; q < j; ++q) pivot -= L[j][q] * L[j][q];
       if (!(pivot > kPlaneFitRelativePivot * A[j][j])) return false;
       L[j][j] = std::sqrt(pivot);
       for (int i = j + 1; i < 4; ++i) {
-        double v = A[i][j];
-        for (int k = 0; k < j; ++k) v -= L[i][k] * L[j][k];
-        L[i][j] = v / L[j][j];
+        double e = A[i][j];
+        for (int q = 0; q < j; ++q) e -= L[i][q] * L[j][q];
+        L[i][j] = e / L[j][j];
       }
     }
     double y[4], x[4];
     for (int i = 0; i < 4; ++i) {  // L y = rhs
       y[i] = rhs[i];
-      for (int k = 0; k < i; ++k) y[i] -= L[i][k] * y[k];
+      for (int q = 0; q < i; ++q) y[i] -= L[i][q] * y[q];
       y[i] /= L[i][i];
     }
     for (int i = 3; i >= 0; --i) {  // Lᵀ x = y
       x[i] = y[i];
-      for (int k = i + 1; k < 4; ++k) x[i] -= L[k][i] * x[k];
+      for (int q = i + 1; q < 4; ++q) x[i] -= L[q][i] * x[q];
       x[i] /= L[i][i];
     }
     g_per_sample = Eigen::Vector3d(x[1], x[2], x[3]);
-    cell = 0;
-    for (int a = 0; a < n; ++a) {
-      for (int b = 0; b < n; ++b) {
-        for (int c = 0; c < n; ++c, ++cell) {
-          if (!observed[cell]) values_m[cell] = x[0] + x[1] * (a - h) + x[2] * (b - h) + x[3] * (c - h);
-        }
-      }
-    }
+    c0 = x[0];
     return true;
-  }
-
-  // §III-A.3: n³ cells at offsets (a − h, b − h, c − h)·s around the centre voxel.
-  Neighbourhood gather(const std::array<int64_t, 3>& centre) const {
-    Neighbourhood nb;
-    const int n = params_.n, h = (n - 1) / 2;
-    const int64_t s = params_.step;
-    size_t cell = 0;
-    for (int a = 0; a < n; ++a) {
-      for (int b = 0; b < n; ++b) {
-        for (int c = 0; c < n; ++c, ++cell) {
-          float tsdf_m = 0.0f;
-          if (usable(centre[0] + s * (a - h), centre[1] + s * (b - h), centre[2] + s * (c - h),
-                     tsdf_m)) {
-            nb.value_m[cell] = tsdf_m;
-            nb.observed[cell] = 1;
-            ++nb.observed_count;
-          }
-        }
-      }
-    }
-    return nb;
   }
 
   // Trilinear d over the 8 voxel centres around p (u in voxel coordinates). Corners with weight 0
   // are skipped; false when a weighted corner is outside the volume or not usable.
-  bool trilinear(const Eigen::Vector3d& u, double& d_m) const {
+  template <typename Source>
+  bool trilinear(const Source& src, const Eigen::Vector3d& u, double& d_m) const {
     const Eigen::Vector3d t = u - Eigen::Vector3d::Constant(0.5);
     std::array<int64_t, 3> i0{};
     Eigen::Vector3d f;
@@ -258,8 +638,13 @@ class ForceEvaluator {
         w *= bit ? f[a] : 1.0 - f[a];
       }
       if (w == 0.0) continue;
-      float tsdf_m = 0.0f;
-      if (!usable(idx[0], idx[1], idx[2], tsdf_m)) return false;
+      if (idx[0] < 0 || idx[1] < 0 || idx[2] < 0 || idx[0] >= config_.dims[0] || idx[1] >= config_.dims[1] ||
+          idx[2] >= config_.dims[2]) {
+        return false;  // outside the volume counts as unobserved
+      }
+      float tsdf_m = 0.0f, weight = 0.0f;
+      src.read(src.plane(idx[0]), idx[1] * config_.dims[2] + idx[2], tsdf_m, weight);
+      if (!usable_voxel(tsdf_m, weight, limit_)) return false;
       sum += w * double(tsdf_m);
     }
     d_m = sum;
@@ -267,13 +652,44 @@ class ForceEvaluator {
   }
 
   const VolumeConfig& config_;
-  const Source& data_;
   const ForceParams& params_;
-  GradientKernels kernels_;
-  std::vector<double> smooth_;  // k of eq. 11, the plane fit's weights
+  ForceWorkspace::Impl& ws_;
   uint32_t min_cells_;
-  double truncated_at_m_;
+  float limit_;
 };
+
+void check_points(std::span<const Eigen::Vector3d> p_cp_W) {
+  if (p_cp_W.size() > kMaxControlPoints) {
+    invalid(str(p_cp_W.size()) + " control points exceed kMaxControlPoints = " + str(kMaxControlPoints));
+  }
+  for (size_t i = 0; i < p_cp_W.size(); ++i) {
+    if (!p_cp_W[i].allFinite()) invalid("control point " + str(i) + " is not finite");
+  }
+}
+
+template <int N, typename Source>
+void evaluate_n(const VolumeConfig& config, const Source& source, std::span<const Eigen::Vector3d> p_cp_W,
+                const ForceParams& params, std::span<ForceResult> out, ForceWorkspace::Impl& ws) {
+  const Evaluator<N> evaluate(config, params, ws);
+  for (size_t i = 0; i < p_cp_W.size(); ++i) out[i] = evaluate(source, p_cp_W[i]);
+}
+
+// One instantiation per neighbourhood size: every loop over a row has a compile-time length.
+template <typename Source>
+void evaluate_all(const VolumeConfig& config, const Source& source, std::span<const Eigen::Vector3d> p_cp_W,
+                  const ForceParams& params, std::span<ForceResult> out, ForceWorkspace::Impl& ws) {
+  static_assert(kMaxNeighbourhoodSize == 15, "instantiate every odd n up to kMaxNeighbourhoodSize");
+  switch (params.n) {
+    case 3: return evaluate_n<3>(config, source, p_cp_W, params, out, ws);
+    case 5: return evaluate_n<5>(config, source, p_cp_W, params, out, ws);
+    case 7: return evaluate_n<7>(config, source, p_cp_W, params, out, ws);
+    case 9: return evaluate_n<9>(config, source, p_cp_W, params, out, ws);
+    case 11: return evaluate_n<11>(config, source, p_cp_W, params, out, ws);
+    case 13: return evaluate_n<13>(config, source, p_cp_W, params, out, ws);
+    case 15: return evaluate_n<15>(config, source, p_cp_W, params, out, ws);
+    default: invalid("ForceParams.n must be odd and in [3, " + str(kMaxNeighbourhoodSize) + "], got " + str(params.n));
+  }
+}
 
 }  // namespace
 
@@ -345,36 +761,9 @@ void wavefront_fill(int n, double spacing_m, FillRule rule, std::span<double> va
   if (rule != FillRule::kNearestSource && rule != FillRule::kMinArrival) {
     invalid("wavefront_fill: unknown rule " + str(static_cast<uint32_t>(rule)));
   }
-  const auto coords = [n](size_t i) {
-    const int c = int(i % size_t(n)), b = int((i / size_t(n)) % size_t(n)), a = int(i / size_t(n * n));
-    return std::array<int, 3>{a, b, c};
-  };
-  bool any_source = false;
-  for (size_t i = 0; i < cells; ++i) any_source = any_source || observed[i] != 0;
-  if (!any_source) invalid("wavefront_fill: no observed cell to fill from");
-
-  // Brute force over every (unobserved, observed) pair, as the paper does. Scanning sources in
-  // ascending index with a strict '<' makes ties go to the lowest linear index.
-  for (size_t u = 0; u < cells; ++u) {
-    if (observed[u]) continue;
-    const auto cu = coords(u);
-    int best_d2 = std::numeric_limits<int>::max();
-    double best_key = std::numeric_limits<double>::infinity();
-    size_t best = 0;
-    for (size_t o = 0; o < cells; ++o) {
-      if (!observed[o]) continue;
-      const auto co = coords(o);
-      const int dx = cu[0] - co[0], dy = cu[1] - co[1], dz = cu[2] - co[2];
-      const int d2 = dx * dx + dy * dy + dz * dz;  // squared distance in samples, exact
-      if (rule == FillRule::kNearestSource) {
-        if (d2 < best_d2) best_d2 = d2, best = o;
-      } else {
-        const double key = values_m[o] + spacing_m * std::sqrt(double(d2));
-        if (key < best_key) best_key = key, best_d2 = d2, best = o;
-      }
-    }
-    values_m[u] = spacing_m * std::sqrt(double(best_d2)) + values_m[best];
-  }
+  std::vector<Source3> sources;
+  sources.reserve(cells);
+  wavefront_fill_impl<uint8_t>(n, spacing_m, rule, values_m, observed, sources);
 }
 
 ForceResult compute_force_cpu(const VolumeConfig& config, const VolumeData& data,
@@ -387,56 +776,52 @@ std::vector<ForceResult> compute_forces_cpu(const VolumeConfig& config, const Vo
                                             const ForceParams& params) {
   validate(params);
   validate_volume(config, data);
-  if (p_cp_W.size() > kMaxControlPoints) {
-    invalid(str(p_cp_W.size()) + " control points exceed kMaxControlPoints = " +
-            str(kMaxControlPoints));
-  }
-  for (size_t i = 0; i < p_cp_W.size(); ++i) {
-    if (!p_cp_W[i].allFinite()) invalid("control point " + str(i) + " is not finite");
-  }
-  const VolumeDataSource source{config, data};
-  const ForceEvaluator<VolumeDataSource> evaluate(config, source, params);
-  std::vector<ForceResult> results;
-  results.reserve(p_cp_W.size());
-  for (const Eigen::Vector3d& p : p_cp_W) results.push_back(evaluate(p));
+  check_points(p_cp_W);
+  const VolumeDataSource source{data.tsdf_m.data(), data.weight.data(), config.dims[1] * config.dims[2]};
+  ForceWorkspace workspace;
+  std::vector<ForceResult> results(p_cp_W.size());
+  evaluate_all(config, source, p_cp_W, params, results, workspace.impl());
   return results;
 }
 
-namespace {
-// Reads voxels straight from the slabs of a volume in host-visible memory.
-struct SlabSource {
-  const VolumeConfig& config;
-  std::span<const float* const> slabs;
-  int64_t planes_per_slab;
-  void read(int64_t i, int64_t j, int64_t k, float& tsdf_m, float& weight) const {
-    const int64_t slab = i / planes_per_slab;
-    const int64_t local_i = i - slab * planes_per_slab;
-    const float* voxel = slabs[static_cast<size_t>(slab)] + 2 * ((local_i * config.dims[1] + j) * config.dims[2] + k);
-    tsdf_m = voxel[0];
-    weight = voxel[1];
-  }
-};
-}  // namespace
-
-std::vector<ForceResult> compute_forces_from_slabs(const VolumeConfig& config, std::span<const float* const> slabs,
-                                                   int64_t planes_per_slab, std::span<const Eigen::Vector3d> p_cp_W,
-                                                   const ForceParams& params) {
+void compute_forces_from_slabs(const VolumeConfig& config, std::span<const void* const> slabs,
+                               int64_t planes_per_slab, std::span<const Eigen::Vector3d> p_cp_W,
+                               const ForceParams& params, std::span<ForceResult> out,
+                               ForceWorkspace& workspace) {
   validate(params);
   validate(config);
   if (planes_per_slab <= 0 || static_cast<int64_t>(slabs.size()) * planes_per_slab < config.dims[0]) {
     invalid("compute_forces_from_slabs: the slabs do not cover the volume");
   }
-  if (p_cp_W.size() > kMaxControlPoints) {
-    invalid(str(p_cp_W.size()) + " control points exceed kMaxControlPoints = " + str(kMaxControlPoints));
+  for (int64_t s = 0; s * planes_per_slab < config.dims[0]; ++s) {
+    if (slabs[size_t(s)] == nullptr) invalid("compute_forces_from_slabs: slab " + str(s) + " is null");
   }
-  for (size_t i = 0; i < p_cp_W.size(); ++i) {
-    if (!p_cp_W[i].allFinite()) invalid("control point " + str(i) + " is not finite");
+  check_points(p_cp_W);
+  if (out.size() != p_cp_W.size()) {
+    invalid("compute_forces_from_slabs: " + str(out.size()) + " results for " + str(p_cp_W.size()) + " points");
   }
-  const SlabSource source{config, slabs, planes_per_slab};
-  const ForceEvaluator<SlabSource> evaluate(config, source, params);
-  std::vector<ForceResult> results;
-  results.reserve(p_cp_W.size());
-  for (const Eigen::Vector3d& p : p_cp_W) results.push_back(evaluate(p));
+  const int64_t plane_voxels = config.dims[1] * config.dims[2];
+  switch (config.storage) {
+    case VoxelStorage::kFloat32:
+      evaluate_all(config, SlabSource<Float32Voxels>{slabs, planes_per_slab, plane_voxels, {}}, p_cp_W, params, out,
+                   workspace.impl());
+      return;
+    case VoxelStorage::kCompact16:
+      evaluate_all(config,
+                   SlabSource<Compact16Voxels>{slabs, planes_per_slab, plane_voxels,
+                                               {static_cast<float>(config.truncation_distance_m)}},
+                   p_cp_W, params, out, workspace.impl());
+      return;
+  }
+  invalid("compute_forces_from_slabs: unknown voxel storage " + str(static_cast<uint32_t>(config.storage)));
+}
+
+std::vector<ForceResult> compute_forces_from_slabs(const VolumeConfig& config, std::span<const void* const> slabs,
+                                                   int64_t planes_per_slab, std::span<const Eigen::Vector3d> p_cp_W,
+                                                   const ForceParams& params) {
+  ForceWorkspace workspace;
+  std::vector<ForceResult> results(p_cp_W.size());
+  compute_forces_from_slabs(config, slabs, planes_per_slab, p_cp_W, params, results, workspace);
   return results;
 }
 

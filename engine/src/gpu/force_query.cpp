@@ -118,7 +118,7 @@ ForceQuery::ForceQuery(Engine& engine, const TsdfVolume& volume, const ForceQuer
       throw Error(ErrorCode::kDeviceLimit, "the host force path needs the volume in host-visible memory; " +
                                                engine.device().name + " keeps it in device-only memory");
     }
-    for (const auto& b : slabs) host_slabs_.push_back(static_cast<const float*>(b.mapped()));
+    for (const auto& b : slabs) host_slabs_.push_back(b.mapped());
     return;
   }
   check_force_limits(engine);
@@ -128,6 +128,13 @@ ForceQuery::ForceQuery(Engine& engine, const TsdfVolume& volume, const ForceQuer
 ForceQuery::~ForceQuery() = default;
 
 std::vector<ForceResult> ForceQuery::compute(std::span<const Eigen::Vector3d> p_cp_W, const ForceParams& params) {
+  std::vector<ForceResult> out(p_cp_W.size());
+  compute(p_cp_W, params, out);
+  return out;
+}
+
+void ForceQuery::compute(std::span<const Eigen::Vector3d> p_cp_W, const ForceParams& params,
+                         std::span<ForceResult> out) {
   validate(params);
   if (p_cp_W.size() > kMaxControlPoints) {
     throw Error(ErrorCode::kInvalidArgument, std::to_string(p_cp_W.size()) +
@@ -139,10 +146,16 @@ std::vector<ForceResult> ForceQuery::compute(std::span<const Eigen::Vector3d> p_
       throw Error(ErrorCode::kInvalidArgument, "control point " + std::to_string(i) + " is not finite");
     }
   }
-  if (p_cp_W.empty()) return {};
+  if (out.size() != p_cp_W.size()) {
+    throw Error(ErrorCode::kInvalidArgument, "ForceQuery::compute: " + std::to_string(out.size()) +
+                                                 " results for " + std::to_string(p_cp_W.size()) + " points");
+  }
+  if (p_cp_W.empty()) return;
   if (backend_ == ForceBackend::kHost) {
     last_gpu_ms_ = -1.0;
-    return compute_forces_from_slabs(volume_.config(), host_slabs_, volume_.layout().planes_per_slab, p_cp_W, params);
+    compute_forces_from_slabs(volume_.config(), host_slabs_, volume_.layout().planes_per_slab, p_cp_W, params, out,
+                              host_workspace_);
+    return;
   }
   Impl& impl = *impl_;
   const VolumeConfig& config = volume_.config();
@@ -205,10 +218,10 @@ std::vector<ForceResult> ForceQuery::compute(std::span<const Eigen::Vector3d> p_
     }
   }
 
-  std::vector<ForceResult> out(p_cp_W.size());
   const auto* gpu_results = static_cast<const gpu::ForceResultGpu*>(impl.results.mapped());
   for (size_t i = 0; i < out.size(); ++i) {
     const gpu::ForceResultGpu& g = gpu_results[i];
+    out[i] = ForceResult{};
     out[i].force_W = Eigen::Vector3d(g.force_d.x, g.force_d.y, g.force_d.z);
     out[i].distance_m = g.force_d.w;
     out[i].gradient_W = Eigen::Vector3d(g.gradient_fraction.x, g.gradient_fraction.y, g.gradient_fraction.z);
@@ -217,7 +230,6 @@ std::vector<ForceResult> ForceQuery::compute(std::span<const Eigen::Vector3d> p_
     out[i].filled = g.status_filled_count.y;
     out[i].observed_count = g.status_filled_count.z;
   }
-  return out;
 }
 
 ForceQueryResult ForceQuery::query(std::span<const Eigen::Vector3d> p_cp_W, const ForceParams& params,
