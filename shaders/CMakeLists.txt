@@ -1,10 +1,17 @@
-# Every *.comp here becomes build/generated/shaders/<name>.spv.h holding `<name>_spv[]`.
+# Every *.comp here becomes build/generated/shaders/<name>.spv.h holding `<name>_spv[]`; integrate
+# and force also get a <name>_compact variant.
 add_library(forcefield_shaders INTERFACE)
 file(GLOB FORCEFIELD_COMPUTE_SHADERS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.comp)
 set(FORCEFIELD_SHADER_HEADERS "")
 foreach(shader ${FORCEFIELD_COMPUTE_SHADERS})
   get_filename_component(base "${shader}" NAME_WE)
   forcefield_compile_shader(SOURCE "${shader}" NAME "${base}_spv" OUT_HEADER header)
+  list(APPEND FORCEFIELD_SHADER_HEADERS "${header}")
+endforeach()
+# Compact-storage variants (VoxelStorage::kCompact16, voxel_codec.glsl).
+foreach(base integrate force)
+  forcefield_compile_shader(SOURCE "${CMAKE_CURRENT_SOURCE_DIR}/${base}.comp" NAME "${base}_compact_spv"
+                            BASE "${base}_compact" DEFINES FF_VOXEL_COMPACT16 OUT_HEADER header)
   list(APPEND FORCEFIELD_SHADER_HEADERS "${header}")
 endforeach()
 add_custom_target(forcefield_shader_headers DEPENDS ${FORCEFIELD_SHADER_HEADERS})

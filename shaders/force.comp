@@ -17,7 +17,8 @@ layout(set = 0, binding = kForceBindingKernels, std430) readonly buffer Kernels 
   float k_smooth[kForceMaxN];  // eq. 11, sums to 1
   float k_deriv[kForceMaxN];   // eq. 12 as correlation weights: a unit ramp gives +1
 };
-layout(set = 0, binding = kForceBindingSlabs, std430) readonly buffer Slab { vec2 voxels[]; } slabs[kForceMaxSlabs];
+#include "voxel_codec.glsl"
+layout(set = 0, binding = kForceBindingSlabs, std430) readonly buffer Slab { FF_VOXEL_TYPE voxels[]; } slabs[kForceMaxSlabs];
 layout(push_constant, std430) uniform Push { ForcePush pc; };
 
 shared float cell_value[kForceMaxCells];    // metres; completed in place by the fill
@@ -27,23 +28,24 @@ shared vec4 reduction[kForceLocalSize];
 
 // Constant indices only (no descriptor-indexing feature needed): slab → its binding.
 vec2 load_slab(uint slab, uint index) {
+  const float mu_m = pc.codec.x;  // only the compact16 decode uses it
   switch (slab) {
-    case 0: return slabs[0].voxels[index];
-    case 1: return slabs[1].voxels[index];
-    case 2: return slabs[2].voxels[index];
-    case 3: return slabs[3].voxels[index];
-    case 4: return slabs[4].voxels[index];
-    case 5: return slabs[5].voxels[index];
-    case 6: return slabs[6].voxels[index];
-    case 7: return slabs[7].voxels[index];
-    case 8: return slabs[8].voxels[index];
-    case 9: return slabs[9].voxels[index];
-    case 10: return slabs[10].voxels[index];
-    case 11: return slabs[11].voxels[index];
-    case 12: return slabs[12].voxels[index];
-    case 13: return slabs[13].voxels[index];
-    case 14: return slabs[14].voxels[index];
-    case 15: return slabs[15].voxels[index];
+    case 0: return ff_load_voxel(slabs[0].voxels, index, mu_m);
+    case 1: return ff_load_voxel(slabs[1].voxels, index, mu_m);
+    case 2: return ff_load_voxel(slabs[2].voxels, index, mu_m);
+    case 3: return ff_load_voxel(slabs[3].voxels, index, mu_m);
+    case 4: return ff_load_voxel(slabs[4].voxels, index, mu_m);
+    case 5: return ff_load_voxel(slabs[5].voxels, index, mu_m);
+    case 6: return ff_load_voxel(slabs[6].voxels, index, mu_m);
+    case 7: return ff_load_voxel(slabs[7].voxels, index, mu_m);
+    case 8: return ff_load_voxel(slabs[8].voxels, index, mu_m);
+    case 9: return ff_load_voxel(slabs[9].voxels, index, mu_m);
+    case 10: return ff_load_voxel(slabs[10].voxels, index, mu_m);
+    case 11: return ff_load_voxel(slabs[11].voxels, index, mu_m);
+    case 12: return ff_load_voxel(slabs[12].voxels, index, mu_m);
+    case 13: return ff_load_voxel(slabs[13].voxels, index, mu_m);
+    case 14: return ff_load_voxel(slabs[14].voxels, index, mu_m);
+    case 15: return ff_load_voxel(slabs[15].voxels, index, mu_m);
   }
   return vec2(0.0);
 }

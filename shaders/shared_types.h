@@ -15,12 +15,34 @@ struct uvec4 { uint32_t x, y, z, w; };
 #define FF_CONST const uint
 #endif
 
-// --- integrate.comp ---------------------------------------------------------------------------
-// One invocation per (k, j) column of a slab, walking the slab's x-planes; local size along k so
-// neighbouring invocations touch neighbouring voxels (k is the fastest-varying index).
-FF_CONST kIntegrateLocalSizeX = 64;
+// --- cull.comp + integrate.comp ----------------------------------------------------------------
+// Integration runs in two passes. cull.comp classifies each block of kBlockEdge³ voxels against
+// the frame (a min/max depth pyramid built on the host): skip (outside the frustum, no valid
+// depth in its footprint, or more than μ behind the surface), free (wholly in the image, every
+// footprint pixel valid, at least μ in front of the surface: every voxel's observation is +μ)
+// or general. integrate.comp then walks (k, j) columns through the slab's x-planes, skipping
+// skip blocks, merging +μ without projecting in free blocks and doing the full per-voxel
+// projection only in general blocks. Workgroups are kBlockEdge × kBlockEdge columns, so the
+// block class is uniform across a workgroup.
+FF_CONST kBlockEdge = 8;                 // voxels per block edge
+FF_CONST kBlockShift = 3;                // log2(kBlockEdge)
+FF_CONST kCullLocalSize = 64;
+FF_CONST kDepthTileBasePx = 8;           // pyramid level 0: 8 × 8 pixel tiles
+FF_CONST kDepthTileBaseShift = 3;
+FF_CONST kDepthPyramidMaxLevels = 12;
+FF_CONST kBlockSkip = 0;
+FF_CONST kBlockFree = 1;
+FF_CONST kBlockGeneral = 2;
+
 FF_CONST kIntegrateBindingDepth = 0;   // float depth_m[width*height], 0 = invalid
-FF_CONST kIntegrateBindingVoxels = 1;  // vec2 voxels[] of one slab: (tsdf_m, weight)
+FF_CONST kIntegrateBindingVoxels = 1;  // one slab: vec2 (tsdf_m, weight) or uint (compact16)
+FF_CONST kIntegrateBindingBlocks = 2;  // uint class[] per block, written by cull.comp
+FF_CONST kIntegrateBindingRanges = 3;  // uvec2 per block column (by, bz), written by cull.comp
+FF_CONST kCullBindingTiles = 0;        // vec2 (max depth, min depth with invalid = 0) per tile
+FF_CONST kCullBindingBlocks = 1;
+// Per block column (by, bz): (smallest bx, ~largest bx) over its blocks that are not skipped,
+// both by atomicMin into a buffer filled with 0xFFFFFFFF; lo > hi means nothing to do.
+FF_CONST kCullBindingRanges = 2;
 
 FF_CONST kMergeAverage = 0;
 FF_CONST kMergeMinimum = 1;
@@ -34,7 +56,18 @@ struct IntegratePush {
   vec4 min_corner_voxel;  // xyz: world min corner of voxel [0,0,0] (m); w: voxel size (m)
   uvec4 dims_first_i;     // nx, ny, nz, first x-plane of this slab
   uvec4 image_planes_merge;  // width, height, x-planes in this slab, merge scheme
-  vec4 params;            // μ (m), exp n, max weight (0 = none), cull: largest valid depth + μ (m)
+  vec4 params;            // μ (m), exp n, max weight (0 = none), unused
+};
+
+struct CullPush {
+  vec4 T_C_W_row0;        // as IntegratePush
+  vec4 T_C_W_row1;
+  vec4 T_C_W_row2;
+  vec4 intrinsics;
+  vec4 min_corner_voxel;
+  uvec4 dims_levels;      // nx, ny, nz, depth pyramid levels
+  uvec4 image;            // width, height, unused, unused (block counts are ceil(dims / 8))
+  vec4 params;            // μ (m), safety margin (m), unused, unused
 };
 
 // --- force.comp -------------------------------------------------------------------------------
@@ -49,7 +82,7 @@ FF_CONST kForceMaxSlabs = 16;                    // kMaxVolumeSlabs
 FF_CONST kForceBindingPoints = 0;   // vec4 p_cp_W[] (xyz, metres)
 FF_CONST kForceBindingResults = 1;  // ForceResultGpu results[]
 FF_CONST kForceBindingKernels = 2;  // float k[kForceMaxN], dk[kForceMaxN] (eq. 11–12)
-FF_CONST kForceBindingSlabs = 3;    // vec2 voxels[] per slab, kForceMaxSlabs descriptors
+FF_CONST kForceBindingSlabs = 3;    // voxels[] per slab (voxel_codec.glsl), kForceMaxSlabs descriptors
 
 FF_CONST kFillNearestSource = 0;
 FF_CONST kFillMinArrival = 1;
@@ -72,6 +105,7 @@ struct ForcePush {
   uvec4 n_step_count_cells;  // n, step s, control points, observed cells needed (ceil(v·n³))
   uvec4 clamp_distance_fill_truncated;  // ForceClamp, DistanceSampling, FillRule, 0/1
   vec4 params;               // F_max (1/m), truncation test |tsdf| ≥ this (m), min ‖∇C‖, pivot
+  vec4 codec;                // x: μ (m), to decode compact16 voxels; unused
 };
 
 struct ForceResultGpu {
@@ -84,6 +118,7 @@ struct ForceResultGpu {
 static_assert(sizeof(ForcePush) <= 128, "push constants must fit the Vulkan minimum");
 static_assert(sizeof(ForceResultGpu) == 48, "std430 layout of ForceResultGpu");
 static_assert(sizeof(IntegratePush) <= 128, "push constants must fit the Vulkan minimum");
+static_assert(sizeof(CullPush) <= 128, "push constants must fit the Vulkan minimum");
 }  // namespace forcefield::gpu
 #endif
 

@@ -9,6 +9,7 @@
 #include "forcefield/cpu_integrator.h"
 #include "forcefield/error.h"
 #include "forcefield/tsdf_volume.h"
+#include "forcefield/voxel_codec.h"
 #include "test_scenes.h"
 #include "vulkan_test.h"
 
@@ -271,6 +272,219 @@ TEST_F(IntegrationTest, ResetMakesEveryVoxelUnobserved) {
   gpu.reset();
   for (float w : gpu.read_all().weight) ASSERT_EQ(w, 0.0f);
   EXPECT_EQ(gpu.frames_integrated(), 0);
+}
+
+}  // namespace
+}  // namespace forcefield
+
+namespace forcefield {
+namespace {
+
+// ---- block culling (shaders/cull.comp) ----------------------------------------------------------
+
+// A depth image with holes of every kind the cull must respect: whole invalid 8×8 tiles, single
+// invalid pixels, NaN and a pixel beyond the depth range.
+DepthImage with_holes(DepthImage depth) {
+  for (int v = 0; v < depth.height; ++v) {
+    for (int u = 0; u < depth.width; ++u) {
+      float& d = depth.depth_m[static_cast<size_t>(v) * depth.width + u];
+      if (((u / 8) + 3 * (v / 8)) % 7 == 0) d = 0.0f;           // invalid tiles
+      if ((u * 31 + v * 17) % 53 == 0) d = NAN;                  // scattered invalid pixels
+      if ((u * 13 + v * 7) % 97 == 0) d = 50.0f;                 // beyond max_depth_m
+    }
+  }
+  return depth;
+}
+
+TEST_F(IntegrationTest, BlockCullingExercisesEveryClassAndChangesNoVoxel) {
+  const Intrinsics K = small_camera();
+  const IntegrationParams params{0.1, 3.0};
+  int64_t skipped = 0, free_space = 0, general = 0;
+  for (const auto& ts : analytic_scenes()) {
+    for (const MergeScheme merge : {MergeScheme::kAverage, MergeScheme::kMinimum, MergeScheme::kExp}) {
+      const VolumeConfig config = small_volume(merge);
+      TsdfVolume gpu(*engine, config);
+      CpuTsdfVolume cpu(config);
+      const auto views = three_views();
+      for (size_t view = 0; view < views.size(); ++view) {
+        const Eigen::Matrix4d& T_W_C = views[view];
+        // The first view is hole-free (free-space blocks need every footprint pixel valid).
+        const DepthImage clean = render_depth(ts.scene, K, T_W_C, 0.1, 3.0);
+        const DepthImage depth = view == 0 ? clean : with_holes(clean);
+        gpu.integrate(depth, K, T_W_C, params);
+        cpu.integrate(depth, K, T_W_C, params);
+        const auto stats = gpu.last_block_stats();
+        if (engine->device().type == "CPU") {
+          ASSERT_TRUE(stats.available) << "lavapipe's block buffer is host-visible";
+        }
+        EXPECT_EQ(stats.skipped + stats.free_space + stats.general, stats.available ? 8 * 8 * 8 : 0);
+        skipped += stats.skipped;
+        free_space += stats.free_space;
+        general += stats.general;
+      }
+      const Comparison c = compare(gpu.read_all(), cpu.read_all());
+      EXPECT_LE(double(c.disagreements), kAllowedDisagreementFraction * double(c.voxels))
+          << ts.name << " " << to_string(merge);
+    }
+  }
+  std::printf("[cull] blocks over all frames: %lld skipped, %lld free space, %lld general\n", (long long)skipped,
+              (long long)free_space, (long long)general);
+  if (engine->device().type == "CPU") {
+    EXPECT_GT(skipped, 0);
+    EXPECT_GT(free_space, 0);
+    EXPECT_GT(general, 0);
+  }
+}
+
+// A camera inside the volume, looking along a diagonal: blocks straddle the camera plane, lie
+// behind it and cross the image border.
+TEST_F(IntegrationTest, BlockCullingWithTheCameraInsideTheVolume) {
+  const Intrinsics K = small_camera();
+  const auto ts = analytic_scenes()[2];
+  const VolumeConfig config = small_volume(MergeScheme::kExp);
+  TsdfVolume gpu(*engine, config);
+  CpuTsdfVolume cpu(config);
+  const std::vector<Eigen::Matrix4d> poses = {
+      look_at_T_W_C({0.05, 0.02, 0.25}, {0.0, 0.0, 0.0}, Eigen::Vector3d::UnitY()),
+      look_at_T_W_C({-0.10, 0.12, 0.20}, {0.3, -0.2, -0.05}, Eigen::Vector3d::UnitZ())};
+  for (const auto& T_W_C : poses) {
+    const DepthImage depth = render_depth(ts.scene, K, T_W_C, 0.05, 3.0);
+    gpu.integrate(depth, K, T_W_C, IntegrationParams{0.05, 3.0});
+    cpu.integrate(depth, K, T_W_C, IntegrationParams{0.05, 3.0});
+  }
+  const Comparison c = compare(gpu.read_all(), cpu.read_all());
+  EXPECT_GT(c.observed, 0);
+  EXPECT_LE(double(c.disagreements), kAllowedDisagreementFraction * double(c.voxels));
+}
+
+// ---- compact storage (VoxelStorage::kCompact16) -------------------------------------------------
+
+// The device and the CPU reference round the same merged value through the same encoding; they
+// differ only where float vs double merging lands on either side of a rounding boundary: one
+// snorm16 step of tsdf (μ/32767 = 1.5 µm here) or one binary16 ulp of weight (2^-10 relative).
+constexpr double kCompactWeightRelTolerance = 0x1p-10;
+
+Comparison compare_compact(const VolumeData& gpu, const VolumeData& cpu) {
+  Comparison c;
+  c.voxels = static_cast<int64_t>(gpu.tsdf_m.size());
+  for (size_t v = 0; v < gpu.tsdf_m.size(); ++v) {
+    const bool gpu_obs = gpu.weight[v] > 0, cpu_obs = cpu.weight[v] > 0;
+    c.observed += cpu_obs;
+    const double diff = std::abs(double(gpu.tsdf_m[v]) - double(cpu.tsdf_m[v]));
+    const double wdiff = std::abs(double(gpu.weight[v]) - double(cpu.weight[v]));
+    const bool agree = gpu_obs == cpu_obs && diff <= kGpuVsCpuToleranceM &&
+                       wdiff <= kCompactWeightRelTolerance * std::max(1.0, double(cpu.weight[v]));
+    if (!agree) ++c.disagreements;
+    if (gpu_obs && cpu_obs) c.max_diff_m = std::max(c.max_diff_m, diff);
+  }
+  return c;
+}
+
+TEST_F(IntegrationTest, CompactStorageHalvesTheBytesAndMatchesTheCompactReference) {
+  const Intrinsics K = small_camera();
+  for (const MergeScheme merge : {MergeScheme::kAverage, MergeScheme::kMinimum, MergeScheme::kExp}) {
+    for (const auto& ts : analytic_scenes()) {
+      VolumeConfig config = small_volume(merge);
+      config.storage = VoxelStorage::kCompact16;
+      TsdfVolume gpu(*engine, config);
+      EXPECT_EQ(gpu.layout().bytes_per_voxel, 4u);
+      EXPECT_EQ(gpu.layout().total_bytes, 64u * 64u * 64u * 4u);
+      CpuTsdfVolume cpu(config);
+      for (const auto& T_W_C : three_views()) {
+        const DepthImage depth = render_depth(ts.scene, K, T_W_C, 0.1, 3.0);
+        gpu.integrate(depth, K, T_W_C);
+        cpu.integrate(depth, K, T_W_C);
+      }
+      const Comparison c = compare_compact(gpu.read_all(), cpu.read_all());
+      std::printf("[compact parity] %-20s %-8s: %lld observed, %lld disagree, max |Δ| %.2e m\n", ts.name.c_str(),
+                  to_string(merge), (long long)c.observed, (long long)c.disagreements, c.max_diff_m);
+      EXPECT_GT(c.observed, c.voxels / 20);
+      EXPECT_LE(double(c.disagreements), kAllowedDisagreementFraction * double(c.voxels)) << ts.name;
+    }
+  }
+}
+
+// What 4 bytes cost against 8 on the same frames (the demo scene's figure is in docs/merging.md):
+// the stored tsdf moves by rounding only, a few snorm16 steps after several frames.
+constexpr double kCompactVsFloatToleranceM = 2e-5;  // 20 µm = 13 snorm16 steps at μ = 5 cm
+constexpr double kCompactVsFloatWeightRel = 0x1p-9;
+
+TEST_F(IntegrationTest, CompactStorageStaysWithinRoundingOfFloat32) {
+  const Intrinsics K = small_camera();
+  const auto ts = analytic_scenes()[1];
+  for (const MergeScheme merge : {MergeScheme::kAverage, MergeScheme::kMinimum, MergeScheme::kExp}) {
+    VolumeConfig config = small_volume(merge);
+    TsdfVolume full(*engine, config);
+    config.storage = VoxelStorage::kCompact16;
+    TsdfVolume compact(*engine, config);
+    for (const auto& T_W_C : three_views()) {
+      const DepthImage depth = render_depth(ts.scene, K, T_W_C, 0.1, 3.0);
+      full.integrate(depth, K, T_W_C);
+      compact.integrate(depth, K, T_W_C);
+    }
+    const VolumeData a = full.read_all(), b = compact.read_all();
+    double max_diff_m = 0, max_wrel = 0;
+    int64_t observed_mismatch = 0;
+    for (size_t v = 0; v < a.tsdf_m.size(); ++v) {
+      if ((a.weight[v] > 0) != (b.weight[v] > 0)) ++observed_mismatch;
+      if (a.weight[v] > 0 && b.weight[v] > 0) {
+        max_diff_m = std::max(max_diff_m, std::abs(double(a.tsdf_m[v]) - double(b.tsdf_m[v])));
+        max_wrel = std::max(max_wrel, std::abs(double(a.weight[v]) - double(b.weight[v])) / double(a.weight[v]));
+      }
+    }
+    std::printf("[compact vs float32] %-8s: max |Δtsdf| %.2e m, max relative Δweight %.2e\n", to_string(merge),
+                max_diff_m, max_wrel);
+    EXPECT_EQ(observed_mismatch, 0) << to_string(merge);
+    EXPECT_LE(max_diff_m, kCompactVsFloatToleranceM) << to_string(merge);
+    EXPECT_LE(max_wrel, kCompactVsFloatWeightRel) << to_string(merge);
+  }
+}
+
+TEST_F(IntegrationTest, CompactWriteThenReadGivesTheEncodedValues) {
+  VolumeConfig config = small_volume(MergeScheme::kAverage);
+  config.storage = VoxelStorage::kCompact16;
+  TsdfVolume gpu(*engine, config);
+  VolumeData box = VolumeData::box({3, 40, 7}, {9, 11, 13});
+  const auto mu = static_cast<float>(config.truncation_distance_m);
+  for (size_t v = 0; v < box.tsdf_m.size(); ++v) {
+    box.tsdf_m[v] = mu * std::sin(0.37f * float(v));
+    box.weight[v] = v % 5 == 0 ? 0.0f : 0.013f * float(v);
+  }
+  gpu.write(box);
+  const VolumeData back = gpu.read(box.origin, box.dims);
+  for (size_t v = 0; v < box.tsdf_m.size(); ++v) {
+    float t = 0, w = 0;
+    codec::decode_voxel16(codec::encode_voxel16(box.tsdf_m[v], box.weight[v], mu), mu, t, w);
+    ASSERT_EQ(back.weight[v], w) << v;
+    ASSERT_EQ(back.tsdf_m[v], t) << v;
+  }
+}
+
+// Compact slabs: a binding of 8 planes of 64×64 four-byte voxels splits the volume into 8.
+class CompactMultiSlab : public testing::VulkanTest {
+ protected:
+  EngineOptions options() const override {
+    EngineOptions o = testing::validated_options();
+    o.max_storage_buffer_range_override = 8 * 64 * 64 * 4;
+    return o;
+  }
+};
+
+TEST_F(CompactMultiSlab, SlabsSplitTheCompactVolumeWithoutSeams) {
+  const Intrinsics K = small_camera();
+  const auto ts = analytic_scenes()[1];
+  VolumeConfig config = small_volume(MergeScheme::kExp);
+  config.storage = VoxelStorage::kCompact16;
+  TsdfVolume gpu(*engine, config);
+  EXPECT_EQ(gpu.layout().slab_count, 8);
+  CpuTsdfVolume cpu(config);
+  for (const auto& T_W_C : three_views()) {
+    const DepthImage depth = render_depth(ts.scene, K, T_W_C, 0.1, 3.0);
+    gpu.integrate(depth, K, T_W_C);
+    cpu.integrate(depth, K, T_W_C);
+  }
+  const Comparison c = compare_compact(gpu.read_all(), cpu.read_all());
+  EXPECT_LE(double(c.disagreements), kAllowedDisagreementFraction * double(c.voxels));
 }
 
 }  // namespace

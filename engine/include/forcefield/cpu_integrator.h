@@ -41,7 +41,9 @@ class CpuTsdfVolume {
  public:
   explicit CpuTsdfVolume(const VolumeConfig& config);  // validates; all voxels unobserved
 
-  /// Same contract as TsdfVolume::integrate (validation, nothing changed on error).
+  /// Same contract as TsdfVolume::integrate (validation, nothing changed on error). Merges in
+  /// double; with VoxelStorage::kCompact16 each merged voxel is then rounded through the compact
+  /// encoding (voxel_codec.h), as the device stores it, so it stays the reference for that layout.
   void integrate(const DepthImage& depth, const Intrinsics& K, const Eigen::Matrix4d& T_W_C,
                  const IntegrationParams& params = {});
 

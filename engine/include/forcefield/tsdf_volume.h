@@ -1,9 +1,10 @@
 #pragma once
 // A dense TSDF volume on the GPU and its projective integration pass (paper §III-A, eq. 1–5).
 //
-// Storage: one (tsdf_m, weight) float pair per voxel, C order with k fastest, split along x into
-// slabs of whole x-planes so that no storage-buffer binding exceeds the device's
-// maxStorageBufferRange (128 MiB on lavapipe): the paper's 512³ volume is 1 GiB in 8 slabs.
+// Storage: one (tsdf_m, weight) float pair per voxel (VoxelStorage::kFloat32), or one uint32
+// (kCompact16, voxel_codec.h), C order with k fastest, split along x into slabs of whole x-planes
+// so that no storage-buffer binding exceeds the device's maxStorageBufferRange (128 MiB on
+// lavapipe): the paper's 512³ volume is 1 GiB in 8 slabs (512 MiB in 4 when compact).
 // Each slab is its own buffer and allocation. Voxels with weight 0 are unobserved.
 
 #include <array>
@@ -68,6 +69,15 @@ class TsdfVolume {
   int64_t frames_integrated() const { return frames_; }
   /// GPU time of the last integrate() in ms from timestamps (negative if unsupported).
   double last_integration_gpu_ms() const { return last_gpu_ms_; }
+
+  /// How the last integrate() classified the volume's 8³ blocks before touching voxels
+  /// (shaders/cull.comp): skipped, free space (merged +μ without projecting) and general.
+  /// available = false where the block buffer is not host-visible (a discrete GPU).
+  struct BlockStats {
+    bool available = false;
+    int64_t skipped = 0, free_space = 0, general = 0;
+  };
+  BlockStats last_block_stats() const;
 
   struct Impl;
   Impl& impl() { return *impl_; }

@@ -24,6 +24,21 @@ const char* to_string(MergeScheme scheme) noexcept {
   return "unknown";
 }
 
+VoxelStorage parse_voxel_storage(std::string_view name) {
+  if (name == "float32") return VoxelStorage::kFloat32;
+  if (name == "compact16") return VoxelStorage::kCompact16;
+  throw Error(ErrorCode::kInvalidArgument,
+              "unknown voxel storage '" + std::string(name) + "' (expected float32 or compact16)");
+}
+
+const char* to_string(VoxelStorage storage) noexcept {
+  switch (storage) {
+    case VoxelStorage::kFloat32: return "float32";
+    case VoxelStorage::kCompact16: return "compact16";
+  }
+  return "unknown";
+}
+
 VolumeConfig VolumeConfig::cube(int64_t resolution, double size_m, double truncation_m,
                                 const Eigen::Vector3d& min_corner_m) {
   VolumeConfig c;
@@ -70,6 +85,9 @@ void validate(const VolumeConfig& c) {
   }
   if (!std::isfinite(c.max_weight) || c.max_weight < 0) {
     fail("max_weight must be finite and >= 0 (0 = no cap), got " + std::to_string(c.max_weight));
+  }
+  if (c.storage != VoxelStorage::kFloat32 && c.storage != VoxelStorage::kCompact16) {
+    fail("unknown voxel storage value " + std::to_string(static_cast<uint32_t>(c.storage)));
   }
 }
 

@@ -5,6 +5,7 @@
 #include <string>
 
 #include "forcefield/error.h"
+#include "forcefield/voxel_codec.h"
 
 namespace forcefield {
 
@@ -92,6 +93,8 @@ void CpuTsdfVolume::integrate(const DepthImage& depth, const Intrinsics& K, cons
   validate_frame(depth, K, T_W_C, params);
   const Eigen::Matrix4d T_C_W = T_W_C.inverse();
   const double mu = config_.truncation_distance_m;
+  const bool compact = config_.storage == VoxelStorage::kCompact16;
+  const auto mu_f = static_cast<float>(mu);
   for (int64_t i = 0; i < config_.dims[0]; ++i) {
     for (int64_t j = 0; j < config_.dims[1]; ++j) {
       for (int64_t k = 0; k < config_.dims[2]; ++k) {
@@ -99,6 +102,15 @@ void CpuTsdfVolume::integrate(const DepthImage& depth, const Intrinsics& K, cons
         if (!obs.valid) continue;
         const size_t n = idx(i, j, k);
         merge_observation(config_, obs.sdf_m, tsdf_[n], weight_[n]);
+        if (compact) {
+          // The device stores the merged voxel in 4 bytes (voxel_codec.h): keep exactly what it
+          // keeps, so the next merge starts from the same stored values on both sides.
+          float t = 0, w = 0;
+          codec::decode_voxel16(codec::encode_voxel16(static_cast<float>(tsdf_[n]), static_cast<float>(weight_[n]), mu_f),
+                                mu_f, t, w);
+          tsdf_[n] = t;
+          weight_[n] = w;
+        }
       }
     }
   }

@@ -11,7 +11,10 @@
 #include "forcefield/error.h"
 #include "shared_types.h"
 #include "gpu/tsdf_volume_impl.h"
+#include "forcefield/voxel_codec.h"
+#include "shaders/cull.spv.h"
 #include "shaders/integrate.spv.h"
+#include "shaders/integrate_compact.spv.h"
 
 namespace forcefield {
 namespace {
@@ -19,7 +22,93 @@ namespace {
 using vk_detail::Buffer;
 using vk_detail::MemoryUse;
 
-constexpr uint64_t kBytesPerVoxel = 2 * sizeof(float);  // (tsdf_m, weight)
+// Safety margin of the block classes (cull.comp) on camera depths, far above float rounding of
+// metre-scale coordinates (~1e-7 m): a block is culled only when it is clear by this much.
+constexpr double kCullMarginM = 1e-4;
+
+uint64_t bytes_per_voxel(VoxelStorage storage) {
+  return storage == VoxelStorage::kCompact16 ? sizeof(uint32_t) : 2 * sizeof(float);
+}
+
+uint64_t block_columns(const VolumeConfig& config) {
+  uint64_t n = 1;
+  for (int a = 1; a < 3; ++a) n *= (static_cast<uint64_t>(config.dims[a]) + gpu::kBlockEdge - 1) / gpu::kBlockEdge;
+  return n;
+}
+
+uint64_t block_count(const VolumeConfig& config) {
+  uint64_t n = 1;
+  for (int a = 0; a < 3; ++a) n *= (static_cast<uint64_t>(config.dims[a]) + gpu::kBlockEdge - 1) / gpu::kBlockEdge;
+  return n;
+}
+
+/// Tiles of pyramid level l: ceil(W / (8·2^l)) × ceil(H / (8·2^l)); levels until one tile
+/// covers the image (cull.comp walks the same sequence).
+std::array<uint32_t, 2> level_tiles(uint32_t width, uint32_t height, uint32_t level) {
+  const uint32_t px = gpu::kDepthTileBasePx << level;
+  return {(width + px - 1) / px, (height + px - 1) / px};
+}
+uint32_t pyramid_level_count(uint32_t width, uint32_t height) {
+  uint32_t levels = 1;
+  while (levels < gpu::kDepthPyramidMaxLevels && (gpu::kDepthTileBasePx << (levels - 1)) < std::max(width, height)) {
+    ++levels;
+  }
+  return levels;
+}
+uint64_t pyramid_tile_count(uint32_t width, uint32_t height) {
+  uint64_t n = 0;
+  for (uint32_t l = 0; l < pyramid_level_count(width, height); ++l) {
+    const auto t = level_tiles(width, height, l);
+    n += uint64_t{t[0]} * t[1];
+  }
+  return n;
+}
+
+/// (max depth, min depth with invalid pixels as 0) per tile, level 0 from the pixels (invalid
+/// already 0), each further level from its 2 × 2 children.
+void build_depth_pyramid(const float* depth_m, uint32_t width, uint32_t height, float* tiles) {
+  auto t0 = level_tiles(width, height, 0);
+  for (uint32_t ty = 0; ty < t0[1]; ++ty) {
+    for (uint32_t tx = 0; tx < t0[0]; ++tx) {
+      float d_max = 0.0f, d_min = 3.0e38f;
+      const uint32_t y1 = std::min(height, (ty + 1) * gpu::kDepthTileBasePx);
+      const uint32_t x1 = std::min(width, (tx + 1) * gpu::kDepthTileBasePx);
+      for (uint32_t y = ty * gpu::kDepthTileBasePx; y < y1; ++y) {
+        const float* row = depth_m + static_cast<size_t>(y) * width;
+        for (uint32_t x = tx * gpu::kDepthTileBasePx; x < x1; ++x) {
+          d_max = std::max(d_max, row[x]);
+          d_min = std::min(d_min, row[x]);
+        }
+      }
+      float* t = tiles + 2 * (static_cast<size_t>(ty) * t0[0] + tx);
+      t[0] = d_max;
+      t[1] = d_min;
+    }
+  }
+  const uint32_t levels = pyramid_level_count(width, height);
+  size_t child_offset = 0;
+  for (uint32_t l = 1; l < levels; ++l) {
+    const auto tc = level_tiles(width, height, l - 1);
+    const auto tp = level_tiles(width, height, l);
+    const size_t offset = child_offset + size_t{tc[0]} * tc[1];
+    for (uint32_t ty = 0; ty < tp[1]; ++ty) {
+      for (uint32_t tx = 0; tx < tp[0]; ++tx) {
+        float d_max = 0.0f, d_min = 3.0e38f;
+        for (uint32_t cy = 2 * ty; cy < std::min(tc[1], 2 * ty + 2); ++cy) {
+          for (uint32_t cx = 2 * tx; cx < std::min(tc[0], 2 * tx + 2); ++cx) {
+            const float* c = tiles + 2 * (child_offset + size_t{cy} * tc[0] + cx);
+            d_max = std::max(d_max, c[0]);
+            d_min = std::min(d_min, c[1]);
+          }
+        }
+        float* t = tiles + 2 * (offset + size_t{ty} * tp[0] + tx);
+        t[0] = d_max;
+        t[1] = d_min;
+      }
+    }
+    child_offset = offset;
+  }
+}
 constexpr uint64_t kReadbackChunkBytes = 64ull << 20;   // staging buffer for readback: 64 MiB
 constexpr uint64_t kMaxPlanesPerSlab = 4096;
 
@@ -37,11 +126,12 @@ uint32_t div_up(uint64_t a, uint64_t b) { return static_cast<uint32_t>((a + b - 
 VolumeLayout plan_volume_layout(const VolumeConfig& config, const DeviceLimits& limits) {
   validate(config);
   VolumeLayout layout;
-  layout.bytes_per_voxel = kBytesPerVoxel;
+  const uint64_t voxel_bytes = bytes_per_voxel(config.storage);
+  layout.bytes_per_voxel = voxel_bytes;
   const uint64_t nx = static_cast<uint64_t>(config.dims[0]);
   const uint64_t ny = static_cast<uint64_t>(config.dims[1]);
   const uint64_t nz = static_cast<uint64_t>(config.dims[2]);
-  layout.plane_bytes = ny * nz * kBytesPerVoxel;
+  layout.plane_bytes = ny * nz * voxel_bytes;
   layout.total_bytes = nx * layout.plane_bytes;
   // Indices in the shader are 32-bit and each dim goes into a uint push constant.
   for (int a = 0; a < 3; ++a) {
@@ -78,10 +168,18 @@ VolumeLayout plan_volume_layout(const VolumeConfig& config, const DeviceLimits& 
   return layout;
 }
 
-TsdfVolume::Impl::Impl(vk_detail::EngineImpl& e, const VolumeLayout& layout, int64_t nx)
+TsdfVolume::Impl::Impl(vk_detail::EngineImpl& e, const VolumeConfig& config, const VolumeLayout& layout)
       : engine(e),
-        pipeline(e, integrate_spv, std::array<uint32_t, 2>{1, 1}, sizeof(gpu::IntegratePush)),
+        blocks(e, std::max<uint64_t>(block_count(config), 1) * sizeof(uint32_t), vk::BufferUsageFlagBits::eStorageBuffer,
+               MemoryUse::kDeviceLocal),
+        ranges(e, std::max<uint64_t>(block_columns(config), 1) * 2 * sizeof(uint32_t),
+               vk::BufferUsageFlagBits::eStorageBuffer | vk::BufferUsageFlagBits::eTransferDst, MemoryUse::kDeviceLocal),
+        pipeline(e, config.storage == VoxelStorage::kCompact16 ? std::span<const uint32_t>(integrate_compact_spv)
+                                                               : std::span<const uint32_t>(integrate_spv),
+                 std::array<uint32_t, 4>{1, 1, 1, 1}, sizeof(gpu::IntegratePush)),
+        cull_pipeline(e, cull_spv, std::array<uint32_t, 3>{1, 1, 1}, sizeof(gpu::CullPush)),
         commands(e) {
+    const int64_t nx = config.dims[0];
     vk_detail::vk_call("allocate volume", [&] {
       for (int64_t s = 0; s < layout.slab_count; ++s) {
         const int64_t planes = std::min(layout.planes_per_slab, nx - s * layout.planes_per_slab);
@@ -90,36 +188,52 @@ TsdfVolume::Impl::Impl(vk_detail::EngineImpl& e, const VolumeLayout& layout, int
                                vk::BufferUsageFlagBits::eTransferDst,
                            MemoryUse::kDeviceLocal);
       }
-      const vk::DescriptorPoolSize size(vk::DescriptorType::eStorageBuffer, static_cast<uint32_t>(2 * slabs.size()));
+      const auto set_count = static_cast<uint32_t>(slabs.size() + 1);
+      const vk::DescriptorPoolSize size(vk::DescriptorType::eStorageBuffer, 4 * set_count);
       descriptor_pool = vk::raii::DescriptorPool(
-          e.device, vk::DescriptorPoolCreateInfo(vk::DescriptorPoolCreateFlagBits::eFreeDescriptorSet,
-                                                 static_cast<uint32_t>(slabs.size()), size));
+          e.device, vk::DescriptorPoolCreateInfo(vk::DescriptorPoolCreateFlagBits::eFreeDescriptorSet, set_count, size));
       std::vector<vk::DescriptorSetLayout> layouts(slabs.size(), *pipeline.set_layout());
       sets = vk::raii::DescriptorSets(e.device, vk::DescriptorSetAllocateInfo(*descriptor_pool, layouts));
+      const vk::DescriptorSetLayout cull_layout = *cull_pipeline.set_layout();
+      cull_set = std::move(vk::raii::DescriptorSets(e.device, vk::DescriptorSetAllocateInfo(*descriptor_pool, cull_layout))[0]);
       if (e.info.limits.timestamps) {
         timestamps = vk::raii::QueryPool(e.device, vk::QueryPoolCreateInfo({}, vk::QueryType::eTimestamp, 2));
       }
     });
   }
 
-void TsdfVolume::Impl::ensure_depth_buffer(uint64_t pixels) {
-    const uint64_t bytes = pixels * sizeof(float);
-    if (depth && depth->size() == bytes) return;
+void TsdfVolume::Impl::ensure_depth_buffer(uint32_t width, uint32_t height) {
+    const uint64_t bytes = uint64_t{width} * height * sizeof(float);
+    const uint64_t tile_bytes = pyramid_tile_count(width, height) * 2 * sizeof(float);
+    if (depth && depth->size() == bytes && tiles && tiles->size() == tile_bytes) return;
     depth.reset();
+    tiles.reset();
     depth.emplace(engine, bytes, vk::BufferUsageFlagBits::eStorageBuffer, MemoryUse::kHostVisible);
+    tiles.emplace(engine, tile_bytes, vk::BufferUsageFlagBits::eStorageBuffer, MemoryUse::kHostVisible);
+    pyramid_levels = pyramid_level_count(width, height);
+    const vk::DescriptorBufferInfo depth_info(*depth->buffer(), 0, VK_WHOLE_SIZE);
+    const vk::DescriptorBufferInfo tiles_info(*tiles->buffer(), 0, VK_WHOLE_SIZE);
+    const vk::DescriptorBufferInfo blocks_info(*blocks.buffer(), 0, VK_WHOLE_SIZE);
+    const vk::DescriptorBufferInfo ranges_info(*ranges.buffer(), 0, VK_WHOLE_SIZE);
     for (size_t s = 0; s < slabs.size(); ++s) {
-      const vk::DescriptorBufferInfo depth_info(*depth->buffer(), 0, VK_WHOLE_SIZE);
       const vk::DescriptorBufferInfo slab_info(*slabs[s].buffer(), 0, VK_WHOLE_SIZE);
       const std::array writes{
           vk::WriteDescriptorSet(*sets[s], gpu::kIntegrateBindingDepth, 0, vk::DescriptorType::eStorageBuffer, {}, depth_info),
-          vk::WriteDescriptorSet(*sets[s], gpu::kIntegrateBindingVoxels, 0, vk::DescriptorType::eStorageBuffer, {}, slab_info)};
+          vk::WriteDescriptorSet(*sets[s], gpu::kIntegrateBindingVoxels, 0, vk::DescriptorType::eStorageBuffer, {}, slab_info),
+          vk::WriteDescriptorSet(*sets[s], gpu::kIntegrateBindingBlocks, 0, vk::DescriptorType::eStorageBuffer, {}, blocks_info),
+          vk::WriteDescriptorSet(*sets[s], gpu::kIntegrateBindingRanges, 0, vk::DescriptorType::eStorageBuffer, {}, ranges_info)};
       engine.device.updateDescriptorSets(writes, {});
     }
+    const std::array cull_writes{
+        vk::WriteDescriptorSet(*cull_set, gpu::kCullBindingTiles, 0, vk::DescriptorType::eStorageBuffer, {}, tiles_info),
+        vk::WriteDescriptorSet(*cull_set, gpu::kCullBindingBlocks, 0, vk::DescriptorType::eStorageBuffer, {}, blocks_info),
+        vk::WriteDescriptorSet(*cull_set, gpu::kCullBindingRanges, 0, vk::DescriptorType::eStorageBuffer, {}, ranges_info)};
+    engine.device.updateDescriptorSets(cull_writes, {});
   }
 
 TsdfVolume::TsdfVolume(Engine& engine, const VolumeConfig& config)
     : engine_(engine), config_(config), layout_(plan_volume_layout(config, engine.device().limits)) {
-  impl_ = std::make_unique<Impl>(engine.impl(), layout_, config_.dims[0]);
+  impl_ = std::make_unique<Impl>(engine.impl(), config_, layout_);
   reset();
 }
 
@@ -143,19 +257,19 @@ void TsdfVolume::integrate(const DepthImage& depth, const Intrinsics& K, const E
   validate_frame(depth, K, T_W_C, params);
   Impl& impl = *impl_;
   const uint64_t pixels = depth.depth_m.size();
-  impl.ensure_depth_buffer(pixels);
+  const auto width = static_cast<uint32_t>(K.width), height = static_cast<uint32_t>(K.height);
+  impl.ensure_depth_buffer(width, height);
   // Upload, mapping every invalid depth (NaN, ±inf, ≤ min, > max) to 0 so the shader needs a
   // single comparison and the CPU reference and the GPU agree on what is invalid.
   auto* dst = static_cast<float*>(impl.depth->mapped());
   const float min_d = static_cast<float>(params.min_depth_m);
   const float max_d = static_cast<float>(std::min(params.max_depth_m, 3.0e38));
-  float largest_depth_m = 0.0f;
   for (uint64_t p = 0; p < pixels; ++p) {
     const float d = depth.depth_m[p];
     const bool valid = std::isfinite(d) && d > min_d && d <= max_d;
     dst[p] = valid ? d : 0.0f;
-    if (valid) largest_depth_m = std::max(largest_depth_m, d);
   }
+  build_depth_pyramid(dst, width, height, static_cast<float*>(impl.tiles->mapped()));
 
   const Eigen::Matrix4d T_C_W = T_W_C.inverse();
   gpu::IntegratePush push{};
@@ -168,10 +282,17 @@ void TsdfVolume::integrate(const DepthImage& depth, const Intrinsics& K, const E
   push.intrinsics = {float(K.fx), float(K.fy), float(K.cx), float(K.cy)};
   push.min_corner_voxel = {float(config_.min_corner_m.x()), float(config_.min_corner_m.y()),
                            float(config_.min_corner_m.z()), float(config_.voxel_size_m)};
-  // Voxels deeper than the frame's largest valid depth + μ cannot change (integrate.comp culls).
-  const double cull_depth_m = double(largest_depth_m) + config_.truncation_distance_m;
-  push.params = {float(config_.truncation_distance_m), float(config_.exp_n), float(config_.max_weight),
-                 float(cull_depth_m * (1.0 + 1e-6) + 1e-6)};
+  push.params = {float(config_.truncation_distance_m), float(config_.exp_n), float(config_.max_weight), 0.0f};
+  gpu::CullPush cull{};
+  cull.T_C_W_row0 = push.T_C_W_row0;
+  cull.T_C_W_row1 = push.T_C_W_row1;
+  cull.T_C_W_row2 = push.T_C_W_row2;
+  cull.intrinsics = push.intrinsics;
+  cull.min_corner_voxel = push.min_corner_voxel;
+  cull.dims_levels = {static_cast<uint32_t>(config_.dims[0]), static_cast<uint32_t>(config_.dims[1]),
+                      static_cast<uint32_t>(config_.dims[2]), impl.pyramid_levels};
+  cull.image = {width, height, 0, 0};
+  cull.params = {float(config_.truncation_distance_m), float(kCullMarginM), 0.0f, 0.0f};
   const auto ny = static_cast<uint32_t>(config_.dims[1]);
   const auto nz = static_cast<uint32_t>(config_.dims[2]);
 
@@ -186,6 +307,20 @@ void TsdfVolume::integrate(const DepthImage& depth, const Intrinsics& K, const E
       cmd.resetQueryPool(*impl.timestamps, 0, 2);
       cmd.writeTimestamp(vk::PipelineStageFlagBits::eTopOfPipe, *impl.timestamps, 0);
     }
+    // Pass 1: classify the 8³ blocks (cull.comp); it min-reduces into the column ranges.
+    cmd.fillBuffer(*impl.ranges.buffer(), 0, VK_WHOLE_SIZE, 0xFFFFFFFFu);
+    // Range fill → the shader's atomics.
+    vk_detail::memory_barrier(cmd, vk::PipelineStageFlagBits::eTransfer, vk::AccessFlagBits::eTransferWrite,
+                              vk::PipelineStageFlagBits::eComputeShader,
+                              vk::AccessFlagBits::eShaderRead | vk::AccessFlagBits::eShaderWrite);
+    cmd.bindPipeline(vk::PipelineBindPoint::eCompute, *impl.cull_pipeline.pipeline());
+    cmd.bindDescriptorSets(vk::PipelineBindPoint::eCompute, *impl.cull_pipeline.layout(), 0, *impl.cull_set, {});
+    cmd.pushConstants<gpu::CullPush>(*impl.cull_pipeline.layout(), vk::ShaderStageFlagBits::eCompute, 0, cull);
+    cmd.dispatch(div_up(block_count(config_), gpu::kCullLocalSize), 1, 1);
+    // Block classes written → read by the integration below.
+    vk_detail::memory_barrier(cmd, vk::PipelineStageFlagBits::eComputeShader, vk::AccessFlagBits::eShaderWrite,
+                              vk::PipelineStageFlagBits::eComputeShader, vk::AccessFlagBits::eShaderRead);
+    // Pass 2: integrate, one dispatch per slab.
     cmd.bindPipeline(vk::PipelineBindPoint::eCompute, *impl.pipeline.pipeline());
     for (size_t s = 0; s < impl.slabs.size(); ++s) {
       const int64_t first_i = static_cast<int64_t>(s) * layout_.planes_per_slab;
@@ -195,10 +330,13 @@ void TsdfVolume::integrate(const DepthImage& depth, const Intrinsics& K, const E
                                  static_cast<uint32_t>(planes), static_cast<uint32_t>(config_.merge)};
       cmd.bindDescriptorSets(vk::PipelineBindPoint::eCompute, *impl.pipeline.layout(), 0, *impl.sets[s], {});
       cmd.pushConstants<gpu::IntegratePush>(*impl.pipeline.layout(), vk::ShaderStageFlagBits::eCompute, 0, push);
-      // One invocation per (k, j) column; see integrate.comp.
-      cmd.dispatch(div_up(nz, gpu::kIntegrateLocalSizeX), ny, 1);
+      // One invocation per (k, j) column, 8 × 8 columns per workgroup; see integrate.comp.
+      cmd.dispatch(div_up(nz, gpu::kBlockEdge), div_up(ny, gpu::kBlockEdge), 1);
     }
     if (*impl.timestamps) cmd.writeTimestamp(vk::PipelineStageFlagBits::eBottomOfPipe, *impl.timestamps, 1);
+    // Block classes → host reads (last_block_stats) of the mapped buffer on unified devices.
+    vk_detail::memory_barrier(cmd, vk::PipelineStageFlagBits::eComputeShader, vk::AccessFlagBits::eShaderWrite,
+                              vk::PipelineStageFlagBits::eHost, vk::AccessFlagBits::eHostRead);
   });
   if (*impl.timestamps) {
     const auto [result, ticks] = impl.timestamps.getResults<uint64_t>(0, 2, 2 * sizeof(uint64_t), sizeof(uint64_t),
@@ -214,6 +352,7 @@ VolumeData TsdfVolume::read(const std::array<int64_t, 3>& origin, const std::arr
   validate_box(config_, origin, dims);
   Impl& impl = *impl_;
   VolumeData out = VolumeData::box(origin, dims);
+  const uint64_t kBytesPerVoxel = layout_.bytes_per_voxel;
   const uint64_t row_bytes = static_cast<uint64_t>(dims[2]) * kBytesPerVoxel;  // contiguous along k
   const uint64_t box_plane_bytes = row_bytes * static_cast<uint64_t>(dims[1]);
   const uint64_t chunk_bytes = std::max(kReadbackChunkBytes, box_plane_bytes);
@@ -253,13 +392,20 @@ VolumeData TsdfVolume::read(const std::array<int64_t, 3>& origin, const std::arr
       vk_detail::memory_barrier(cmd, vk::PipelineStageFlagBits::eTransfer, vk::AccessFlagBits::eTransferWrite,
                                 vk::PipelineStageFlagBits::eHost, vk::AccessFlagBits::eHostRead);
     });
-    const auto* src = static_cast<const float*>(staging.mapped());
     const size_t first_voxel = static_cast<size_t>(i0 * dims[1] * dims[2]);
     const size_t voxels = static_cast<size_t>(planes * dims[1] * dims[2]);
-    for (size_t v = 0; v < voxels; ++v) {
-      const float weight = src[2 * v + 1];
-      out.tsdf_m[first_voxel + v] = weight > 0.0f ? src[2 * v] : mu;
-      out.weight[first_voxel + v] = weight;
+    if (config_.storage == VoxelStorage::kCompact16) {
+      const auto* src = static_cast<const uint32_t*>(staging.mapped());
+      for (size_t v = 0; v < voxels; ++v) {
+        codec::decode_voxel16(src[v], mu, out.tsdf_m[first_voxel + v], out.weight[first_voxel + v]);
+      }
+    } else {
+      const auto* src = static_cast<const float*>(staging.mapped());
+      for (size_t v = 0; v < voxels; ++v) {
+        const float weight = src[2 * v + 1];
+        out.tsdf_m[first_voxel + v] = weight > 0.0f ? src[2 * v] : mu;
+        out.weight[first_voxel + v] = weight;
+      }
     }
   }
   return out;
@@ -282,6 +428,7 @@ void TsdfVolume::write(const VolumeData& data) {
     }
   }
   Impl& impl = *impl_;
+  const uint64_t kBytesPerVoxel = layout_.bytes_per_voxel;
   const uint64_t row_bytes = static_cast<uint64_t>(data.dims[2]) * kBytesPerVoxel;
   const uint64_t box_plane_bytes = row_bytes * static_cast<uint64_t>(data.dims[1]);
   Buffer staging(impl.engine, std::min<uint64_t>(std::max(kReadbackChunkBytes, box_plane_bytes),
@@ -290,12 +437,20 @@ void TsdfVolume::write(const VolumeData& data) {
   const int64_t planes_per_chunk = static_cast<int64_t>(staging.size() / box_plane_bytes);
   for (int64_t i0 = 0; i0 < data.dims[0]; i0 += planes_per_chunk) {
     const int64_t planes = std::min(planes_per_chunk, data.dims[0] - i0);
-    auto* dst = static_cast<float*>(staging.mapped());
     const size_t first_voxel = static_cast<size_t>(i0 * data.dims[1] * data.dims[2]);
     const size_t voxels = static_cast<size_t>(planes * data.dims[1] * data.dims[2]);
-    for (size_t v = 0; v < voxels; ++v) {
-      dst[2 * v] = data.weight[first_voxel + v] > 0 ? data.tsdf_m[first_voxel + v] : 0.0f;
-      dst[2 * v + 1] = data.weight[first_voxel + v];
+    if (config_.storage == VoxelStorage::kCompact16) {
+      auto* dst = static_cast<uint32_t*>(staging.mapped());
+      const float mu = static_cast<float>(config_.truncation_distance_m);
+      for (size_t v = 0; v < voxels; ++v) {
+        dst[v] = codec::encode_voxel16(data.tsdf_m[first_voxel + v], data.weight[first_voxel + v], mu);
+      }
+    } else {
+      auto* dst = static_cast<float*>(staging.mapped());
+      for (size_t v = 0; v < voxels; ++v) {
+        dst[2 * v] = data.weight[first_voxel + v] > 0 ? data.tsdf_m[first_voxel + v] : 0.0f;
+        dst[2 * v + 1] = data.weight[first_voxel + v];
+      }
     }
     impl.commands.run([&](const vk::raii::CommandBuffer& cmd) {
       // Earlier shader reads/writes and transfers of the volume → the copy's writes.
@@ -319,6 +474,21 @@ void TsdfVolume::write(const VolumeData& data) {
       }
     });
   }
+}
+
+TsdfVolume::BlockStats TsdfVolume::last_block_stats() const {
+  BlockStats stats;
+  const auto* classes = static_cast<const uint32_t*>(impl_->blocks.mapped());
+  if (classes == nullptr || frames_ == 0) return stats;
+  stats.available = true;
+  for (uint64_t b = 0; b < block_count(config_); ++b) {
+    switch (classes[b]) {
+      case gpu::kBlockSkip: ++stats.skipped; break;
+      case gpu::kBlockFree: ++stats.free_space; break;
+      default: ++stats.general; break;
+    }
+  }
+  return stats;
 }
 
 VolumeData TsdfVolume::read_all() const { return read({0, 0, 0}, config_.dims); }

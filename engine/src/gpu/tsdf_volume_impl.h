@@ -16,15 +16,22 @@ struct TsdfVolume::Impl {
   vk_detail::EngineImpl& engine;
   std::vector<Buffer> slabs;
   std::optional<Buffer> depth;  // host-visible, read by the shader directly
-  vk_detail::ComputePipeline pipeline;
+  std::optional<Buffer> tiles;  // host-visible min/max depth pyramid, read by cull.comp
+  Buffer blocks;                // uint class per 8³ block, written by cull.comp
+  Buffer ranges;                // uvec2 per block column (by, bz), written by cull.comp
+  uint32_t pyramid_levels = 0;
+  vk_detail::ComputePipeline pipeline;       // integrate.comp (or its compact16 variant)
+  vk_detail::ComputePipeline cull_pipeline;  // cull.comp
   vk::raii::DescriptorPool descriptor_pool{nullptr};
   std::vector<vk::raii::DescriptorSet> sets;  // one per slab
+  vk::raii::DescriptorSet cull_set{nullptr};
   vk::raii::QueryPool timestamps{nullptr};
   vk_detail::CommandContext commands;
 
-  Impl(vk_detail::EngineImpl& e, const VolumeLayout& layout, int64_t nx);
-  /// (Re)creates the depth buffer when the image size changes and points every set at it.
-  void ensure_depth_buffer(uint64_t pixels);
+  Impl(vk_detail::EngineImpl& e, const VolumeConfig& config, const VolumeLayout& layout);
+  /// (Re)creates the depth and pyramid buffers when the image size changes and points every
+  /// set at them.
+  void ensure_depth_buffer(uint32_t width, uint32_t height);
 };
 
 
