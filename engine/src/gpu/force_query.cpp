@@ -10,6 +10,7 @@
 #include "forcefield/error.h"
 #include "gpu/tsdf_volume_impl.h"
 #include "shaders/force.spv.h"
+#include "shaders/force_compact.spv.h"
 #include "shared_types.h"
 
 namespace forcefield {
@@ -44,9 +45,13 @@ struct ForceQuery::Impl {
   ForceParams kernel_params{};  // the params `kernels` was last filled for
   bool kernels_valid = false;
 
-  Impl(vk_detail::EngineImpl& e, const TsdfVolume::Impl& volume)
+  Impl(vk_detail::EngineImpl& e, const TsdfVolume::Impl& volume, VoxelStorage storage)
       : engine(e),
-        pipeline(e, force_spv, std::array<uint32_t, 4>{1, 1, 1, gpu::kForceMaxSlabs}, sizeof(gpu::ForcePush)),
+        // One pipeline per voxel layout: force_compact decodes compact16 words (voxel_codec.glsl).
+        pipeline(e,
+                 storage == VoxelStorage::kCompact16 ? std::span<const uint32_t>(force_compact_spv)
+                                                     : std::span<const uint32_t>(force_spv),
+                 std::array<uint32_t, 4>{1, 1, 1, gpu::kForceMaxSlabs}, sizeof(gpu::ForcePush)),
         points(e, kMaxControlPoints * 16, vk::BufferUsageFlagBits::eStorageBuffer, vk_detail::MemoryUse::kHostVisible),
         results(e, kMaxControlPoints * sizeof(gpu::ForceResultGpu), vk::BufferUsageFlagBits::eStorageBuffer,
                 vk_detail::MemoryUse::kHostVisible),
@@ -122,7 +127,7 @@ ForceQuery::ForceQuery(Engine& engine, const TsdfVolume& volume, const ForceQuer
     return;
   }
   check_force_limits(engine);
-  impl_ = std::make_unique<Impl>(engine.impl(), const_cast<TsdfVolume&>(volume).impl());
+  impl_ = std::make_unique<Impl>(engine.impl(), const_cast<TsdfVolume&>(volume).impl(), volume.config().storage);
 }
 
 ForceQuery::~ForceQuery() = default;
@@ -191,6 +196,7 @@ void ForceQuery::compute(std::span<const Eigen::Vector3d> p_cp_W, const ForcePar
                                         params.truncated_as_unobserved};
   push.params = {float(params.f_max), float(config.truncation_distance_m * (1.0 - kTruncatedRelativeTolerance)),
                  float(kMinGradientNorm), float(kPlaneFitRelativePivot)};
+  push.codec = {float(config.truncation_distance_m), 0.0f, 0.0f, 0.0f};  // μ: the compact16 decode's scale
 
   impl.commands.run([&](const vk::raii::CommandBuffer& cmd) {
     // Integration/clear writes of the volume and host writes of points → this pass's reads.
