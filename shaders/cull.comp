@@ -60,7 +60,9 @@ void main() {
     }
   }
   uint cls = kBlockGeneral;
-  if (!any_front) {
+  if (pc.params.z != 0.0) {
+    // Culling off (TsdfVolume::set_block_culling): every block takes the per-voxel path.
+  } else if (!any_front) {
     cls = kBlockSkip;  // wholly behind the camera
   } else if (z_min > margin_m) {
     // Wholly in front: the voxels project inside the corners' bounding box.

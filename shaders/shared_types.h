@@ -67,7 +67,7 @@ struct CullPush {
   vec4 min_corner_voxel;
   uvec4 dims_levels;      // nx, ny, nz, depth pyramid levels
   uvec4 image;            // width, height, unused, unused (block counts are ceil(dims / 8))
-  vec4 params;            // μ (m), safety margin (m), unused, unused
+  vec4 params;            // μ (m), safety margin (m), 1 = culling off (every block general), unused
 };
 
 // --- force.comp -------------------------------------------------------------------------------

@@ -304,6 +304,8 @@ TEST_F(IntegrationTest, BlockCullingExercisesEveryClassAndChangesNoVoxel) {
     for (const MergeScheme merge : {MergeScheme::kAverage, MergeScheme::kMinimum, MergeScheme::kExp}) {
       const VolumeConfig config = small_volume(merge);
       TsdfVolume gpu(*engine, config);
+      TsdfVolume unculled(*engine, config);
+      unculled.set_block_culling(false);
       CpuTsdfVolume cpu(config);
       const auto views = three_views();
       for (size_t view = 0; view < views.size(); ++view) {
@@ -312,6 +314,7 @@ TEST_F(IntegrationTest, BlockCullingExercisesEveryClassAndChangesNoVoxel) {
         const DepthImage clean = render_depth(ts.scene, K, T_W_C, 0.1, 3.0);
         const DepthImage depth = view == 0 ? clean : with_holes(clean);
         gpu.integrate(depth, K, T_W_C, params);
+        unculled.integrate(depth, K, T_W_C, params);
         cpu.integrate(depth, K, T_W_C, params);
         const auto stats = gpu.last_block_stats();
         if (engine->device().type == "CPU") {
@@ -322,7 +325,14 @@ TEST_F(IntegrationTest, BlockCullingExercisesEveryClassAndChangesNoVoxel) {
         free_space += stats.free_space;
         general += stats.general;
       }
-      const Comparison c = compare(gpu.read_all(), cpu.read_all());
+      // Culling decides only which path a voxel takes, never its value: bit-identical volumes.
+      const VolumeData culled = gpu.read_all(), all = unculled.read_all();
+      int64_t differ = 0;
+      for (size_t v = 0; v < culled.tsdf_m.size(); ++v) {
+        differ += culled.tsdf_m[v] != all.tsdf_m[v] || culled.weight[v] != all.weight[v];
+      }
+      EXPECT_EQ(differ, 0) << ts.name << " " << to_string(merge) << ": voxels that culling changed";
+      const Comparison c = compare(culled, cpu.read_all());
       EXPECT_LE(double(c.disagreements), kAllowedDisagreementFraction * double(c.voxels))
           << ts.name << " " << to_string(merge);
     }
@@ -343,6 +353,8 @@ TEST_F(IntegrationTest, BlockCullingWithTheCameraInsideTheVolume) {
   const auto ts = analytic_scenes()[2];
   const VolumeConfig config = small_volume(MergeScheme::kExp);
   TsdfVolume gpu(*engine, config);
+  TsdfVolume unculled(*engine, config);
+  unculled.set_block_culling(false);
   CpuTsdfVolume cpu(config);
   const std::vector<Eigen::Matrix4d> poses = {
       look_at_T_W_C({0.05, 0.02, 0.25}, {0.0, 0.0, 0.0}, Eigen::Vector3d::UnitY()),
@@ -350,9 +362,16 @@ TEST_F(IntegrationTest, BlockCullingWithTheCameraInsideTheVolume) {
   for (const auto& T_W_C : poses) {
     const DepthImage depth = render_depth(ts.scene, K, T_W_C, 0.05, 3.0);
     gpu.integrate(depth, K, T_W_C, IntegrationParams{0.05, 3.0});
+    unculled.integrate(depth, K, T_W_C, IntegrationParams{0.05, 3.0});
     cpu.integrate(depth, K, T_W_C, IntegrationParams{0.05, 3.0});
   }
-  const Comparison c = compare(gpu.read_all(), cpu.read_all());
+  const VolumeData culled = gpu.read_all(), all = unculled.read_all();
+  int64_t differ = 0;
+  for (size_t v = 0; v < culled.tsdf_m.size(); ++v) {
+    differ += culled.tsdf_m[v] != all.tsdf_m[v] || culled.weight[v] != all.weight[v];
+  }
+  EXPECT_EQ(differ, 0) << "voxels that culling changed";
+  const Comparison c = compare(culled, cpu.read_all());
   EXPECT_GT(c.observed, 0);
   EXPECT_LE(double(c.disagreements), kAllowedDisagreementFraction * double(c.voxels));
 }

@@ -79,6 +79,11 @@ class TsdfVolume {
   };
   BlockStats last_block_stats() const;
 
+  /// Block culling is on by default; off, every block takes the per-voxel path. The result is
+  /// the same bit for bit (the tests check it); the switch exists to measure what culling buys.
+  void set_block_culling(bool enabled) { block_culling_ = enabled; }
+  bool block_culling() const { return block_culling_; }
+
   struct Impl;
   Impl& impl() { return *impl_; }
 
@@ -88,6 +93,7 @@ class TsdfVolume {
   VolumeLayout layout_;
   int64_t frames_ = 0;
   double last_gpu_ms_ = -1.0;
+  bool block_culling_ = true;
   std::unique_ptr<Impl> impl_;
 };
 

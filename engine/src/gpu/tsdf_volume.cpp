@@ -292,7 +292,7 @@ void TsdfVolume::integrate(const DepthImage& depth, const Intrinsics& K, const E
   cull.dims_levels = {static_cast<uint32_t>(config_.dims[0]), static_cast<uint32_t>(config_.dims[1]),
                       static_cast<uint32_t>(config_.dims[2]), impl.pyramid_levels};
   cull.image = {width, height, 0, 0};
-  cull.params = {float(config_.truncation_distance_m), float(kCullMarginM), 0.0f, 0.0f};
+  cull.params = {float(config_.truncation_distance_m), float(kCullMarginM), block_culling_ ? 0.0f : 1.0f, 0.0f};
   const auto ny = static_cast<uint32_t>(config_.dims[1]);
   const auto nz = static_cast<uint32_t>(config_.dims[2]);
 
