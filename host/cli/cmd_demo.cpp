@@ -26,6 +26,7 @@ int cmd_demo(const std::vector<std::string>& argv) {
   args.option("frames", "N", "fuse N evenly spaced poses of the trajectory (default all 30; 10 with --quick)");
   args.flag("no-noise", "the schemes fuse noise-free depth too (a check of the pipeline)");
   args.flag("no-volumes", "do not write each volume to DIR/volumes/<scheme>/ (1 GiB each at 512^3, 8 GiB in all)");
+  args.option("storage", "LAYOUT", "float32 (default) | compact16: the volumes' device layout (4 B/voxel compact)");
   args.flag("no-datasets", "do not write the rendered datasets DIR/dataset and DIR/dataset_twin");
   args.option("device", "SUBSTRING", "use the Vulkan device whose name contains SUBSTRING (or FORCEFIELD_DEVICE)");
   args.flag("validate", "enable the Khronos validation layer (or FORCEFIELD_VALIDATION=1)");
@@ -43,6 +44,7 @@ int cmd_demo(const std::vector<std::string>& argv) {
   options.noise = !args.has("no-noise");
   options.write_volumes = !args.has("no-volumes");
   options.write_datasets = !args.has("no-datasets");
+  options.storage = parse_voxel_storage(args.get("storage", "float32"));
   if (options.scene_file && !std::filesystem::exists(*options.scene_file)) {
     throw Error(ErrorCode::kIo, "--scene: " + options.scene_file->string() + " does not exist");
   }

@@ -16,6 +16,7 @@ void add_volume_options(ArgParser& args) {
   args.option("merge", "SCHEME", "average | minimum | exp (default exp)");
   args.option("exp-n", "N", "parameter n of the exp weighting, eq. 5 (default 3, the paper's best)");
   args.option("max-weight", "W", "cap on the accumulated weight (default 0 = no cap)");
+  args.option("storage", "LAYOUT", "float32 (8 B/voxel, default) | compact16 (4 B/voxel: int16 tsdf, binary16 weight)");
   args.option("device", "SUBSTRING", "use the Vulkan device whose name contains SUBSTRING (or FORCEFIELD_DEVICE)");
   args.flag("validate", "enable the Khronos validation layer (or FORCEFIELD_VALIDATION=1)");
 }
@@ -44,6 +45,7 @@ VolumeConfig volume_config_from(const ArgParser& args, const Eigen::Vector3d& de
   c.merge = parse_merge_scheme(args.get("merge", "exp"));
   c.exp_n = args.get_double("exp-n").value_or(3.0);
   c.max_weight = args.get_double("max-weight").value_or(0.0);
+  c.storage = parse_voxel_storage(args.get("storage", "float32"));
   if (const auto corner = args.get_triple("min-corner-m")) {
     c.min_corner_m = Eigen::Vector3d((*corner)[0], (*corner)[1], (*corner)[2]);
   } else {

@@ -69,6 +69,7 @@ void write_volume_dir(const fs::path& dir, const VolumeConfig& config, const Vol
                             {"merge", to_string(config.merge)},
                             {"exp_n", config.exp_n},
                             {"max_weight", config.max_weight},
+                            {"storage", to_string(config.storage)},
                             {"frames", frames}};
   io_detail::write_file(dir / "volume.json", {j.dump(2), "\n"});
 }
@@ -78,7 +79,7 @@ VolumeFile read_volume_dir(const fs::path& dir) {
   const nlohmann::json j = io_detail::read_json_object(json_path);
   io_detail::json_reject_unknown_keys(j,
                                       {"dims", "voxel_size_m", "min_corner_m", "truncation_m", "merge",
-                                       "exp_n", "max_weight", "frames"},
+                                       "exp_n", "max_weight", "frames", "storage"},
                                       json_path);
   VolumeFile v;
   VolumeConfig& cfg = v.config;
@@ -103,8 +104,13 @@ VolumeFile read_volume_dir(const fs::path& dir) {
   }
   v.frames = io_detail::json_integer(j, "frames", json_path);
   if (v.frames < 0) fail(ErrorCode::kDataset, json_path, "key 'frames' must be >= 0");
+  const auto storage = j.find("storage");  // optional: files written before it existed are float32
+  if (storage != j.end() && !storage->is_string()) {
+    fail(ErrorCode::kDataset, json_path, "key 'storage' must be a string (float32 or compact16)");
+  }
   try {
     cfg.merge = parse_merge_scheme(merge->get<std::string>());
+    if (storage != j.end()) cfg.storage = parse_voxel_storage(storage->get<std::string>());
     validate(cfg);
   } catch (const Error& e) {
     fail(ErrorCode::kDataset, json_path, e.what());

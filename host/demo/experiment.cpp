@@ -365,6 +365,7 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
   frames.pose_index = pick_frames(spec.T_W_C.size(), frame_count);
   result.noisy = options.noise && spec.noise == NoiseModel::kD435;
   VolumeConfig base = VolumeConfig::cube(resolution, kVolumeSize_m, kTruncation_m, volume_min_corner_W(resolution));
+  base.storage = options.storage;
   validate(base);
   result.resolution = resolution;
   result.voxel_size_m = base.voxel_size_m;

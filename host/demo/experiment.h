@@ -109,6 +109,7 @@ struct DemoOptions {
   bool write_volumes = true;    // write each volume (always with quick)
   bool write_datasets = true;   // write the rendered datasets (dataset/, dataset_twin/)
   bool show_progress = true;    // progress lines on stderr
+  VoxelStorage storage = VoxelStorage::kFloat32;  // every volume's device layout (--storage)
   ForceParams force;            // the force query (defaults: n = 3, s = 2, the paper's)
 };
 

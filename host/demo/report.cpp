@@ -465,10 +465,12 @@ void write_report_md(const std::filesystem::path& md_file, const DemoResult& r, 
   const ForceParams& fp = r.force;
   line("# forcefield demo: the merging-scheme experiment of Bien et al. 2024 (IV-A) in simulation");
   line();
-  line(format("Run: `forcefield demo%s` — %lld³ voxels, %d frames, %s. Device: %s. Wall time %.1f s "
-              "(rendering and writing the datasets %.1f s).",
-              options.quick ? " --quick" : "", (long long)r.resolution, r.frames,
-              r.noisy ? "D435 noise" : "noise-free depth", r.device.c_str(), r.wall_s, r.render_s));
+  line(format("Run: `forcefield demo%s%s` — %lld³ voxels (%s storage), %d frames, %s. Device: %s. Wall time "
+              "%.1f s (rendering and writing the datasets %.1f s).",
+              options.quick ? " --quick" : "",
+              options.storage == VoxelStorage::kCompact16 ? " --storage compact16" : "", (long long)r.resolution,
+              to_string(options.storage), r.frames, r.noisy ? "D435 noise" : "noise-free depth", r.device.c_str(),
+              r.wall_s, r.render_s));
   line();
   line("## Settings");
   line();
