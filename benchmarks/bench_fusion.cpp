@@ -284,6 +284,7 @@ struct Options {
   int cpu_frames = 0;  // frames timed for the CPU-side engines (0 = same as frames)
   std::string device;
   std::set<std::string> peers{kPeerKinfu, kPeerO3dUniform, kPeerO3dScalable};
+  std::vector<ff::VoxelStorage> storages{ff::VoxelStorage::kFloat32, ff::VoxelStorage::kCompact16};
   bool validate = false;
   std::filesystem::path render_from;  // --render-from: only rewrite bench.md from this bench.json
   std::string command_line;
@@ -301,6 +302,8 @@ void usage(FILE* to) {
                "  --device SUBSTRING  Vulkan device whose name contains SUBSTRING\n"
                "  --peers LIST        optional peers: kinfu,open3d-uniform,open3d-scalable, all or none\n"
                "                      (default all; our CPU reference always runs)\n"
+               "  --storage LIST      voxel layouts of ours: float32,compact16 (default both; compact16\n"
+               "                      cases run every scheme, the peers and CPU timing run once per size)\n"
                "  --validate          enable the Khronos validation layer (or FORCEFIELD_VALIDATION=1)\n"
                "  --render-from FILE  run nothing: write bench.md into --out from an earlier run's bench.json\n",
                kMaxFrames);
@@ -346,6 +349,10 @@ bool parse_options(int argc, char** argv, Options& o) {
       o.out_dir = value();
     } else if (arg == "--quick") {
       o.quick = true;
+    } else if (arg == "--storage") {
+      o.storages.clear();
+      for (const auto& s : split(value(), ',')) o.storages.push_back(ff::parse_voxel_storage(s));
+      if (o.storages.empty()) throw ff::Error(ff::ErrorCode::kInvalidArgument, "--storage is empty");
     } else if (arg == "--sizes") {
       o.sizes.clear();
       for (const auto& s : split(value(), ',')) o.sizes.push_back(parse_int("--sizes", s, 8, 1024));
@@ -606,7 +613,8 @@ struct Agreement {
   double max_abs_diff_m = 0;
 };
 
-Agreement compare_volumes(const ff::VolumeData& test, const ff::VolumeData& ref) {
+Agreement compare_volumes(const ff::VolumeData& test, const ff::VolumeData& ref,
+                          double weight_rel_tolerance = kAgreeWeightRelTolerance) {
   Agreement a;
   a.voxels = static_cast<int64_t>(ref.weight.size());
   for (size_t v = 0; v < ref.weight.size(); ++v) {
@@ -614,7 +622,7 @@ Agreement compare_volumes(const ff::VolumeData& test, const ff::VolumeData& ref)
     const double diff = std::abs(double(test.tsdf_m[v]) - double(ref.tsdf_m[v]));
     const double wdiff = std::abs(double(test.weight[v]) - double(ref.weight[v]));
     const bool ok = t_obs == r_obs && diff <= kAgreeToleranceM &&
-                    wdiff <= kAgreeWeightRelTolerance * std::max(1.0, double(ref.weight[v]));
+                    wdiff <= weight_rel_tolerance * std::max(1.0, double(ref.weight[v]));
     a.agree += ok;
     if (t_obs || r_obs) {
       ++a.observed_either;
@@ -1368,6 +1376,14 @@ std::string write_markdown(const json& r) {
         "(render_depth, D435 noise seed 1) from an orbit arc (radius 0.45 m, 0.30 m up, azimuth "
         "−165° + 5°·f); N³ voxels over a 1.2 m cube, μ = 0.15 m. All figures are medians over frames. "
         "Every figure, per frame, is in bench.json.\n\n";
+  md << "Ours integrates in two passes: `cull.comp` classifies every 8³ block against a min/max depth "
+        "pyramid of the frame (skip: outside the frustum, no valid depth, or more than μ behind the "
+        "surface; free: wholly in the image, every footprint pixel valid and μ in front of it, so every "
+        "voxel merges +μ without projecting; general: per-voxel projection), then `integrate.comp` walks "
+        "(j, k) columns through the non-skipped blocks. Cases marked **compact16** store each voxel in "
+        "4 bytes (int16 tsdf/μ, binary16 weight; `engine/include/forcefield/voxel_codec.h`) and are "
+        "verified against the CPU reference run with the same rounding; the CPU reference is timed in "
+        "the float32 cases only and the peers in the float32 average case.\n\n";
 
   const json& lim = r["limits"];
   md << "## Machine limits (measured in this run)\n\n";
@@ -1600,23 +1616,42 @@ std::string write_markdown(const json& r) {
 struct CaseSpec {
   int64_t size = 0;
   ff::MergeScheme scheme = ff::MergeScheme::kAverage;
+  ff::VoxelStorage storage = ff::VoxelStorage::kFloat32;
 
-  ff::VolumeConfig config() const { return make_config(size, scheme); }
-  std::string tag() const { return std::to_string(size) + "^3 " + ff::to_string(scheme); }
-  // The peers only have the running average (weight 1 per observation): they run in the average
-  // case of each size, and the tables compare every scheme of ours with that run.
-  bool peers_run() const { return scheme == ff::MergeScheme::kAverage; }
+  bool compact() const { return storage == ff::VoxelStorage::kCompact16; }
+  ff::VolumeConfig config() const {
+    ff::VolumeConfig c = make_config(size, scheme);
+    c.storage = storage;
+    return c;
+  }
+  // "average" or "average compact16": the scheme column of every table.
+  std::string label() const { return std::string(ff::to_string(scheme)) + (compact() ? " compact16" : ""); }
+  std::string tag() const { return std::to_string(size) + "^3 " + label(); }
+  // The peers only have the running average (weight 1 per observation): they run in the float32
+  // average case of each size, and the tables compare every case of ours with that run.
+  bool peers_run() const { return scheme == ff::MergeScheme::kAverage && !compact(); }
+  // The CPU reference is timed once per scheme (its own storage is double either way).
+  bool cpu_timed() const { return !compact(); }
+  // Bytes a touched voxel moves on the device: read + write of 8 (float32) or 4 (compact16).
+  double device_bytes_per_touched_voxel() const { return compact() ? 8.0 : 16.0; }
+  // Compact voxels round the weight to binary16 on both sides; float vs double merging may land
+  // on either side of a rounding boundary (one ulp, 2^-10 relative).
+  double weight_rel_tolerance() const { return compact() ? 0x1p-10 : kAgreeWeightRelTolerance; }
   void describe(json& c) const {
     c["size"] = size;
-    c["scheme"] = ff::to_string(scheme);
+    c["scheme"] = label();
+    c["merge"] = ff::to_string(scheme);
+    c["storage"] = ff::to_string(storage);
   }
 };
 
 std::vector<CaseSpec> make_cases(const Options& o) {
   std::vector<CaseSpec> cases;
   for (const int64_t n : o.sizes) {
-    for (const ff::MergeScheme scheme : {ff::MergeScheme::kAverage, ff::MergeScheme::kMinimum, ff::MergeScheme::kExp}) {
-      cases.push_back(CaseSpec{n, scheme});
+    for (const ff::VoxelStorage storage : o.storages) {
+      for (const ff::MergeScheme scheme : {ff::MergeScheme::kAverage, ff::MergeScheme::kMinimum, ff::MergeScheme::kExp}) {
+        cases.push_back(CaseSpec{n, scheme, storage});
+      }
     }
   }
   return cases;
@@ -1861,7 +1896,7 @@ int run(const Options& o) {
         const double touched = to_d(count_changed(before, after.weight)) / to_d(config.voxel_count());
         before.clear();
         before.shrink_to_fit();
-        const Agreement a = compare_volumes(after, ref);
+        const Agreement a = compare_volumes(after, ref, cs.weight_rel_tolerance());
         bool analytic_ok = false;
         json v;
         v["frames"] = V;
@@ -1873,7 +1908,7 @@ int run(const Options& o) {
             {"agree_fraction_observed", a.observed_either ? to_d(a.agree_observed) / to_d(a.observed_either) : 1.0},
             {"max_abs_diff_m", a.max_abs_diff_m},
             {"tolerance_m", kAgreeToleranceM},
-            {"weight_rel_tolerance", kAgreeWeightRelTolerance},
+            {"weight_rel_tolerance", cs.weight_rel_tolerance()},
             {"criteria", "agree_fraction >= 0.998 over every voxel of the volume"}};
         v["vs_analytic"] = analytic_check(after, config, w.scene, analytic_ok);  // informational
         after = ff::VolumeData{};
@@ -1895,7 +1930,8 @@ int run(const Options& o) {
                       [&](size_t f) { gpu.integrate(w.frames[f].depth, w.K, w.frames[f].T_W_C, w.params); },
                       [&] { return gpu.last_integration_gpu_ms(); }, wall, gms);
           engines[kEngineOurs]["metrics"] =
-              metrics(wall, gms, config.voxel_count(), touched, "measured: weight changes between GPU readbacks", 16.0, lim);
+              metrics(wall, gms, config.voxel_count(), touched, "measured: weight changes between GPU readbacks",
+                      cs.device_bytes_per_touched_voxel(), lim);
           engines[kEngineOurs]["frames_timed"] = o.frames;
         } else {
           engines[kEngineOurs]["status"] = "not timed: verification failed";
@@ -1903,7 +1939,9 @@ int run(const Options& o) {
       }
 
       // 3. CPU reference timing (ref, its verification volume, stays for the peers' voxel check).
-      if (cpu_ok) {
+      if (cpu_ok && !cs.cpu_timed()) {
+        engines[kEngineCpu]["status"] = "verified, not timed: timed in the float32 case of this scheme";
+      } else if (cpu_ok) {
         ff::CpuTsdfVolume cpu(config);
         std::vector<double> wall, gms;
         time_frames(tag + " cpu-reference", o.cpu_frames,
