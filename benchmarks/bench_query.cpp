@@ -90,6 +90,7 @@ int main(int argc, char** argv) {
   std::string paths = "both";  // which force paths to measure: host, device or both
   std::string modes = "both";  // idle, integrating or both
   int only_points = 0, only_n = 0, only_s = 0;  // --only P,N,S: one case (0 = all)
+  ff::VoxelStorage storage = ff::VoxelStorage::kFloat32;  // the frozen workload's; --storage to compare
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--out" && i + 1 < argc) out_dir = argv[++i];
@@ -97,6 +98,14 @@ int main(int argc, char** argv) {
     else if (a == "--device" && i + 1 < argc) device = argv[++i];
     else if (a == "--path" && i + 1 < argc) paths = argv[++i];
     else if (a == "--mode" && i + 1 < argc) modes = argv[++i];
+    else if (a == "--storage" && i + 1 < argc) {
+      try {
+        storage = ff::parse_voxel_storage(argv[++i]);
+      } catch (const ff::Error& e) {
+        std::fprintf(stderr, "bench_query: %s\n", e.what());
+        return 2;
+      }
+    }
     else if (a == "--only" && i + 1 < argc) {
       if (std::sscanf(argv[++i], "%d,%d,%d", &only_points, &only_n, &only_s) != 3) {
         std::fprintf(stderr, "bench_query: --only takes POINTS,N,S\n");
@@ -107,9 +116,11 @@ int main(int argc, char** argv) {
       std::fprintf(stderr,
                    "usage: bench_query [--out DIR] [--queries N] [--quick] [--device SUBSTRING]\n"
                    "                   [--path host|device|both] [--mode idle|integrating|both] [--only POINTS,N,S]\n"
+                   "                   [--storage float32|compact16]\n"
                    "  --path  which force path to measure (default both; host exists on CPU devices only)\n"
                    "  --mode  idle engine, integration at camera rate, or both (default)\n"
-                   "  --only  one case, e.g. 16,15,2 (points, n, s); default every case\n");
+                   "  --only  one case, e.g. 16,15,2 (points, n, s); default every case\n"
+                   "  --storage  voxel storage of the volume (default float32, the committed workload)\n");
       return a == "--help" || a == "-h" ? 0 : 2;
     }
   }
@@ -143,6 +154,7 @@ int main(int argc, char** argv) {
     const int resolution = quick ? 64 : kResolution;
     ff::VolumeConfig config = ff::VolumeConfig::cube(resolution, kVolumeEdge_m, kTruncation_m, {-0.6, -0.6, -0.3});
     config.merge = ff::MergeScheme::kExp;
+    config.storage = storage;
     ff::TsdfVolume volume(engine, config);
     for (size_t f = 0; f < poses.size(); ++f) volume.integrate(frames[f], K, poses[f]);
     // Both paths where both exist: the device pass (force.comp) and, on CPU devices, the host
@@ -170,11 +182,13 @@ int main(int argc, char** argv) {
     nlohmann::json report;
     report["device"] = engine.device().name;
     report["driver"] = engine.device().driver_info;
-    report["volume"] = {{"resolution", resolution}, {"edge_m", kVolumeEdge_m}, {"truncation_m", kTruncation_m}};
+    report["volume"] = {{"resolution", resolution}, {"edge_m", kVolumeEdge_m}, {"truncation_m", kTruncation_m},
+                        {"storage", ff::to_string(storage)}};
     report["queries_per_case"] = queries;
     report["loop_rate_hz"] = kLoopRate_hz;
     std::string md = "# Force-query latency\n\nDevice: " + engine.device().name + " (" + engine.device().driver_info +
-                     "). Volume " + std::to_string(resolution) + "³ over 1.2 m, μ = 0.15 m. " +
+                     "). Volume " + std::to_string(resolution) + "³ over 1.2 m, μ = 0.15 m, " + ff::to_string(storage) +
+                     " voxels. " +
                      std::to_string(queries) + " queries per case paced at 1 kHz; latency = host call → results "
                      "on the host. Fill: plane fit (default); Ψ tanh; trilinear d.\n\n"
                      "| path | mode | points | n | s | queries | median µs | p99 µs | p99.9 µs | max µs | > 1 ms | GPU µs (mean) |\n"

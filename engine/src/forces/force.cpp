@@ -80,6 +80,8 @@ struct Float32Voxels {
 struct Compact16Voxels {
   static constexpr int64_t kBytes = sizeof(uint32_t);
   float mu_m;
+  float scale;  // mu_m / 32767 in float, as decode_tsdf16 computes it
+  explicit Compact16Voxels(float mu) : mu_m(mu), scale(mu / codec::kSnorm16Max) {}
   void load(const std::byte* p, float& tsdf, float& w) const {
     uint32_t raw;
     std::memcpy(&raw, p, sizeof raw);
@@ -185,6 +187,7 @@ void wavefront_fill_impl(int n, double spacing_m, FillRule rule, std::span<doubl
 using v4d = double __attribute__((vector_size(32)));
 using v4f = float __attribute__((vector_size(16)));
 using v4i = int32_t __attribute__((vector_size(16)));
+using v4u = uint32_t __attribute__((vector_size(16)));
 
 // Room after the last cell for the 4-wide stores of a row's last group.
 constexpr size_t kCellPadding = 4;
@@ -526,6 +529,16 @@ class Evaluator {
       std::memcpy(&b, hi, sizeof b);
       t = __builtin_shufflevector(a, b, 0, 2, 4, 6);
       w = __builtin_shufflevector(a, b, 1, 3, 5, 7);
+    } else if constexpr (std::is_same_v<Source, SlabSource<Compact16Voxels>>) {
+      // codec::decode_voxel16 on four words at once, the same integer and float steps; an
+      // unobserved voxel's tsdf is not set to μ here (its weight 0 makes it unusable anyway).
+      v4u raw;
+      for (int l = 0; l < 4; ++l) std::memcpy(&raw[l], plane.base + (v + std::min(c0 + l, N - 1) * s) * 4, 4);
+      const v4u h = raw >> 16;
+      const v4u weight_bits = ((h + (112u << 10)) << 13) & (v4u)(h != 0u);
+      std::memcpy(&w, &weight_bits, sizeof w);
+      const v4i q = (v4i)(raw << 16) >> 16;  // the low half, sign-extended
+      t = __builtin_convertvector(q, v4f) * src.voxels.scale;
     } else {
       for (int l = 0; l < 4; ++l) {
         float tsdf_m, weight;
@@ -809,7 +822,7 @@ void compute_forces_from_slabs(const VolumeConfig& config, std::span<const void*
     case VoxelStorage::kCompact16:
       evaluate_all(config,
                    SlabSource<Compact16Voxels>{slabs, planes_per_slab, plane_voxels,
-                                               {static_cast<float>(config.truncation_distance_m)}},
+                                               Compact16Voxels(static_cast<float>(config.truncation_distance_m))},
                    p_cp_W, params, out, workspace.impl());
       return;
   }
