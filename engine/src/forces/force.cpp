@@ -274,6 +274,41 @@ inline void row_sums(const T* v, const double* w1, const double* w2, double& s1,
   s2 = lane_sum(a2);
 }
 
+// Σ_c w_c·v_c alone, in the same lane order.
+template <int N, typename T>
+inline double row_sum(const T* v, const double* w) {
+  v4d a = {0.0, 0.0, 0.0, 0.0};
+  for (int c = 0; c < N; c += 4) {
+    v4d x, k;
+    load4d(v + c, x);
+    load4d(w + c, k);
+    a += k * x;
+  }
+  return lane_sum(a);
+}
+
+// The moments Σ_c k_c·m_c·{1, c, c²} of a row's observed mask m (0/1; past N the kernels are 0).
+template <int N>
+inline void mask_moments(const uint32_t* m, const double* k, const double* k1, const double* k2, double& m0,
+                         double& m1, double& m2) {
+  v4d a0 = {0.0, 0.0, 0.0, 0.0}, a1 = a0, a2 = a0;
+  for (int c = 0; c < N; c += 4) {
+    v4u mu;
+    std::memcpy(&mu, m + c, sizeof mu);
+    const v4d x = __builtin_convertvector((v4i)mu, v4d);
+    v4d w0, w1, w2;
+    load4d(k + c, w0);
+    load4d(k1 + c, w1);
+    load4d(k2 + c, w2);
+    a0 += w0 * x;
+    a1 += w1 * x;
+    a2 += w2 * x;
+  }
+  m0 = lane_sum(a0);
+  m1 = lane_sum(a1);
+  m2 = lane_sum(a2);
+}
+
 // ∇C per sample at the centre cell from the row sums R_k = Σ_c k_c C_abc and R_dk = Σ_c dk_c C_abc
 // (eq. 13–15 applied separably): (Σ_a dk_a Σ_b k_b R_k, Σ_a k_a Σ_b dk_b R_k, Σ_a k_a Σ_b k_b R_dk).
 // The same sums as Σ K_x·C etc., in another order.
@@ -569,19 +604,10 @@ class Evaluator {
         const uint32_t count = ws_.row_count[row];
         if (count == 0) continue;
         const double x2 = double(b - kH);
-        const double v0 = ws_.row_k[row];  // Σ_c k_c·C
-        double v1, unused;                 // Σ_c k_c·c·C
-        row_sums<N>(v, k1, k1, v1, unused);
+        const double v0 = ws_.row_k[row];    // Σ_c k_c·C
+        const double v1 = row_sum<N>(v, k1);  // Σ_c k_c·c·C
         double m0 = ws_.full_m0, m1 = ws_.full_m1, m2 = ws_.full_m2;
-        if (count != uint32_t(N)) {
-          m0 = m1 = m2 = 0;
-          for (int c = 0; c < N; ++c) {
-            const double mc = double(m[c]);
-            m0 += k[c] * mc;
-            m1 += k1[c] * mc;
-            m2 += k2[c] * mc;
-          }
-        }
+        if (count != uint32_t(N)) mask_moments<N>(m, k, k1, k2, m0, m1, m2);
         const double w = k[a] * k[b];
         const double w0 = w * m0, w1 = w * m1;
         A[0][0] += w0;
