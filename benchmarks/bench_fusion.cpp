@@ -1532,6 +1532,36 @@ std::string write_markdown(const json& r) {
     if (st.find("not requested") != std::string::npos) return "not run";
     return "–";
   };
+  md << "## What the block culling buys\n\n"
+     << "Blocks of 8³ voxels as `cull.comp` classified the last timed frame, and ours on the first "
+     << r["options"]["cpu_frames"].get<int>()
+     << " frames again with culling off (`TsdfVolume::set_block_culling(false)`: every voxel of the "
+        "frustum columns takes the per-voxel path; the volume is bit-identical). Wall ms/frame, medians.\n\n";
+  md << "| size | scheme | skipped | free space | general | ms/frame culled | ms/frame culling off | speed-up |\n"
+     << "|---|---|---:|---:|---:|---:|---:|---:|\n";
+  for (const json& c : r["cases"]) {
+    const json& e = c["engines"][kEngineOurs];
+    if (!e.contains("culling") || !e.contains("metrics")) continue;
+    const json& cu = e["culling"];
+    const double on = e["metrics"]["ms_per_frame_wall"]["median"].get<double>();
+    md << "| " << c["size"].get<int>() << "³ | " << c["scheme"].get<std::string>() << " | ";
+    if (cu.contains("blocks_last_frame")) {
+      const json& b = cu["blocks_last_frame"];
+      md << pct(b["skipped_fraction"].get<double>()) << " | " << pct(b["free_space_fraction"].get<double>()) << " | "
+         << pct(b["general_fraction"].get<double>()) << " | ";
+    } else {
+      md << "– | – | – | ";
+    }
+    md << fmt_ms(on) << " | ";
+    if (cu.contains("unculled_ms_per_frame_wall")) {
+      const double off = cu["unculled_ms_per_frame_wall"]["median"].get<double>();
+      md << fmt_ms(off) << " | " << fmt(off / on, 2) << "× |\n";
+    } else {
+      md << "– | – |\n";
+    }
+  }
+  md << "\n";
+
   md << "## Ours vs each peer\n\n";
   md << "Host wall ms/frame for every engine (the same clock for all: submit → completion for ours); "
         "ratio = peer ÷ ours, so > 1 means ours is faster. The peers only have the running average "
@@ -1933,6 +1963,32 @@ int run(const Options& o) {
               metrics(wall, gms, config.voxel_count(), touched, "measured: weight changes between GPU readbacks",
                       cs.device_bytes_per_touched_voxel(), lim);
           engines[kEngineOurs]["frames_timed"] = o.frames;
+          {  // What the block culling buys: how it classified the last frame, and the same frames
+             // with culling off (bit-identical results, IntegrationTest.BlockCulling*).
+            const auto stats = gpu.last_block_stats();
+            json cull;
+            if (stats.available) {
+              const double blocks = to_d(stats.skipped + stats.free_space + stats.general);
+              cull["blocks_last_frame"] = {{"skipped", stats.skipped}, {"free_space", stats.free_space},
+                                           {"general", stats.general},
+                                           {"skipped_fraction", to_d(stats.skipped) / blocks},
+                                           {"free_space_fraction", to_d(stats.free_space) / blocks},
+                                           {"general_fraction", to_d(stats.general) / blocks}};
+            }
+            if (!cs.compact()) {
+              gpu.reset();
+              gpu.set_block_culling(false);
+              std::vector<double> wall_off, gms_off;
+              time_frames(tag + " forcefield-gpu, culling off", o.cpu_frames,
+                          [&](size_t f) { gpu.integrate(w.frames[f].depth, w.K, w.frames[f].T_W_C, w.params); },
+                          [&] { return gpu.last_integration_gpu_ms(); }, wall_off, gms_off);
+              gpu.set_block_culling(true);
+              cull["unculled_frames_timed"] = o.cpu_frames;
+              cull["unculled_ms_per_frame_wall"] = summary(wall_off);
+              if (!gms_off.empty()) cull["unculled_ms_per_frame_gpu"] = summary(gms_off);
+            }
+            engines[kEngineOurs]["culling"] = cull;
+          }
         } else {
           engines[kEngineOurs]["status"] = "not timed: verification failed";
         }
