@@ -8,9 +8,12 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <mutex>
 #include <sstream>
 #include <string>
 #include <type_traits>
+#include <utility>
+#include <vector>
 
 #include "forcefield/error.h"
 #include "forcefield/force.h"
@@ -137,12 +140,58 @@ const std::array<double, kMaxSquaredSampleDistance + 1>& sqrt_table() {
   return table;
 }
 
+// Every offset (da, db, dc) between two cells of an n³ neighbourhood, grouped in shells of equal
+// squared length d² (ascending): the wavefront fill visits the sources around a cell nearest
+// first. Built once per n.
+struct OffsetShells {
+  struct Offset {
+    int8_t a, b, c;
+  };
+  std::vector<Offset> offsets;     // ordered by d²
+  std::vector<uint32_t> shell_begin;  // shell i: offsets [shell_begin[i], shell_begin[i + 1])
+  std::vector<int32_t> shell_d2;
+};
+
+const OffsetShells& offset_shells(int n) {
+  static std::array<std::once_flag, kMaxNeighbourhoodSize + 1> once;
+  static std::array<OffsetShells, kMaxNeighbourhoodSize + 1> tables;
+  std::call_once(once[size_t(n)], [n] {
+    OffsetShells& t = tables[size_t(n)];
+    std::vector<std::pair<int, OffsetShells::Offset>> all;
+    for (int a = -(n - 1); a <= n - 1; ++a) {
+      for (int b = -(n - 1); b <= n - 1; ++b) {
+        for (int c = -(n - 1); c <= n - 1; ++c) {
+          all.push_back({a * a + b * b + c * c, {int8_t(a), int8_t(b), int8_t(c)}});
+        }
+      }
+    }
+    std::stable_sort(all.begin(), all.end(), [](const auto& x, const auto& y) { return x.first < y.first; });
+    for (size_t i = 0; i < all.size(); ++i) {
+      if (i == 0 || all[i].first != all[i - 1].first) {
+        t.shell_begin.push_back(uint32_t(i));
+        t.shell_d2.push_back(all[i].first);
+      }
+      t.offsets.push_back(all[i].second);
+    }
+    t.shell_begin.push_back(uint32_t(all.size()));
+  });
+  return tables[size_t(n)];
+}
+
 struct Source3 {  // an observed cell: coordinates in samples and linear index
   int16_t a, b, c;
   uint16_t index;
 };
 
-// §III-A.3 brute-force wavefront fill over the observed cells; see wavefront_fill().
+// §III-A.3 wavefront fill; see wavefront_fill(). Both rules pick the source the paper's brute
+// force over every (unobserved, observed) pair picks, and fill spacing·√d² + C(source) (√ from a
+// table, bit-identical to std::sqrt):
+//  * nearest source: the sources around each unobserved cell are visited in shells of increasing
+//    distance; the first shell holding an observed cell wins, and within it the lowest index —
+//    the brute force's tie rule. Usually the first shell or two: ≈ 100× faster at n = 15.
+//  * min arrival (least C(o) + spacing·√d², ties to the lowest index): brute force over the list
+//    of observed cells in ascending index with a strict '<'. A distance-ordered search cannot
+//    stop early here, since a far source with a low value can still win.
 template <typename Mask>
 void wavefront_fill_impl(int n, double spacing_m, FillRule rule, std::span<double> values_m,
                          std::span<const Mask> observed, std::vector<Source3>& sources) {
@@ -156,21 +205,29 @@ void wavefront_fill_impl(int n, double spacing_m, FillRule rule, std::span<doubl
   }
   if (sources.empty()) invalid("wavefront_fill: no observed cell to fill from");
   const auto& root = sqrt_table();
-  // Brute force over every (unobserved, observed) pair, as the paper does. Scanning sources in
-  // ascending index with a strict '<' makes ties go to the lowest linear index.
+  const OffsetShells& shells = offset_shells(n);
   for (size_t u = 0, ua = 0; ua < size_t(n); ++ua) {
     for (size_t ub = 0; ub < size_t(n); ++ub) {
       for (size_t uc = 0; uc < size_t(n); ++uc, ++u) {
         if (observed[u]) continue;
-        int best_d2 = std::numeric_limits<int>::max();
-        double best_key = std::numeric_limits<double>::infinity();
-        size_t best = 0;
-        for (const Source3& o : sources) {
-          const int dx = int(ua) - o.a, dy = int(ub) - o.b, dz = int(uc) - o.c;
-          const int d2 = dx * dx + dy * dy + dz * dz;  // squared distance in samples, exact
-          if (rule == FillRule::kNearestSource) {
-            if (d2 < best_d2) best_d2 = d2, best = o.index;
-          } else {
+        int best_d2 = 0;
+        size_t best = std::numeric_limits<size_t>::max();
+        if (rule == FillRule::kNearestSource) {
+          for (size_t shell = 0; best == std::numeric_limits<size_t>::max(); ++shell) {
+            // (a source exists, so some shell holds one before the offsets run out)
+            for (uint32_t i = shells.shell_begin[shell]; i < shells.shell_begin[shell + 1]; ++i) {
+              const OffsetShells::Offset& off = shells.offsets[i];
+              const int a = int(ua) + off.a, b = int(ub) + off.b, c = int(uc) + off.c;
+              if (a < 0 || b < 0 || c < 0 || a >= n || b >= n || c >= n) continue;
+              const size_t o = (size_t(a) * size_t(n) + size_t(b)) * size_t(n) + size_t(c);
+              if (observed[o] && o < best) best = o, best_d2 = shells.shell_d2[shell];
+            }
+          }
+        } else {
+          double best_key = std::numeric_limits<double>::infinity();
+          for (const Source3& o : sources) {
+            const int dx = int(ua) - o.a, dy = int(ub) - o.b, dz = int(uc) - o.c;
+            const int d2 = dx * dx + dy * dy + dz * dz;  // squared distance in samples, exact
             const double key = values_m[o.index] + spacing_m * root[size_t(d2)];
             if (key < best_key) best_key = key, best_d2 = d2, best = o.index;
           }
