@@ -64,7 +64,7 @@ TEST(VolumeIo, RoundTrips) {
   const auto j = nlohmann::json::parse(read_bytes(dir / "vol" / "volume.json"));
   EXPECT_EQ(j.at("merge"), "exp");
   EXPECT_EQ(j.at("dims"), nlohmann::json({3, 4, 5}));
-  EXPECT_EQ(j.size(), 8u);
+  EXPECT_EQ(j.size(), 9u);  // dims, voxel_size_m, min_corner_m, truncation_m, merge, exp_n, max_weight, storage, frames
 }
 
 TEST(VolumeIo, WriterRejectsPartialOrMismatchedData) {

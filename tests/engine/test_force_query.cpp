@@ -141,6 +141,33 @@ TEST_F(ForceQueryTest, GpuMatchesCpuReferenceOnFusedVolumes) {
   }
 }
 
+// The same on compact16 volumes (force_compact.comp decodes the 4-byte voxels): the reference
+// reads the same decoded values from the readback, so the tolerances are those of float32.
+TEST_F(ForceQueryTest, GpuMatchesCpuReferenceOnCompactVolumes) {
+  const Intrinsics K = small_camera();
+  for (const auto& ts : analytic_scenes()) {
+    VolumeConfig config = small_volume(MergeScheme::kExp);
+    config.storage = VoxelStorage::kCompact16;
+    TsdfVolume volume(*engine, config);
+    for (const auto& T_W_C : three_views()) volume.integrate(render_depth(ts.scene, K, T_W_C, 0.1, 3.0), K, T_W_C);
+    const VolumeData data = volume.read_all();
+    for (const ForceBackend backend : {ForceBackend::kDevice, ForceBackend::kHost}) {
+      if (backend == ForceBackend::kHost && engine->device().type != "CPU") continue;
+      ForceQuery query(*engine, volume, ForceQueryOptions{backend});
+      const auto points = random_points(config, 256, 11);
+      for (const auto& pc : param_cases()) {
+        const auto got = query.compute(points, pc.params);
+        const auto cpu = compute_forces_cpu(config, data, points, pc.params);
+        ASSERT_EQ(got.size(), points.size());
+        const Agreement a = compare(got, cpu);
+        EXPECT_GT(a.ok, 10) << pc.name;
+        EXPECT_LE(a.status_mismatch, int(kAllowedStatusMismatchFraction * a.points)) << ts.name << " " << pc.name;
+        EXPECT_EQ(a.value_mismatch, 0) << ts.name << " " << pc.name;
+      }
+    }
+  }
+}
+
 // Exact truncated signed distance of a slanted plane, uploaded to the GPU: F is along the normal
 // and |F| = Ψ(1/d).
 TEST_F(ForceQueryTest, PlaneFieldGivesTheNormalAndPsiOfInverseDistance) {
