@@ -34,7 +34,8 @@ struct Comparison {
   double max_diff_m = 0;
 };
 
-Comparison compare(const VolumeData& gpu, const VolumeData& cpu) {
+Comparison compare(const VolumeData& gpu, const VolumeData& cpu,
+                   double weight_rel_tolerance = kGpuVsCpuWeightRelTolerance) {
   Comparison c;
   c.voxels = static_cast<int64_t>(gpu.tsdf_m.size());
   for (size_t v = 0; v < gpu.tsdf_m.size(); ++v) {
@@ -43,7 +44,7 @@ Comparison compare(const VolumeData& gpu, const VolumeData& cpu) {
     const double diff = std::abs(double(gpu.tsdf_m[v]) - double(cpu.tsdf_m[v]));
     const double wdiff = std::abs(double(gpu.weight[v]) - double(cpu.weight[v]));
     const bool agree = gpu_obs == cpu_obs && diff <= kGpuVsCpuToleranceM &&
-                       wdiff <= kGpuVsCpuWeightRelTolerance * std::max(1.0, double(cpu.weight[v]));
+                       wdiff <= weight_rel_tolerance * std::max(1.0, double(cpu.weight[v]));
     if (!agree) ++c.disagreements;
     if (gpu_obs && cpu_obs) c.max_diff_m = std::max(c.max_diff_m, diff);
   }
@@ -383,22 +384,6 @@ TEST_F(IntegrationTest, BlockCullingWithTheCameraInsideTheVolume) {
 // snorm16 step of tsdf (μ/32767 = 1.5 µm here) or one binary16 ulp of weight (2^-10 relative).
 constexpr double kCompactWeightRelTolerance = 0x1p-10;
 
-Comparison compare_compact(const VolumeData& gpu, const VolumeData& cpu) {
-  Comparison c;
-  c.voxels = static_cast<int64_t>(gpu.tsdf_m.size());
-  for (size_t v = 0; v < gpu.tsdf_m.size(); ++v) {
-    const bool gpu_obs = gpu.weight[v] > 0, cpu_obs = cpu.weight[v] > 0;
-    c.observed += cpu_obs;
-    const double diff = std::abs(double(gpu.tsdf_m[v]) - double(cpu.tsdf_m[v]));
-    const double wdiff = std::abs(double(gpu.weight[v]) - double(cpu.weight[v]));
-    const bool agree = gpu_obs == cpu_obs && diff <= kGpuVsCpuToleranceM &&
-                       wdiff <= kCompactWeightRelTolerance * std::max(1.0, double(cpu.weight[v]));
-    if (!agree) ++c.disagreements;
-    if (gpu_obs && cpu_obs) c.max_diff_m = std::max(c.max_diff_m, diff);
-  }
-  return c;
-}
-
 TEST_F(IntegrationTest, CompactStorageHalvesTheBytesAndMatchesTheCompactReference) {
   const Intrinsics K = small_camera();
   for (const MergeScheme merge : {MergeScheme::kAverage, MergeScheme::kMinimum, MergeScheme::kExp}) {
@@ -414,7 +399,7 @@ TEST_F(IntegrationTest, CompactStorageHalvesTheBytesAndMatchesTheCompactReferenc
         gpu.integrate(depth, K, T_W_C);
         cpu.integrate(depth, K, T_W_C);
       }
-      const Comparison c = compare_compact(gpu.read_all(), cpu.read_all());
+      const Comparison c = compare(gpu.read_all(), cpu.read_all(), kCompactWeightRelTolerance);
       std::printf("[compact parity] %-20s %-8s: %lld observed, %lld disagree, max |Δ| %.2e m\n", ts.name.c_str(),
                   to_string(merge), (long long)c.observed, (long long)c.disagreements, c.max_diff_m);
       EXPECT_GT(c.observed, c.voxels / 20);
@@ -502,7 +487,7 @@ TEST_F(CompactMultiSlab, SlabsSplitTheCompactVolumeWithoutSeams) {
     gpu.integrate(depth, K, T_W_C);
     cpu.integrate(depth, K, T_W_C);
   }
-  const Comparison c = compare_compact(gpu.read_all(), cpu.read_all());
+  const Comparison c = compare(gpu.read_all(), cpu.read_all(), kCompactWeightRelTolerance);
   EXPECT_LE(double(c.disagreements), kAllowedDisagreementFraction * double(c.voxels));
 }
 
