@@ -51,6 +51,23 @@ Comparison compare(const VolumeData& gpu, const VolumeData& cpu,
   return c;
 }
 
+// Renders the three test views of `scene` (small camera, 0.1–3 m) and fuses each into both volumes.
+void fuse_three_views(const Scene& scene, TsdfVolume& gpu, CpuTsdfVolume& cpu) {
+  const Intrinsics K = small_camera();
+  for (const auto& T_W_C : three_views()) {
+    const DepthImage depth = render_depth(scene, K, T_W_C, 0.1, 3.0);
+    gpu.integrate(depth, K, T_W_C);
+    cpu.integrate(depth, K, T_W_C);
+  }
+}
+
+// Voxels whose stored bits differ between two readbacks of the same box.
+int64_t count_differing(const VolumeData& a, const VolumeData& b) {
+  int64_t n = 0;
+  for (size_t v = 0; v < a.tsdf_m.size(); ++v) n += a.tsdf_m[v] != b.tsdf_m[v] || a.weight[v] != b.weight[v];
+  return n;
+}
+
 class IntegrationTest : public testing::VulkanTest {};
 
 struct ParityCase {
@@ -66,17 +83,12 @@ class IntegrationParity : public testing::VulkanTest, public ::testing::WithPara
 
 TEST_P(IntegrationParity, GpuMatchesCpuReferenceOnAnalyticScenes) {
   const ParityCase pc = GetParam();
-  const Intrinsics K = small_camera();
   for (const auto& ts : analytic_scenes()) {
     VolumeConfig config = small_volume(pc.merge);
     config.max_weight = pc.max_weight;
     TsdfVolume gpu(*engine, config);
     CpuTsdfVolume cpu(config);
-    for (const auto& T_W_C : three_views()) {
-      const DepthImage depth = render_depth(ts.scene, K, T_W_C, 0.1, 3.0);
-      gpu.integrate(depth, K, T_W_C);
-      cpu.integrate(depth, K, T_W_C);
-    }
+    fuse_three_views(ts.scene, gpu, cpu);
     const Comparison c = compare(gpu.read_all(), cpu.read_all());
     std::printf("[parity] %-20s %-8s cap=%g: %lld observed of %lld voxels, %lld disagree, max |Δ| %.2e m\n",
                 ts.name.c_str(), to_string(pc.merge), pc.max_weight, (long long)c.observed, (long long)c.voxels,
@@ -109,17 +121,12 @@ class MultiSlabParity : public testing::VulkanTest {
 };
 
 TEST_F(MultiSlabParity, SlabsSplitTheVolumeWithoutSeams) {
-  const Intrinsics K = small_camera();
   const auto ts = analytic_scenes()[1];
   const VolumeConfig config = small_volume(MergeScheme::kExp);
   TsdfVolume gpu(*engine, config);
   EXPECT_EQ(gpu.layout().slab_count, 8);
   CpuTsdfVolume cpu(config);
-  for (const auto& T_W_C : three_views()) {
-    const DepthImage depth = render_depth(ts.scene, K, T_W_C, 0.1, 3.0);
-    gpu.integrate(depth, K, T_W_C);
-    cpu.integrate(depth, K, T_W_C);
-  }
+  fuse_three_views(ts.scene, gpu, cpu);
   const Comparison c = compare(gpu.read_all(), cpu.read_all());
   EXPECT_LE(double(c.disagreements), kAllowedDisagreementFraction * double(c.voxels));
   // A sub-box straddling slab boundaries reads the same voxels as the whole volume.
@@ -328,11 +335,7 @@ TEST_F(IntegrationTest, BlockCullingExercisesEveryClassAndChangesNoVoxel) {
       }
       // Culling decides only which path a voxel takes, never its value: bit-identical volumes.
       const VolumeData culled = gpu.read_all(), all = unculled.read_all();
-      int64_t differ = 0;
-      for (size_t v = 0; v < culled.tsdf_m.size(); ++v) {
-        differ += culled.tsdf_m[v] != all.tsdf_m[v] || culled.weight[v] != all.weight[v];
-      }
-      EXPECT_EQ(differ, 0) << ts.name << " " << to_string(merge) << ": voxels that culling changed";
+      EXPECT_EQ(count_differing(culled, all), 0) << ts.name << " " << to_string(merge) << ": voxels that culling changed";
       const Comparison c = compare(culled, cpu.read_all());
       EXPECT_LE(double(c.disagreements), kAllowedDisagreementFraction * double(c.voxels))
           << ts.name << " " << to_string(merge);
@@ -367,11 +370,7 @@ TEST_F(IntegrationTest, BlockCullingWithTheCameraInsideTheVolume) {
     cpu.integrate(depth, K, T_W_C, IntegrationParams{0.05, 3.0});
   }
   const VolumeData culled = gpu.read_all(), all = unculled.read_all();
-  int64_t differ = 0;
-  for (size_t v = 0; v < culled.tsdf_m.size(); ++v) {
-    differ += culled.tsdf_m[v] != all.tsdf_m[v] || culled.weight[v] != all.weight[v];
-  }
-  EXPECT_EQ(differ, 0) << "voxels that culling changed";
+  EXPECT_EQ(count_differing(culled, all), 0) << "voxels that culling changed";
   const Comparison c = compare(culled, cpu.read_all());
   EXPECT_GT(c.observed, 0);
   EXPECT_LE(double(c.disagreements), kAllowedDisagreementFraction * double(c.voxels));
@@ -385,7 +384,6 @@ TEST_F(IntegrationTest, BlockCullingWithTheCameraInsideTheVolume) {
 constexpr double kCompactWeightRelTolerance = 0x1p-10;
 
 TEST_F(IntegrationTest, CompactStorageHalvesTheBytesAndMatchesTheCompactReference) {
-  const Intrinsics K = small_camera();
   for (const MergeScheme merge : {MergeScheme::kAverage, MergeScheme::kMinimum, MergeScheme::kExp}) {
     for (const auto& ts : analytic_scenes()) {
       VolumeConfig config = small_volume(merge);
@@ -394,11 +392,7 @@ TEST_F(IntegrationTest, CompactStorageHalvesTheBytesAndMatchesTheCompactReferenc
       EXPECT_EQ(gpu.layout().bytes_per_voxel, 4u);
       EXPECT_EQ(gpu.layout().total_bytes, 64u * 64u * 64u * 4u);
       CpuTsdfVolume cpu(config);
-      for (const auto& T_W_C : three_views()) {
-        const DepthImage depth = render_depth(ts.scene, K, T_W_C, 0.1, 3.0);
-        gpu.integrate(depth, K, T_W_C);
-        cpu.integrate(depth, K, T_W_C);
-      }
+      fuse_three_views(ts.scene, gpu, cpu);
       const Comparison c = compare(gpu.read_all(), cpu.read_all(), kCompactWeightRelTolerance);
       std::printf("[compact parity] %-20s %-8s: %lld observed, %lld disagree, max |Δ| %.2e m\n", ts.name.c_str(),
                   to_string(merge), (long long)c.observed, (long long)c.disagreements, c.max_diff_m);
@@ -475,18 +469,13 @@ class CompactMultiSlab : public testing::VulkanTest {
 };
 
 TEST_F(CompactMultiSlab, SlabsSplitTheCompactVolumeWithoutSeams) {
-  const Intrinsics K = small_camera();
   const auto ts = analytic_scenes()[1];
   VolumeConfig config = small_volume(MergeScheme::kExp);
   config.storage = VoxelStorage::kCompact16;
   TsdfVolume gpu(*engine, config);
   EXPECT_EQ(gpu.layout().slab_count, 8);
   CpuTsdfVolume cpu(config);
-  for (const auto& T_W_C : three_views()) {
-    const DepthImage depth = render_depth(ts.scene, K, T_W_C, 0.1, 3.0);
-    gpu.integrate(depth, K, T_W_C);
-    cpu.integrate(depth, K, T_W_C);
-  }
+  fuse_three_views(ts.scene, gpu, cpu);
   const Comparison c = compare(gpu.read_all(), cpu.read_all(), kCompactWeightRelTolerance);
   EXPECT_LE(double(c.disagreements), kAllowedDisagreementFraction * double(c.voxels));
 }

@@ -352,8 +352,8 @@ VolumeData TsdfVolume::read(const std::array<int64_t, 3>& origin, const std::arr
   validate_box(config_, origin, dims);
   Impl& impl = *impl_;
   VolumeData out = VolumeData::box(origin, dims);
-  const uint64_t kBytesPerVoxel = layout_.bytes_per_voxel;
-  const uint64_t row_bytes = static_cast<uint64_t>(dims[2]) * kBytesPerVoxel;  // contiguous along k
+  const uint64_t voxel_bytes = layout_.bytes_per_voxel;
+  const uint64_t row_bytes = static_cast<uint64_t>(dims[2]) * voxel_bytes;  // contiguous along k
   const uint64_t box_plane_bytes = row_bytes * static_cast<uint64_t>(dims[1]);
   const uint64_t chunk_bytes = std::max(kReadbackChunkBytes, box_plane_bytes);
   Buffer staging(impl.engine, std::min<uint64_t>(chunk_bytes, box_plane_bytes * static_cast<uint64_t>(dims[0])),
@@ -377,11 +377,11 @@ VolumeData TsdfVolume::read(const std::array<int64_t, 3>& origin, const std::arr
         const bool whole_rows = dims[2] == config_.dims[2];
         if (whole_rows) {  // the box's part of this plane is one contiguous run
           const int64_t first = (local_i * config_.dims[1] + origin[1]) * config_.dims[2];
-          regions.emplace_back(static_cast<uint64_t>(first) * kBytesPerVoxel, dst_offset, box_plane_bytes);
+          regions.emplace_back(static_cast<uint64_t>(first) * voxel_bytes, dst_offset, box_plane_bytes);
         } else {
           for (int64_t j = 0; j < dims[1]; ++j) {
             const int64_t first = (local_i * config_.dims[1] + origin[1] + j) * config_.dims[2] + origin[2];
-            regions.emplace_back(static_cast<uint64_t>(first) * kBytesPerVoxel,
+            regions.emplace_back(static_cast<uint64_t>(first) * voxel_bytes,
                                  dst_offset + static_cast<uint64_t>(j) * row_bytes, row_bytes);
           }
         }
@@ -428,8 +428,8 @@ void TsdfVolume::write(const VolumeData& data) {
     }
   }
   Impl& impl = *impl_;
-  const uint64_t kBytesPerVoxel = layout_.bytes_per_voxel;
-  const uint64_t row_bytes = static_cast<uint64_t>(data.dims[2]) * kBytesPerVoxel;
+  const uint64_t voxel_bytes = layout_.bytes_per_voxel;
+  const uint64_t row_bytes = static_cast<uint64_t>(data.dims[2]) * voxel_bytes;
   const uint64_t box_plane_bytes = row_bytes * static_cast<uint64_t>(data.dims[1]);
   Buffer staging(impl.engine, std::min<uint64_t>(std::max(kReadbackChunkBytes, box_plane_bytes),
                                                  box_plane_bytes * static_cast<uint64_t>(data.dims[0])),
@@ -467,7 +467,7 @@ void TsdfVolume::write(const VolumeData& data) {
         for (int64_t j = 0; j < data.dims[1]; ++j) {
           const int64_t first = (local_i * config_.dims[1] + data.origin[1] + j) * config_.dims[2] + data.origin[2];
           regions.emplace_back(src_offset + static_cast<uint64_t>(j) * row_bytes,
-                               static_cast<uint64_t>(first) * kBytesPerVoxel, row_bytes);
+                               static_cast<uint64_t>(first) * voxel_bytes, row_bytes);
         }
         cmd.copyBuffer(*staging.buffer(), *impl.slabs[slab].buffer(), regions);
         src_offset += box_plane_bytes;
@@ -481,7 +481,8 @@ TsdfVolume::BlockStats TsdfVolume::last_block_stats() const {
   const auto* classes = static_cast<const uint32_t*>(impl_->blocks.mapped());
   if (classes == nullptr || frames_ == 0) return stats;
   stats.available = true;
-  for (uint64_t b = 0; b < block_count(config_); ++b) {
+  const uint64_t blocks = block_count(config_);
+  for (uint64_t b = 0; b < blocks; ++b) {
     switch (classes[b]) {
       case gpu::kBlockSkip: ++stats.skipped; break;
       case gpu::kBlockFree: ++stats.free_space; break;
