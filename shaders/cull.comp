@@ -21,8 +21,11 @@ layout(set = 0, binding = kCullBindingTiles, std430) readonly buffer Tiles {
 layout(set = 0, binding = kCullBindingBlocks, std430) writeonly buffer Blocks {
   uint block_class[];
 };
-layout(set = 0, binding = kCullBindingRanges, std430) buffer Ranges {
-  uvec2 column_range[];  // (min bx, ~max bx) of the non-skip blocks of block column (by, bz)
+layout(set = 0, binding = kCullBindingLists, std430) writeonly buffer Lists {
+  uint block_list[];  // list l: entries [l · capacity, l · capacity + count_l)
+};
+layout(set = 0, binding = kCullBindingArgs, std430) buffer Args {
+  uint dispatch_args[];  // list l: (count_l, 1, 1) at kDispatchArgsWords · l, counts zeroed before
 };
 layout(push_constant, std430) uniform Push { CullPush pc; };
 
@@ -104,8 +107,15 @@ void main() {
   }
   block_class[block] = cls;
   if (cls != kBlockSkip) {
-    const uint column = by * blocks.z + bz;
-    atomicMin(column_range[column].x, bx);
-    atomicMin(column_range[column].y, ~bx);
+    // Every slab whose planes the block overlaps (a block straddles two when the slab's plane
+    // count is not a multiple of 8) integrates it, from its general or its free list.
+    const uint planes_per_slab = pc.image.z, capacity = pc.image.w;
+    const uint entry = (bx << kBlockEntryShiftX) | (by << kBlockEntryShiftY) | bz;
+    const uint kind = cls == kBlockFree ? kListFree : kListGeneral;
+    for (uint s = lo.x / planes_per_slab; s <= hi.x / planes_per_slab; ++s) {
+      const uint list = kListsPerSlab * s + kind;
+      const uint slot = atomicAdd(dispatch_args[kDispatchArgsWords * list], 1u);
+      block_list[list * capacity + slot] = entry;
+    }
   }
 }

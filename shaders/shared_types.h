@@ -20,29 +20,59 @@ struct uvec4 { uint32_t x, y, z, w; };
 // the frame (a min/max depth pyramid built on the host): skip (outside the frustum, no valid
 // depth in its footprint, or more than μ behind the surface), free (wholly in the image, every
 // footprint pixel valid, at least μ in front of the surface: every voxel's observation is +μ)
-// or general. integrate.comp then walks (k, j) columns through the slab's x-planes, skipping
-// skip blocks, merging +μ without projecting in free blocks and doing the full per-voxel
-// projection only in general blocks. Workgroups are kBlockEdge × kBlockEdge columns, so the
-// block class is uniform across a workgroup.
+// or general. It appends every block that is not skipped to a work list of each slab the block
+// overlaps — the slab's general list or its free list — and counts it in that list's indirect
+// dispatch arguments. integrate.comp then runs once per list, specialised for it: skip blocks
+// cost nothing, free blocks merge +μ without projecting, general blocks take the per-voxel
+// projection. In a workgroup, invocation (quad, row, plane pair) owns kIntegrateQuad voxels
+// consecutive along k — 16 bytes of compact16 storage — in kIntegratePlanesPerInvocation
+// consecutive x-planes.
 FF_CONST kBlockEdge = 8;                 // voxels per block edge
 FF_CONST kBlockShift = 3;                // log2(kBlockEdge)
 FF_CONST kCullLocalSize = 64;
+FF_CONST kIntegrateQuad = 4;             // voxels per invocation and plane, consecutive along k
+FF_CONST kIntegrateQuadsPerRow = kBlockEdge / kIntegrateQuad;
+FF_CONST kIntegrateLocalSize = 64;
+FF_CONST kIntegratePlanesPerInvocation = kBlockEdge * kBlockEdge * kIntegrateQuadsPerRow / kIntegrateLocalSize;
 FF_CONST kDepthTileBasePx = 8;           // pyramid level 0: 8 × 8 pixel tiles
 FF_CONST kDepthTileBaseShift = 3;
 FF_CONST kDepthPyramidMaxLevels = 12;
 FF_CONST kBlockSkip = 0;
 FF_CONST kBlockFree = 1;
 FF_CONST kBlockGeneral = 2;
+// A work-list entry: the block's coordinates, bx << 20 | by << 10 | bz (volumes are at most
+// kMaxBlocksPerAxis blocks along each axis).
+FF_CONST kBlockEntryShiftX = 20;
+FF_CONST kBlockEntryShiftY = 10;
+FF_CONST kBlockEntryMask = 0x3FFu;
+FF_CONST kMaxBlocksPerAxis = 1024;
+// Unused work-list slots hold this (the lists are filled with it before cull.comp).
+FF_CONST kBlockEntryNone = 0xFFFFFFFFu;
+// Work lists: two per slab, general (list 2s) and free (list 2s + 1).
+FF_CONST kListsPerSlab = 2;
+FF_CONST kListGeneral = 0;
+FF_CONST kListFree = 1;
+// On a CPU device integrate.comp runs this many workgroups per list, each looping over the list
+// (a workgroup is costly to start there); on a GPU, one workgroup per entry (indirect dispatch).
+FF_CONST kIntegrateCpuGroups = 64;
+// Work-list capacity is a multiple of this many entries, so each list starts at a multiple of
+// 256 bytes (every device's minStorageBufferOffsetAlignment).
+FF_CONST kBlockListAlignEntries = 64;
+// Indirect dispatch arguments: kDispatchArgsWords uints (x, y, z workgroups) per list.
+FF_CONST kDispatchArgsWords = 3;
+// integrate.comp's specialisation constants (constant_id): the merge scheme (kMerge*), whether
+// nz is a multiple of kIntegrateQuad (rows 16-byte aligned), and which list it runs on.
+FF_CONST kIntegrateSpecScheme = 0;
+FF_CONST kIntegrateSpecAligned = 1;
+FF_CONST kIntegrateSpecList = 2;
 
-FF_CONST kIntegrateBindingDepth = 0;   // float depth_m[width*height], 0 = invalid
+FF_CONST kIntegrateBindingDepth = 0;   // uniform texel buffer, R32_SFLOAT depth (m), 0 = invalid
 FF_CONST kIntegrateBindingVoxels = 1;  // one slab: vec2 (tsdf_m, weight) or uint (compact16)
-FF_CONST kIntegrateBindingBlocks = 2;  // uint class[] per block, written by cull.comp
-FF_CONST kIntegrateBindingRanges = 3;  // uvec2 per block column (by, bz), written by cull.comp
+FF_CONST kIntegrateBindingList = 2;    // the work list this dispatch runs on
 FF_CONST kCullBindingTiles = 0;        // vec2 (max depth, min depth with invalid = 0) per tile
-FF_CONST kCullBindingBlocks = 1;
-// Per block column (by, bz): (smallest bx, ~largest bx) over its blocks that are not skipped,
-// both by atomicMin into a buffer filled with 0xFFFFFFFF; lo > hi means nothing to do.
-FF_CONST kCullBindingRanges = 2;
+FF_CONST kCullBindingBlocks = 1;       // uint class[] per block (TsdfVolume::last_block_stats)
+FF_CONST kCullBindingLists = 2;        // every work list, list capacity entries each
+FF_CONST kCullBindingArgs = 3;         // uint args[kDispatchArgsWords · lists]
 
 FF_CONST kMergeAverage = 0;
 FF_CONST kMergeMinimum = 1;
@@ -66,7 +96,7 @@ struct CullPush {
   vec4 intrinsics;
   vec4 min_corner_voxel;
   uvec4 dims_levels;      // nx, ny, nz, depth pyramid levels
-  uvec4 image;            // width, height, unused, unused (block counts are ceil(dims / 8))
+  uvec4 image;            // width, height, planes per slab, work-list capacity per slab (entries)
   vec4 params;            // μ (m), safety margin (m), 1 = culling off (every block general), unused
 };
 

@@ -30,10 +30,14 @@ vec2 ff_decode_voxel(uint raw, float mu_m) {
   const int q = int(raw << 16) >> 16;  // sign-extend the low half
   return vec2(float(q) * (mu_m / kFfSnorm16Max), ff_decode_weight16(raw >> 16));
 }
+// A quad (4 voxels consecutive along k) is one FF_QUAD_TYPE element.
+#define FF_QUAD_TYPE uvec4
 #define ff_load_voxel(buf, index, mu_m) ff_decode_voxel(buf[index], mu_m)
 #define ff_store_voxel(buf, index, value, mu_m) buf[index] = ff_encode_voxel(value, mu_m)
 #else
 #define FF_VOXEL_TYPE vec2
+// A quad (4 voxels consecutive along k) is two FF_QUAD_TYPE elements.
+#define FF_QUAD_TYPE vec4
 #define ff_load_voxel(buf, index, mu_m) buf[index]
 #define ff_store_voxel(buf, index, value, mu_m) buf[index] = (value)
 #endif

@@ -30,10 +30,36 @@ uint64_t bytes_per_voxel(VoxelStorage storage) {
   return storage == VoxelStorage::kCompact16 ? sizeof(uint32_t) : 2 * sizeof(float);
 }
 
-uint64_t block_columns(const VolumeConfig& config) {
-  uint64_t n = 1;
-  for (int a = 1; a < 3; ++a) n *= (static_cast<uint64_t>(config.dims[a]) + gpu::kBlockEdge - 1) / gpu::kBlockEdge;
-  return n;
+/// Work lists: a general and a free one per slab.
+uint64_t list_count(const VolumeLayout& layout) {
+  return gpu::kListsPerSlab * static_cast<uint64_t>(layout.slab_count);
+}
+
+std::span<const uint32_t> integrate_spirv(const VolumeConfig& config) {
+  return config.storage == VoxelStorage::kCompact16 ? std::span<const uint32_t>(integrate_compact_spv)
+                                                    : std::span<const uint32_t>(integrate_spv);
+}
+
+/// integrate.comp's specialisation constants (shared_types.h), indexed by constant_id.
+std::array<uint32_t, 3> integrate_specialization(const VolumeConfig& config, uint32_t list) {
+  std::array<uint32_t, 3> spec{};
+  spec[gpu::kIntegrateSpecScheme] = static_cast<uint32_t>(config.merge);
+  spec[gpu::kIntegrateSpecAligned] = config.dims[2] % gpu::kIntegrateQuad == 0 ? 1u : 0u;
+  spec[gpu::kIntegrateSpecList] = list;
+  return spec;
+}
+
+constexpr std::array kIntegrateBindingTypes{vk::DescriptorType::eUniformTexelBuffer, vk::DescriptorType::eStorageBuffer,
+                                            vk::DescriptorType::eStorageBuffer};
+
+/// Work-list entries per list (cull.comp → integrate.comp): every block of the block planes a
+/// slab of planes_per_slab x-planes can overlap, rounded up to kBlockListAlignEntries.
+uint64_t block_list_capacity(const VolumeConfig& config, int64_t planes_per_slab) {
+  uint64_t per_plane = 1;
+  for (int a = 1; a < 3; ++a) per_plane *= (static_cast<uint64_t>(config.dims[a]) + gpu::kBlockEdge - 1) / gpu::kBlockEdge;
+  const uint64_t block_planes = static_cast<uint64_t>(planes_per_slab - 1) / gpu::kBlockEdge + 2;
+  const uint64_t entries = per_plane * block_planes;
+  return (entries + gpu::kBlockListAlignEntries - 1) / gpu::kBlockListAlignEntries * gpu::kBlockListAlignEntries;
 }
 
 uint64_t block_count(const VolumeConfig& config) {
@@ -125,6 +151,14 @@ uint32_t div_up(uint64_t a, uint64_t b) { return static_cast<uint32_t>((a + b - 
 
 VolumeLayout plan_volume_layout(const VolumeConfig& config, const DeviceLimits& limits) {
   validate(config);
+  for (int a = 0; a < 3; ++a) {
+    // cull.comp's work-list entries hold each block coordinate in 10 bits (shared_types.h).
+    if ((config.dims[a] + gpu::kBlockEdge - 1) / gpu::kBlockEdge > gpu::kMaxBlocksPerAxis) {
+      throw Error(ErrorCode::kDeviceLimit, "volume axis " + std::to_string(a) + " has " + std::to_string(config.dims[a]) +
+                                               " voxels; the GPU engine supports at most " +
+                                               std::to_string(gpu::kMaxBlocksPerAxis * gpu::kBlockEdge));
+    }
+  }
   VolumeLayout layout;
   const uint64_t voxel_bytes = bytes_per_voxel(config.storage);
   layout.bytes_per_voxel = voxel_bytes;
@@ -172,12 +206,19 @@ TsdfVolume::Impl::Impl(vk_detail::EngineImpl& e, const VolumeConfig& config, con
       : engine(e),
         blocks(e, std::max<uint64_t>(block_count(config), 1) * sizeof(uint32_t), vk::BufferUsageFlagBits::eStorageBuffer,
                MemoryUse::kDeviceLocal),
-        ranges(e, std::max<uint64_t>(block_columns(config), 1) * 2 * sizeof(uint32_t),
-               vk::BufferUsageFlagBits::eStorageBuffer | vk::BufferUsageFlagBits::eTransferDst, MemoryUse::kDeviceLocal),
-        pipeline(e, config.storage == VoxelStorage::kCompact16 ? std::span<const uint32_t>(integrate_compact_spv)
-                                                               : std::span<const uint32_t>(integrate_spv),
-                 std::array<uint32_t, 4>{1, 1, 1, 1}, sizeof(gpu::IntegratePush)),
-        cull_pipeline(e, cull_spv, std::array<uint32_t, 3>{1, 1, 1}, sizeof(gpu::CullPush)),
+        list_capacity(block_list_capacity(config, layout.planes_per_slab)),
+        block_lists(e, list_capacity * list_count(layout) * sizeof(uint32_t),
+                    vk::BufferUsageFlagBits::eStorageBuffer | vk::BufferUsageFlagBits::eTransferDst,
+                    MemoryUse::kDeviceLocal),
+        dispatch_args(e, list_count(layout) * gpu::kDispatchArgsWords * sizeof(uint32_t),
+                      vk::BufferUsageFlagBits::eStorageBuffer | vk::BufferUsageFlagBits::eIndirectBuffer |
+                          vk::BufferUsageFlagBits::eTransferDst,
+                      MemoryUse::kDeviceLocal),
+        pipeline(e, integrate_spirv(config), std::array<uint32_t, 3>{1, 1, 1}, sizeof(gpu::IntegratePush),
+                 kIntegrateBindingTypes, integrate_specialization(config, gpu::kListGeneral)),
+        free_pipeline(e, integrate_spirv(config), std::array<uint32_t, 3>{1, 1, 1}, sizeof(gpu::IntegratePush),
+                      kIntegrateBindingTypes, integrate_specialization(config, gpu::kListFree)),
+        cull_pipeline(e, cull_spv, std::array<uint32_t, 4>{1, 1, 1, 1}, sizeof(gpu::CullPush)),
         commands(e) {
     const int64_t nx = config.dims[0];
     vk_detail::vk_call("allocate volume", [&] {
@@ -188,11 +229,12 @@ TsdfVolume::Impl::Impl(vk_detail::EngineImpl& e, const VolumeConfig& config, con
                                vk::BufferUsageFlagBits::eTransferDst,
                            MemoryUse::kDeviceLocal);
       }
-      const auto set_count = static_cast<uint32_t>(slabs.size() + 1);
-      const vk::DescriptorPoolSize size(vk::DescriptorType::eStorageBuffer, 4 * set_count);
+      const auto set_count = static_cast<uint32_t>(gpu::kListsPerSlab * slabs.size() + 1);
+      const std::array sizes{vk::DescriptorPoolSize(vk::DescriptorType::eStorageBuffer, 4 * set_count),
+                             vk::DescriptorPoolSize(vk::DescriptorType::eUniformTexelBuffer, set_count)};
       descriptor_pool = vk::raii::DescriptorPool(
-          e.device, vk::DescriptorPoolCreateInfo(vk::DescriptorPoolCreateFlagBits::eFreeDescriptorSet, set_count, size));
-      std::vector<vk::DescriptorSetLayout> layouts(slabs.size(), *pipeline.set_layout());
+          e.device, vk::DescriptorPoolCreateInfo(vk::DescriptorPoolCreateFlagBits::eFreeDescriptorSet, set_count, sizes));
+      std::vector<vk::DescriptorSetLayout> layouts(gpu::kListsPerSlab * slabs.size(), *pipeline.set_layout());
       sets = vk::raii::DescriptorSets(e.device, vk::DescriptorSetAllocateInfo(*descriptor_pool, layouts));
       const vk::DescriptorSetLayout cull_layout = *cull_pipeline.set_layout();
       cull_set = std::move(vk::raii::DescriptorSets(e.device, vk::DescriptorSetAllocateInfo(*descriptor_pool, cull_layout))[0]);
@@ -206,28 +248,35 @@ void TsdfVolume::Impl::ensure_depth_buffer(uint32_t width, uint32_t height) {
     const uint64_t bytes = uint64_t{width} * height * sizeof(float);
     const uint64_t tile_bytes = pyramid_tile_count(width, height) * 2 * sizeof(float);
     if (depth && depth->size() == bytes && tiles && tiles->size() == tile_bytes) return;
+    depth_view = nullptr;
     depth.reset();
     tiles.reset();
-    depth.emplace(engine, bytes, vk::BufferUsageFlagBits::eStorageBuffer, MemoryUse::kHostVisible);
+    depth.emplace(engine, bytes, vk::BufferUsageFlagBits::eUniformTexelBuffer, MemoryUse::kHostVisible);
+    depth_view = vk::raii::BufferView(engine.device,
+                                      vk::BufferViewCreateInfo({}, *depth->buffer(), vk::Format::eR32Sfloat, 0, VK_WHOLE_SIZE));
     tiles.emplace(engine, tile_bytes, vk::BufferUsageFlagBits::eStorageBuffer, MemoryUse::kHostVisible);
     pyramid_levels = pyramid_level_count(width, height);
-    const vk::DescriptorBufferInfo depth_info(*depth->buffer(), 0, VK_WHOLE_SIZE);
     const vk::DescriptorBufferInfo tiles_info(*tiles->buffer(), 0, VK_WHOLE_SIZE);
     const vk::DescriptorBufferInfo blocks_info(*blocks.buffer(), 0, VK_WHOLE_SIZE);
-    const vk::DescriptorBufferInfo ranges_info(*ranges.buffer(), 0, VK_WHOLE_SIZE);
-    for (size_t s = 0; s < slabs.size(); ++s) {
+    const vk::DescriptorBufferInfo lists_info(*block_lists.buffer(), 0, VK_WHOLE_SIZE);
+    const vk::DescriptorBufferInfo args_info(*dispatch_args.buffer(), 0, VK_WHOLE_SIZE);
+    const uint64_t list_bytes = list_capacity * sizeof(uint32_t);
+    for (size_t l = 0; l < sets.size(); ++l) {
+      const size_t s = l / gpu::kListsPerSlab;
       const vk::DescriptorBufferInfo slab_info(*slabs[s].buffer(), 0, VK_WHOLE_SIZE);
+      const vk::DescriptorBufferInfo list_info(*block_lists.buffer(), l * list_bytes, list_bytes);
       const std::array writes{
-          vk::WriteDescriptorSet(*sets[s], gpu::kIntegrateBindingDepth, 0, vk::DescriptorType::eStorageBuffer, {}, depth_info),
-          vk::WriteDescriptorSet(*sets[s], gpu::kIntegrateBindingVoxels, 0, vk::DescriptorType::eStorageBuffer, {}, slab_info),
-          vk::WriteDescriptorSet(*sets[s], gpu::kIntegrateBindingBlocks, 0, vk::DescriptorType::eStorageBuffer, {}, blocks_info),
-          vk::WriteDescriptorSet(*sets[s], gpu::kIntegrateBindingRanges, 0, vk::DescriptorType::eStorageBuffer, {}, ranges_info)};
+          vk::WriteDescriptorSet(*sets[l], gpu::kIntegrateBindingDepth, 0, vk::DescriptorType::eUniformTexelBuffer, {}, {},
+                                 *depth_view),
+          vk::WriteDescriptorSet(*sets[l], gpu::kIntegrateBindingVoxels, 0, vk::DescriptorType::eStorageBuffer, {}, slab_info),
+          vk::WriteDescriptorSet(*sets[l], gpu::kIntegrateBindingList, 0, vk::DescriptorType::eStorageBuffer, {}, list_info)};
       engine.device.updateDescriptorSets(writes, {});
     }
     const std::array cull_writes{
         vk::WriteDescriptorSet(*cull_set, gpu::kCullBindingTiles, 0, vk::DescriptorType::eStorageBuffer, {}, tiles_info),
         vk::WriteDescriptorSet(*cull_set, gpu::kCullBindingBlocks, 0, vk::DescriptorType::eStorageBuffer, {}, blocks_info),
-        vk::WriteDescriptorSet(*cull_set, gpu::kCullBindingRanges, 0, vk::DescriptorType::eStorageBuffer, {}, ranges_info)};
+        vk::WriteDescriptorSet(*cull_set, gpu::kCullBindingLists, 0, vk::DescriptorType::eStorageBuffer, {}, lists_info),
+        vk::WriteDescriptorSet(*cull_set, gpu::kCullBindingArgs, 0, vk::DescriptorType::eStorageBuffer, {}, args_info)};
     engine.device.updateDescriptorSets(cull_writes, {});
   }
 
@@ -282,7 +331,8 @@ void TsdfVolume::integrate(const DepthImage& depth, const Intrinsics& K, const E
   push.intrinsics = {float(K.fx), float(K.fy), float(K.cx), float(K.cy)};
   push.min_corner_voxel = {float(config_.min_corner_m.x()), float(config_.min_corner_m.y()),
                            float(config_.min_corner_m.z()), float(config_.voxel_size_m)};
-  push.params = {float(config_.truncation_distance_m), float(config_.exp_n), float(config_.max_weight), 0.0f};
+  push.params = {float(config_.truncation_distance_m), float(config_.exp_n), float(config_.max_weight),
+                 std::exp(-float(config_.exp_n))};
   gpu::CullPush cull{};
   cull.T_C_W_row0 = push.T_C_W_row0;
   cull.T_C_W_row1 = push.T_C_W_row1;
@@ -291,7 +341,7 @@ void TsdfVolume::integrate(const DepthImage& depth, const Intrinsics& K, const E
   cull.min_corner_voxel = push.min_corner_voxel;
   cull.dims_levels = {static_cast<uint32_t>(config_.dims[0]), static_cast<uint32_t>(config_.dims[1]),
                       static_cast<uint32_t>(config_.dims[2]), impl.pyramid_levels};
-  cull.image = {width, height, 0, 0};
+  cull.image = {width, height, static_cast<uint32_t>(layout_.planes_per_slab), static_cast<uint32_t>(impl.list_capacity)};
   cull.params = {float(config_.truncation_distance_m), float(kCullMarginM), block_culling_ ? 0.0f : 1.0f, 0.0f};
   const auto ny = static_cast<uint32_t>(config_.dims[1]);
   const auto nz = static_cast<uint32_t>(config_.dims[2]);
@@ -307,9 +357,13 @@ void TsdfVolume::integrate(const DepthImage& depth, const Intrinsics& K, const E
       cmd.resetQueryPool(*impl.timestamps, 0, 2);
       cmd.writeTimestamp(vk::PipelineStageFlagBits::eTopOfPipe, *impl.timestamps, 0);
     }
-    // Pass 1: classify the 8³ blocks (cull.comp); it min-reduces into the column ranges.
-    cmd.fillBuffer(*impl.ranges.buffer(), 0, VK_WHOLE_SIZE, 0xFFFFFFFFu);
-    // Range fill → the shader's atomics.
+    // Pass 1: classify the 8³ blocks (cull.comp); it appends the blocks to integrate to each
+    // slab's work list and counts them in the slab's dispatch arguments, which start at (0, 1, 1).
+    std::vector<uint32_t> args(static_cast<size_t>(list_count(layout_)) * gpu::kDispatchArgsWords, 1u);
+    for (size_t a = 0; a < args.size(); a += gpu::kDispatchArgsWords) args[a] = 0u;
+    cmd.updateBuffer<uint32_t>(*impl.dispatch_args.buffer(), 0, args);
+    cmd.fillBuffer(*impl.block_lists.buffer(), 0, VK_WHOLE_SIZE, gpu::kBlockEntryNone);
+    // Argument reset → the shader's atomics.
     vk_detail::memory_barrier(cmd, vk::PipelineStageFlagBits::eTransfer, vk::AccessFlagBits::eTransferWrite,
                               vk::PipelineStageFlagBits::eComputeShader,
                               vk::AccessFlagBits::eShaderRead | vk::AccessFlagBits::eShaderWrite);
@@ -317,21 +371,32 @@ void TsdfVolume::integrate(const DepthImage& depth, const Intrinsics& K, const E
     cmd.bindDescriptorSets(vk::PipelineBindPoint::eCompute, *impl.cull_pipeline.layout(), 0, *impl.cull_set, {});
     cmd.pushConstants<gpu::CullPush>(*impl.cull_pipeline.layout(), vk::ShaderStageFlagBits::eCompute, 0, cull);
     cmd.dispatch(div_up(block_count(config_), gpu::kCullLocalSize), 1, 1);
-    // Block classes written → read by the integration below.
+    // Work lists and counts written → read by the integration below and its indirect dispatch.
     vk_detail::memory_barrier(cmd, vk::PipelineStageFlagBits::eComputeShader, vk::AccessFlagBits::eShaderWrite,
-                              vk::PipelineStageFlagBits::eComputeShader, vk::AccessFlagBits::eShaderRead);
-    // Pass 2: integrate, one dispatch per slab.
-    cmd.bindPipeline(vk::PipelineBindPoint::eCompute, *impl.pipeline.pipeline());
-    for (size_t s = 0; s < impl.slabs.size(); ++s) {
-      const int64_t first_i = static_cast<int64_t>(s) * layout_.planes_per_slab;
-      const int64_t planes = std::min(layout_.planes_per_slab, config_.dims[0] - first_i);
-      push.dims_first_i = {static_cast<uint32_t>(config_.dims[0]), ny, nz, static_cast<uint32_t>(first_i)};
-      push.image_planes_merge = {static_cast<uint32_t>(K.width), static_cast<uint32_t>(K.height),
-                                 static_cast<uint32_t>(planes), static_cast<uint32_t>(config_.merge)};
-      cmd.bindDescriptorSets(vk::PipelineBindPoint::eCompute, *impl.pipeline.layout(), 0, *impl.sets[s], {});
-      cmd.pushConstants<gpu::IntegratePush>(*impl.pipeline.layout(), vk::ShaderStageFlagBits::eCompute, 0, push);
-      // One invocation per (k, j) column, 8 × 8 columns per workgroup; see integrate.comp.
-      cmd.dispatch(div_up(nz, gpu::kBlockEdge), div_up(ny, gpu::kBlockEdge), 1);
+                              vk::PipelineStageFlagBits::eComputeShader | vk::PipelineStageFlagBits::eDrawIndirect,
+                              vk::AccessFlagBits::eShaderRead | vk::AccessFlagBits::eIndirectCommandRead);
+    // Pass 2: integrate, one dispatch per work list: the general lists, then the free lists.
+    const bool cpu_device = engine_.device().type == "CPU";
+    for (const uint32_t kind : {gpu::kListGeneral, gpu::kListFree}) {
+      const auto& pipeline = kind == gpu::kListGeneral ? impl.pipeline : impl.free_pipeline;
+      cmd.bindPipeline(vk::PipelineBindPoint::eCompute, *pipeline.pipeline());
+      for (size_t s = 0; s < impl.slabs.size(); ++s) {
+        const int64_t first_i = static_cast<int64_t>(s) * layout_.planes_per_slab;
+        const int64_t planes = std::min(layout_.planes_per_slab, config_.dims[0] - first_i);
+        const size_t list = gpu::kListsPerSlab * s + kind;
+        push.dims_first_i = {static_cast<uint32_t>(config_.dims[0]), ny, nz, static_cast<uint32_t>(first_i)};
+        push.image_planes_merge = {static_cast<uint32_t>(K.width), static_cast<uint32_t>(K.height),
+                                   static_cast<uint32_t>(planes), static_cast<uint32_t>(config_.merge)};
+        cmd.bindDescriptorSets(vk::PipelineBindPoint::eCompute, *pipeline.layout(), 0, *impl.sets[list], {});
+        cmd.pushConstants<gpu::IntegratePush>(*pipeline.layout(), vk::ShaderStageFlagBits::eCompute, 0, push);
+        // A GPU: one workgroup per listed block. A CPU device: a few workgroups that loop over
+        // the list, as starting a workgroup costs there (integrate.comp).
+        if (cpu_device) {
+          cmd.dispatch(gpu::kIntegrateCpuGroups, 1, 1);
+        } else {
+          cmd.dispatchIndirect(*impl.dispatch_args.buffer(), list * gpu::kDispatchArgsWords * sizeof(uint32_t));
+        }
+      }
     }
     if (*impl.timestamps) cmd.writeTimestamp(vk::PipelineStageFlagBits::eBottomOfPipe, *impl.timestamps, 1);
     // Block classes → host reads (last_block_stats) of the mapped buffer on unified devices.

@@ -1,6 +1,6 @@
 #pragma once
-// Private: a compute pipeline with its descriptor-set layout (storage buffers only, bindings
-// 0..n−1) and one push-constant range, built from SPIR-V words embedded at build time.
+// Private: a compute pipeline with its descriptor-set layout (storage buffers unless told
+// otherwise, bindings 0..n−1) and one push-constant range, built from SPIR-V words embedded at build time.
 #include <cstdint>
 #include <span>
 
@@ -10,9 +10,12 @@ namespace forcefield::vk_detail {
 
 class ComputePipeline {
  public:
-  /// binding_counts[b] = descriptor count of storage-buffer binding b (1, or an array size).
+  /// binding_counts[b] = descriptor count of binding b (1, or an array size); binding_types[b]
+  /// its descriptor type (storage buffer when binding_types is empty or shorter);
+  /// specialization[i] = the value of the shader's 32-bit specialization constant constant_id = i.
   ComputePipeline(EngineImpl& engine, std::span<const uint32_t> spirv, std::span<const uint32_t> binding_counts,
-                  uint32_t push_constant_bytes);
+                  uint32_t push_constant_bytes, std::span<const vk::DescriptorType> binding_types = {},
+                  std::span<const uint32_t> specialization = {});
 
   const vk::raii::DescriptorSetLayout& set_layout() const { return set_layout_; }
   const vk::raii::PipelineLayout& layout() const { return layout_; }
