@@ -186,6 +186,19 @@ TEST_F(VolumeConfigErrors, VolumeOverTheDeviceLimitsFailsBeforeAllocatingAndName
   EXPECT_EQ(layout.slab_count, 8);
   EXPECT_EQ(layout.planes_per_slab, 64);
   EXPECT_EQ(layout.total_bytes, 1ull << 30);
+  // An axis beyond what a work-list entry holds (1024 blocks of 8) is refused before any
+  // allocation, whatever the memory.
+  VolumeConfig long_axis = VolumeConfig::cube(8, 1.2, 0.15, Eigen::Vector3d::Zero());
+  long_axis.dims = {8, 8, 8200};
+  try {
+    (void)plan_volume_layout(long_axis, lavapipe_like);
+    ADD_FAILURE() << "an 8200-voxel axis must be rejected";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ErrorCode::kDeviceLimit);
+    EXPECT_NE(std::string(e.what()).find("8192"), std::string::npos) << e.what();
+  }
+  long_axis.dims = {8, 8, 8192};
+  EXPECT_NO_THROW((void)plan_volume_layout(long_axis, lavapipe_like));
 }
 
 }  // namespace

@@ -142,6 +142,59 @@ TEST_F(MultiSlabParity, SlabsSplitTheVolumeWithoutSeams) {
       }
 }
 
+// A volume whose rows are not 16-byte aligned (nz = 22 is not a multiple of 4: integrate.comp
+// reaches a quad's voxels one by one) and whose slabs hold 5 (float32) or 10 (compact16) planes,
+// so 8³ blocks straddle slabs and some straddle three. Both launches of the per-block pass
+// (indirect, and persistent workgroups looping over the list) and culling off give the same
+// bits; the result matches the CPU reference.
+constexpr std::array<int64_t, 3> kOddDims = {37, 29, 22};
+class OddShapeParity : public testing::VulkanTest {
+ protected:
+  EngineOptions options() const override {
+    EngineOptions o = testing::validated_options();
+    o.max_storage_buffer_range_override = 5 * kOddDims[1] * kOddDims[2] * 8;  // 5 float32 planes
+    return o;
+  }
+};
+
+TEST_F(OddShapeParity, UnalignedRowsAndStraddlingSlabsMatchTheReference) {
+  const auto ts = analytic_scenes()[1];
+  const Intrinsics K = small_camera();
+  for (const VoxelStorage storage : {VoxelStorage::kFloat32, VoxelStorage::kCompact16}) {
+    for (const MergeScheme merge : {MergeScheme::kAverage, MergeScheme::kMinimum, MergeScheme::kExp}) {
+      VolumeConfig config = small_volume(merge);
+      config.dims = kOddDims;
+      config.min_corner_m = Eigen::Vector3d(-0.18, -0.14, -0.11);
+      config.storage = storage;
+      TsdfVolume gpu(*engine, config);
+      EXPECT_EQ(gpu.layout().planes_per_slab, storage == VoxelStorage::kFloat32 ? 5 : 10);
+      TsdfVolume indirect(*engine, config);
+      indirect.set_dispatch(TsdfVolume::Dispatch::kIndirect);
+      TsdfVolume persistent(*engine, config);
+      persistent.set_dispatch(TsdfVolume::Dispatch::kPersistent);
+      TsdfVolume unculled(*engine, config);
+      unculled.set_block_culling(false);
+      CpuTsdfVolume cpu(config);
+      for (const auto& T_W_C : three_views()) {
+        const DepthImage depth = render_depth(ts.scene, K, T_W_C, 0.1, 3.0);
+        for (TsdfVolume* v : {&gpu, &indirect, &persistent, &unculled}) v->integrate(depth, K, T_W_C);
+        cpu.integrate(depth, K, T_W_C);
+      }
+      const std::string what = std::string(to_string(storage)) + " " + to_string(merge);
+      const VolumeData result = gpu.read_all();
+      EXPECT_EQ(count_differing(result, indirect.read_all()), 0) << what << ": indirect launch";
+      EXPECT_EQ(count_differing(result, persistent.read_all()), 0) << what << ": persistent launch";
+      EXPECT_EQ(count_differing(result, unculled.read_all()), 0) << what << ": culling off";
+      const Comparison c = compare(result, cpu.read_all(),
+                                   storage == VoxelStorage::kCompact16 ? 0x1p-10 : kGpuVsCpuWeightRelTolerance);
+      std::printf("[odd shape] %-9s %-8s: %lld observed of %lld, %lld disagree, max |Δ| %.2e m\n", to_string(storage),
+                  to_string(merge), (long long)c.observed, (long long)c.voxels, (long long)c.disagreements, c.max_diff_m);
+      EXPECT_GT(c.observed, c.voxels / 10) << what;
+      EXPECT_LE(double(c.disagreements), kAllowedDisagreementFraction * double(c.voxels)) << what;
+    }
+  }
+}
+
 // True projective distance of voxel centre p_W seen from the camera at T_W_C: the distance along
 // the ray from the camera through p_W between p_W and the first surface hit; also |cos| of the
 // angle between the ray and the surface normal there.

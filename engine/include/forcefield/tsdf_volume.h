@@ -84,6 +84,15 @@ class TsdfVolume {
   void set_block_culling(bool enabled) { block_culling_ = enabled; }
   bool block_culling() const { return block_culling_; }
 
+  /// How integrate() launches the per-block pass over cull.comp's work lists: one workgroup per
+  /// listed block through an indirect dispatch (what a GPU wants), or a fixed number of
+  /// workgroups that loop over the list (what a CPU device wants: starting a workgroup costs
+  /// there). kAuto picks by device type. The result is the same bit for bit (the tests check it);
+  /// the switch exists so both launches are tested on any device.
+  enum class Dispatch { kAuto, kIndirect, kPersistent };
+  void set_dispatch(Dispatch dispatch) { dispatch_ = dispatch; }
+  Dispatch dispatch() const { return dispatch_; }
+
   struct Impl;
   Impl& impl() { return *impl_; }
 
@@ -94,6 +103,7 @@ class TsdfVolume {
   int64_t frames_ = 0;
   double last_gpu_ms_ = -1.0;
   bool block_culling_ = true;
+  Dispatch dispatch_ = Dispatch::kAuto;
   std::unique_ptr<Impl> impl_;
 };
 

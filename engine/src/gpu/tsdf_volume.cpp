@@ -376,7 +376,8 @@ void TsdfVolume::integrate(const DepthImage& depth, const Intrinsics& K, const E
                               vk::PipelineStageFlagBits::eComputeShader | vk::PipelineStageFlagBits::eDrawIndirect,
                               vk::AccessFlagBits::eShaderRead | vk::AccessFlagBits::eIndirectCommandRead);
     // Pass 2: integrate, one dispatch per work list: the general lists, then the free lists.
-    const bool cpu_device = engine_.device().type == "CPU";
+    const bool persistent = dispatch_ == Dispatch::kPersistent ||
+                            (dispatch_ == Dispatch::kAuto && engine_.device().type == "CPU");
     for (const uint32_t kind : {gpu::kListGeneral, gpu::kListFree}) {
       const auto& pipeline = kind == gpu::kListGeneral ? impl.pipeline : impl.free_pipeline;
       cmd.bindPipeline(vk::PipelineBindPoint::eCompute, *pipeline.pipeline());
@@ -391,7 +392,7 @@ void TsdfVolume::integrate(const DepthImage& depth, const Intrinsics& K, const E
         cmd.pushConstants<gpu::IntegratePush>(*pipeline.layout(), vk::ShaderStageFlagBits::eCompute, 0, push);
         // A GPU: one workgroup per listed block. A CPU device: a few workgroups that loop over
         // the list, as starting a workgroup costs there (integrate.comp).
-        if (cpu_device) {
+        if (persistent) {
           cmd.dispatch(gpu::kIntegrateCpuGroups, 1, 1);
         } else {
           cmd.dispatchIndirect(*impl.dispatch_args.buffer(), list * gpu::kDispatchArgsWords * sizeof(uint32_t));
