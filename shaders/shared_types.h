@@ -54,7 +54,7 @@ FF_CONST kListGeneral = 0;
 FF_CONST kListFree = 1;
 // On a CPU device integrate.comp runs this many workgroups per list, each looping over the list
 // (a workgroup is costly to start there); on a GPU, one workgroup per entry (indirect dispatch).
-FF_CONST kIntegrateCpuGroups = 64;
+FF_CONST kIntegrateCpuGroups = 256;
 // Work-list capacity is a multiple of this many entries, so each list starts at a multiple of
 // 256 bytes (every device's minStorageBufferOffsetAlignment).
 FF_CONST kBlockListAlignEntries = 64;
