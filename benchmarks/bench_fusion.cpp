@@ -1379,8 +1379,10 @@ std::string write_markdown(const json& r) {
   md << "Ours integrates in two passes: `cull.comp` classifies every 8³ block against a min/max depth "
         "pyramid of the frame (skip: outside the frustum, no valid depth, or more than μ behind the "
         "surface; free: wholly in the image, every footprint pixel valid and μ in front of it, so every "
-        "voxel merges +μ without projecting; general: per-voxel projection), then `integrate.comp` walks "
-        "(j, k) columns through the non-skipped blocks. Cases marked **compact16** store each voxel in "
+        "voxel merges +μ without projecting; general: per-voxel projection) and appends every block it "
+        "does not skip to a general or a free work list per slab; `integrate.comp` then runs once per "
+        "list, specialised for it (on a CPU device as a few workgroups looping over the list, on a GPU "
+        "as one workgroup per block through an indirect dispatch). Cases marked **compact16** store each voxel in "
         "4 bytes (int16 tsdf/μ, binary16 weight; `engine/include/forcefield/voxel_codec.h`) and are "
         "verified against the CPU reference run with the same rounding; the CPU reference is timed in "
         "the float32 cases only and the peers in the float32 average case.\n\n";
@@ -1535,8 +1537,8 @@ std::string write_markdown(const json& r) {
   md << "## What the block culling buys\n\n"
      << "Blocks of 8³ voxels as `cull.comp` classified the last timed frame, and ours on the first "
      << r["options"]["cpu_frames"].get<int>()
-     << " frames again with culling off (`TsdfVolume::set_block_culling(false)`: every voxel of the "
-        "frustum columns takes the per-voxel path; the volume is bit-identical). Wall ms/frame, medians.\n\n";
+     << " frames again with culling off (`TsdfVolume::set_block_culling(false)`: every block is listed as "
+        "general and every voxel takes the per-voxel path; the volume is bit-identical). Wall ms/frame, medians.\n\n";
   md << "| size | scheme | skipped | free space | general | ms/frame culled | ms/frame culling off | speed-up |\n"
      << "|---|---|---:|---:|---:|---:|---:|---:|\n";
   for (const json& c : r["cases"]) {
