@@ -1,5 +1,5 @@
 # Every *.comp here becomes build/generated/shaders/<name>.spv.h holding `<name>_spv[]`; integrate
-# and force also get a <name>_compact variant.
+# and force also get a <name>_compact variant, integrate an <name>_int64 one.
 add_library(forcefield_shaders INTERFACE)
 file(GLOB FORCEFIELD_COMPUTE_SHADERS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.comp)
 set(FORCEFIELD_SHADER_HEADERS "")
@@ -14,6 +14,10 @@ foreach(base integrate force)
                             BASE "${base}_compact" DEFINES FF_VOXEL_COMPACT16 OUT_HEADER header)
   list(APPEND FORCEFIELD_SHADER_HEADERS "${header}")
 endforeach()
+# integrate.comp's float32 variant that moves a voxel quad as one 64-bit u64vec4 (shaderInt64).
+forcefield_compile_shader(SOURCE "${CMAKE_CURRENT_SOURCE_DIR}/integrate.comp" NAME "integrate_int64_spv"
+                          BASE "integrate_int64" DEFINES FF_QUAD_INT64 OUT_HEADER header)
+list(APPEND FORCEFIELD_SHADER_HEADERS "${header}")
 add_custom_target(forcefield_shader_headers DEPENDS ${FORCEFIELD_SHADER_HEADERS})
 add_dependencies(forcefield_shaders forcefield_shader_headers)
 target_include_directories(forcefield_shaders INTERFACE ${CMAKE_BINARY_DIR}/generated

@@ -4,7 +4,9 @@
 // integrate.comp may skip it, merge +μ into all of it without projecting, or must treat every
 // voxel. Every test is conservative — it widens the footprint by a pixel and the depth bounds by
 // a margin — so the classes never change a result, only how much work produces it; the parity
-// tests compare the result with the CPU reference, which has no blocks.
+// tests compare the result with the CPU reference, which has no blocks. Every block that is not
+// skipped is appended to the general or the free work list of each slab it overlaps; integrate.comp
+// runs once per list.
 //
 // Why a block's voxels are bounded by its corners: p_C is affine in the voxel index, so every
 // voxel centre of the block lies in the convex hull of the corner centres; its camera z lies

@@ -2,6 +2,7 @@
 // the analytic signed distance of known scenes.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -192,6 +193,32 @@ TEST_F(OddShapeParity, UnalignedRowsAndStraddlingSlabsMatchTheReference) {
       EXPECT_GT(c.observed, c.voxels / 10) << what;
       EXPECT_LE(double(c.disagreements), kAllowedDisagreementFraction * double(c.voxels)) << what;
     }
+  }
+}
+
+// The float32 quads move as one 64-bit u64vec4 where the device has shaderInt64 (lavapipe does)
+// and as two vec4 otherwise; both builds give the same bits.
+TEST_F(IntegrationTest, Int64AndThirtyTwoBitQuadAccessesGiveTheSameVolume) {
+  if (engine->device().type == "CPU") {
+    EXPECT_TRUE(engine->device().shader_int64) << "lavapipe has shaderInt64: the int64 build is the one tested";
+  }
+  EngineOptions o = testing::validated_options();
+  o.use_shader_int64 = false;
+  Engine engine32(o);
+  EXPECT_FALSE(engine32.device().shader_int64);
+  const auto ts = analytic_scenes()[0];
+  const Intrinsics K = small_camera();
+  for (const MergeScheme merge : {MergeScheme::kAverage, MergeScheme::kMinimum, MergeScheme::kExp}) {
+    const VolumeConfig config = small_volume(merge);
+    TsdfVolume a(*engine, config), b(engine32, config);
+    for (const auto& T_W_C : three_views()) {
+      const DepthImage depth = render_depth(ts.scene, K, T_W_C, 0.1, 3.0);
+      a.integrate(depth, K, T_W_C);
+      b.integrate(depth, K, T_W_C);
+    }
+    const VolumeData va = a.read_all();
+    EXPECT_EQ(count_differing(va, b.read_all()), 0) << to_string(merge);
+    EXPECT_GT(std::count_if(va.weight.begin(), va.weight.end(), [](float w) { return w > 0; }), 20000);
   }
 }
 

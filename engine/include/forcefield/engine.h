@@ -37,6 +37,8 @@ struct DeviceInfo {
   std::string driver_info;     // e.g. "Mesa 22.3.6 (LLVM 15.0.6)"
   std::string api_version;     // "1.3.230"
   DeviceLimits limits;
+  /// shaderInt64: integration then moves a float32 voxel quad (32 bytes) in one access.
+  bool shader_int64 = false;
   bool suitable = false;
   std::string rejection;       // why not suitable (empty when suitable)
 };
@@ -54,6 +56,9 @@ struct EngineOptions {
   /// Testing aid: when > 0, pretend the device's maxStorageBufferRange is at most this many
   /// bytes, so small volumes exercise the multi-slab path that large ones take.
   uint64_t max_storage_buffer_range_override = 0;
+  /// Testing aid: false leaves shaderInt64 off even where the device has it, so the 32-bit
+  /// integration variant runs (DeviceInfo::shader_int64 then reads false).
+  bool use_shader_int64 = true;
 };
 
 /// Lists every Vulkan device with its limits and whether/why it is (un)suitable under `options`.

@@ -15,6 +15,7 @@
 #include "shaders/cull.spv.h"
 #include "shaders/integrate.spv.h"
 #include "shaders/integrate_compact.spv.h"
+#include "shaders/integrate_int64.spv.h"
 
 namespace forcefield {
 namespace {
@@ -35,9 +36,9 @@ uint64_t list_count(const VolumeLayout& layout) {
   return gpu::kListsPerSlab * static_cast<uint64_t>(layout.slab_count);
 }
 
-std::span<const uint32_t> integrate_spirv(const VolumeConfig& config) {
-  return config.storage == VoxelStorage::kCompact16 ? std::span<const uint32_t>(integrate_compact_spv)
-                                                    : std::span<const uint32_t>(integrate_spv);
+std::span<const uint32_t> integrate_spirv(const VolumeConfig& config, const DeviceInfo& device) {
+  if (config.storage == VoxelStorage::kCompact16) return integrate_compact_spv;
+  return device.shader_int64 ? std::span<const uint32_t>(integrate_int64_spv) : std::span<const uint32_t>(integrate_spv);
 }
 
 /// integrate.comp's specialisation constants (shared_types.h), indexed by constant_id.
@@ -214,9 +215,9 @@ TsdfVolume::Impl::Impl(vk_detail::EngineImpl& e, const VolumeConfig& config, con
                       vk::BufferUsageFlagBits::eStorageBuffer | vk::BufferUsageFlagBits::eIndirectBuffer |
                           vk::BufferUsageFlagBits::eTransferDst,
                       MemoryUse::kDeviceLocal),
-        pipeline(e, integrate_spirv(config), std::array<uint32_t, 3>{1, 1, 1}, sizeof(gpu::IntegratePush),
+        pipeline(e, integrate_spirv(config, e.info), std::array<uint32_t, 3>{1, 1, 1}, sizeof(gpu::IntegratePush),
                  kIntegrateBindingTypes, integrate_specialization(config, gpu::kListGeneral)),
-        free_pipeline(e, integrate_spirv(config), std::array<uint32_t, 3>{1, 1, 1}, sizeof(gpu::IntegratePush),
+        free_pipeline(e, integrate_spirv(config, e.info), std::array<uint32_t, 3>{1, 1, 1}, sizeof(gpu::IntegratePush),
                       kIntegrateBindingTypes, integrate_specialization(config, gpu::kListFree)),
         cull_pipeline(e, cull_spv, std::array<uint32_t, 4>{1, 1, 1, 1}, sizeof(gpu::CullPush)),
         commands(e) {

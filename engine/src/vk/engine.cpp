@@ -117,6 +117,7 @@ DeviceInfo describe(const vk::raii::PhysicalDevice& pd, uint32_t index) {
   info.limits.min_storage_buffer_offset_alignment = l.minStorageBufferOffsetAlignment;
   info.limits.timestamp_period_ns = l.timestampPeriod;
   info.limits.timestamps = l.timestampComputeAndGraphics == VK_TRUE;
+  info.shader_int64 = pd.getFeatures().shaderInt64 == VK_TRUE;
   // Vulkan 1.1 core: maxMemoryAllocationSize; maintenance4 (1.3): maxBufferSize.
   const auto chain = pd.getProperties2<vk::PhysicalDeviceProperties2, vk::PhysicalDeviceMaintenance3Properties>();
   info.limits.max_memory_allocation_size = chain.get<vk::PhysicalDeviceMaintenance3Properties>().maxMemoryAllocationSize;
@@ -257,7 +258,10 @@ Engine::Engine(const EngineOptions& options) : impl_(std::make_unique<EngineImpl
   e.memory_properties = e.physical_device.getMemoryProperties();
   const float priority = 1.0f;
   vk::DeviceQueueCreateInfo queue_info({}, e.queue_family, 1, &priority);
-  vk::DeviceCreateInfo device_info({}, queue_info);
+  if (!e.options.use_shader_int64) e.info.shader_int64 = false;
+  vk::PhysicalDeviceFeatures features{};
+  features.shaderInt64 = e.info.shader_int64 ? VK_TRUE : VK_FALSE;
+  vk::DeviceCreateInfo device_info({}, queue_info, {}, {}, &features);
   e.device = vk_detail::vk_call("vkCreateDevice", [&] { return vk::raii::Device(e.physical_device, device_info); });
   e.queue = vk::raii::Queue(e.device, e.queue_family, 0);
   spdlog::debug("forcefield: using device [{}] {} ({}, {})", e.info.index, e.info.name, e.info.type, e.info.driver_info);
