@@ -10,16 +10,17 @@
 // Invocation (quad, row, plane pair) owns kIntegrateQuad voxels consecutive along k — consecutive
 // in memory — of one j row, in kIntegratePlanesPerInvocation consecutive x-planes. The camera-frame
 // position of a voxel centre is affine in its index, so per voxel the work is one fma, one
-// projection, one depth read and the merge. A quad is loaded and stored as one 16-byte vector
-// (compact16: one uvec4; float32: two vec4): neighbouring invocations then touch neighbouring
-// memory (coalesced on a GPU), and a CPU driver (llvmpipe), which runs each storage-buffer access
-// as a loop over the SIMD lanes, runs that loop once per quad instead of once per voxel. When nz
-// is not a multiple of 4 the rows are not 16-byte aligned and the quad's voxels are reached one
-// by one. With shaderInt64 (the FF_QUAD_INT64 build) a float32 quad is one 32-byte u64vec4,
-// which halves the lane loops again (≈ 10 % at 256³ on lavapipe). Depth is read through a texel buffer, which a CPU driver gathers in one vector
-// operation and a GPU reads through its texture cache.
+// projection, one depth read and the merge. A quad is loaded and stored as one vector access
+// (compact16: one uvec4; float32: one 32-byte u64vec4 in the FF_QUAD_INT64 build, for devices with
+// shaderInt64, else two vec4): neighbouring invocations then touch neighbouring memory (coalesced
+// on a GPU), and a CPU driver (llvmpipe), which runs each storage-buffer access as a loop over the
+// SIMD lanes, runs that loop once per quad instead of once per voxel. When nz is not a multiple
+// of 4 the rows are not 16-byte aligned and the quad's voxels are reached one by one. Depth is
+// read through a texel buffer, which a CPU driver gathers in one vector operation and a GPU reads
+// through its texture cache.
 //
-// Compiled twice: as is (vec2 voxels) and with FF_VOXEL_COMPACT16 (voxel_codec.glsl).
+// Compiled three times: as is (vec2 voxels), with FF_QUAD_INT64 (the same, quads as u64vec4) and
+// with FF_VOXEL_COMPACT16 (voxel_codec.glsl).
 #extension GL_GOOGLE_include_directive : require
 #ifdef FF_QUAD_INT64
 #extension GL_ARB_gpu_shader_int64 : require
