@@ -25,6 +25,7 @@ struct DeviceLimits {
   uint32_t max_per_stage_storage_buffers = 0;
   uint32_t subgroup_size = 0;
   uint64_t min_storage_buffer_offset_alignment = 0;
+  uint64_t max_texel_buffer_elements = 0;     // integration reads depth as a texel buffer
   bool timestamps = false;                    // compute queue supports timestamps
   double timestamp_period_ns = 0;             // ns per timestamp tick
 };

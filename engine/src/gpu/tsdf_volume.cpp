@@ -249,6 +249,15 @@ void TsdfVolume::Impl::ensure_depth_buffer(uint32_t width, uint32_t height) {
     const uint64_t bytes = uint64_t{width} * height * sizeof(float);
     const uint64_t tile_bytes = pyramid_tile_count(width, height) * 2 * sizeof(float);
     if (depth && depth->size() == bytes && tiles && tiles->size() == tile_bytes) return;
+    // Checked before anything is released: a refused frame leaves the volume and its buffers as
+    // they were.
+    const uint64_t pixels = uint64_t{width} * height;
+    if (pixels > engine.info.limits.max_texel_buffer_elements) {
+      throw Error(ErrorCode::kDeviceLimit, "depth image of " + std::to_string(width) + "x" + std::to_string(height) +
+                                               " = " + std::to_string(pixels) +
+                                               " pixels exceeds the device's maxTexelBufferElements (" +
+                                               std::to_string(engine.info.limits.max_texel_buffer_elements) + ")");
+    }
     depth_view = nullptr;
     depth.reset();
     tiles.reset();

@@ -115,6 +115,7 @@ DeviceInfo describe(const vk::raii::PhysicalDevice& pd, uint32_t index) {
   info.limits.max_compute_workgroup_invocations = l.maxComputeWorkGroupInvocations;
   info.limits.max_per_stage_storage_buffers = l.maxPerStageDescriptorStorageBuffers;
   info.limits.min_storage_buffer_offset_alignment = l.minStorageBufferOffsetAlignment;
+  info.limits.max_texel_buffer_elements = l.maxTexelBufferElements;
   info.limits.timestamp_period_ns = l.timestampPeriod;
   info.limits.timestamps = l.timestampComputeAndGraphics == VK_TRUE;
   info.shader_int64 = pd.getFeatures().shaderInt64 == VK_TRUE;
