@@ -85,7 +85,8 @@ struct IntegratePush {
   vec4 intrinsics;        // fx, fy, cx, cy in pixels
   vec4 min_corner_voxel;  // xyz: world min corner of voxel [0,0,0] (m); w: voxel size (m)
   uvec4 dims_first_i;     // nx, ny, nz, first x-plane of this slab
-  uvec4 image_planes_merge;  // width, height, x-planes in this slab, merge scheme
+  uvec4 image_planes_merge;  // width, height, x-planes in this slab, unused (the merge scheme is a
+                             // specialisation constant, kIntegrateSpecScheme)
   vec4 params;            // μ (m), exp n, max weight (0 = none), unused
 };
 

@@ -397,7 +397,7 @@ void TsdfVolume::integrate(const DepthImage& depth, const Intrinsics& K, const E
         const size_t list = gpu::kListsPerSlab * s + kind;
         push.dims_first_i = {static_cast<uint32_t>(config_.dims[0]), ny, nz, static_cast<uint32_t>(first_i)};
         push.image_planes_merge = {static_cast<uint32_t>(K.width), static_cast<uint32_t>(K.height),
-                                   static_cast<uint32_t>(planes), static_cast<uint32_t>(config_.merge)};
+                                   static_cast<uint32_t>(planes), 0u};
         cmd.bindDescriptorSets(vk::PipelineBindPoint::eCompute, *pipeline.layout(), 0, *impl.sets[list], {});
         cmd.pushConstants<gpu::IntegratePush>(*pipeline.layout(), vk::ShaderStageFlagBits::eCompute, 0, push);
         // A GPU: one workgroup per listed block. A CPU device: a few workgroups that loop over
