@@ -3,6 +3,7 @@
 // convention), W = world. T_W_C maps points from the camera frame into the world frame. Pixel
 // (u, v) = (column, row); pixel centres sit at integer coordinates, as in OpenCV.
 
+#include <cmath>
 #include <cstdint>
 #include <span>
 #include <vector>
@@ -20,6 +21,38 @@ struct Intrinsics {
 
 /// Throws Error{kInvalidIntrinsics} unless fx, fy > 0 and finite, cx, cy finite, width, height > 0.
 void validate(const Intrinsics& K);
+
+/// The one way to make intrinsics: focal lengths and principal point in pixels, image size in
+/// pixels. Does not validate (validate() does; a frame is validated where it is integrated).
+constexpr Intrinsics pinhole(double fx_px, double fy_px, double cx_px, double cy_px, int width_px,
+                             int height_px) {
+  return Intrinsics{fx_px, fy_px, cx_px, cy_px, width_px, height_px};
+}
+
+/// The pinhole projection of a point in the camera frame (z > 0, metres) to continuous pixel
+/// coordinates (u, v), pixel centres at integers: u = fx·x/z + cx, v = fy·y/z + cy. This exact
+/// operation order is the one shaders/camera.glsl uses (in float) and the CPU twins use (in
+/// double); keep them together.
+inline Eigen::Vector2d project(const Intrinsics& K, const Eigen::Vector3d& p_C_m) {
+  return {K.fx * p_C_m.x() / p_C_m.z() + K.cx, K.fy * p_C_m.y() / p_C_m.z() + K.cy};
+}
+
+/// The inverse of project() at a depth z (metres along the optical axis): the camera-frame point
+/// ((u − cx)/fx·z, (v − cy)/fy·z, z). With z = 1 it is the ray direction through pixel (u, v).
+inline Eigen::Vector3d unproject(const Intrinsics& K, double u_px, double v_px, double z_m) {
+  return {(u_px - K.cx) / K.fx * z_m, (v_px - K.cy) / K.fy * z_m, z_m};
+}
+
+/// Nearest pixel of a continuous pixel coordinate (pixel centres at integers), or false when it
+/// falls outside the image: the rule the integration uses (−0.5 ≤ u < width − 0.5, likewise v).
+inline bool nearest_pixel(const Intrinsics& K, const Eigen::Vector2d& uv_px, int& u, int& v) {
+  if (!(uv_px.x() >= -0.5 && uv_px.x() < K.width - 0.5 && uv_px.y() >= -0.5 && uv_px.y() < K.height - 0.5)) {
+    return false;
+  }
+  u = static_cast<int>(std::floor(uv_px.x() + 0.5));
+  v = static_cast<int>(std::floor(uv_px.y() + 0.5));
+  return true;
+}
 
 /// Largest deviation allowed of RᵀR from the identity (max-abs entry) and of det R from 1 for a
 /// pose to count as a rigid transform. Poses read from text files carry ~1e-7 of rounding;
