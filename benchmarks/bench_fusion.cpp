@@ -1833,13 +1833,13 @@ int run(const Options& o) {
   eo.enable_validation = o.validate;
   ff::Engine engine(eo);
   const ff::DeviceInfo& di = engine.device();
-  r["device"] = {{"name", di.name}, {"type", di.type}, {"driver_name", di.driver_name},
+  r["device"] = {{"name", di.name}, {"type", ff::to_string(di.type)}, {"driver_name", di.driver_name},
                  {"driver_info", di.driver_info}, {"api_version", di.api_version},
                  {"timestamps", di.limits.timestamps}, {"timestamp_period_ns", di.limits.timestamp_period_ns},
                  {"max_storage_buffer_range_bytes", di.limits.max_storage_buffer_range},
                  {"device_local_heap_bytes", di.limits.device_local_heap_bytes},
                  {"validation", engine.validation_enabled()}};
-  progress("device: %s (%s), %s %s", di.name.c_str(), di.type.c_str(), di.driver_name.c_str(), di.driver_info.c_str());
+  progress("device: %s (%s), %s %s", di.name.c_str(), ff::to_string(di.type), di.driver_name.c_str(), di.driver_info.c_str());
 
   // ---- limits --------------------------------------------------------------------------------
   Limits lim;
@@ -1875,7 +1875,7 @@ int run(const Options& o) {
   const Workload w = make_workload(o.frames);
   const int V = std::min(o.frames, kVerifyFrames);
   auto peers = make_peers(o, w, threads);
-  r["engines"][kEngineOurs] = "TsdfVolume on " + di.name + " (" + di.type + ")";
+  r["engines"][kEngineOurs] = "TsdfVolume on " + di.name + " (" + std::string(ff::to_string(di.type)) + ")";
   r["engines"][kEngineCpu] = "built: CpuTsdfVolume, double precision, single-threaded (a reference, not a tuned engine)";
   for (const auto& p : peers) {
     r["engines"][p.name] = p.peer ? "built: " + p.peer->description() : p.status;

@@ -168,7 +168,7 @@ int main(int argc, char** argv) {
       auto automatic = std::make_unique<ff::ForceQuery>(engine, volume);
       if (automatic->backend() == ff::ForceBackend::kHost) backends.push_back(std::move(automatic));
     }
-    const bool cpu_device = engine.device().type == "CPU";
+    const bool cpu_device = engine.device().type == ff::DeviceType::kCpu;
 
     // Control points 2–8 cm from the cylinder, around its upper half (like a gripper's).
     std::mt19937_64 rng(kPointSeed);

@@ -20,7 +20,7 @@ int cmd_devices(const std::vector<std::string>& argv) {
   auto mib = [](uint64_t b) { return static_cast<double>(b) / (1024.0 * 1024.0); };
   for (const auto& d : devices) {
     std::printf("[%u] %s\n", d.index, d.name.c_str());
-    std::printf("    type: %s   Vulkan %s   driver: %s %s\n", d.type.c_str(), d.api_version.c_str(),
+    std::printf("    type: %s   Vulkan %s   driver: %s %s\n", to_string(d.type), d.api_version.c_str(),
                 d.driver_name.c_str(), d.driver_info.c_str());
     std::printf("    maxStorageBufferRange: %.1f MiB   maxMemoryAllocationSize: %.1f MiB   maxBufferSize: %.1f MiB\n",
                 mib(d.limits.max_storage_buffer_range), mib(d.limits.max_memory_allocation_size),

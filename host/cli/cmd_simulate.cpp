@@ -161,7 +161,7 @@ int cmd_simulate(const std::vector<std::string>& argv) {
   }
 
   Engine engine(engine_options_from(args));
-  std::printf("simulate: device %s (%s)\n", engine.device().name.c_str(), engine.device().type.c_str());
+  std::printf("simulate: device %s (%s)\n", engine.device().name.c_str(), to_string(engine.device().type));
   std::filesystem::create_directories(out_dir);
   std::ofstream summary_csv(out_dir / "summary.csv");
   if (!summary_csv) throw Error(ErrorCode::kIo, "cannot write " + (out_dir / "summary.csv").string());

@@ -374,7 +374,7 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
   result.force = options.force;
   result.scene_lines = describe_scene(spec, frames.pose_index);
   const DeviceInfo& device = engine.device();
-  result.device = device.name + " (" + device.type + ", " + device.driver_name + " " + device.driver_info + ")";
+  result.device = device.name + " (" + to_string(device.type) + ", " + device.driver_name + " " + device.driver_info + ")";
   std::filesystem::create_directories(options.out_dir);
   {
     char text[512];

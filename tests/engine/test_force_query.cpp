@@ -152,7 +152,7 @@ TEST_F(ForceQueryTest, GpuMatchesCpuReferenceOnCompactVolumes) {
     for (const auto& T_W_C : three_views()) volume.integrate(render_depth(ts.scene, K, T_W_C, 0.1, 3.0), K, T_W_C);
     const VolumeData data = volume.read_all();
     for (const ForceBackend backend : {ForceBackend::kDevice, ForceBackend::kHost}) {
-      if (backend == ForceBackend::kHost && engine->device().type != "CPU") continue;
+      if (backend == ForceBackend::kHost && engine->device().type != DeviceType::kCpu) continue;
       ForceQuery query(*engine, volume, ForceQueryOptions{backend});
       const auto points = random_points(config, 256, 11);
       for (const auto& pc : param_cases()) {
@@ -283,7 +283,7 @@ TEST_F(ForceQueryTest, HostPathEqualsTheReferenceOnTheSameVoxels) {
   const VolumeConfig config = small_volume(MergeScheme::kMinimum);
   TsdfVolume volume(*engine, config);
   for (const auto& T_W_C : three_views()) volume.integrate(render_depth(ts.scene, K, T_W_C, 0.1, 3.0), K, T_W_C);
-  const bool cpu_device = engine->device().type == "CPU";
+  const bool cpu_device = engine->device().type == DeviceType::kCpu;
   ForceQuery automatic(*engine, volume);
   if (!cpu_device) {
     EXPECT_EQ(automatic.backend(), ForceBackend::kDevice);

@@ -199,7 +199,7 @@ TEST_F(OddShapeParity, UnalignedRowsAndStraddlingSlabsMatchTheReference) {
 // The float32 quads move as one 64-bit u64vec4 where the device has shaderInt64 (lavapipe does)
 // and as two vec4 otherwise; both builds give the same bits.
 TEST_F(IntegrationTest, Int64AndThirtyTwoBitQuadAccessesGiveTheSameVolume) {
-  if (engine->device().type == "CPU") {
+  if (engine->device().type == DeviceType::kCpu) {
     EXPECT_TRUE(engine->device().shader_int64) << "lavapipe has shaderInt64: the int64 build is the one tested";
   }
   EngineOptions o = testing::validated_options();
@@ -405,7 +405,7 @@ TEST_F(IntegrationTest, BlockCullingExercisesEveryClassAndChangesNoVoxel) {
         unculled.integrate(depth, K, T_W_C, params);
         cpu.integrate(depth, K, T_W_C, params);
         const auto stats = gpu.last_block_stats();
-        if (engine->device().type == "CPU") {
+        if (engine->device().type == DeviceType::kCpu) {
           ASSERT_TRUE(stats.available) << "lavapipe's block buffer is host-visible";
         }
         EXPECT_EQ(stats.skipped + stats.free_space + stats.general, stats.available ? 8 * 8 * 8 : 0);
@@ -423,7 +423,7 @@ TEST_F(IntegrationTest, BlockCullingExercisesEveryClassAndChangesNoVoxel) {
   }
   std::printf("[cull] blocks over all frames: %lld skipped, %lld free space, %lld general\n", (long long)skipped,
               (long long)free_space, (long long)general);
-  if (engine->device().type == "CPU") {
+  if (engine->device().type == DeviceType::kCpu) {
     EXPECT_GT(skipped, 0);
     EXPECT_GT(free_space, 0);
     EXPECT_GT(general, 0);

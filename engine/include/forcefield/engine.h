@@ -30,10 +30,15 @@ struct DeviceLimits {
   double timestamp_period_ns = 0;             // ns per timestamp tick
 };
 
+/// Kind of Vulkan physical device, in the order device selection prefers them.
+enum class DeviceType { kDiscreteGpu, kIntegratedGpu, kVirtualGpu, kCpu, kOther };
+/// "discrete GPU" | "integrated GPU" | "virtual GPU" | "CPU" | "other" (what `devices` prints).
+const char* to_string(DeviceType type) noexcept;
+
 struct DeviceInfo {
   uint32_t index = 0;          // index in vkEnumeratePhysicalDevices order
   std::string name;
-  std::string type;            // "discrete GPU" | "integrated GPU" | "virtual GPU" | "CPU" | "other"
+  DeviceType type = DeviceType::kOther;
   std::string driver_name;     // e.g. "llvmpipe" (VK_KHR_driver_properties / Vulkan 1.2)
   std::string driver_info;     // e.g. "Mesa 22.3.6 (LLVM 15.0.6)"
   std::string api_version;     // "1.3.230"

@@ -116,7 +116,7 @@ ForceQuery::ForceQuery(Engine& engine, const TsdfVolume& volume, const ForceQuer
   const bool host_readable = std::all_of(slabs.begin(), slabs.end(), [](const auto& b) { return b.mapped() != nullptr; });
   backend_ = options.backend;
   if (backend_ == ForceBackend::kAuto) {
-    backend_ = host_readable && engine.device().type == "CPU" ? ForceBackend::kHost : ForceBackend::kDevice;
+    backend_ = host_readable && engine.device().type == DeviceType::kCpu ? ForceBackend::kHost : ForceBackend::kDevice;
   }
   if (backend_ == ForceBackend::kHost) {
     if (!host_readable) {

@@ -387,7 +387,7 @@ void TsdfVolume::integrate(const DepthImage& depth, const Intrinsics& K, const E
                               vk::AccessFlagBits::eShaderRead | vk::AccessFlagBits::eIndirectCommandRead);
     // Pass 2: integrate, one dispatch per work list: the general lists, then the free lists.
     const bool persistent = dispatch_ == Dispatch::kPersistent ||
-                            (dispatch_ == Dispatch::kAuto && engine_.device().type == "CPU");
+                            (dispatch_ == Dispatch::kAuto && engine_.device().type == DeviceType::kCpu);
     for (const uint32_t kind : {gpu::kListGeneral, gpu::kListFree}) {
       const auto& pipeline = kind == gpu::kListGeneral ? impl.pipeline : impl.free_pipeline;
       cmd.bindPipeline(vk::PipelineBindPoint::eCompute, *pipeline.pipeline());

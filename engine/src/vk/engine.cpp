@@ -46,13 +46,13 @@ int type_rank(vk::PhysicalDeviceType t) {
   }
 }
 
-const char* type_name(vk::PhysicalDeviceType t) {
+DeviceType device_type(vk::PhysicalDeviceType t) {
   switch (t) {
-    case vk::PhysicalDeviceType::eDiscreteGpu: return "discrete GPU";
-    case vk::PhysicalDeviceType::eIntegratedGpu: return "integrated GPU";
-    case vk::PhysicalDeviceType::eVirtualGpu: return "virtual GPU";
-    case vk::PhysicalDeviceType::eCpu: return "CPU";
-    default: return "other";
+    case vk::PhysicalDeviceType::eDiscreteGpu: return DeviceType::kDiscreteGpu;
+    case vk::PhysicalDeviceType::eIntegratedGpu: return DeviceType::kIntegratedGpu;
+    case vk::PhysicalDeviceType::eVirtualGpu: return DeviceType::kVirtualGpu;
+    case vk::PhysicalDeviceType::eCpu: return DeviceType::kCpu;
+    default: return DeviceType::kOther;
   }
 }
 
@@ -99,7 +99,7 @@ DeviceInfo describe(const vk::raii::PhysicalDevice& pd, uint32_t index) {
   info.index = index;
   const auto props = pd.getProperties();
   info.name = props.deviceName.data();
-  info.type = type_name(props.deviceType);
+  info.type = device_type(props.deviceType);
   info.api_version = version_string(props.apiVersion);
   if (props.apiVersion >= VK_API_VERSION_1_2) {
     const auto chain = pd.getProperties2<vk::PhysicalDeviceProperties2, vk::PhysicalDeviceDriverProperties,
@@ -177,6 +177,17 @@ vk::raii::Instance make_instance(const vk::raii::Context& context, bool validati
 
 }  // namespace
 
+const char* to_string(DeviceType type) noexcept {
+  switch (type) {
+    case DeviceType::kDiscreteGpu: return "discrete GPU";
+    case DeviceType::kIntegratedGpu: return "integrated GPU";
+    case DeviceType::kVirtualGpu: return "virtual GPU";
+    case DeviceType::kCpu: return "CPU";
+    case DeviceType::kOther: break;
+  }
+  return "other";
+}
+
 uint32_t vk_detail::EngineImpl::find_memory_type(uint32_t type_bits, vk::MemoryPropertyFlags required,
                                                  vk::MemoryPropertyFlags preferred) const {
   std::optional<uint32_t> fallback;
@@ -246,7 +257,7 @@ Engine::Engine(const EngineOptions& options) : impl_(std::make_unique<EngineImpl
     std::ostringstream os;
     os << "no suitable Vulkan device";
     if (candidates.empty()) os << ": no Vulkan devices found (is mesa-vulkan-drivers installed?)";
-    for (const auto& c : candidates) os << "\n  [" << c.index << "] " << c.name << " (" << c.type << "): " << c.rejection;
+    for (const auto& c : candidates) os << "\n  [" << c.index << "] " << c.name << " (" << to_string(c.type) << "): " << c.rejection;
     throw Error(ErrorCode::kNoSuitableDevice, os.str());
   }
   e.physical_device = devices[*best];
@@ -265,7 +276,7 @@ Engine::Engine(const EngineOptions& options) : impl_(std::make_unique<EngineImpl
   vk::DeviceCreateInfo device_info({}, queue_info, {}, {}, &features);
   e.device = vk_detail::vk_call("vkCreateDevice", [&] { return vk::raii::Device(e.physical_device, device_info); });
   e.queue = vk::raii::Queue(e.device, e.queue_family, 0);
-  spdlog::debug("forcefield: using device [{}] {} ({}, {})", e.info.index, e.info.name, e.info.type, e.info.driver_info);
+  spdlog::debug("forcefield: using device [{}] {} ({}, {})", e.info.index, e.info.name, to_string(e.info.type), e.info.driver_info);
 }
 
 Engine::~Engine() = default;
