@@ -1,11 +1,34 @@
 # Benchmarks measure; they never assert timings.
+function(forcefield_add_benchmark name)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE forcefield_engine forcefield_host forcefield_warnings
+                        Threads::Threads)
+endfunction()
+
+# One executable per benchmarks/*.cpp.
 file(GLOB FORCEFIELD_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 foreach(src ${FORCEFIELD_BENCH_SOURCES})
   get_filename_component(name "${src}" NAME_WE)
-  add_executable(${name} ${src})
-  target_link_libraries(${name} PRIVATE forcefield_engine forcefield_host forcefield_warnings
-                        Threads::Threads)
+  forcefield_add_benchmark(${name} ${src})
 endforeach()
+
+# bench_fusion: the files of benchmarks/fusion/, one job each (fusion/main.cpp lists them); the
+# peer adapters are added below when their library is found.
+forcefield_add_benchmark(bench_fusion
+  fusion/main.cpp
+  fusion/cases.cpp
+  fusion/machine.cpp
+  fusion/options.cpp
+  fusion/ours_cpu_reference.cpp
+  fusion/ours_gpu.cpp
+  fusion/peers.cpp
+  fusion/progress.cpp
+  fusion/report.cpp
+  fusion/report_conventions.cpp
+  fusion/report_markdown.cpp
+  fusion/timing.cpp
+  fusion/verification.cpp
+  fusion/workload.cpp)
 
 # bench_fusion: the fusion-throughput suite. Its peers are optional: each is compiled in only when
 # its headers and library are found here (Debian: libopencv-contrib-dev, libopen3d-dev; installed by
@@ -35,6 +58,7 @@ if(TARGET bench_fusion)
   if(forcefield_kinfu)
     message(STATUS "bench_fusion: peer opencv-kinfu enabled (${FORCEFIELD_OPENCV_RGBD_LIBRARY})")
     target_compile_definitions(bench_fusion PRIVATE FORCEFIELD_HAVE_KINFU=1)
+    target_sources(bench_fusion PRIVATE fusion/peer_kinfu.cpp)
     target_include_directories(bench_fusion SYSTEM PRIVATE ${FORCEFIELD_KINFU_INCLUDE_DIR})
     target_link_libraries(bench_fusion PRIVATE ${FORCEFIELD_OPENCV_RGBD_LIBRARY})
   else()
@@ -62,6 +86,7 @@ if(TARGET bench_fusion)
   endif()
   if(forcefield_open3d)
     target_compile_definitions(bench_fusion PRIVATE FORCEFIELD_HAVE_OPEN3D=1)
+    target_sources(bench_fusion PRIVATE fusion/peer_open3d.cpp)
     target_include_directories(bench_fusion SYSTEM PRIVATE ${FORCEFIELD_OPEN3D_INCLUDE_DIR})
     target_link_libraries(bench_fusion PRIVATE ${FORCEFIELD_OPEN3D_LIBRARY})
     # Open3D's legacy integration parallelises with OpenMP (Debian's libOpen3D links libgomp): link

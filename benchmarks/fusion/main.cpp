@@ -1,0 +1,162 @@
+// bench_fusion: the fusion-throughput benchmark suite (issue 5, first half). One executable, its
+// own small harness (no Google Benchmark). It measures, on the same frames and the same volume
+// geometry in one run: our GPU integration (TsdfVolume on the chosen Vulkan device), our CPU
+// reference (CpuTsdfVolume, single-threaded double precision) and, where they were found at
+// configure time, OpenCV 4.6's KinectFusion TSDF volume and Open3D 0.16's UniformTSDFVolume and
+// ScalableTSDFVolume; and the machine's limits (a STREAM-like host memcpy, a Vulkan
+// vkCmdCopyBuffer on the device). It writes bench.json (every figure) and bench.md (the tables).
+//
+//   bench_fusion [--out DIR] [--quick] [--sizes 128,256,512] [--frames N] [--cpu-frames N]
+//                [--device SUBSTRING] [--peers LIST] [--validate] [--render-from bench.json]
+//
+// It never asserts a timing. It exits 1 when a volume fails its verification (that engine is then
+// not timed), when a built peer raises an error, when a Vulkan validation message was recorded, or
+// on an error; 2 on bad usage.
+//
+// The files of benchmarks/fusion/, one job each: options (the command line), workload (the
+// frozen scene, orbit and frames), machine (facts and the copy limits), verification (every
+// check), timing (the timed loop and the figures), ours_cpu_reference / ours_gpu (our engines in
+// one case), peer.h + peers.cpp (the peer interface and harness) with one adapter per library
+// (peer_kinfu, peer_open3d), report (bench.json's run-wide part, bench.md) and this file: the
+// run, case by case.
+#include <algorithm>
+#include <cstdio>
+#include <cstdlib>
+#include <exception>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "cases.h"
+#include "common.h"
+#include "forcefield/engine.h"
+#include "forcefield/error.h"
+#include "machine.h"
+#include "options.h"
+#include "ours.h"
+#include "peer.h"
+#include "report.h"
+#include "workload.h"
+
+namespace bench_fusion {
+namespace {
+
+int run(const Options& o) {
+  const int threads = worker_threads();
+  progress("forcefield bench_fusion: sizes %s, %d frames (%d for CPU engines), out %s%s", [&] {
+    std::string s;
+    for (auto n : o.sizes) {
+      if (!s.empty()) s += ',';
+      s += std::to_string(n);
+    }
+    return s;
+  }().c_str(), o.frames, o.cpu_frames, o.out_dir.string().c_str(), o.quick ? " (quick)" : "");
+  std::filesystem::create_directories(o.out_dir);
+
+  json r = describe_run(o, threads);
+
+  // ---- the device ----------------------------------------------------------------------------
+  ff::EngineOptions eo;
+  eo.device_substring = o.device;
+  eo.enable_validation = o.validate;
+  ff::Engine engine(eo);
+  const ff::DeviceInfo& di = engine.device();
+  r["device"] = {{"name", di.name}, {"type", ff::to_string(di.type)}, {"driver_name", di.driver_name},
+                 {"driver_info", di.driver_info}, {"api_version", di.api_version},
+                 {"timestamps", di.limits.timestamps}, {"timestamp_period_ns", di.limits.timestamp_period_ns},
+                 {"max_storage_buffer_range_bytes", di.limits.max_storage_buffer_range},
+                 {"device_local_heap_bytes", di.limits.device_local_heap_bytes},
+                 {"validation", engine.validation_enabled()}};
+  progress("device: %s (%s), %s %s", di.name.c_str(), ff::to_string(di.type), di.driver_name.c_str(), di.driver_info.c_str());
+
+  // ---- limits --------------------------------------------------------------------------------
+  const Limits lim = measure_limits(engine, o.quick, threads, r["limits"]);
+
+  // ---- the workload --------------------------------------------------------------------------
+  const Workload w = make_workload(o.frames);
+  const int V = std::min(o.frames, kVerifyFrames);
+  auto peers = make_peers(o, w, threads);
+  r["engines"][kEngineOurs] = "TsdfVolume on " + di.name + " (" + std::string(ff::to_string(di.type)) + ")";
+  r["engines"][kEngineCpu] = "built: CpuTsdfVolume, double precision, single-threaded (a reference, not a tuned engine)";
+  for (const auto& p : peers) {
+    r["engines"][p.name] = p.peer ? "built: " + p.peer->description() : p.status;
+    progress("peer %s: %s", p.name.c_str(), r["engines"][p.name].get<std::string>().c_str());
+  }
+
+  bool all_verified = true, peer_errors = false;
+  r["cases"] = json::array();
+  for (const CaseSpec& cs : make_cases(o)) {
+    const ff::VolumeConfig config = cs.config();
+    const std::string tag = cs.tag();
+    json c;
+    cs.describe(c);
+    c["voxels"] = config.voxel_count();
+    c["voxel_size_m"] = config.voxel_size_m;
+    json& engines = c["engines"];
+
+    const CaseRun run{cs, config, tag, V, o.frames, o.cpu_frames, w, lim};
+
+    // 1. CPU reference: verification on V frames (vs the analytic scene), touched fraction.
+    CpuReference ref = verify_cpu_reference(run, engines[kEngineCpu]);
+    all_verified = all_verified && ref.verified;
+
+    // 2. Ours on the GPU: verification (vs the CPU reference volume), then timing.
+    all_verified = run_ours_gpu(engine, run, ref.volume, engines[kEngineOurs]) && all_verified;
+
+    // 3. CPU reference timing (ref, its verification volume, stays for the peers' voxel check).
+    time_cpu_reference(run, ref, engines[kEngineCpu]);
+
+    // 4. Peers (the running average only).
+    for (auto& slot : peers) {
+      if (!slot.peer) continue;
+      if (!cs.peers_run()) {
+        engines[slot.name]["status"] = "skipped: only the running average is available (see the average case)";
+        continue;
+      }
+      const PeerOutcome po = run_peer_case(*slot.peer, slot.name, run, ref.volume, ref.touched, engines[slot.name]);
+      all_verified = all_verified && (po.verified || po.error);
+      peer_errors = peer_errors || po.error;
+    }
+    ref.volume = ff::VolumeData{};
+    for (const auto& slot : peers) {
+      if (!slot.peer) engines[slot.name]["status"] = slot.status;
+    }
+    r["cases"].push_back(c);
+  }
+
+  r["machine"]["load_average_at_end"] = load_average();
+  r["verification_passed"] = all_verified;
+  r["peer_errors"] = peer_errors;
+  r["validation_messages"] = engine.validation_messages();
+  const bool validation_clean = engine.validation_message_count() == 0;
+
+  write_report(r, o.out_dir);
+  if (!all_verified) progress("FAILED: a volume did not pass its verification (see bench.md)");
+  if (peer_errors) progress("FAILED: a built peer raised an error (see bench.json)");
+  if (!validation_clean) {
+    for (const auto& m : engine.validation_messages()) std::fprintf(stderr, "validation: %s\n", m.c_str());
+    progress("FAILED: %zu Vulkan validation messages", engine.validation_message_count());
+  }
+  return all_verified && validation_clean && !peer_errors ? 0 : 1;
+}
+
+}  // namespace
+}  // namespace bench_fusion
+
+int main(int argc, char** argv) {
+  bench_fusion::Options o;
+  try {
+    if (!bench_fusion::parse_options(argc, argv, o)) return 0;
+  } catch (const forcefield::Error& e) {
+    std::fprintf(stderr, "bench_fusion: %s\n", e.what());
+    bench_fusion::usage(stderr);
+    return 2;
+  }
+  try {
+    if (!o.render_from.empty()) return bench_fusion::render_only(o);
+    return bench_fusion::run(o);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "bench_fusion: error: %s\n", e.what());
+    return 1;
+  }
+}
