@@ -1,6 +1,6 @@
 #pragma once
 // Memory-bandwidth probe of an Engine's device: the "machine limit" that the benchmarks express
-// fusion's effective bandwidth against (benchmarks/bench_fusion.cpp, docs/bench.md).
+// fusion's effective bandwidth against (benchmarks/fusion/, docs/bench.md).
 
 #include <cstdint>
 
