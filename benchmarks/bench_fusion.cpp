@@ -1,7 +1,7 @@
 // bench_fusion: the fusion-throughput benchmark suite (issue 5, first half). One executable, its
 // own small harness (no Google Benchmark). It measures, on the same frames and the same volume
-// geometry in one run: our GPU integration (TsdfVolume on the chosen Vulkan device), our CPU
-// reference (CpuTsdfVolume, single-threaded double precision) and, where they were found at
+// geometry in one run: our GPU integration (ProjectiveIntegrator on the chosen Vulkan device), our CPU
+// reference (CpuProjectiveIntegrator, single-threaded double precision) and, where they were found at
 // configure time, OpenCV 4.6's KinectFusion TSDF volume and Open3D 0.16's UniformTSDFVolume and
 // ScalableTSDFVolume; and the machine's limits (a STREAM-like host memcpy, a Vulkan
 // vkCmdCopyBuffer on the device). It writes bench.json (every figure) and bench.md (the tables).
@@ -28,7 +28,7 @@
 // (not for the CPU reference, which has no JIT or lazy state); then frames 0 … N−1, each timed
 // on its own. "wall" is host steady_clock around the engine's integrate call, submit to
 // completion (for ours: validation, the depth upload into mapped memory, record, submit, fence
-// wait). "gpu" is TsdfVolume::last_integration_gpu_ms() (timestamps around the dispatches).
+// wait). "gpu" is ProjectiveIntegrator::last_integration_gpu_ms() (timestamps around the dispatches).
 // Peers: their integrate call alone (Peer::timed_call says what it includes); their inputs
 // (kinfu's cv::Mat, Open3D's RGBDImage) are built untimed in Peer::create(), and Open3D's
 // RGBDImage construction is timed separately for the record. The peers run in the average case
@@ -139,9 +139,10 @@
 #include <vulkan/vulkan_core.h>
 
 #include "forcefield/bandwidth.h"
-#include "forcefield/cpu_integrator.h"
+#include "forcefield/cpu_projective_integrator.h"
 #include "forcefield/engine.h"
 #include "forcefield/error.h"
+#include "forcefield/projective_integrator.h"
 #include "forcefield/tsdf_volume.h"
 #include "forcefield/volume_config.h"
 #include "scene/d435_noise.h"
@@ -1537,7 +1538,7 @@ std::string write_markdown(const json& r) {
   md << "## What the block culling buys\n\n"
      << "Blocks of 8³ voxels as `cull.comp` classified the last timed frame, and ours on the first "
      << r["options"]["cpu_frames"].get<int>()
-     << " frames again with culling off (`TsdfVolume::set_block_culling(false)`: every block is listed as "
+     << " frames again with culling off (`ProjectiveIntegrator::set_block_culling(false)`: every block is listed as "
         "general and every voxel takes the per-voxel path; the volume is bit-identical). Wall ms/frame, medians.\n\n";
   md << "| size | scheme | skipped | free space | general | ms/frame culled | ms/frame culling off | speed-up |\n"
      << "|---|---|---:|---:|---:|---:|---:|---:|\n";
@@ -1901,9 +1902,10 @@ int run(const Options& o) {
       {
         progress("%s: cpu-reference verification (%d frames)", tag.c_str(), V);
         ff::CpuTsdfVolume cpu(config);
-        for (int f = 0; f + 1 < V; ++f) cpu.integrate(w.frames[size_t(f)].depth, w.K, w.frames[size_t(f)].T_W_C, w.params);
+        const ff::CpuProjectiveIntegrator cpu_twin;
+        for (int f = 0; f + 1 < V; ++f) cpu_twin.integrate(cpu, w.frames[size_t(f)].depth, w.K, w.frames[size_t(f)].T_W_C, w.params);
         std::vector<float> before = V > 1 ? cpu.read_all().weight : std::vector<float>(size_t(config.voxel_count()), 0.0f);
-        cpu.integrate(w.frames[size_t(V - 1)].depth, w.K, w.frames[size_t(V - 1)].T_W_C, w.params);
+        cpu_twin.integrate(cpu, w.frames[size_t(V - 1)].depth, w.K, w.frames[size_t(V - 1)].T_W_C, w.params);
         ref = cpu.read_all();
         cpu_touched = to_d(count_changed(before, ref.weight)) / to_d(config.voxel_count());
         json v;
@@ -1921,9 +1923,10 @@ int run(const Options& o) {
       {
         progress("%s: forcefield-gpu verification (%d frames)", tag.c_str(), V);
         ff::TsdfVolume gpu(engine, config);
-        for (int f = 0; f + 1 < V; ++f) gpu.integrate(w.frames[size_t(f)].depth, w.K, w.frames[size_t(f)].T_W_C, w.params);
+        ff::ProjectiveIntegrator gpu_integrator(engine, gpu);
+        for (int f = 0; f + 1 < V; ++f) gpu_integrator.integrate(gpu, w.frames[size_t(f)].depth, w.K, w.frames[size_t(f)].T_W_C, w.params);
         std::vector<float> before = V > 1 ? gpu.read_all().weight : std::vector<float>(size_t(config.voxel_count()), 0.0f);
-        gpu.integrate(w.frames[size_t(V - 1)].depth, w.K, w.frames[size_t(V - 1)].T_W_C, w.params);
+        gpu_integrator.integrate(gpu, w.frames[size_t(V - 1)].depth, w.K, w.frames[size_t(V - 1)].T_W_C, w.params);
         ff::VolumeData after = gpu.read_all();
         const double touched = to_d(count_changed(before, after.weight)) / to_d(config.voxel_count());
         before.clear();
@@ -1955,19 +1958,19 @@ int run(const Options& o) {
         all_verified = all_verified && ok;
         if (ok) {
           gpu.reset();
-          gpu.integrate(w.frames[0].depth, w.K, w.frames[0].T_W_C, w.params);  // warm-up, untimed
+          gpu_integrator.integrate(gpu, w.frames[0].depth, w.K, w.frames[0].T_W_C, w.params);  // warm-up, untimed
           gpu.reset();
           std::vector<double> wall, gms;
           time_frames(tag + " forcefield-gpu", o.frames,
-                      [&](size_t f) { gpu.integrate(w.frames[f].depth, w.K, w.frames[f].T_W_C, w.params); },
-                      [&] { return gpu.last_integration_gpu_ms(); }, wall, gms);
+                      [&](size_t f) { gpu_integrator.integrate(gpu, w.frames[f].depth, w.K, w.frames[f].T_W_C, w.params); },
+                      [&] { return gpu_integrator.last_integration_gpu_ms(); }, wall, gms);
           engines[kEngineOurs]["metrics"] =
               metrics(wall, gms, config.voxel_count(), touched, "measured: weight changes between GPU readbacks",
                       cs.device_bytes_per_touched_voxel(), lim);
           engines[kEngineOurs]["frames_timed"] = o.frames;
           {  // What the block culling buys: how it classified the last frame, and the same frames
              // with culling off (bit-identical results, IntegrationTest.BlockCulling*).
-            const auto stats = gpu.last_block_stats();
+            const auto stats = gpu_integrator.last_block_stats();
             json cull;
             if (stats.available) {
               const double blocks = to_d(stats.skipped + stats.free_space + stats.general);
@@ -1979,12 +1982,12 @@ int run(const Options& o) {
             }
             if (!cs.compact()) {
               gpu.reset();
-              gpu.set_block_culling(false);
+              gpu_integrator.set_block_culling(false);
               std::vector<double> wall_off, gms_off;
               time_frames(tag + " forcefield-gpu, culling off", o.cpu_frames,
-                          [&](size_t f) { gpu.integrate(w.frames[f].depth, w.K, w.frames[f].T_W_C, w.params); },
-                          [&] { return gpu.last_integration_gpu_ms(); }, wall_off, gms_off);
-              gpu.set_block_culling(true);
+                          [&](size_t f) { gpu_integrator.integrate(gpu, w.frames[f].depth, w.K, w.frames[f].T_W_C, w.params); },
+                          [&] { return gpu_integrator.last_integration_gpu_ms(); }, wall_off, gms_off);
+              gpu_integrator.set_block_culling(true);
               cull["unculled_frames_timed"] = o.cpu_frames;
               cull["unculled_ms_per_frame_wall"] = summary(wall_off);
               if (!gms_off.empty()) cull["unculled_ms_per_frame_gpu"] = summary(gms_off);
@@ -2001,9 +2004,10 @@ int run(const Options& o) {
         engines[kEngineCpu]["status"] = "verified, not timed: timed in the float32 case of this scheme";
       } else if (cpu_ok) {
         ff::CpuTsdfVolume cpu(config);
+        const ff::CpuProjectiveIntegrator cpu_twin;
         std::vector<double> wall, gms;
         time_frames(tag + " cpu-reference", o.cpu_frames,
-                    [&](size_t f) { cpu.integrate(w.frames[f].depth, w.K, w.frames[f].T_W_C, w.params); },
+                    [&](size_t f) { cpu_twin.integrate(cpu, w.frames[f].depth, w.K, w.frames[f].T_W_C, w.params); },
                     [] { return -1.0; }, wall, gms);
         engines[kEngineCpu]["metrics"] =
             metrics(wall, {}, config.voxel_count(), cpu_touched, "measured: weight changes on the CPU reference volume", 32.0, lim);

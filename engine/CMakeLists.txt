@@ -1,5 +1,6 @@
-# forcefield_core: geometry, validation and the double-precision CPU references (no Vulkan).
-file(GLOB FORCEFIELD_CORE_SOURCES CONFIGURE_DEPENDS src/core/*.cpp src/cpu/*.cpp)
+# forcefield_core: geometry, validation and the double-precision CPU twins of the integration
+# passes (src/integration/: volume, projective integrator, block culler, depth pyramid), no Vulkan.
+file(GLOB FORCEFIELD_CORE_SOURCES CONFIGURE_DEPENDS src/core/*.cpp src/integration/*.cpp)
 add_library(forcefield_core STATIC ${FORCEFIELD_CORE_SOURCES})
 target_include_directories(forcefield_core PUBLIC include)
 target_link_libraries(forcefield_core PUBLIC Eigen3::Eigen forcefield_sanitizers

@@ -4,9 +4,9 @@
 // integrate.comp may skip it, merge +μ into all of it without projecting, or must treat every
 // voxel. Every test is conservative — it widens the footprint by a pixel and the depth bounds by
 // a margin — so the classes never change a result, only how much work produces it; the parity
-// tests compare the result with the CPU reference, which has no blocks. Every block that is not
-// skipped is appended to the general or the free work list of each slab it overlaps; integrate.comp
-// runs once per list.
+// tests compare the classes with CpuBlockCuller and the result with the CPU reference, which has
+// no blocks. Every block that is not skipped is appended to the general or the free work list of
+// each slab it overlaps; integrate.comp runs once per list. Host side: BlockCuller.
 //
 // Why a block's voxels are bounded by its corners: p_C is affine in the voxel index, so every
 // voxel centre of the block lies in the convex hull of the corner centres; its camera z lies
@@ -14,6 +14,7 @@
 // lies in the convex hull of the projected corners.
 #extension GL_GOOGLE_include_directive : require
 #include "shared_types.h"
+#include "camera.glsl"
 
 layout(local_size_x = kCullLocalSize, local_size_y = 1, local_size_z = 1) in;
 
@@ -54,19 +55,19 @@ void main() {
   for (uint c = 0u; c < 8u; ++c) {
     const uvec3 idx = uvec3((c & 1u) != 0u ? hi.x : lo.x, (c & 2u) != 0u ? hi.y : lo.y, (c & 4u) != 0u ? hi.z : lo.z);
     const vec3 p_W = pc.min_corner_voxel.xyz + voxel_m * (vec3(idx) + 0.5);
-    const vec3 p_C = vec4(p_W, 1.0) * T_C_W;
+    const vec3 p_C = ff_world_to_camera(T_C_W, p_W);
     z_min = min(z_min, p_C.z);
     z_max = max(z_max, p_C.z);
     any_front = any_front || p_C.z > 0.0;
     if (p_C.z > 0.0) {
-      const vec2 uv = vec2(K.x * p_C.x / p_C.z + K.z, K.y * p_C.y / p_C.z + K.w);
+      const vec2 uv = ff_project(K, p_C);
       uv_min = min(uv_min, uv);
       uv_max = max(uv_max, uv);
     }
   }
   uint cls = kBlockGeneral;
   if (pc.params.z != 0.0) {
-    // Culling off (TsdfVolume::set_block_culling): every block takes the per-voxel path.
+    // Culling off (ProjectiveIntegrator::set_block_culling): every block takes the per-voxel path.
   } else if (!any_front) {
     cls = kBlockSkip;  // wholly behind the camera
   } else if (z_min > margin_m) {

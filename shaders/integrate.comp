@@ -26,6 +26,7 @@
 #extension GL_ARB_gpu_shader_int64 : require
 #endif
 #include "shared_types.h"
+#include "camera.glsl"
 
 layout(local_size_x = kIntegrateLocalSize, local_size_y = 1, local_size_z = 1) in;
 layout(constant_id = kIntegrateSpecScheme) const uint kScheme = kMergeAverage;
@@ -161,7 +162,7 @@ void integrate_block(uint entry) {
   const vec3 dz_C = voxel_m * vec3(pc.T_C_W_row0.z, pc.T_C_W_row1.z, pc.T_C_W_row2.z);
   // voxel → metres (world) for the quad's first voxel in the first plane, then world → camera.
   const vec3 p0_W = pc.min_corner_voxel.xyz + voxel_m * (vec3(float(gi0), float(j), float(k0)) + 0.5);
-  const vec3 p0_C = vec4(p0_W, 1.0) * T_C_W;
+  const vec3 p0_C = ff_world_to_camera(T_C_W, p0_W);
 
   for (uint p = 0u; p < kIntegratePlanesPerInvocation; ++p) {
     const uint gi = gi0 + p;
@@ -187,12 +188,9 @@ void integrate_block(uint entry) {
       if (q >= count || p_C.z <= 0.0) continue;  // outside the volume / behind the camera
       // camera → pixel, nearest pixel with centres at integer coordinates.
       const float inv_z = 1.0 / p_C.z;
-      const float u_px = K.x * p_C.x * inv_z + K.z;
-      const float v_px = K.y * p_C.y * inv_z + K.w;
-      if (!(u_px >= -0.5 && u_px < float(width) - 0.5 && v_px >= -0.5 && v_px < float(height) - 0.5)) continue;
-      const uint u = uint(u_px + 0.5);
-      const uint v = uint(v_px + 0.5);
-      const float d_m = texelFetch(depth_m, int(v * width + u)).x;
+      uvec2 px;
+      if (!ff_nearest_pixel(ff_project_inv_z(K, p_C, inv_z), uvec2(width, height), px)) continue;
+      const float d_m = texelFetch(depth_m, int(px.y * width + px.x)).x;
       if (!(d_m > 0.0)) continue;  // invalid pixel (the host maps every invalid depth to 0)
       // Projective signed distance along the ray through the voxel centre.
       const float sdf_m = (d_m - p_C.z) * length(p_C) * inv_z;

@@ -1,5 +1,5 @@
 // The merge rules of paper §III-A (eq. 1–5), one function per voxel update. Twin of
-// merge_observation() in engine/src/cpu/cpu_integrator.cpp; docs/merging.md explains each rule.
+// merge_observation() in engine/src/integration/cpu_projective_integrator.cpp; docs/merging.md explains each rule.
 #ifndef FORCEFIELD_MERGE_GLSL
 #define FORCEFIELD_MERGE_GLSL
 

@@ -5,11 +5,13 @@
 #define FORCEFIELD_SHARED_TYPES_H
 
 #ifdef __cplusplus
+#include <cstddef>
 #include <cstdint>
 namespace forcefield::gpu {
 using uint = uint32_t;
-struct vec4 { float x, y, z, w; };
-struct uvec4 { uint32_t x, y, z, w; };
+// std430 aligns a vec4 / uvec4 member to 16 bytes; so does C++ with these.
+struct alignas(16) vec4 { float x, y, z, w; };
+struct alignas(16) uvec4 { uint32_t x, y, z, w; };
 #define FF_CONST inline constexpr uint32_t
 #else
 #define FF_CONST const uint
@@ -70,10 +72,11 @@ FF_CONST kIntegrateBindingDepth = 0;   // uniform texel buffer, R32_SFLOAT depth
 FF_CONST kIntegrateBindingVoxels = 1;  // one slab: vec2 (tsdf_m, weight) or uint (compact16)
 FF_CONST kIntegrateBindingList = 2;    // the work list this dispatch runs on
 FF_CONST kCullBindingTiles = 0;        // vec2 (max depth, min depth with invalid = 0) per tile
-FF_CONST kCullBindingBlocks = 1;       // uint class[] per block (TsdfVolume::last_block_stats)
+FF_CONST kCullBindingBlocks = 1;       // uint class[] per block (ProjectiveIntegrator::last_block_classes)
 FF_CONST kCullBindingLists = 2;        // every work list, list capacity entries each
 FF_CONST kCullBindingArgs = 3;         // uint args[kDispatchArgsWords · lists]
 
+// Mirror MergeScheme (volume_config.h); projective_integrator.cpp static_asserts they agree.
 FF_CONST kMergeAverage = 0;
 FF_CONST kMergeMinimum = 1;
 FF_CONST kMergeExp = 2;
@@ -100,6 +103,23 @@ struct CullPush {
   uvec4 image;            // width, height, planes per slab, work-list capacity per slab (entries)
   vec4 params;            // μ (m), safety margin (m), 1 = culling off (every block general), unused
 };
+
+#ifdef __cplusplus
+// The std430 offsets GLSL gives each push-constant member, written out: a member added, removed
+// or reordered on one side only (an #ifdef) or a changed type fails here, not on the device.
+static_assert(offsetof(IntegratePush, T_C_W_row0) == 0 && offsetof(IntegratePush, T_C_W_row1) == 16 &&
+                  offsetof(IntegratePush, T_C_W_row2) == 32 && offsetof(IntegratePush, intrinsics) == 48 &&
+                  offsetof(IntegratePush, min_corner_voxel) == 64 && offsetof(IntegratePush, dims_first_i) == 80 &&
+                  offsetof(IntegratePush, image_planes_merge) == 96 && offsetof(IntegratePush, params) == 112,
+              "IntegratePush member offsets differ from its std430 layout");
+static_assert(sizeof(IntegratePush) == 128, "IntegratePush has members beyond the listed ones");
+static_assert(offsetof(CullPush, T_C_W_row0) == 0 && offsetof(CullPush, T_C_W_row1) == 16 &&
+                  offsetof(CullPush, T_C_W_row2) == 32 && offsetof(CullPush, intrinsics) == 48 &&
+                  offsetof(CullPush, min_corner_voxel) == 64 && offsetof(CullPush, dims_levels) == 80 &&
+                  offsetof(CullPush, image) == 96 && offsetof(CullPush, params) == 112,
+              "CullPush member offsets differ from its std430 layout");
+static_assert(sizeof(CullPush) == 128, "CullPush has members beyond the listed ones");
+#endif
 
 // --- force.comp -------------------------------------------------------------------------------
 // One workgroup per control point: its invocations gather the n³ neighbourhood into shared

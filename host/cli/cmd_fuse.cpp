@@ -12,6 +12,7 @@
 #include "figures/mesh.h"
 #include "figures/slices.h"
 #include "forcefield/error.h"
+#include "forcefield/projective_integrator.h"
 #include "forcefield/tsdf_volume.h"
 
 namespace forcefield::cli {
@@ -99,6 +100,7 @@ int cmd_fuse(const std::vector<std::string>& argv) {
   }
   Engine engine(engine_options_from(args));
   TsdfVolume volume(engine, config);
+  ProjectiveIntegrator integrator(engine, volume);
   std::printf("fuse: %zu frames from %s (%zu without a pose within 20 ms dropped)\n", frames.size(),
               dataset_dir.string().c_str(), dataset.dropped_unassociated);
   std::printf("fuse: volume %lldx%lldx%lld, voxel %.4f m, min corner (%.3f, %.3f, %.3f) m, mu %.3f m, merge %s%s, "
@@ -114,7 +116,7 @@ int cmd_fuse(const std::vector<std::string>& argv) {
   for (size_t f = 0; f < frames.size(); ++f) {
     const DepthImage depth = f == 0 ? first : load_depth_png(frames[f]->depth_path, dataset.camera.depth_scale, &K);
     const double t = now_s();
-    volume.integrate(depth, K, frames[f]->T_W_C, params);
+    integrator.integrate(volume, depth, K, frames[f]->T_W_C, params);
     integrate_s += now_s() - t;
     progress.update(f + 1);
   }

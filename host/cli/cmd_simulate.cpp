@@ -17,6 +17,7 @@
 #include "figures/plots.h"
 #include "forcefield/error.h"
 #include "forcefield/force_query.h"
+#include "forcefield/projective_integrator.h"
 #include "forcefield/tsdf_volume.h"
 #include "scene/d435_noise.h"
 #include "scene/scene.h"
@@ -29,14 +30,15 @@ using control::Scenario;
 using control::SimResult;
 using control::SimSummary;
 
-void fuse(TsdfVolume& volume, const Scenario& s, bool noise, uint64_t seed) {
+void fuse(Engine& engine, TsdfVolume& volume, const Scenario& s, bool noise, uint64_t seed) {
+  ProjectiveIntegrator integrator(engine, volume);
   D435NoiseParams np;
   np.seed = seed;
   Progress progress("simulate: fuse frame", s.camera_poses_W.size());
   for (size_t f = 0; f < s.camera_poses_W.size(); ++f) {
     const DepthImage clean = render_depth(s.scene, s.K, s.camera_poses_W[f], s.min_depth_m, s.max_depth_m);
     const DepthImage depth = noise ? apply_d435_noise(clean, s.K.fx, np, f) : clean;
-    volume.integrate(depth, s.K, s.camera_poses_W[f], IntegrationParams{s.min_depth_m, s.max_depth_m});
+    integrator.integrate(volume, depth, s.K, s.camera_poses_W[f], IntegrationParams{s.min_depth_m, s.max_depth_m});
     progress.update(f + 1);
   }
 }
@@ -185,7 +187,7 @@ int cmd_simulate(const std::vector<std::string>& argv) {
                 args.has("no-noise") ? "noise-free" : "D435 noise");
     TsdfVolume volume(engine, on.volume);
     const double t0 = now_s();
-    fuse(volume, on, !args.has("no-noise"), 1);
+    fuse(engine, volume, on, !args.has("no-noise"), 1);
     std::printf("simulate: fused in %.1f s\n", now_s() - t0);
     ForceQuery query(engine, volume);
     const control::ForceFieldFn field = [&](std::span<const Eigen::Vector3d> p_cp_W, const Eigen::Isometry3d& T_W_R) {

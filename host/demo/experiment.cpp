@@ -16,9 +16,10 @@
 #include "dataset/volume_io.h"
 #include "demo/report.h"
 #include "figures/slices.h"
-#include "forcefield/cpu_integrator.h"
+#include "forcefield/cpu_projective_integrator.h"
 #include "forcefield/error.h"
 #include "forcefield/force_query.h"
+#include "forcefield/projective_integrator.h"
 #include "forcefield/tsdf_volume.h"
 #include "scene/d435_noise.h"
 #include "scene/scene.h"
@@ -210,11 +211,12 @@ struct Frames {
   std::vector<DepthImage> clean, noisy;  // noisy == clean when there is no noise
 };
 
-void fuse(TsdfVolume& volume, const std::vector<DepthImage>& depth, const SceneSpec& spec, const Frames& frames,
-          ProgressLine& progress) {
+void fuse(Engine& engine, TsdfVolume& volume, const std::vector<DepthImage>& depth, const SceneSpec& spec,
+          const Frames& frames, ProgressLine& progress) {
   const IntegrationParams params{spec.min_depth_m, spec.max_depth_m};
+  ProjectiveIntegrator integrator(engine, volume);
   for (size_t f = 0; f < depth.size(); ++f) {
-    volume.integrate(depth[f], spec.K, spec.T_W_C[frames.pose_index[f]], params);
+    integrator.integrate(volume, depth[f], spec.K, spec.T_W_C[frames.pose_index[f]], params);
     progress.update(f + 1);
   }
 }
@@ -492,7 +494,7 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
                                       scheme.name + (clean_input ? " (noise-free)" : " (D435 noise)") + ", frame",
                             depth.size());
       const double t0 = now_s();
-      fuse(volume, depth, spec, frames, progress);
+      fuse(engine, volume, depth, spec, frames, progress);
       out.fuse_s = now_s() - t0;
       ForceQuery query(engine, volume, ForceQueryOptions{ForceBackend::kDevice});
       const std::vector<ForceResult> gpu = query.compute(points_W, options.force);
@@ -546,7 +548,7 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
       TsdfVolume clean_volume(engine, clean_config);
       ProgressLine progress(talk, "demo:       and noise-free in the " + std::to_string(box_dims[0]) + "^3 box, frame",
                             depth.size());
-      fuse(clean_volume, frames.clean, spec, frames, progress);
+      fuse(engine, clean_volume, frames.clean, spec, frames, progress);
       ForceQuery query(engine, clean_volume, ForceQueryOptions{ForceBackend::kDevice});
       out.noise_free_forces = query.compute(points_W, options.force);
       const VolumeData clean = clean_volume.read_all();

@@ -14,6 +14,7 @@
 #include "dataset/tum_dataset.h"
 #include "demo/experiment.h"
 #include "forcefield/force_query.h"
+#include "forcefield/projective_integrator.h"
 #include "forcefield/tsdf_volume.h"
 #include "scene/scene_json.h"
 #include "vulkan_test.h"
@@ -163,7 +164,10 @@ TEST_F(DemoPipeline, RecoversTheTableNormalAtPositionOneForEverySchemeWithoutNoi
     config.merge = scheme.merge;
     config.exp_n = scheme.exp_n;
     TsdfVolume volume(*engine, config);
-    for (size_t f = 0; f < loaded.size(); ++f) volume.integrate(loaded[f], dataset.camera.K, dataset.frames[f].T_W_C, params);
+    ProjectiveIntegrator integrator(*engine, volume);
+    for (size_t f = 0; f < loaded.size(); ++f) {
+      integrator.integrate(volume, loaded[f], dataset.camera.K, dataset.frames[f].T_W_C, params);
+    }
     ForceQuery query(*engine, volume, ForceQueryOptions{ForceBackend::kDevice});
     const std::vector<Eigen::Vector3d> points{p1_W};
     const ForceResult r = query.compute(points, ForceParams{})[0];

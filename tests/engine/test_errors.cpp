@@ -4,8 +4,9 @@
 #include <cmath>
 #include <limits>
 
-#include "forcefield/cpu_integrator.h"
+#include "forcefield/cpu_tsdf_volume.h"
 #include "forcefield/error.h"
+#include "forcefield/projective_integrator.h"
 #include "forcefield/tsdf_volume.h"
 #include "test_scenes.h"
 #include "vulkan_test.h"
@@ -35,10 +36,11 @@ class ErrorTest : public testing::VulkanTest {
     VulkanTest::SetUp();
     config = small_volume(MergeScheme::kExp);
     volume = std::make_unique<TsdfVolume>(*engine, config);
+    integrator = std::make_unique<ProjectiveIntegrator>(*engine, *volume);
     K = small_camera();
     T_W_C = testing::three_views()[0];
     depth = render_depth(testing::analytic_scenes()[1].scene, K, T_W_C, 0.1, 3.0);
-    volume->integrate(depth, K, T_W_C);
+    integrator->integrate(*volume, depth, K, T_W_C);
     before = volume->read_all();
   }
   void expect_unchanged() {
@@ -49,6 +51,7 @@ class ErrorTest : public testing::VulkanTest {
   }
   VolumeConfig config;
   std::unique_ptr<TsdfVolume> volume;
+  std::unique_ptr<ProjectiveIntegrator> integrator;  // after the volume: destroyed first
   Intrinsics K;
   Eigen::Matrix4d T_W_C;
   DepthImage depth;
@@ -58,10 +61,10 @@ class ErrorTest : public testing::VulkanTest {
 TEST_F(ErrorTest, ImageSizeDisagreeingWithIntrinsics) {
   Intrinsics wrong = K;
   wrong.width += 1;
-  EXPECT_EQ(error_code_of([&] { volume->integrate(depth, wrong, T_W_C); }), ErrorCode::kImageSizeMismatch);
+  EXPECT_EQ(error_code_of([&] { integrator->integrate(*volume, depth, wrong, T_W_C); }), ErrorCode::kImageSizeMismatch);
   DepthImage short_image = depth;
   short_image.depth_m.pop_back();
-  EXPECT_EQ(error_code_of([&] { volume->integrate(short_image, K, T_W_C); }), ErrorCode::kImageSizeMismatch);
+  EXPECT_EQ(error_code_of([&] { integrator->integrate(*volume, short_image, K, T_W_C); }), ErrorCode::kImageSizeMismatch);
   expect_unchanged();
 }
 
@@ -69,10 +72,10 @@ TEST_F(ErrorTest, NonPositiveOrNonFiniteFocalLength) {
   for (double f : {0.0, -100.0, std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity()}) {
     Intrinsics bad = K;
     bad.fx = f;
-    EXPECT_EQ(error_code_of([&] { volume->integrate(depth, bad, T_W_C); }), ErrorCode::kInvalidIntrinsics) << f;
+    EXPECT_EQ(error_code_of([&] { integrator->integrate(*volume, depth, bad, T_W_C); }), ErrorCode::kInvalidIntrinsics) << f;
     bad = K;
     bad.fy = f;
-    EXPECT_EQ(error_code_of([&] { volume->integrate(depth, bad, T_W_C); }), ErrorCode::kInvalidIntrinsics) << f;
+    EXPECT_EQ(error_code_of([&] { integrator->integrate(*volume, depth, bad, T_W_C); }), ErrorCode::kInvalidIntrinsics) << f;
   }
   expect_unchanged();
 }
@@ -80,14 +83,14 @@ TEST_F(ErrorTest, NonPositiveOrNonFiniteFocalLength) {
 TEST_F(ErrorTest, PoseWithNonFiniteEntriesOrNonOrthonormalRotation) {
   Eigen::Matrix4d bad = T_W_C;
   bad(0, 3) = std::numeric_limits<double>::quiet_NaN();
-  EXPECT_EQ(error_code_of([&] { volume->integrate(depth, K, bad); }), ErrorCode::kInvalidPose);
+  EXPECT_EQ(error_code_of([&] { integrator->integrate(*volume, depth, K, bad); }), ErrorCode::kInvalidPose);
   bad = T_W_C;
   bad.topLeftCorner<3, 3>() *= 1.01;  // scaled: not orthonormal
-  EXPECT_EQ(error_code_of([&] { volume->integrate(depth, K, bad); }), ErrorCode::kInvalidPose);
+  EXPECT_EQ(error_code_of([&] { integrator->integrate(*volume, depth, K, bad); }), ErrorCode::kInvalidPose);
   bad = T_W_C;
   bad.col(0) = -bad.col(0);  // a reflection: orthogonal but det −1
   bad(3, 0) = 0;
-  EXPECT_EQ(error_code_of([&] { volume->integrate(depth, K, bad); }), ErrorCode::kInvalidPose);
+  EXPECT_EQ(error_code_of([&] { integrator->integrate(*volume, depth, K, bad); }), ErrorCode::kInvalidPose);
   // Rounding well inside the tolerance is accepted.
   Eigen::Matrix4d rounded = T_W_C;
   rounded(0, 0) += 0.1 * kRotationOrthonormalityTolerance;
@@ -99,7 +102,15 @@ TEST_F(ErrorTest, BadDepthRange) {
   IntegrationParams p;
   p.min_depth_m = 2.0;
   p.max_depth_m = 1.0;
-  EXPECT_EQ(error_code_of([&] { volume->integrate(depth, K, T_W_C, p); }), ErrorCode::kInvalidArgument);
+  EXPECT_EQ(error_code_of([&] { integrator->integrate(*volume, depth, K, T_W_C, p); }), ErrorCode::kInvalidArgument);
+  expect_unchanged();
+}
+
+// An integrator is bound to the volume it was built for (projective_integrator.h).
+TEST_F(ErrorTest, IntegratingIntoAnotherVolumeIsRefused) {
+  TsdfVolume other(*engine, config);
+  EXPECT_EQ(error_code_of([&] { integrator->integrate(other, depth, K, T_W_C); }), ErrorCode::kInvalidArgument);
+  EXPECT_EQ(other.frames_integrated(), 0);
   expect_unchanged();
 }
 

@@ -10,6 +10,7 @@
 #include "forcefield/error.h"
 #include "forcefield/force.h"
 #include "forcefield/force_query.h"
+#include "forcefield/projective_integrator.h"
 #include "forcefield/tsdf_volume.h"
 #include "test_scenes.h"
 #include "vulkan_test.h"
@@ -118,7 +119,10 @@ TEST_F(ForceQueryTest, GpuMatchesCpuReferenceOnFusedVolumes) {
   for (const auto& ts : analytic_scenes()) {
     const VolumeConfig config = small_volume(MergeScheme::kExp);
     TsdfVolume volume(*engine, config);
-    for (const auto& T_W_C : three_views()) volume.integrate(render_depth(ts.scene, K, T_W_C, 0.1, 3.0), K, T_W_C);
+    ProjectiveIntegrator integrator(*engine, volume);
+    for (const auto& T_W_C : three_views()) {
+      integrator.integrate(volume, render_depth(ts.scene, K, T_W_C, 0.1, 3.0), K, T_W_C);
+    }
     const VolumeData data = volume.read_all();
     ForceQuery query(*engine, volume, ForceQueryOptions{ForceBackend::kDevice});
     EXPECT_EQ(query.backend(), ForceBackend::kDevice);
@@ -149,7 +153,10 @@ TEST_F(ForceQueryTest, GpuMatchesCpuReferenceOnCompactVolumes) {
     VolumeConfig config = small_volume(MergeScheme::kExp);
     config.storage = VoxelStorage::kCompact16;
     TsdfVolume volume(*engine, config);
-    for (const auto& T_W_C : three_views()) volume.integrate(render_depth(ts.scene, K, T_W_C, 0.1, 3.0), K, T_W_C);
+    ProjectiveIntegrator integrator(*engine, volume);
+    for (const auto& T_W_C : three_views()) {
+      integrator.integrate(volume, render_depth(ts.scene, K, T_W_C, 0.1, 3.0), K, T_W_C);
+    }
     const VolumeData data = volume.read_all();
     for (const ForceBackend backend : {ForceBackend::kDevice, ForceBackend::kHost}) {
       if (backend == ForceBackend::kHost && engine->device().type != DeviceType::kCpu) continue;
@@ -208,7 +215,10 @@ TEST_F(ForceQueryTest, WrenchOfTheGpuForcesMatchesTheCpuWrench) {
   const auto ts = analytic_scenes()[1];
   const VolumeConfig config = small_volume(MergeScheme::kAverage);
   TsdfVolume volume(*engine, config);
-  for (const auto& T_W_C : three_views()) volume.integrate(render_depth(ts.scene, K, T_W_C, 0.1, 3.0), K, T_W_C);
+  ProjectiveIntegrator integrator(*engine, volume);
+  for (const auto& T_W_C : three_views()) {
+    integrator.integrate(volume, render_depth(ts.scene, K, T_W_C, 0.1, 3.0), K, T_W_C);
+  }
   ForceQuery query(*engine, volume, ForceQueryOptions{ForceBackend::kDevice});
   ForceParams params;
   // Off the voxel boundaries (multiples of 1 cm here): a point exactly on one may fall into
@@ -282,7 +292,10 @@ TEST_F(ForceQueryTest, HostPathEqualsTheReferenceOnTheSameVoxels) {
   const auto ts = analytic_scenes()[2];
   const VolumeConfig config = small_volume(MergeScheme::kMinimum);
   TsdfVolume volume(*engine, config);
-  for (const auto& T_W_C : three_views()) volume.integrate(render_depth(ts.scene, K, T_W_C, 0.1, 3.0), K, T_W_C);
+  ProjectiveIntegrator integrator(*engine, volume);
+  for (const auto& T_W_C : three_views()) {
+    integrator.integrate(volume, render_depth(ts.scene, K, T_W_C, 0.1, 3.0), K, T_W_C);
+  }
   const bool cpu_device = engine->device().type == DeviceType::kCpu;
   ForceQuery automatic(*engine, volume);
   if (!cpu_device) {

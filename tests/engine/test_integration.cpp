@@ -7,8 +7,9 @@
 #include <cstdio>
 #include <limits>
 
-#include "forcefield/cpu_integrator.h"
+#include "forcefield/cpu_projective_integrator.h"
 #include "forcefield/error.h"
+#include "forcefield/projective_integrator.h"
 #include "forcefield/tsdf_volume.h"
 #include "forcefield/voxel_codec.h"
 #include "test_scenes.h"
@@ -53,12 +54,14 @@ Comparison compare(const VolumeData& gpu, const VolumeData& cpu,
 }
 
 // Renders the three test views of `scene` (small camera, 0.1–3 m) and fuses each into both volumes.
-void fuse_three_views(const Scene& scene, TsdfVolume& gpu, CpuTsdfVolume& cpu) {
+void fuse_three_views(Engine& engine, const Scene& scene, TsdfVolume& gpu, CpuTsdfVolume& cpu) {
   const Intrinsics K = small_camera();
+  ProjectiveIntegrator integrator(engine, gpu);
+  const CpuProjectiveIntegrator cpu_twin;
   for (const auto& T_W_C : three_views()) {
     const DepthImage depth = render_depth(scene, K, T_W_C, 0.1, 3.0);
-    gpu.integrate(depth, K, T_W_C);
-    cpu.integrate(depth, K, T_W_C);
+    integrator.integrate(gpu, depth, K, T_W_C);
+    cpu_twin.integrate(cpu, depth, K, T_W_C);
   }
 }
 
@@ -89,7 +92,7 @@ TEST_P(IntegrationParity, GpuMatchesCpuReferenceOnAnalyticScenes) {
     config.max_weight = pc.max_weight;
     TsdfVolume gpu(*engine, config);
     CpuTsdfVolume cpu(config);
-    fuse_three_views(ts.scene, gpu, cpu);
+    fuse_three_views(*engine, ts.scene, gpu, cpu);
     const Comparison c = compare(gpu.read_all(), cpu.read_all());
     std::printf("[parity] %-20s %-8s cap=%g: %lld observed of %lld voxels, %lld disagree, max |Δ| %.2e m\n",
                 ts.name.c_str(), to_string(pc.merge), pc.max_weight, (long long)c.observed, (long long)c.voxels,
@@ -127,7 +130,7 @@ TEST_F(MultiSlabParity, SlabsSplitTheVolumeWithoutSeams) {
   TsdfVolume gpu(*engine, config);
   EXPECT_EQ(gpu.layout().slab_count, 8);
   CpuTsdfVolume cpu(config);
-  fuse_three_views(ts.scene, gpu, cpu);
+  fuse_three_views(*engine, ts.scene, gpu, cpu);
   const Comparison c = compare(gpu.read_all(), cpu.read_all());
   EXPECT_LE(double(c.disagreements), kAllowedDisagreementFraction * double(c.voxels));
   // A sub-box straddling slab boundaries reads the same voxels as the whole volume.
@@ -169,17 +172,20 @@ TEST_F(OddShapeParity, UnalignedRowsAndStraddlingSlabsMatchTheReference) {
       config.storage = storage;
       TsdfVolume gpu(*engine, config);
       EXPECT_EQ(gpu.layout().planes_per_slab, storage == VoxelStorage::kFloat32 ? 5 : 10);
-      TsdfVolume indirect(*engine, config);
-      indirect.set_dispatch(TsdfVolume::Dispatch::kIndirect);
-      TsdfVolume persistent(*engine, config);
-      persistent.set_dispatch(TsdfVolume::Dispatch::kPersistent);
-      TsdfVolume unculled(*engine, config);
-      unculled.set_block_culling(false);
+      TsdfVolume indirect(*engine, config), persistent(*engine, config), unculled(*engine, config);
+      ProjectiveIntegrator gpu_integrator(*engine, gpu), indirect_integrator(*engine, indirect),
+          persistent_integrator(*engine, persistent), unculled_integrator(*engine, unculled);
+      indirect_integrator.set_dispatch(ProjectiveIntegrator::Dispatch::kIndirect);
+      persistent_integrator.set_dispatch(ProjectiveIntegrator::Dispatch::kPersistent);
+      unculled_integrator.set_block_culling(false);
       CpuTsdfVolume cpu(config);
       for (const auto& T_W_C : three_views()) {
         const DepthImage depth = render_depth(ts.scene, K, T_W_C, 0.1, 3.0);
-        for (TsdfVolume* v : {&gpu, &indirect, &persistent, &unculled}) v->integrate(depth, K, T_W_C);
-        cpu.integrate(depth, K, T_W_C);
+        gpu_integrator.integrate(gpu, depth, K, T_W_C);
+        indirect_integrator.integrate(indirect, depth, K, T_W_C);
+        persistent_integrator.integrate(persistent, depth, K, T_W_C);
+        unculled_integrator.integrate(unculled, depth, K, T_W_C);
+        CpuProjectiveIntegrator().integrate(cpu, depth, K, T_W_C);
       }
       const std::string what = std::string(to_string(storage)) + " " + to_string(merge);
       const VolumeData result = gpu.read_all();
@@ -211,10 +217,11 @@ TEST_F(IntegrationTest, Int64AndThirtyTwoBitQuadAccessesGiveTheSameVolume) {
   for (const MergeScheme merge : {MergeScheme::kAverage, MergeScheme::kMinimum, MergeScheme::kExp}) {
     const VolumeConfig config = small_volume(merge);
     TsdfVolume a(*engine, config), b(engine32, config);
+    ProjectiveIntegrator integrator_a(*engine, a), integrator_b(engine32, b);
     for (const auto& T_W_C : three_views()) {
       const DepthImage depth = render_depth(ts.scene, K, T_W_C, 0.1, 3.0);
-      a.integrate(depth, K, T_W_C);
-      b.integrate(depth, K, T_W_C);
+      integrator_a.integrate(a, depth, K, T_W_C);
+      integrator_b.integrate(b, depth, K, T_W_C);
     }
     const VolumeData va = a.read_all();
     EXPECT_EQ(count_differing(va, b.read_all()), 0) << to_string(merge);
@@ -248,8 +255,7 @@ constexpr double kGrazingCosine = 0.35;  // incidence angles beyond ≈ 70° are
 // the true projective distance to within half a voxel (the only error left is the nearest-pixel
 // lookup of the depth).
 TEST_F(IntegrationTest, SingleViewMatchesTrueProjectiveDistanceWithinHalfAVoxel) {
-  Intrinsics K = small_camera();
-  K.width = 320; K.height = 240; K.fx = K.fy = 280; K.cx = 159.5; K.cy = 119.5;
+  const Intrinsics K = pinhole(280, 280, 159.5, 119.5, 320, 240);
   const Eigen::Matrix4d T_W_C = look_at_T_W_C({0.10, -0.15, 0.70}, {0, 0, 0}, Eigen::Vector3d::UnitZ());
   Plane plane;
   plane.normal_W = Eigen::Vector3d(0.2, 0.1, 1.0).normalized();
@@ -260,7 +266,7 @@ TEST_F(IntegrationTest, SingleViewMatchesTrueProjectiveDistanceWithinHalfAVoxel)
                                     std::pair<const char*, Scene>{"sphere", Scene({Solid(sphere)})}}) {
     const VolumeConfig config = small_volume(MergeScheme::kAverage);
     TsdfVolume gpu(*engine, config);
-    gpu.integrate(render_depth(scene, K, T_W_C, 0.1, 3.0), K, T_W_C);
+    ProjectiveIntegrator(*engine, gpu).integrate(gpu, render_depth(scene, K, T_W_C, 0.1, 3.0), K, T_W_C);
     const VolumeData data = gpu.read_all();
     const double half_voxel_m = 0.5 * config.voxel_size_m;
     int64_t in_band = 0, within = 0, grazing = 0;
@@ -308,7 +314,8 @@ TEST_F(IntegrationTest, MinimumMergingApproachesEuclideanDistanceBetterThanAvera
   for (const MergeScheme merge : {MergeScheme::kAverage, MergeScheme::kMinimum, MergeScheme::kExp}) {
     const VolumeConfig config = small_volume(merge);
     TsdfVolume gpu(*engine, config);
-    for (const auto& T_W_C : views) gpu.integrate(render_depth(scene, K, T_W_C, 0.1, 3.0), K, T_W_C);
+    ProjectiveIntegrator integrator(*engine, gpu);
+    for (const auto& T_W_C : views) integrator.integrate(gpu, render_depth(scene, K, T_W_C, 0.1, 3.0), K, T_W_C);
     const VolumeData data = gpu.read_all();
     double sum = 0;
     int64_t n = 0;
@@ -345,7 +352,7 @@ TEST_F(IntegrationTest, InvalidDepthPixelsAreSkipped) {
   const float bad[] = {0.0f, std::numeric_limits<float>::quiet_NaN(), std::numeric_limits<float>::infinity(),
                        -std::numeric_limits<float>::infinity(), -0.5f, 2.5f};
   for (int p = 0; p < K.width * K.height; ++p) depth.depth_m.push_back(bad[p % 6]);
-  gpu.integrate(depth, K, T_W_C, params);
+  ProjectiveIntegrator(*engine, gpu).integrate(gpu, depth, K, T_W_C, params);
   const VolumeData data = gpu.read_all();
   for (float w : data.weight) ASSERT_EQ(w, 0.0f);
   for (float t : data.tsdf_m) ASSERT_EQ(t, float(config.truncation_distance_m));
@@ -356,7 +363,8 @@ TEST_F(IntegrationTest, ResetMakesEveryVoxelUnobserved) {
   const Intrinsics K = small_camera();
   const auto ts = analytic_scenes()[0];
   TsdfVolume gpu(*engine, small_volume(MergeScheme::kMinimum));
-  gpu.integrate(render_depth(ts.scene, K, three_views()[0], 0.1, 3.0), K, three_views()[0]);
+  ProjectiveIntegrator(*engine, gpu).integrate(gpu, render_depth(ts.scene, K, three_views()[0], 0.1, 3.0), K,
+                                               three_views()[0]);
   gpu.reset();
   for (float w : gpu.read_all().weight) ASSERT_EQ(w, 0.0f);
   EXPECT_EQ(gpu.frames_integrated(), 0);
@@ -393,7 +401,8 @@ TEST_F(IntegrationTest, BlockCullingExercisesEveryClassAndChangesNoVoxel) {
       const VolumeConfig config = small_volume(merge);
       TsdfVolume gpu(*engine, config);
       TsdfVolume unculled(*engine, config);
-      unculled.set_block_culling(false);
+      ProjectiveIntegrator integrator(*engine, gpu), unculled_integrator(*engine, unculled);
+      unculled_integrator.set_block_culling(false);
       CpuTsdfVolume cpu(config);
       const auto views = three_views();
       for (size_t view = 0; view < views.size(); ++view) {
@@ -401,10 +410,10 @@ TEST_F(IntegrationTest, BlockCullingExercisesEveryClassAndChangesNoVoxel) {
         // The first view is hole-free (free-space blocks need every footprint pixel valid).
         const DepthImage clean = render_depth(ts.scene, K, T_W_C, 0.1, 3.0);
         const DepthImage depth = view == 0 ? clean : with_holes(clean);
-        gpu.integrate(depth, K, T_W_C, params);
-        unculled.integrate(depth, K, T_W_C, params);
-        cpu.integrate(depth, K, T_W_C, params);
-        const auto stats = gpu.last_block_stats();
+        integrator.integrate(gpu, depth, K, T_W_C, params);
+        unculled_integrator.integrate(unculled, depth, K, T_W_C, params);
+        CpuProjectiveIntegrator().integrate(cpu, depth, K, T_W_C, params);
+        const auto stats = integrator.last_block_stats();
         if (engine->device().type == DeviceType::kCpu) {
           ASSERT_TRUE(stats.available) << "lavapipe's block buffer is host-visible";
         }
@@ -438,16 +447,17 @@ TEST_F(IntegrationTest, BlockCullingWithTheCameraInsideTheVolume) {
   const VolumeConfig config = small_volume(MergeScheme::kExp);
   TsdfVolume gpu(*engine, config);
   TsdfVolume unculled(*engine, config);
-  unculled.set_block_culling(false);
+  ProjectiveIntegrator integrator(*engine, gpu), unculled_integrator(*engine, unculled);
+  unculled_integrator.set_block_culling(false);
   CpuTsdfVolume cpu(config);
   const std::vector<Eigen::Matrix4d> poses = {
       look_at_T_W_C({0.05, 0.02, 0.25}, {0.0, 0.0, 0.0}, Eigen::Vector3d::UnitY()),
       look_at_T_W_C({-0.10, 0.12, 0.20}, {0.3, -0.2, -0.05}, Eigen::Vector3d::UnitZ())};
   for (const auto& T_W_C : poses) {
     const DepthImage depth = render_depth(ts.scene, K, T_W_C, 0.05, 3.0);
-    gpu.integrate(depth, K, T_W_C, IntegrationParams{0.05, 3.0});
-    unculled.integrate(depth, K, T_W_C, IntegrationParams{0.05, 3.0});
-    cpu.integrate(depth, K, T_W_C, IntegrationParams{0.05, 3.0});
+    integrator.integrate(gpu, depth, K, T_W_C, IntegrationParams{0.05, 3.0});
+    unculled_integrator.integrate(unculled, depth, K, T_W_C, IntegrationParams{0.05, 3.0});
+    CpuProjectiveIntegrator().integrate(cpu, depth, K, T_W_C, IntegrationParams{0.05, 3.0});
   }
   const VolumeData culled = gpu.read_all(), all = unculled.read_all();
   EXPECT_EQ(count_differing(culled, all), 0) << "voxels that culling changed";
@@ -472,7 +482,7 @@ TEST_F(IntegrationTest, CompactStorageHalvesTheBytesAndMatchesTheCompactReferenc
       EXPECT_EQ(gpu.layout().bytes_per_voxel, 4u);
       EXPECT_EQ(gpu.layout().total_bytes, 64u * 64u * 64u * 4u);
       CpuTsdfVolume cpu(config);
-      fuse_three_views(ts.scene, gpu, cpu);
+      fuse_three_views(*engine, ts.scene, gpu, cpu);
       const Comparison c = compare(gpu.read_all(), cpu.read_all(), kCompactWeightRelTolerance);
       std::printf("[compact parity] %-20s %-8s: %lld observed, %lld disagree, max |Δ| %.2e m\n", ts.name.c_str(),
                   to_string(merge), (long long)c.observed, (long long)c.disagreements, c.max_diff_m);
@@ -495,10 +505,11 @@ TEST_F(IntegrationTest, CompactStorageStaysWithinRoundingOfFloat32) {
     TsdfVolume full(*engine, config);
     config.storage = VoxelStorage::kCompact16;
     TsdfVolume compact(*engine, config);
+    ProjectiveIntegrator full_integrator(*engine, full), compact_integrator(*engine, compact);
     for (const auto& T_W_C : three_views()) {
       const DepthImage depth = render_depth(ts.scene, K, T_W_C, 0.1, 3.0);
-      full.integrate(depth, K, T_W_C);
-      compact.integrate(depth, K, T_W_C);
+      full_integrator.integrate(full, depth, K, T_W_C);
+      compact_integrator.integrate(compact, depth, K, T_W_C);
     }
     const VolumeData a = full.read_all(), b = compact.read_all();
     double max_diff_m = 0, max_wrel = 0;
@@ -555,7 +566,7 @@ TEST_F(CompactMultiSlab, SlabsSplitTheCompactVolumeWithoutSeams) {
   TsdfVolume gpu(*engine, config);
   EXPECT_EQ(gpu.layout().slab_count, 8);
   CpuTsdfVolume cpu(config);
-  fuse_three_views(ts.scene, gpu, cpu);
+  fuse_three_views(*engine, ts.scene, gpu, cpu);
   const Comparison c = compare(gpu.read_all(), cpu.read_all(), kCompactWeightRelTolerance);
   EXPECT_LE(double(c.disagreements), kAllowedDisagreementFraction * double(c.voxels));
 }

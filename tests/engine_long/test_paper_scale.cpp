@@ -6,7 +6,8 @@
 #include <cstdio>
 #include <random>
 
-#include "forcefield/cpu_integrator.h"
+#include "forcefield/cpu_projective_integrator.h"
+#include "forcefield/projective_integrator.h"
 #include "forcefield/tsdf_volume.h"
 #include "scene/scene.h"
 #include "vulkan_test.h"
@@ -24,6 +25,7 @@ TEST_F(PaperScale, Fuses512CubedAndMatchesTheCpuReferenceOnSampledVoxels) {
   VolumeConfig config = VolumeConfig::cube(512, 1.2, 0.15, Eigen::Vector3d(-0.6, -0.6, -0.3));
   config.merge = MergeScheme::kExp;
   TsdfVolume volume(*engine, config);
+  ProjectiveIntegrator integrator(*engine, volume);
   std::printf("[512^3] layout: %lld slabs of %lld planes, %.0f MiB in all, device %s\n",
               (long long)volume.layout().slab_count, (long long)volume.layout().planes_per_slab,
               double(volume.layout().total_bytes) / (1 << 20), engine->device().name.c_str());
@@ -31,12 +33,7 @@ TEST_F(PaperScale, Fuses512CubedAndMatchesTheCpuReferenceOnSampledVoxels) {
     EXPECT_GE(volume.layout().slab_count, 8);
   }
 
-  Intrinsics K;
-  K.width = 640;
-  K.height = 480;
-  K.fx = K.fy = 615.0;
-  K.cx = 319.5;
-  K.cy = 239.5;
+  const Intrinsics K = pinhole(615.0, 615.0, 319.5, 239.5, 640, 480);
   Plane table;  // z = 0, solid below
   Cylinder cylinder;
   cylinder.base_center_W = Eigen::Vector3d(0, 0, 0);
@@ -48,10 +45,10 @@ TEST_F(PaperScale, Fuses512CubedAndMatchesTheCpuReferenceOnSampledVoxels) {
   for (const auto& T_W_C : poses) {
     frames.push_back(render_depth(scene, K, T_W_C, 0.1, 3.0));
     const auto t0 = std::chrono::steady_clock::now();
-    volume.integrate(frames.back(), K, T_W_C);
+    integrator.integrate(volume, frames.back(), K, T_W_C);
     const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     std::printf("[512^3] frame %lld: %.1f ms host wall, %.1f ms GPU timestamps\n",
-                (long long)volume.frames_integrated(), ms, volume.last_integration_gpu_ms());
+                (long long)volume.frames_integrated(), ms, integrator.last_integration_gpu_ms());
   }
   const VolumeData gpu = volume.read_all();
 

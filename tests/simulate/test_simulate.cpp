@@ -8,6 +8,7 @@
 #include "control/scenarios.h"
 #include "control/simulation.h"
 #include "forcefield/force_query.h"
+#include "forcefield/projective_integrator.h"
 #include "forcefield/tsdf_volume.h"
 #include "scene/d435_noise.h"
 #include "scene/scene.h"
@@ -37,11 +38,12 @@ class SimulateTest : public testing::VulkanTest {
     o.forces = true;
     const Scenario on = make(o);
     TsdfVolume volume(*engine, on.volume);
+    ProjectiveIntegrator integrator(*engine, volume);
     D435NoiseParams noise;
     for (size_t f = 0; f < on.camera_poses_W.size(); ++f) {
       const DepthImage clean = render_depth(on.scene, on.K, on.camera_poses_W[f], on.min_depth_m, on.max_depth_m);
-      volume.integrate(apply_d435_noise(clean, on.K.fx, noise, f), on.K, on.camera_poses_W[f],
-                       IntegrationParams{on.min_depth_m, on.max_depth_m});
+      integrator.integrate(volume, apply_d435_noise(clean, on.K.fx, noise, f), on.K, on.camera_poses_W[f],
+                           IntegrationParams{on.min_depth_m, on.max_depth_m});
     }
     ForceQuery query(*engine, volume);
     const control::ForceFieldFn field = [&](std::span<const Eigen::Vector3d> p_cp_W, const Eigen::Isometry3d& T_W_R) {

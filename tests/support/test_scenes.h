@@ -10,15 +10,7 @@
 namespace forcefield::testing {
 
 /// A small pinhole camera (pixel centres at integers): 160×120, 60° wide.
-inline Intrinsics small_camera() {
-  Intrinsics K;
-  K.width = 160;
-  K.height = 120;
-  K.fx = K.fy = 140.0;
-  K.cx = 79.5;
-  K.cy = 59.5;
-  return K;
-}
+inline Intrinsics small_camera() { return pinhole(140.0, 140.0, 79.5, 59.5, 160, 120); }
 
 /// 64³ voxels of 1 cm over [−0.32, 0.32]² × [−0.20, 0.44] m, μ = 5 cm.
 inline VolumeConfig small_volume(MergeScheme merge) {

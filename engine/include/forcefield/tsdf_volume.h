@@ -1,19 +1,20 @@
 #pragma once
-// A dense TSDF volume on the GPU and its projective integration pass (paper §III-A, eq. 1–5).
+// A dense TSDF volume on the GPU (the layer, in nvblox's terms): its voxels and their layout,
+// readback and upload. Fusing depth frames into it is ProjectiveIntegrator's work
+// (projective_integrator.h); its CPU twin is CpuTsdfVolume (cpu_tsdf_volume.h).
 //
 // Storage: one (tsdf_m, weight) float pair per voxel (VoxelStorage::kFloat32), or one uint32
 // (kCompact16, voxel_codec.h), C order with k fastest, split along x into slabs of whole x-planes
 // so that no storage-buffer binding exceeds the device's maxStorageBufferRange (128 MiB on
 // lavapipe): the paper's 512³ volume is 1 GiB in 8 slabs (512 MiB in 4 when compact).
 // Each slab is its own buffer and allocation. Voxels with weight 0 are unobserved.
+// Thread safety: not thread-safe; one thread at a time per object, and not while a pass that
+// binds it (ProjectiveIntegrator, ForceQuery) runs on another thread.
 
 #include <array>
 #include <cstdint>
 #include <memory>
 
-#include <Eigen/Core>
-
-#include "forcefield/camera.h"
 #include "forcefield/engine.h"
 #include "forcefield/volume_config.h"
 
@@ -46,12 +47,6 @@ class TsdfVolume {
   TsdfVolume(const TsdfVolume&) = delete;
   TsdfVolume& operator=(const TsdfVolume&) = delete;
 
-  /// Fuses one depth image (metres) seen by a pinhole camera K at pose T_W_C (camera → world).
-  /// Validates everything first (image size vs K, K, pose, params) and changes nothing on error.
-  /// Blocks until the GPU has finished.
-  void integrate(const DepthImage& depth, const Intrinsics& K, const Eigen::Matrix4d& T_W_C,
-                 const IntegrationParams& params = {});
-
   /// Copies the box [origin, origin + dims) to the host; tsdf is μ and weight 0 where unobserved.
   VolumeData read(const std::array<int64_t, 3>& origin, const std::array<int64_t, 3>& dims) const;
   VolumeData read_all() const;
@@ -66,44 +61,20 @@ class TsdfVolume {
 
   const VolumeConfig& config() const { return config_; }
   const VolumeLayout& layout() const { return layout_; }
+  /// Frames fused since construction or the last reset() (ProjectiveIntegrator counts them).
   int64_t frames_integrated() const { return frames_; }
-  /// GPU time of the last integrate() in ms from timestamps (negative if unsupported).
-  double last_integration_gpu_ms() const { return last_gpu_ms_; }
 
-  /// How the last integrate() classified the volume's 8³ blocks before touching voxels
-  /// (shaders/cull.comp): skipped, free space (merged +μ without projecting) and general.
-  /// available = false where the block buffer is not host-visible (a discrete GPU).
-  struct BlockStats {
-    bool available = false;
-    int64_t skipped = 0, free_space = 0, general = 0;
-  };
-  BlockStats last_block_stats() const;
-
-  /// Block culling is on by default; off, every block takes the per-voxel path. The result is
-  /// the same bit for bit (the tests check it); the switch exists to measure what culling buys.
-  void set_block_culling(bool enabled) { block_culling_ = enabled; }
-  bool block_culling() const { return block_culling_; }
-
-  /// How integrate() launches the per-block pass over cull.comp's work lists: one workgroup per
-  /// listed block through an indirect dispatch (what a GPU wants), or a fixed number of
-  /// workgroups that loop over the list (what a CPU device wants: starting a workgroup costs
-  /// there). kAuto picks by device type. The result is the same bit for bit (the tests check it);
-  /// the switch exists so both launches are tested on any device.
-  enum class Dispatch { kAuto, kIndirect, kPersistent };
-  void set_dispatch(Dispatch dispatch) { dispatch_ = dispatch; }
-  Dispatch dispatch() const { return dispatch_; }
-
+  /// Private GPU resources (the slab buffers), for the passes that bind them.
   struct Impl;
   Impl& impl() { return *impl_; }
 
  private:
-  Engine& engine_;
+  friend class ProjectiveIntegrator;  // the one writer of frames_ besides reset()
+  void count_integrated_frame() { ++frames_; }
+
   VolumeConfig config_;
   VolumeLayout layout_;
   int64_t frames_ = 0;
-  double last_gpu_ms_ = -1.0;
-  bool block_culling_ = true;
-  Dispatch dispatch_ = Dispatch::kAuto;
   std::unique_ptr<Impl> impl_;
 };
 

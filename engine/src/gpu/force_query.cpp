@@ -9,6 +9,7 @@
 #include "forcefield/camera.h"
 #include "forcefield/error.h"
 #include "gpu/tsdf_volume_impl.h"
+#include "vk/pipeline.h"
 #include "shaders/force.spv.h"
 #include "shaders/force_compact.spv.h"
 #include "shared_types.h"

@@ -1,0 +1,53 @@
+#pragma once
+// Double-precision CPU twin of ProjectiveIntegrator (no Vulkan): projective TSDF integration of
+// one depth frame into a CpuTsdfVolume, paper §III-A, eq. 1–5. Same voxel → metres → camera →
+// pixel steps as shaders/integrate.comp (camera.h's project() / nearest_pixel()), same merge
+// rules, in double, and no blocks: the GPU's block classes change which path a voxel takes,
+// never its value. Tests compare the GPU against it; benchmarks use it as "our CPU reference".
+// Thread safety: not thread-safe; one thread at a time per object (it holds no state, so
+// separate objects on separate volumes may run concurrently).
+
+#include <Eigen/Core>
+
+#include "forcefield/camera.h"
+#include "forcefield/cpu_tsdf_volume.h"
+#include "forcefield/volume_config.h"
+
+namespace forcefield {
+
+/// What a single observation contributes to a voxel, before merging.
+struct Observation {
+  bool valid = false;   // false: the voxel is left unchanged by this frame
+  double sdf_m = 0;     // projective signed distance along the ray, truncated to ≤ μ (≥ −μ)
+};
+
+/// Projective signed distance of the voxel centre p_W (world, metres) seen from a camera with
+/// T_C_W = T_W_C⁻¹ (world → camera), intrinsics K (pixels) and truncation μ = truncation_m.
+/// Steps: world → camera; behind the camera → invalid; project with nearest-pixel rounding
+/// (pixel centres at integer coordinates); outside the image → invalid; depth invalid (0, NaN,
+/// ±inf, ≤ min_depth, > max_depth) → invalid; sdf = (depth − z)·‖p_C‖/z (distance along the
+/// ray through the voxel); sdf < −μ → invalid (more than μ behind the surface); sdf > μ → μ.
+Observation observe_voxel(const Eigen::Vector3d& p_W, const Eigen::Matrix4d& T_C_W,
+                          const DepthImage& depth, const Intrinsics& K,
+                          const IntegrationParams& params, double truncation_m);
+
+/// Observation weight of one truncated observation f (metres) under a merge scheme:
+/// average and minimum → 1; exp → eq. 5 with the |f| reading, exp(−n·|f|/μ) (docs/merging.md).
+double observation_weight(MergeScheme scheme, double f_m, double truncation_m, double exp_n);
+
+/// Merges observation f (metres) into (tsdf_m, weight) in place; the rule of each scheme is
+/// documented in docs/merging.md. max_weight > 0 caps the accumulated weight.
+void merge_observation(const VolumeConfig& config, double f_m, double& tsdf_m, double& weight);
+
+class CpuProjectiveIntegrator {
+ public:
+  /// Fuses one depth image (metres) seen by a pinhole camera K (pixels) at pose T_W_C (camera →
+  /// world, metres) into `volume`; same contract as ProjectiveIntegrator::integrate (validates
+  /// everything first and changes nothing on error). Merges in double; with
+  /// VoxelStorage::kCompact16 each merged voxel is then rounded through the compact encoding
+  /// (voxel_codec.h), as the device stores it, so it stays the reference for that layout.
+  void integrate(CpuTsdfVolume& volume, const DepthImage& depth, const Intrinsics& K, const Eigen::Matrix4d& T_W_C,
+                 const IntegrationParams& params = {}) const;
+};
+
+}  // namespace forcefield

@@ -1,0 +1,49 @@
+#pragma once
+// The per-frame depth image as the integration reads it (no Vulkan), shared by the GPU path
+// (ProjectiveIntegrator uploads exactly this) and the CPU twins: every invalid pixel mapped to 0,
+// and a min/max depth pyramid over it that the block classification (cull.comp, CpuBlockCuller)
+// reads. Level 0 holds one tile per kDepthTileBasePx² pixels, each further level one per 2 × 2
+// tiles of the level below, until one tile covers the image.
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "forcefield/camera.h"
+#include "forcefield/volume_config.h"
+
+namespace forcefield {
+
+inline constexpr uint32_t kDepthTileBasePx = 8;        // level 0: 8 × 8 pixel tiles
+inline constexpr uint32_t kDepthTileBaseShift = 3;     // log2(kDepthTileBasePx)
+static_assert(kDepthTileBasePx == 1u << kDepthTileBaseShift);
+inline constexpr uint32_t kDepthPyramidMaxLevels = 12;
+
+/// Writes depth.width·depth.height values (metres) to depth_out: the pixel's depth where it is
+/// valid (finite, > min_depth_m, ≤ max_depth_m, compared in float as stored), else 0. The
+/// shaders then need a single `d > 0` test, and both sides agree on what is invalid.
+void mask_invalid_depth(const DepthImage& depth, const IntegrationParams& params, float* depth_out);
+
+/// Tiles of pyramid level l: ceil(W / (8·2^l)) × ceil(H / (8·2^l)) for a W × H pixel image.
+std::array<uint32_t, 2> pyramid_level_tiles(uint32_t width_px, uint32_t height_px, uint32_t level);
+/// Levels until one tile covers the image (at most kDepthPyramidMaxLevels); cull.comp walks the
+/// same sequence.
+uint32_t pyramid_level_count(uint32_t width_px, uint32_t height_px);
+/// Tiles over every level.
+uint64_t pyramid_tile_count(uint32_t width_px, uint32_t height_px);
+
+/// Fills tiles (2·pyramid_tile_count floats, levels one after another, row-major) with
+/// (max depth, min depth) per tile of a masked image (invalid pixels already 0, so the min is 0
+/// wherever a tile holds an invalid pixel). Max and min are exact: the pyramid is the same bits
+/// wherever it is built.
+void build_depth_pyramid(const float* depth_m, uint32_t width_px, uint32_t height_px, float* tiles);
+
+/// A masked depth image and its pyramid, as the CPU twins use them.
+struct DepthPyramid {
+  uint32_t width_px = 0, height_px = 0, levels = 0;
+  std::vector<float> depth_m;  // masked, row-major
+  std::vector<float> tiles;    // (max, min) per tile, as build_depth_pyramid writes them
+  static DepthPyramid build(const DepthImage& depth, const IntegrationParams& params);
+};
+
+}  // namespace forcefield

@@ -1,0 +1,86 @@
+#include "forcefield/cpu_projective_integrator.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "forcefield/validation.h"
+#include "forcefield/voxel_codec.h"
+
+namespace forcefield {
+
+Observation observe_voxel(const Eigen::Vector3d& p_W, const Eigen::Matrix4d& T_C_W,
+                          const DepthImage& depth, const Intrinsics& K,
+                          const IntegrationParams& params, double truncation_m) {
+  Observation obs;
+  // 1. world → camera.
+  const Eigen::Vector3d p_C = T_C_W.topLeftCorner<3, 3>() * p_W + T_C_W.topRightCorner<3, 1>();
+  if (p_C.z() <= 0) return obs;
+  // 2. camera → pixel, nearest pixel (centres at integers).
+  int u = 0, v = 0;
+  if (!nearest_pixel(K, project(K, p_C), u, v)) return obs;
+  // 3. measured depth; invalid pixels are skipped, not errors.
+  const double d_m = depth.at(u, v);
+  if (!std::isfinite(d_m) || d_m <= params.min_depth_m || d_m > params.max_depth_m) return obs;
+  // 4. projective signed distance along the ray through the voxel centre.
+  const double sdf_m = (d_m - p_C.z()) * (p_C.norm() / p_C.z());
+  if (sdf_m < -truncation_m) return obs;  // more than μ behind the surface: unchanged
+  obs.valid = true;
+  obs.sdf_m = std::min(sdf_m, truncation_m);
+  return obs;
+}
+
+double observation_weight(MergeScheme scheme, double f_m, double truncation_m, double exp_n) {
+  if (scheme != MergeScheme::kExp) return 1.0;
+  // eq. 5, w = exp(n·|1 − f̂|)/exp(n) read with f̂ = |f|/μ ∈ [0, 1]: exp(−n·|f|/μ), 1 at the
+  // surface, e^−n at ±μ. See docs/merging.md for why the literal reading fails for f < 0.
+  return std::exp(-exp_n * std::abs(f_m) / truncation_m);
+}
+
+void merge_observation(const VolumeConfig& config, double f_m, double& tsdf_m, double& weight) {
+  const double cap = config.max_weight > 0 ? config.max_weight : INFINITY;
+  if (config.merge == MergeScheme::kMinimum) {
+    // Keep the observation nearest the surface: replace when unobserved or |f| < |stored|.
+    // The weight counts observations (capped), so observed voxels have weight ≥ 1.
+    if (weight <= 0 || std::abs(f_m) < std::abs(tsdf_m)) tsdf_m = f_m;
+    weight = std::min(weight + 1.0, cap);
+    return;
+  }
+  // eq. 1–2: running weighted mean.
+  const double w_obs = observation_weight(config.merge, f_m, config.truncation_distance_m, config.exp_n);
+  const double w_sum = weight + w_obs;
+  tsdf_m = (weight * tsdf_m + w_obs * f_m) / w_sum;
+  weight = std::min(w_sum, cap);
+}
+
+void CpuProjectiveIntegrator::integrate(CpuTsdfVolume& volume, const DepthImage& depth, const Intrinsics& K,
+                                        const Eigen::Matrix4d& T_W_C, const IntegrationParams& params) const {
+  validate_frame(depth, K, T_W_C, params);
+  const VolumeConfig& config = volume.config();
+  const Eigen::Matrix4d T_C_W = T_W_C.inverse();
+  const double mu = config.truncation_distance_m;
+  const bool compact = config.storage == VoxelStorage::kCompact16;
+  const auto mu_f = static_cast<float>(mu);
+  for (int64_t i = 0; i < config.dims[0]; ++i) {
+    for (int64_t j = 0; j < config.dims[1]; ++j) {
+      for (int64_t k = 0; k < config.dims[2]; ++k) {
+        const Observation obs = observe_voxel(config.voxel_center_m(i, j, k), T_C_W, depth, K, params, mu);
+        if (!obs.valid) continue;
+        double& tsdf = volume.tsdf_m(i, j, k);
+        double& weight = volume.weight(i, j, k);
+        merge_observation(config, obs.sdf_m, tsdf, weight);
+        if (compact) {
+          // The device stores the merged voxel in 4 bytes (voxel_codec.h): keep exactly what it
+          // keeps, so the next merge starts from the same stored values on both sides.
+          float t = 0, w = 0;
+          codec::decode_voxel16(codec::encode_voxel16(static_cast<float>(tsdf), static_cast<float>(weight), mu_f),
+                                mu_f, t, w);
+          tsdf = t;
+          weight = w;
+        }
+      }
+    }
+  }
+  volume.count_integrated_frame();
+}
+
+}  // namespace forcefield

@@ -1,0 +1,98 @@
+#include "forcefield/depth_pyramid.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace forcefield {
+
+void mask_invalid_depth(const DepthImage& depth, const IntegrationParams& params, float* depth_out) {
+  const float min_d = static_cast<float>(params.min_depth_m);
+  const float max_d = static_cast<float>(std::min(params.max_depth_m, 3.0e38));
+  for (size_t p = 0; p < depth.depth_m.size(); ++p) {
+    const float d = depth.depth_m[p];
+    const bool valid = std::isfinite(d) && d > min_d && d <= max_d;
+    depth_out[p] = valid ? d : 0.0f;
+  }
+}
+
+std::array<uint32_t, 2> pyramid_level_tiles(uint32_t width_px, uint32_t height_px, uint32_t level) {
+  const uint32_t px = kDepthTileBasePx << level;
+  return {(width_px + px - 1) / px, (height_px + px - 1) / px};
+}
+
+uint32_t pyramid_level_count(uint32_t width_px, uint32_t height_px) {
+  uint32_t levels = 1;
+  while (levels < kDepthPyramidMaxLevels && (kDepthTileBasePx << (levels - 1)) < std::max(width_px, height_px)) {
+    ++levels;
+  }
+  return levels;
+}
+
+uint64_t pyramid_tile_count(uint32_t width_px, uint32_t height_px) {
+  uint64_t n = 0;
+  for (uint32_t l = 0; l < pyramid_level_count(width_px, height_px); ++l) {
+    const auto t = pyramid_level_tiles(width_px, height_px, l);
+    n += uint64_t{t[0]} * t[1];
+  }
+  return n;
+}
+
+void build_depth_pyramid(const float* depth_m, uint32_t width, uint32_t height, float* tiles) {
+  // Level 0 from the pixels.
+  const auto t0 = pyramid_level_tiles(width, height, 0);
+  for (uint32_t ty = 0; ty < t0[1]; ++ty) {
+    for (uint32_t tx = 0; tx < t0[0]; ++tx) {
+      float d_max = 0.0f, d_min = 3.0e38f;
+      const uint32_t y1 = std::min(height, (ty + 1) * kDepthTileBasePx);
+      const uint32_t x1 = std::min(width, (tx + 1) * kDepthTileBasePx);
+      for (uint32_t y = ty * kDepthTileBasePx; y < y1; ++y) {
+        const float* row = depth_m + static_cast<size_t>(y) * width;
+        for (uint32_t x = tx * kDepthTileBasePx; x < x1; ++x) {
+          d_max = std::max(d_max, row[x]);
+          d_min = std::min(d_min, row[x]);
+        }
+      }
+      float* t = tiles + 2 * (static_cast<size_t>(ty) * t0[0] + tx);
+      t[0] = d_max;
+      t[1] = d_min;
+    }
+  }
+  // Each further level from its 2 × 2 children.
+  const uint32_t levels = pyramid_level_count(width, height);
+  size_t child_offset = 0;
+  for (uint32_t l = 1; l < levels; ++l) {
+    const auto tc = pyramid_level_tiles(width, height, l - 1);
+    const auto tp = pyramid_level_tiles(width, height, l);
+    const size_t offset = child_offset + size_t{tc[0]} * tc[1];
+    for (uint32_t ty = 0; ty < tp[1]; ++ty) {
+      for (uint32_t tx = 0; tx < tp[0]; ++tx) {
+        float d_max = 0.0f, d_min = 3.0e38f;
+        for (uint32_t cy = 2 * ty; cy < std::min(tc[1], 2 * ty + 2); ++cy) {
+          for (uint32_t cx = 2 * tx; cx < std::min(tc[0], 2 * tx + 2); ++cx) {
+            const float* c = tiles + 2 * (child_offset + size_t{cy} * tc[0] + cx);
+            d_max = std::max(d_max, c[0]);
+            d_min = std::min(d_min, c[1]);
+          }
+        }
+        float* t = tiles + 2 * (offset + size_t{ty} * tp[0] + tx);
+        t[0] = d_max;
+        t[1] = d_min;
+      }
+    }
+    child_offset = offset;
+  }
+}
+
+DepthPyramid DepthPyramid::build(const DepthImage& depth, const IntegrationParams& params) {
+  DepthPyramid out;
+  out.width_px = static_cast<uint32_t>(depth.width);
+  out.height_px = static_cast<uint32_t>(depth.height);
+  out.levels = pyramid_level_count(out.width_px, out.height_px);
+  out.depth_m.resize(depth.depth_m.size());
+  mask_invalid_depth(depth, params, out.depth_m.data());
+  out.tiles.resize(2 * pyramid_tile_count(out.width_px, out.height_px));
+  build_depth_pyramid(out.depth_m.data(), out.width_px, out.height_px, out.tiles.data());
+  return out;
+}
+
+}  // namespace forcefield
