@@ -157,8 +157,8 @@ int main(int argc, char** argv) {
     config.merge = ff::MergeScheme::kExp;
     config.storage = storage;
     ff::TsdfVolume volume(engine, config);
-    ff::ProjectiveIntegrator integrator(engine, volume);
-    for (size_t f = 0; f < poses.size(); ++f) integrator.integrate(volume, frames[f], K, poses[f]);
+    ff::ProjectiveIntegrator fusion(engine, volume);
+    for (size_t f = 0; f < poses.size(); ++f) fusion.integrate(volume, frames[f], K, poses[f]);
     // Both paths where both exist: the device pass (force.comp) and, on CPU devices, the host
     // path over the volume's memory. On a CPU device the device pass is slow (it is lavapipe
     // emulating a GPU), so it runs kDeviceQueriesOnCpu queries per case to keep the suite short.
@@ -206,7 +206,7 @@ int main(int argc, char** argv) {
           auto next = Clock::now();
           for (size_t f = 0; !stop; ++f) {
             std::this_thread::sleep_until(next);
-            integrator.integrate(volume, frames[f % frames.size()], K, poses[f % poses.size()]);
+            fusion.integrate(volume, frames[f % frames.size()], K, poses[f % poses.size()]);
             ++integrated;
             next += period;
             if (next < Clock::now()) next = Clock::now();

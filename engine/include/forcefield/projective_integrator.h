@@ -11,8 +11,9 @@
 // all of that, and a pointer compared per call could not tell a new volume at a freed one's
 // address from the old one. integrate() still names the volume, as the CPU twin does, so a call
 // site reads what it changes; passing another volume throws. The volume must outlive it.
-// Thread safety: not thread-safe; one thread at a time per object, and its volume not used
-// from another thread during integrate().
+// Thread safety: not thread-safe; one thread at a time per object. A ForceQuery may read the
+// same volume from another thread meanwhile (benchmarks/bench_query.cpp does, on purpose); it
+// then sees each voxel before or after the frame.
 
 #include <cstdint>
 #include <memory>

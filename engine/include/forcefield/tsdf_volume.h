@@ -8,8 +8,8 @@
 // so that no storage-buffer binding exceeds the device's maxStorageBufferRange (128 MiB on
 // lavapipe): the paper's 512³ volume is 1 GiB in 8 slabs (512 MiB in 4 when compact).
 // Each slab is its own buffer and allocation. Voxels with weight 0 are unobserved.
-// Thread safety: not thread-safe; one thread at a time per object, and not while a pass that
-// binds it (ProjectiveIntegrator, ForceQuery) runs on another thread.
+// Thread safety: not thread-safe; one thread at a time calls its methods. The passes bound to it
+// (ProjectiveIntegrator, ForceQuery) are objects of their own, each one thread at a time.
 
 #include <array>
 #include <cstdint>
