@@ -1,7 +1,7 @@
 // bench_fusion: the fusion-throughput benchmark suite (issue 5, first half). One executable, its
 // own small harness (no Google Benchmark). It measures, on the same frames and the same volume
-// geometry in one run: our GPU integration (TsdfVolume on the chosen Vulkan device), our CPU
-// reference (CpuTsdfVolume, single-threaded double precision) and, where they were found at
+// geometry in one run: our GPU integration (ProjectiveIntegrator on the chosen Vulkan device), our CPU
+// reference (CpuProjectiveIntegrator, single-threaded double precision) and, where they were found at
 // configure time, OpenCV 4.6's KinectFusion TSDF volume and Open3D 0.16's UniformTSDFVolume and
 // ScalableTSDFVolume; and the machine's limits (a STREAM-like host memcpy, a Vulkan
 // vkCmdCopyBuffer on the device). It writes bench.json (every figure) and bench.md (the tables).

@@ -1,7 +1,7 @@
 #pragma once
-// Our two engines in one case: the CPU reference (CpuTsdfVolume, double precision, single
+// Our two engines in one case: the CPU reference (CpuTsdfVolume + CpuProjectiveIntegrator, double precision, single
 // threaded: verified against the analytic scene, and the volume everything else is verified
-// against) and ours on the GPU (TsdfVolume: verified against the CPU reference voxel by voxel,
+// against) and ours on the GPU (TsdfVolume + ProjectiveIntegrator: verified against the CPU reference voxel by voxel,
 // timed, and timed again with block culling off).
 #include "cases.h"
 #include "common.h"

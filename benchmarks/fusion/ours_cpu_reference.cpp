@@ -1,8 +1,9 @@
-// Our CPU reference in one case (CpuTsdfVolume).
+// Our CPU reference in one case (CpuTsdfVolume + CpuProjectiveIntegrator).
 #include <string>
 #include <vector>
 
-#include "forcefield/cpu_integrator.h"
+#include "forcefield/cpu_projective_integrator.h"
+#include "forcefield/cpu_tsdf_volume.h"
 #include "ours.h"
 #include "timing.h"
 #include "verification.h"
@@ -12,7 +13,7 @@ namespace {
 
 // Fuses frame f into the CPU reference: its one integration call.
 void fuse_cpu(ff::CpuTsdfVolume& cpu, const Workload& w, size_t f) {
-  cpu.integrate(w.frames[f].depth, w.K, w.frames[f].T_W_C, w.params);
+  ff::CpuProjectiveIntegrator().integrate(cpu, w.frames[f].depth, w.K, w.frames[f].T_W_C, w.params);
 }
 
 }  // namespace

@@ -1,7 +1,8 @@
-// Ours on the GPU in one case (TsdfVolume).
+// Ours on the GPU in one case (TsdfVolume + ProjectiveIntegrator).
 #include <string>
 #include <vector>
 
+#include "forcefield/projective_integrator.h"
 #include "forcefield/tsdf_volume.h"
 #include "ours.h"
 #include "timing.h"
@@ -17,8 +18,9 @@ bool run_ours_gpu(ff::Engine& engine, const CaseRun& run, const ff::VolumeData& 
   const int V = run.verify_frames;
   progress("%s: forcefield-gpu verification (%d frames)", tag.c_str(), V);
   ff::TsdfVolume gpu(engine, config);
+  ff::ProjectiveIntegrator integrator(engine, gpu);
   // Fuses frame f: the one call every verification, warm-up and timed frame goes through.
-  auto fuse = [&](size_t f) { gpu.integrate(w.frames[f].depth, w.K, w.frames[f].T_W_C, w.params); };
+  auto fuse = [&](size_t f) { integrator.integrate(gpu, w.frames[f].depth, w.K, w.frames[f].T_W_C, w.params); };
   for (int f = 0; f + 1 < V; ++f) fuse(size_t(f));
   std::vector<float> before = V > 1 ? gpu.read_all().weight : std::vector<float>(size_t(config.voxel_count()), 0.0f);
   fuse(size_t(V - 1));
@@ -57,14 +59,14 @@ bool run_ours_gpu(ff::Engine& engine, const CaseRun& run, const ff::VolumeData& 
     std::vector<double> wall, gms;
     time_frames(tag + " forcefield-gpu", run.frames,
                 fuse,
-                [&] { return gpu.last_integration_gpu_ms(); }, wall, gms);
+                [&] { return integrator.last_integration_gpu_ms(); }, wall, gms);
     e["metrics"] =
         metrics(wall, gms, config.voxel_count(), touched, "measured: weight changes between GPU readbacks",
                 cs.device_bytes_per_touched_voxel(), run.lim);
     e["frames_timed"] = run.frames;
     {  // What the block culling buys: how it classified the last frame, and the same frames
        // with culling off (bit-identical results, IntegrationTest.BlockCulling*).
-      const auto stats = gpu.last_block_stats();
+      const auto stats = integrator.last_block_stats();
       json cull;
       if (stats.available) {
         const double blocks = to_d(stats.skipped + stats.free_space + stats.general);
@@ -76,12 +78,12 @@ bool run_ours_gpu(ff::Engine& engine, const CaseRun& run, const ff::VolumeData& 
       }
       if (!cs.compact()) {
         gpu.reset();
-        gpu.set_block_culling(false);
+        integrator.set_block_culling(false);
         std::vector<double> wall_off, gms_off;
         time_frames(tag + " forcefield-gpu, culling off", run.cpu_frames,
                     fuse,
-                    [&] { return gpu.last_integration_gpu_ms(); }, wall_off, gms_off);
-        gpu.set_block_culling(true);
+                    [&] { return integrator.last_integration_gpu_ms(); }, wall_off, gms_off);
+        integrator.set_block_culling(true);
         cull["unculled_frames_timed"] = run.cpu_frames;
         cull["unculled_ms_per_frame_wall"] = summary(wall_off);
         if (!gms_off.empty()) cull["unculled_ms_per_frame_gpu"] = summary(gms_off);

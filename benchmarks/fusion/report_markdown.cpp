@@ -220,7 +220,7 @@ std::string write_markdown(const json& r) {
   md << "## What the block culling buys\n\n"
      << "Blocks of 8³ voxels as `cull.comp` classified the last timed frame, and ours on the first "
      << r["options"]["cpu_frames"].get<int>()
-     << " frames again with culling off (`TsdfVolume::set_block_culling(false)`: every block is listed as "
+     << " frames again with culling off (`ProjectiveIntegrator::set_block_culling(false)`: every block is listed as "
         "general and every voxel takes the per-voxel path; the volume is bit-identical). Wall ms/frame, medians.\n\n";
   md << "| size | scheme | skipped | free space | general | ms/frame culled | ms/frame culling off | speed-up |\n"
      << "|---|---|---:|---:|---:|---:|---:|---:|\n";

@@ -5,7 +5,7 @@
 // (not for the CPU reference, which has no JIT or lazy state); then frames 0 … N−1, each timed
 // on its own. "wall" is host steady_clock around the engine's integrate call, submit to
 // completion (for ours: validation, the depth upload into mapped memory, record, submit, fence
-// wait). "gpu" is TsdfVolume::last_integration_gpu_ms() (timestamps around the dispatches).
+// wait). "gpu" is ProjectiveIntegrator::last_integration_gpu_ms() (timestamps around the dispatches).
 // Peers: their integrate call alone (Peer::timed_call says what it includes); their inputs
 // (kinfu's cv::Mat, Open3D's RGBDImage) are built untimed in Peer::create(), and Open3D's
 // RGBDImage construction is timed separately for the record. The peers run in the average case
