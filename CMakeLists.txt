@@ -9,7 +9,7 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "" FORCE)
 endif()
 # RelWithDebInfo (the default, and what scripts/run builds) optimises as Release does, -O3 rather
-# than CMake's -O2: the host force path's vectorised gather (engine/src/forces/force.cpp) runs
+# than CMake's -O2: the host force path's vectorised gather (engine/src/forces/evaluator.h) runs
 # ≈ 3× faster at -O3 (bench_query, 16 points, n = 15: median 250 µs at -O2, 85 µs at -O3 on the
 # 2-vCPU development VM). Floating-point results are the same (no fast-math at either level).
 string(REPLACE "-O2" "-O3" CMAKE_CXX_FLAGS_RELWITHDEBINFO "${CMAKE_CXX_FLAGS_RELWITHDEBINFO}")

@@ -5,8 +5,8 @@ target_include_directories(forcefield_core PUBLIC include)
 target_link_libraries(forcefield_core PUBLIC Eigen3::Eigen forcefield_sanitizers
                       PRIVATE forcefield_warnings)
 
-# forcefield_forces: the CPU reference of the force computation (kernels, gather, fill,
-# gradient, Ψ, wrench), double precision, no Vulkan.
+# forcefield_forces: the force computation on the CPU, double precision, no Vulkan: the literal
+# reference CpuForceQuery, and the optimised evaluator (compute_forces_cpu and the host path).
 file(GLOB FORCEFIELD_FORCES_SOURCES CONFIGURE_DEPENDS src/forces/*.cpp)
 if(FORCEFIELD_FORCES_SOURCES)
   add_library(forcefield_forces STATIC ${FORCEFIELD_FORCES_SOURCES})

@@ -104,7 +104,9 @@ struct CullPush {
 // --- force.comp -------------------------------------------------------------------------------
 // One workgroup per control point: its invocations gather the n³ neighbourhood into shared
 // memory, complete it (wavefront fill or plane fit), reduce the gradient, and invocation 0
-// writes the result. The constants mirror engine/include/forcefield/force.h.
+// writes the result. The constants mirror engine/include/forcefield/force.h; the C++ side asserts
+// each mirror equal (engine/src/gpu/force_contract.h) and, below, the std430 offset of every
+// field of ForcePush and ForceResultGpu, so a field added on one side only does not build.
 FF_CONST kForceLocalSize = 64;
 FF_CONST kForceMaxN = 15;                        // kMaxNeighbourhoodSize
 FF_CONST kForceMaxCells = 15 * 15 * 15;          // kMaxNeighbourhoodCells
@@ -114,6 +116,7 @@ FF_CONST kForceBindingPoints = 0;   // vec4 p_cp_W[] (xyz, metres)
 FF_CONST kForceBindingResults = 1;  // ForceResultGpu results[]
 FF_CONST kForceBindingKernels = 2;  // float k[kForceMaxN], dk[kForceMaxN] (eq. 11–12)
 FF_CONST kForceBindingSlabs = 3;    // voxels[] per slab (voxel_codec.glsl), kForceMaxSlabs descriptors
+// (Every binding is a storage buffer; force_contract.h's kForceBindings table says so for the host.)
 
 FF_CONST kFillNearestSource = 0;
 FF_CONST kFillMinArrival = 1;
@@ -147,7 +150,19 @@ struct ForceResultGpu {
 
 #ifdef __cplusplus
 static_assert(sizeof(ForcePush) <= 128, "push constants must fit the Vulkan minimum");
-static_assert(sizeof(ForceResultGpu) == 48, "std430 layout of ForceResultGpu");
+// std430 offsets of the force pass's structs (every member is a 16-byte vec4/uvec4); the builtin
+// is what offsetof expands to, without <cstddef> in a header GLSL also reads.
+static_assert(__builtin_offsetof(ForcePush, min_corner_voxel) == 0 && __builtin_offsetof(ForcePush, dims_planes) == 16 &&
+                  __builtin_offsetof(ForcePush, n_step_count_cells) == 32 &&
+                  __builtin_offsetof(ForcePush, clamp_distance_fill_truncated) == 48 &&
+                  __builtin_offsetof(ForcePush, params) == 64 && __builtin_offsetof(ForcePush, codec) == 80,
+              "std430 layout of ForcePush");
+static_assert(sizeof(ForcePush) == 96, "ForcePush: a field added on one side only");
+static_assert(__builtin_offsetof(ForceResultGpu, force_d) == 0 &&
+                  __builtin_offsetof(ForceResultGpu, gradient_fraction) == 16 &&
+                  __builtin_offsetof(ForceResultGpu, status_filled_count) == 32,
+              "std430 layout of ForceResultGpu");
+static_assert(sizeof(ForceResultGpu) == 48, "ForceResultGpu: a field added on one side only");
 static_assert(sizeof(IntegratePush) <= 128, "push constants must fit the Vulkan minimum");
 static_assert(sizeof(CullPush) <= 128, "push constants must fit the Vulkan minimum");
 }  // namespace forcefield::gpu

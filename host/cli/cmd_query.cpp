@@ -110,7 +110,7 @@ int cmd_query(const std::vector<std::string>& argv) {
   if (const auto v = args.get("clamp")) params.clamp = parse_force_clamp(*v);
   if (const auto v = args.get("distance")) params.distance = parse_distance_sampling(*v);
   if (const auto v = args.get("fill")) params.fill = parse_fill_rule(*v);
-  params.truncated_as_unobserved = args.has("truncated-unobserved") ? 1u : 0u;
+  params.truncated_as_unobserved = args.has("truncated-unobserved");
   validate(params);
   const Eigen::Matrix4d T_W_R = args.has("ref-pose") ? parse_pose(args.require("ref-pose")) : Eigen::Matrix4d::Identity();
   validate_pose(T_W_R);

@@ -1,12 +1,16 @@
-// The GPU force pass (shaders/force.comp) against the double-precision CPU reference
-// (engine/src/forces), on fused volumes and on exact analytic fields uploaded to the GPU.
+// The GPU force pass (shaders/force.comp) and the host path against CpuForceQuery, the literal
+// double-precision reference (forcefield/cpu_force_query.h), on fused volumes and on exact
+// analytic fields uploaded to the GPU.
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <cstdio>
 #include <limits>
 #include <random>
+#include <string>
 
+#include "force_parity.h"
+#include "forcefield/cpu_force_query.h"
 #include "forcefield/error.h"
 #include "forcefield/force.h"
 #include "forcefield/force_query.h"
@@ -22,7 +26,7 @@ using testing::small_camera;
 using testing::small_volume;
 using testing::three_views;
 
-// Float on the GPU vs double on the CPU, same volume data.
+// Float on the GPU vs the literal reference in double, same volume data.
 constexpr double kDistanceToleranceM = 2e-5;         // 0.02 mm: trilinear d in float
 constexpr double kGradientRelTolerance = 2e-3;       // ‖Δ∇C‖ / max(‖∇C‖, 1): float sums over n³ cells
 constexpr double kForceCosineTolerance = 1e-4;       // 1 − cos between GPU and CPU force directions
@@ -108,7 +112,7 @@ std::vector<ParamCase> param_cases() {
   cases.push_back({"n13_s1_arrival_near_hard", with(13, 1, FillRule::kMinArrival, DistanceSampling::kNearest, ForceClamp::kHard, 0.5)});
   cases.push_back({"n15_s1_nearest_tri_tanh", with(15, 1, FillRule::kNearestSource, DistanceSampling::kTrilinear, ForceClamp::kTanh, 0.6)});
   ForceParams trunc = with(5, 2, FillRule::kPlaneFit, DistanceSampling::kNearest, ForceClamp::kTanh, 0.3);
-  trunc.truncated_as_unobserved = 1;
+  trunc.truncated_as_unobserved = true;
   cases.push_back({"n5_s2_truncated_unobserved", trunc});
   return cases;
 }
@@ -120,12 +124,13 @@ TEST_F(ForceQueryTest, GpuMatchesCpuReferenceOnFusedVolumes) {
     TsdfVolume volume(*engine, config);
     for (const auto& T_W_C : three_views()) volume.integrate(render_depth(ts.scene, K, T_W_C, 0.1, 3.0), K, T_W_C);
     const VolumeData data = volume.read_all();
+    const CpuForceQuery reference(config, data);
     ForceQuery query(*engine, volume, ForceQueryOptions{ForceBackend::kDevice});
     EXPECT_EQ(query.backend(), ForceBackend::kDevice);
     const auto points = random_points(config, 256, 7);
     for (const auto& pc : param_cases()) {
       const auto gpu = query.compute(points, pc.params);
-      const auto cpu = compute_forces_cpu(config, data, points, pc.params);
+      const auto cpu = reference.compute(points, pc.params);
       ASSERT_EQ(gpu.size(), points.size());
       const Agreement a = compare(gpu, cpu);
       int filled = 0;
@@ -141,8 +146,9 @@ TEST_F(ForceQueryTest, GpuMatchesCpuReferenceOnFusedVolumes) {
   }
 }
 
-// The same on compact16 volumes (force_compact.comp decodes the 4-byte voxels): the reference
-// reads the same decoded values from the readback, so the tolerances are those of float32.
+// The same on compact16 volumes (force_compact.comp decodes the 4-byte voxels), on the device and
+// (on CPU devices) on the host path: the reference reads the same decoded values from the
+// readback, so the tolerances are those of float32.
 TEST_F(ForceQueryTest, GpuMatchesCpuReferenceOnCompactVolumes) {
   const Intrinsics K = small_camera();
   for (const auto& ts : analytic_scenes()) {
@@ -151,13 +157,14 @@ TEST_F(ForceQueryTest, GpuMatchesCpuReferenceOnCompactVolumes) {
     TsdfVolume volume(*engine, config);
     for (const auto& T_W_C : three_views()) volume.integrate(render_depth(ts.scene, K, T_W_C, 0.1, 3.0), K, T_W_C);
     const VolumeData data = volume.read_all();
+    const CpuForceQuery reference(config, data);
     for (const ForceBackend backend : {ForceBackend::kDevice, ForceBackend::kHost}) {
       if (backend == ForceBackend::kHost && engine->device().type != DeviceType::kCpu) continue;
       ForceQuery query(*engine, volume, ForceQueryOptions{backend});
       const auto points = random_points(config, 256, 11);
       for (const auto& pc : param_cases()) {
         const auto got = query.compute(points, pc.params);
-        const auto cpu = compute_forces_cpu(config, data, points, pc.params);
+        const auto cpu = reference.compute(points, pc.params);
         ASSERT_EQ(got.size(), points.size());
         const Agreement a = compare(got, cpu);
         EXPECT_GT(a.ok, 10) << pc.name;
@@ -219,8 +226,8 @@ TEST_F(ForceQueryTest, WrenchOfTheGpuForcesMatchesTheCpuWrench) {
   T_W_R.topLeftCorner<3, 3>() = Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 1, 0).normalized()).toRotationMatrix();
   T_W_R.topRightCorner<3, 1>() = Eigen::Vector3d(0.0, -0.02, 0.2);
   const ForceQueryResult r = query.query(points, params, T_W_R, 50.0);
-  const auto cpu_points = compute_forces_cpu(config, volume.read_all(), points, params);
-  const Wrench cpu = combine_wrench(cpu_points, points, T_W_R, 50.0);
+  const VolumeData data = volume.read_all();
+  const Wrench cpu = CpuForceQuery(config, data).query(points, params, T_W_R, 50.0).wrench;
   EXPECT_EQ(r.wrench.n_cp, cpu.n_cp);
   EXPECT_GT(r.wrench.n_cp, 0u);
   EXPECT_LE((r.wrench.force_R - cpu.force_R).norm(), 1e-3 * std::max(1.0, cpu.force_R.norm()));
@@ -275,9 +282,10 @@ TEST_F(ForceQueryTest, BadInputIsATypedErrorAndChangesNothing) {
   EXPECT_EQ(outside[0].force_W.norm(), 0.0);
 }
 
-// The host path (kHost, the default on lavapipe) runs the double-precision reference on the
-// volume's memory in place: it must give exactly what the reference gives on read_all().
-TEST_F(ForceQueryTest, HostPathEqualsTheReferenceOnTheSameVoxels) {
+// The host path (kHost, the default on lavapipe) runs the optimised evaluator on the volume's
+// memory in place: it must give exactly what compute_forces_cpu (the same evaluator) gives on
+// read_all(), and agree with the literal reference to double rounding.
+TEST_F(ForceQueryTest, HostPathIsTheOptimisedEvaluatorAndMatchesTheReference) {
   const Intrinsics K = small_camera();
   const auto ts = analytic_scenes()[2];
   const VolumeConfig config = small_volume(MergeScheme::kMinimum);
@@ -292,13 +300,17 @@ TEST_F(ForceQueryTest, HostPathEqualsTheReferenceOnTheSameVoxels) {
   EXPECT_EQ(automatic.backend(), ForceBackend::kHost);
   const auto points = random_points(config, 256, 3);
   const VolumeData data = volume.read_all();
+  const CpuForceQuery reference(config, data);
   for (const auto& pc : param_cases()) {
     const auto host = automatic.compute(points, pc.params);
-    const auto cpu = compute_forces_cpu(config, data, points, pc.params);
+    const auto optimised = compute_forces_cpu(config, data, points, pc.params);
+    const auto literal = reference.compute(points, pc.params);
     for (size_t i = 0; i < points.size(); ++i) {
-      ASSERT_EQ(host[i].status, cpu[i].status) << pc.name << " point " << i;
-      ASSERT_EQ(host[i].force_W, cpu[i].force_W) << pc.name << " point " << i;
-      ASSERT_EQ(host[i].distance_m, cpu[i].distance_m) << pc.name << " point " << i;
+      const std::string where = std::string(pc.name) + " point " + std::to_string(i);
+      ASSERT_EQ(host[i].status, optimised[i].status) << where;
+      ASSERT_EQ(host[i].force_W, optimised[i].force_W) << where;
+      ASSERT_EQ(host[i].distance_m, optimised[i].distance_m) << where;
+      ASSERT_TRUE(parity::expect_matches_literal(host[i], literal[i], pc.params, where));
     }
   }
 }

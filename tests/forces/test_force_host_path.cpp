@@ -1,12 +1,14 @@
 // The host force path (compute_forces_from_slabs, what ForceQuery runs on CPU devices) and the
-// optimised reference behind it:
+// optimised evaluator behind it (compute_forces_cpu over a VolumeData), against CpuForceQuery,
+// the literal reference (forcefield/cpu_force_query.h):
 //  * the slab loaders (float32 interleaved pairs and compact16 words, several slabs) give exactly
-//    what compute_forces_cpu gives on the same voxels, for every fill rule, both distance
-//    samplings, both Ψ shapes, both truncation modes, n = 3 … 15 and s = 1, 2;
-//  * the reference itself (separable gradient, row-summed plane fit, source-list wavefront fill)
-//    still computes the literal formulas of eq. 6–15 and §III-A.3: a direct transcription of them
-//    (Σ K·C over n³ cells, the plane fit's normal equations cell by cell, the wavefront fill with
-//    coordinates by division) agrees to rounding;
+//    what compute_forces_cpu gives on the same voxels, bit for bit, and agree with the literal
+//    reference to rounding, for every fill rule, both distance samplings, both Ψ shapes, both
+//    truncation modes, n = 3 … 15 and s = 1, 2;
+//  * the optimised evaluator (separable gradient, row-summed plane fit, source-list wavefront
+//    fill) still computes the literal formulas of eq. 6–15 and §III-A.3: CpuForceQuery's direct
+//    transcription (Σ K·C over n³ cells, the plane fit's normal equations cell by cell, the
+//    wavefront fill by brute force with coordinates by division) agrees to rounding;
 //  * the compact16 loader decodes with codec::decode_voxel16 across slab boundaries;
 //  * a reused workspace gives what a fresh one gives, and allocates nothing in steady state.
 
@@ -26,9 +28,10 @@
 #include <string>
 #include <vector>
 
-#include <Eigen/Cholesky>
 #include <Eigen/Core>
 
+#include "force_parity.h"
+#include "forcefield/cpu_force_query.h"
 #include "forcefield/error.h"
 #include "forcefield/force.h"
 #include "forcefield/voxel_codec.h"
@@ -68,19 +71,18 @@ void operator delete[](void* p, const std::nothrow_t&) noexcept { std::free(p); 
 namespace forcefield {
 namespace {
 
-// The optimised reference against the literal formulas: the same sums in another order.
-constexpr double kLiteralDistanceToleranceM = 1e-12;   // d, metres
-constexpr double kLiteralGradientTolerance = 1e-11;    // ‖Δ∇C‖, m/m (‖∇C‖ ≈ 1)
-constexpr double kLiteralPlaneFitTolerance = 1e-9;     // ‖Δ∇C‖, m/m: a 4×4 solve amplifies rounding
-constexpr double kLiteralForceCosineTolerance = 1e-12;  // 1 − cos between the force directions
-constexpr double kLiteralForceRelTolerance = 1e-9;     // |Δ|F|| / |F|
+// The optimised paths against the literal reference: the same sums in another order, within the
+// tolerances of force_parity.h (|Δd| ≤ 1e-12 m, ‖Δ∇C‖ ≤ 1e-11 m/m or 1e-9 m/m through the plane
+// fit, 1 − cos ≤ 1e-12, |Δ|F||/|F| ≤ 1e-9; status, fill flag and observed count identical).
+using parity::expect_matches_literal;
+using parity::through_plane_fit;
 
 // ---------------------------------------------------------------------------------------------
 // Test volumes: a sphere on a plane, with noise, varied weights, random holes, an unobserved
 // block (an occluded region), voxels at ±μ, and (float32 only) non-finite values with weight.
 struct TestVolume {
   VolumeConfig config;
-  VolumeData data;  // what the reference reads (for compact16: the decoded voxels)
+  VolumeData data;  // what compute_forces_cpu and CpuForceQuery read (for compact16: the decoded voxels)
 };
 
 TestVolume noisy_scene(VoxelStorage storage, uint32_t seed) {
@@ -115,7 +117,7 @@ TestVolume noisy_scene(VoxelStorage storage, uint32_t seed) {
       }
     }
   }
-  if (storage == VoxelStorage::kCompact16) {  // the reference reads what the encoding keeps
+  if (storage == VoxelStorage::kCompact16) {  // the references read what the encoding keeps
     for (size_t i = 0; i < v.data.tsdf_m.size(); ++i) {
       const uint32_t raw = codec::encode_voxel16(v.data.tsdf_m[i], v.data.weight[i], float(mu));
       codec::decode_voxel16(raw, float(mu), v.data.tsdf_m[i], v.data.weight[i]);
@@ -186,7 +188,7 @@ std::vector<ParamCase> param_cases() {
     p.fill = fill;
     p.clamp = combo & 1 ? ForceClamp::kHard : ForceClamp::kTanh;
     p.distance = combo & 2 ? DistanceSampling::kNearest : DistanceSampling::kTrilinear;
-    p.truncated_as_unobserved = combo & 4 ? 1u : 0u;
+    p.truncated_as_unobserved = (combo & 4) != 0;
     p.min_observed_fraction = combo & 4 ? 0.3 : 0.5;
     const bool wavefront = fill != FillRule::kPlaneFit;
     const int points = n <= 7 ? 120 : (wavefront && n >= 11 ? 12 : 40);
@@ -215,201 +217,17 @@ void expect_identical(const ForceResult& a, const ForceResult& b, const std::str
 }
 
 // ---------------------------------------------------------------------------------------------
-// The literal formulas, transcribed cell by cell without any reordering (this was the reference
-// before the host path was optimised): gather n³ cells, threshold, complete, Σ K·C, d, Ψ.
-namespace literal {
-
-bool usable(const VolumeConfig& c, const VolumeData& d, const ForceParams& p, int64_t i, int64_t j, int64_t k,
-            double& value) {
-  if (i < 0 || j < 0 || k < 0 || i >= c.dims[0] || j >= c.dims[1] || k >= c.dims[2]) return false;
-  const auto index = size_t(c.linear_index(i, j, k));
-  const float tsdf = d.tsdf_m[index], weight = d.weight[index];
-  if (!(weight > 0.0f) || !std::isfinite(tsdf)) return false;
-  if (p.truncated_as_unobserved &&
-      std::abs(double(tsdf)) >= c.truncation_distance_m * (1.0 - kTruncatedRelativeTolerance)) {
-    return false;
-  }
-  value = tsdf;
-  return true;
-}
-
-void wavefront(int n, double spacing, FillRule rule, std::vector<double>& v, const std::vector<uint8_t>& obs) {
-  const auto coords = [n](size_t i) {
-    return std::array<int, 3>{int(i / size_t(n * n)), int((i / size_t(n)) % size_t(n)), int(i % size_t(n))};
-  };
-  for (size_t u = 0; u < v.size(); ++u) {
-    if (obs[u]) continue;
-    const auto cu = coords(u);
-    int best_d2 = std::numeric_limits<int>::max();
-    double best_key = std::numeric_limits<double>::infinity();
-    size_t best = 0;
-    for (size_t o = 0; o < v.size(); ++o) {
-      if (!obs[o]) continue;
-      const auto co = coords(o);
-      const int d2 = (cu[0] - co[0]) * (cu[0] - co[0]) + (cu[1] - co[1]) * (cu[1] - co[1]) +
-                     (cu[2] - co[2]) * (cu[2] - co[2]);
-      if (rule == FillRule::kNearestSource) {
-        if (d2 < best_d2) best_d2 = d2, best = o;
-      } else {
-        const double key = v[o] + spacing * std::sqrt(double(d2));
-        if (key < best_key) best_key = key, best_d2 = d2, best = o;
-      }
-    }
-    v[u] = spacing * std::sqrt(double(best_d2)) + v[best];
-  }
-}
-
-struct Result {
-  ForceResult r;
-  bool plane_fit = false;  // ∇C came from the plane fit (a 4×4 solve: looser tolerance)
-};
-
-Result compute(const VolumeConfig& c, const VolumeData& d, const Eigen::Vector3d& p_W, const ForceParams& p) {
-  Result out;
-  ForceResult& r = out.r;
-  const Eigen::Vector3d u = (p_W - c.min_corner_m) / c.voxel_size_m;
-  std::array<int64_t, 3> centre{};
-  for (int a = 0; a < 3; ++a) {
-    if (!(u[a] >= 0.0 && u[a] < double(c.dims[a]))) {
-      r.status = force_status::kOutsideVolume;
-      return out;
-    }
-    centre[a] = int64_t(std::floor(u[a]));
-  }
-  const int n = p.n, h = (n - 1) / 2;
-  const size_t cells = size_t(n * n * n);
-  std::vector<double> value(cells, 0.0);
-  std::vector<uint8_t> obs(cells, 0);
-  uint32_t count = 0;
-  for (int a = 0, cell = 0; a < n; ++a) {
-    for (int b = 0; b < n; ++b) {
-      for (int cc = 0; cc < n; ++cc, ++cell) {
-        double v = 0;
-        if (usable(c, d, p, centre[0] + p.step * (a - h), centre[1] + p.step * (b - h), centre[2] + p.step * (cc - h),
-                   v)) {
-          value[size_t(cell)] = v, obs[size_t(cell)] = 1, ++count;
-        }
-      }
-    }
-  }
-  r.observed_count = count;
-  r.observed_fraction = double(count) / double(cells);
-  if (count < min_observed_cells(p)) {
-    r.status = force_status::kInsufficientlyObserved;
-    return out;
-  }
-  const double spacing = double(p.step) * c.voxel_size_m;
-  const std::vector<double> k = smoothing_kernel_1d(n, p.sigma_samples);
-  const GradientKernels K = gradient_kernels_3d(n, p.sigma_samples);
-  Eigen::Vector3d g = Eigen::Vector3d::Zero();
-  bool have_g = false;
-  if (count < cells) {
-    r.filled = 1;
-    bool fit_ok = false;
-    if (p.fill == FillRule::kPlaneFit) {
-      Eigen::Matrix4d A = Eigen::Matrix4d::Zero();
-      Eigen::Vector4d rhs = Eigen::Vector4d::Zero();
-      for (int a = 0, cell = 0; a < n; ++a) {
-        for (int b = 0; b < n; ++b) {
-          for (int cc = 0; cc < n; ++cc, ++cell) {
-            if (!obs[size_t(cell)]) continue;
-            const double w = k[size_t(a)] * k[size_t(b)] * k[size_t(cc)];
-            const Eigen::Vector4d x(1.0, a - h, b - h, cc - h);
-            A += w * x * x.transpose();
-            rhs += w * x * value[size_t(cell)];
-          }
-        }
-      }
-      // The same singularity test as the reference: a Cholesky pivot below 1e-5 of its diagonal.
-      Eigen::Matrix4d L = Eigen::Matrix4d::Zero();
-      fit_ok = true;
-      for (int j = 0; j < 4 && fit_ok; ++j) {
-        double pivot = A(j, j);
-        for (int q = 0; q < j; ++q) pivot -= L(j, q) * L(j, q);
-        if (!(pivot > kPlaneFitRelativePivot * A(j, j))) {
-          fit_ok = false;
-          break;
-        }
-        L(j, j) = std::sqrt(pivot);
-        for (int i = j + 1; i < 4; ++i) {
-          double e = A(i, j);
-          for (int q = 0; q < j; ++q) e -= L(i, q) * L(j, q);
-          L(i, j) = e / L(j, j);
-        }
-      }
-      if (fit_ok) {
-        const Eigen::Vector4d x = A.llt().solve(rhs);
-        g = x.tail<3>() / spacing;
-        have_g = true;
-        out.plane_fit = true;
-        for (int a = 0, cell = 0; a < n; ++a) {
-          for (int b = 0; b < n; ++b) {
-            for (int cc = 0; cc < n; ++cc, ++cell) {
-              if (!obs[size_t(cell)]) value[size_t(cell)] = x[0] + x[1] * (a - h) + x[2] * (b - h) + x[3] * (cc - h);
-            }
-          }
-        }
-      }
-    }
-    if (!fit_ok) {
-      wavefront(n, spacing, p.fill == FillRule::kPlaneFit ? FillRule::kNearestSource : p.fill, value, obs);
-      have_g = p.fill == FillRule::kPlaneFit;  // a singular fit: no direction
-    }
-  }
-  if (!have_g) {
-    for (size_t i = 0; i < cells; ++i) g += Eigen::Vector3d(K.x[i], K.y[i], K.z[i]) * value[i];
-    g /= spacing;
-  }
-  r.gradient_W = g;
-  double dist = value[cells / 2];
-  if (p.distance == DistanceSampling::kTrilinear) {
-    const Eigen::Vector3d t = u - Eigen::Vector3d::Constant(0.5);
-    double sum = 0.0;
-    bool ok = true;
-    for (int corner = 0; corner < 8 && ok; ++corner) {
-      double w = 1.0;
-      std::array<int64_t, 3> idx{};
-      for (int a = 0; a < 3; ++a) {
-        const int bit = (corner >> (2 - a)) & 1;
-        const double fl = std::floor(t[a]);
-        idx[a] = int64_t(fl) + bit;
-        w *= bit ? t[a] - fl : 1.0 - (t[a] - fl);
-      }
-      if (w == 0.0) continue;
-      double v = 0;
-      if (!usable(c, d, p, idx[0], idx[1], idx[2], v)) ok = false;
-      sum += w * v;
-    }
-    if (ok) {
-      dist = sum;
-    } else {
-      r.status |= force_status::kDistanceFallback;
-    }
-  }
-  r.distance_m = dist;
-  if (!(g.norm() >= kMinGradientNorm)) {
-    r.status |= force_status::kZeroGradient;
-    if (dist <= 0.0) r.status |= force_status::kInsideObject;
-    return out;
-  }
-  r.force_W = clamp_force(dist, p.clamp, p.f_max) * g.normalized();
-  r.status |= force_status::kOk;
-  if (dist <= 0.0) r.status |= force_status::kInsideObject;
-  return out;
-}
-
-}  // namespace literal
-
-// ---------------------------------------------------------------------------------------------
 
 class HostPath : public testing::TestWithParam<VoxelStorage> {};
 
-// The host path reads the slabs in place; the reference reads the same voxels from a VolumeData.
-// Both run one implementation, so they must agree bit for bit, whatever the layout.
-TEST_P(HostPath, SlabsGiveExactlyTheReferenceOnTheSameVoxels) {
+// The host path reads the slabs in place; compute_forces_cpu reads the same voxels from a
+// VolumeData. Both run one implementation, so they must agree bit for bit, whatever the layout;
+// and both agree with the literal reference to rounding.
+TEST_P(HostPath, SlabsGiveExactlyTheOptimisedEvaluatorAndMatchTheReference) {
   const TestVolume v = noisy_scene(GetParam(), 7);
   const Slabs slabs = to_slabs(v.config, v.data, 5);  // 8 slabs, the last with 2 planes
   ASSERT_EQ(slabs.pointers.size(), 8u);
+  const CpuForceQuery reference(v.config, v.data);
   ForceWorkspace workspace;  // reused across every case, as ForceQuery does
   int ok = 0, filled = 0, statuses = 0;
   for (const ParamCase& pc : param_cases()) {
@@ -417,8 +235,11 @@ TEST_P(HostPath, SlabsGiveExactlyTheReferenceOnTheSameVoxels) {
     std::vector<ForceResult> host(points.size());
     compute_forces_from_slabs(v.config, slabs.pointers, slabs.planes_per_slab, points, pc.params, host, workspace);
     const auto cpu = compute_forces_cpu(v.config, v.data, points, pc.params);
+    const auto literal = reference.compute(points, pc.params);
     for (size_t i = 0; i < points.size(); ++i) {
-      expect_identical(host[i], cpu[i], pc.name + " point " + std::to_string(i));
+      const std::string where = pc.name + " point " + std::to_string(i);
+      expect_identical(host[i], cpu[i], where);
+      ASSERT_TRUE(expect_matches_literal(host[i], literal[i], pc.params, where));
       ok += (cpu[i].status & force_status::kOk) != 0;
       filled += cpu[i].filled != 0;
       statuses |= int(cpu[i].status);
@@ -435,32 +256,19 @@ INSTANTIATE_TEST_SUITE_P(Layouts, HostPath, testing::Values(VoxelStorage::kFloat
                            return std::string(to_string(layout.param));
                          });
 
-// The optimised reference still computes the literal formulas.
-TEST(ForceReference, AgreesWithTheLiteralFormulas) {
+// The optimised evaluator still computes the literal formulas.
+TEST(OptimisedEvaluator, AgreesWithTheLiteralReference) {
   const TestVolume v = noisy_scene(VoxelStorage::kFloat32, 11);
+  const CpuForceQuery reference(v.config, v.data);
   int compared = 0, fits = 0;
   for (const ParamCase& pc : param_cases()) {
     const auto points = random_points(v.config, pc.points, uint32_t(3 * pc.points + pc.params.step));
     const auto fast = compute_forces_cpu(v.config, v.data, points, pc.params);
+    const auto literal = reference.compute(points, pc.params);
     for (size_t i = 0; i < points.size(); ++i) {
-      const literal::Result lit = literal::compute(v.config, v.data, points[i], pc.params);
-      const ForceResult& a = fast[i];
-      const ForceResult& b = lit.r;
-      const std::string where = pc.name + " point " + std::to_string(i);
-      ASSERT_EQ(a.status, b.status) << where << " |g| " << a.gradient_W.norm() << " vs " << b.gradient_W.norm();
-      ASSERT_EQ(a.filled, b.filled) << where;
-      ASSERT_EQ(a.observed_count, b.observed_count) << where;
-      EXPECT_NEAR(a.distance_m, b.distance_m, kLiteralDistanceToleranceM) << where;
-      const double g_tol = lit.plane_fit ? kLiteralPlaneFitTolerance : kLiteralGradientTolerance;
-      EXPECT_LE((a.gradient_W - b.gradient_W).norm(), g_tol) << where;
-      if (b.status & force_status::kOk) {
-        EXPECT_GE(a.force_W.normalized().dot(b.force_W.normalized()), 1.0 - kLiteralForceCosineTolerance) << where;
-        EXPECT_LE(std::abs(a.force_W.norm() - b.force_W.norm()), kLiteralForceRelTolerance * b.force_W.norm()) << where;
-      } else {
-        EXPECT_EQ(a.force_W, Eigen::Vector3d::Zero()) << where;
-      }
+      ASSERT_TRUE(expect_matches_literal(fast[i], literal[i], pc.params, pc.name + " point " + std::to_string(i)));
       ++compared;
-      fits += lit.plane_fit;
+      fits += through_plane_fit(literal[i], pc.params) && !(literal[i].status & force_status::kZeroGradient);
     }
   }
   EXPECT_GT(compared, 3000);
@@ -507,6 +315,7 @@ TEST(HostPath, Compact16LoaderDecodesEveryVoxelAcrossSlabs) {
   p.n = 3;
   p.step = 1;
   p.distance = DistanceSampling::kNearest;
+  const CpuForceQuery reference(config, decoded);  // re-encodes each decoded voxel: unchanged
   ForceWorkspace workspace;
   // Every voxel centre: d (nearest) is the decoded value itself; the 3×3×3 around (2, 3, 4) spans
   // slabs 0 and 1 and holds the unobserved voxel (3, 2, 4).
@@ -520,6 +329,7 @@ TEST(HostPath, Compact16LoaderDecodesEveryVoxelAcrossSlabs) {
         const auto index = size_t(config.linear_index(i, j, k));
         const ForceResult ref = compute_force_cpu(config, decoded, pt, p);
         expect_identical(host, ref, "voxel " + std::to_string(index));
+        expect_matches_literal(host, reference.compute(pt, p), p, "voxel " + std::to_string(index));
         const bool d_read = (host.status & (force_status::kOk | force_status::kZeroGradient)) != 0;
         if (d_read && decoded.weight[index] > 0.0f) {
           EXPECT_EQ(host.distance_m, double(decoded.tsdf_m[index])) << "voxel " << index;

@@ -1,4 +1,4 @@
-// Parameter validation, statuses (outside, inside, flat, fallback), Ψ, the batch API, layouts.
+// Parameter validation, statuses (outside, inside, flat, fallback), Ψ, the batch API.
 
 #include <gtest/gtest.h>
 
@@ -75,9 +75,6 @@ TEST(ForceParams, EachInvalidFieldIsNamed) {
   p = ForceParams{};
   p.fill = static_cast<FillRule>(3);
   expect_invalid(p, "ForceParams.fill");
-  p = ForceParams{};
-  p.truncated_as_unobserved = 2;
-  expect_invalid(p, "ForceParams.truncated_as_unobserved");
   // compute_forces_cpu validates too.
   const VolumeConfig config = test::test_config();
   const VolumeData data = test::tsdf_volume(config, [](const Eigen::Vector3d&) { return 1.0; });
@@ -252,11 +249,6 @@ TEST_F(ForceInputs, BatchEqualsSinglePointsAndIsDeterministic) {
     EXPECT_EQ(a[i].status, one.status);
   }
   EXPECT_TRUE(compute_forces_cpu(config, data, {}, ForceParams{}).empty());
-}
-
-TEST(ForceLayout, StructsHaveTheDocumentedSizes) {
-  EXPECT_EQ(sizeof(ForceResult), 80u);  // 8 doubles + 4 uint32
-  EXPECT_EQ(sizeof(ForceParams), 48u);  // 2 int32, 3 doubles, 4 uint32
 }
 
 }  // namespace

@@ -212,7 +212,7 @@ TEST(ForceScenes, TruncatedAsUnobservedExtendsTheBandThroughTheFill) {
   ForceParams p = params_ns(3, 2);
   const double d = kTestMuM - 1.5 * kTestVoxelM;
   EXPECT_NEAR(compute_force_cpu(config, data, at(d), p).gradient_W.norm(), 0.875, kUnitGradientTolerance);
-  p.truncated_as_unobserved = 1;
+  p.truncated_as_unobserved = true;
   for (FillRule rule : {FillRule::kPlaneFit, FillRule::kNearestSource, FillRule::kMinArrival}) {
     p.fill = rule;
     const ForceResult r = compute_force_cpu(config, data, at(d), p);
@@ -224,7 +224,7 @@ TEST(ForceScenes, TruncatedAsUnobservedExtendsTheBandThroughTheFill) {
   // Beyond μ (d = μ + 0.5β), n = 5, s = 1, v = 0.3: two observed layers, the plane fit
   // extrapolates both ∇C and d (the centre voxel itself is truncated).
   p = params_ns(5, 1);
-  p.truncated_as_unobserved = 1;
+  p.truncated_as_unobserved = true;
   p.min_observed_fraction = 0.3;
   const double beyond = kTestMuM + 0.5 * kTestVoxelM;
   const ForceResult r = compute_force_cpu(config, data, at(beyond), p);

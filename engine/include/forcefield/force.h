@@ -1,9 +1,12 @@
 #pragma once
-// Double-precision CPU reference of the force computation of Bien et al. 2024: the neighbourhood
+// The force computation of Bien et al. 2024 on the CPU, in double precision: the neighbourhood
 // gather with step s and the wavefront fill (§III-A.3), the Gaussian derivative kernels and the
 // force vector (§III-B, eq. 6–15), and the wrench of several control points (§III-C, eq. 16–18).
-// A GLSL compute shader mirrors it: every struct here is plain numbers with a fixed size, and
-// docs/forces.md states each reading of the paper, the defaults and the layouts.
+// This header holds the parameters, results and building blocks, and the optimised evaluator
+// (compute_forces_cpu, compute_forces_from_slabs: ForceQuery's host path). The literal reference
+// that every path is tested against is CpuForceQuery (forcefield/cpu_force_query.h); the GPU
+// pass is ForceQuery (shaders/force.comp), whose layouts live in shaders/shared_types.h, not
+// here. docs/forces.md states each reading of the paper and the defaults.
 //
 // Frames: W = world (the TSDF's frame), R = the reference frame of the wrench (robot root or end
 // effector), given as T_W_R. Units: metres for positions and distances, the TSDF gradient ∇C is
@@ -69,8 +72,7 @@ enum class FillRule : uint32_t {
   kPlaneFit = 2,
 };
 
-/// Parameters of the force computation. Field order is the layout the GPU mirrors (see
-/// docs/forces.md); validate() names the offending field.
+/// Parameters of the force computation; validate() names the offending field.
 struct ForceParams {
   int32_t n = 3;                     // neighbourhood and kernel size (odd, 3 … kMaxNeighbourhoodSize)
   int32_t step = 2;                  // s: read every s-th voxel (≥ 1); the paper uses 2
@@ -80,19 +82,14 @@ struct ForceParams {
   ForceClamp clamp = ForceClamp::kTanh;
   DistanceSampling distance = DistanceSampling::kTrilinear;
   FillRule fill = FillRule::kPlaneFit;
-  uint32_t truncated_as_unobserved = 0;  // 1: cells at ±μ are treated as unobserved (and filled)
+  bool truncated_as_unobserved = false;  // cells at ±μ are treated as unobserved (and filled)
 };
-
-static_assert(sizeof(ForceParams) == 48 && offsetof(ForceParams, sigma_samples) == 8 &&
-                  offsetof(ForceParams, clamp) == 32,
-              "ForceParams layout is mirrored by the GPU (docs/forces.md)");
 
 /// σ that puts the kernel's support [−n/2, n/2] (n unit-wide samples) at ±3σ: σ = n / 6.
 constexpr double default_sigma_samples(int n) { return static_cast<double>(n) / 6.0; }
 
 /// Throws Error{kInvalidArgument} naming the field: n even, < 3 or > kMaxNeighbourhoodSize;
-/// step < 1; σ, v, F_max not finite or out of range; an enum value outside its enum;
-/// truncated_as_unobserved not 0/1.
+/// step < 1; σ, v, F_max not finite or out of range; an enum value outside its enum.
 void validate(const ForceParams& params);
 
 /// Observed cells needed for the force: ceil(v · n³) (the integer the GPU compares against).
@@ -116,8 +113,7 @@ ForceClamp parse_force_clamp(std::string_view name);        // "hard" | "tanh"
 DistanceSampling parse_distance_sampling(std::string_view name);  // "trilinear" | "nearest"
 FillRule parse_fill_rule(std::string_view name);            // "nearest" | "arrival" | "plane"
 
-/// Result for one control point. Fixed size (80 bytes); the GPU mirrors it as
-/// vec4 (force, d), vec4 (gradient, observed_fraction), uvec4 (status, filled, observed_count, 0).
+/// Result for one control point.
 struct ForceResult {
   Eigen::Vector3d force_W = Eigen::Vector3d::Zero();     // F of eq. 6, world axes, 1/m
   double distance_m = 0.0;                               // d at p (after the fill), metres
@@ -127,12 +123,7 @@ struct ForceResult {
   uint32_t status = 0;                                   // force_status bits
   uint32_t filled = 0;                                   // 1 when missing cells were completed
   uint32_t observed_count = 0;                           // observed cells before the fill
-  uint32_t reserved = 0;
 };
-
-static_assert(sizeof(ForceResult) == 80 && offsetof(ForceResult, distance_m) == 24 &&
-                  offsetof(ForceResult, gradient_W) == 32 && offsetof(ForceResult, status) == 64,
-              "ForceResult layout is mirrored by the GPU (docs/forces.md)");
 
 /// eq. 11: smoothing kernel k_j = G(j) / Σ_i G(i), j = −(n−1)/2 … (n−1)/2; sums to 1.
 std::vector<double> smoothing_kernel_1d(int n, double sigma_samples);
@@ -163,11 +154,14 @@ double clamp_force(double d_m, ForceClamp shape, double f_max);
 void wavefront_fill(int n, double spacing_m, FillRule rule, std::span<double> values_m,
                     std::span<const uint8_t> observed);
 
-/// Force at one control point p_cp_W (world, metres). See compute_forces_cpu.
+/// Force at one control point p_cp_W (world, metres) by the optimised evaluator. See
+/// compute_forces_cpu.
 ForceResult compute_force_cpu(const VolumeConfig& config, const VolumeData& data,
                               const Eigen::Vector3d& p_cp_W, const ForceParams& params);
 
-/// Forces at up to kMaxControlPoints control points. `data` must cover the whole volume (origin 0,
+/// The optimised evaluator: forces at up to kMaxControlPoints control points, reading a VolumeData
+/// (the same code as compute_forces_from_slabs, bit for bit; agrees with CpuForceQuery, the literal
+/// reference, to double rounding). `data` must cover the whole volume (origin 0,
 /// dims = config.dims, tsdf and weight of voxel_count() entries). Throws Error{kInvalidArgument}
 /// for bad params, config or data, a non-finite control point (naming its index) or too many
 /// points; a point outside the volume is a status, not an error.
@@ -200,7 +194,7 @@ class ForceWorkspace {
 /// kFloat32 = interleaved (tsdf_m, weight) floats, kCompact16 = one uint32 decoded by
 /// codec::decode_voxel16. This is the host path of ForceQuery on devices whose volume memory the
 /// host can read. It gives exactly what compute_forces_cpu gives on the decoded voxels
-/// (read_all()): both run the same double-precision code. Writes out[i] for every point
+/// (read_all()): both run the same double-precision evaluator. Writes out[i] for every point
 /// (out.size() must equal p_cp_W.size()); validates like compute_forces_cpu.
 void compute_forces_from_slabs(const VolumeConfig& config, std::span<const void* const> slabs,
                                int64_t planes_per_slab, std::span<const Eigen::Vector3d> p_cp_W,

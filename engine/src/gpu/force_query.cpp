@@ -5,9 +5,11 @@
 #include <cmath>
 #include <cstring>
 #include <string>
+#include <vector>
 
 #include "forcefield/camera.h"
 #include "forcefield/error.h"
+#include "gpu/force_contract.h"
 #include "gpu/tsdf_volume_impl.h"
 #include "shaders/force.spv.h"
 #include "shaders/force_compact.spv.h"
@@ -16,19 +18,52 @@
 namespace forcefield {
 namespace {
 
-static_assert(gpu::kForceMaxN == kMaxNeighbourhoodSize, "shader and CPU neighbourhood bounds differ");
-static_assert(gpu::kForceMaxSlabs == kMaxVolumeSlabs, "shader and volume slab bounds differ");
-static_assert(gpu::kStatusOk == force_status::kOk && gpu::kStatusOutsideVolume == force_status::kOutsideVolume &&
-                  gpu::kStatusInsufficientlyObserved == force_status::kInsufficientlyObserved &&
-                  gpu::kStatusInsideObject == force_status::kInsideObject &&
-                  gpu::kStatusZeroGradient == force_status::kZeroGradient &&
-                  gpu::kStatusDistanceFallback == force_status::kDistanceFallback,
-              "status bits differ between shader and CPU");
-
 // Shared memory of force.comp: cell values, the observed mask, the reduction scratch and a count.
 constexpr uint64_t kForceSharedBytes =
     gpu::kForceMaxCells * 4 + gpu::kForceMaskWords * 4 + gpu::kForceLocalSize * 16 + 4;
-constexpr uint32_t kForceStorageBuffers = 3 + gpu::kForceMaxSlabs;
+constexpr uint32_t kForceStorageBuffers = gpu::force_descriptor_count(vk::DescriptorType::eStorageBuffer);
+
+// The pool sizes of one descriptor set of the force pipeline: one entry per descriptor type in
+// gpu::kForceBindings.
+std::vector<vk::DescriptorPoolSize> force_pool_sizes() {
+  std::vector<vk::DescriptorPoolSize> sizes;
+  for (const gpu::ForceBinding& b : gpu::kForceBindings) {
+    const auto same = [&](const vk::DescriptorPoolSize& s) { return s.type == b.type; };
+    if (std::none_of(sizes.begin(), sizes.end(), same)) {
+      sizes.emplace_back(b.type, gpu::force_descriptor_count(b.type));
+    }
+  }
+  return sizes;
+}
+
+// ForceParams and the volume's geometry → the push constants of force.comp (floats for the GPU).
+gpu::ForcePush pack_push(const VolumeConfig& config, int64_t planes_per_slab, size_t points, const ForceParams& params) {
+  gpu::ForcePush push{};
+  push.min_corner_voxel = {float(config.min_corner_m.x()), float(config.min_corner_m.y()),
+                           float(config.min_corner_m.z()), float(config.voxel_size_m)};
+  push.dims_planes = {uint32_t(config.dims[0]), uint32_t(config.dims[1]), uint32_t(config.dims[2]),
+                      uint32_t(planes_per_slab)};
+  push.n_step_count_cells = {uint32_t(params.n), uint32_t(params.step), uint32_t(points), min_observed_cells(params)};
+  push.clamp_distance_fill_truncated = {uint32_t(params.clamp), uint32_t(params.distance), uint32_t(params.fill),
+                                        params.truncated_as_unobserved ? 1u : 0u};
+  push.params = {float(params.f_max), float(config.truncation_distance_m * (1.0 - kTruncatedRelativeTolerance)),
+                 float(kMinGradientNorm), float(kPlaneFitRelativePivot)};
+  push.codec = {float(config.truncation_distance_m), 0.0f, 0.0f, 0.0f};  // μ: the compact16 decode's scale
+  return push;
+}
+
+// One result as force.comp wrote it → the public (double) result.
+ForceResult unpack_result(const gpu::ForceResultGpu& g) {
+  ForceResult r;
+  r.force_W = Eigen::Vector3d(g.force_d.x, g.force_d.y, g.force_d.z);
+  r.distance_m = g.force_d.w;
+  r.gradient_W = Eigen::Vector3d(g.gradient_fraction.x, g.gradient_fraction.y, g.gradient_fraction.z);
+  r.observed_fraction = g.gradient_fraction.w;
+  r.status = g.status_filled_count.x;
+  r.filled = g.status_filled_count.y;
+  r.observed_count = g.status_filled_count.z;
+  return r;
+}
 
 }  // namespace
 
@@ -51,7 +86,7 @@ struct ForceQuery::Impl {
         pipeline(e,
                  storage == VoxelStorage::kCompact16 ? std::span<const uint32_t>(force_compact_spv)
                                                      : std::span<const uint32_t>(force_spv),
-                 std::array<uint32_t, 4>{1, 1, 1, gpu::kForceMaxSlabs}, sizeof(gpu::ForcePush)),
+                 gpu::kForceBindingCounts, sizeof(gpu::ForcePush), gpu::kForceBindingTypes),
         points(e, kMaxControlPoints * 16, vk::BufferUsageFlagBits::eStorageBuffer, vk_detail::MemoryUse::kHostVisible),
         results(e, kMaxControlPoints * sizeof(gpu::ForceResultGpu), vk::BufferUsageFlagBits::eStorageBuffer,
                 vk_detail::MemoryUse::kHostVisible),
@@ -59,9 +94,9 @@ struct ForceQuery::Impl {
                 vk_detail::MemoryUse::kHostVisible),
         commands(e) {
     vk_detail::vk_call("create force pass descriptors", [&] {
-      const vk::DescriptorPoolSize size(vk::DescriptorType::eStorageBuffer, kForceStorageBuffers);
+      const std::vector<vk::DescriptorPoolSize> sizes = force_pool_sizes();
       pool = vk::raii::DescriptorPool(
-          e.device, vk::DescriptorPoolCreateInfo(vk::DescriptorPoolCreateFlagBits::eFreeDescriptorSet, 1, size));
+          e.device, vk::DescriptorPoolCreateInfo(vk::DescriptorPoolCreateFlagBits::eFreeDescriptorSet, 1, sizes));
       const vk::DescriptorSetLayout layout = *pipeline.set_layout();
       set = std::move(vk::raii::DescriptorSets(e.device, vk::DescriptorSetAllocateInfo(*pool, layout))[0]);
       const vk::DescriptorBufferInfo p(*points.buffer(), 0, VK_WHOLE_SIZE);
@@ -73,11 +108,15 @@ struct ForceQuery::Impl {
         const auto& buffer = volume.slabs[s < volume.slabs.size() ? s : 0].buffer();
         slabs.emplace_back(*buffer, 0, VK_WHOLE_SIZE);
       }
+      using gpu::force_binding_type;
       const std::array writes{
-          vk::WriteDescriptorSet(*set, gpu::kForceBindingPoints, 0, vk::DescriptorType::eStorageBuffer, {}, p),
-          vk::WriteDescriptorSet(*set, gpu::kForceBindingResults, 0, vk::DescriptorType::eStorageBuffer, {}, r),
-          vk::WriteDescriptorSet(*set, gpu::kForceBindingKernels, 0, vk::DescriptorType::eStorageBuffer, {}, k),
-          vk::WriteDescriptorSet(*set, gpu::kForceBindingSlabs, 0, vk::DescriptorType::eStorageBuffer, {}, slabs)};
+          vk::WriteDescriptorSet(*set, gpu::kForceBindingPoints, 0, force_binding_type(gpu::kForceBindingPoints), {}, p),
+          vk::WriteDescriptorSet(*set, gpu::kForceBindingResults, 0, force_binding_type(gpu::kForceBindingResults), {},
+                                 r),
+          vk::WriteDescriptorSet(*set, gpu::kForceBindingKernels, 0, force_binding_type(gpu::kForceBindingKernels), {},
+                                 k),
+          vk::WriteDescriptorSet(*set, gpu::kForceBindingSlabs, 0, force_binding_type(gpu::kForceBindingSlabs), {},
+                                 slabs)};
       e.device.updateDescriptorSets(writes, {});
       if (e.info.limits.timestamps) {
         timestamps = vk::raii::QueryPool(e.device, vk::QueryPoolCreateInfo({}, vk::QueryType::eTimestamp, 2));
@@ -185,18 +224,7 @@ void ForceQuery::compute(std::span<const Eigen::Vector3d> p_cp_W, const ForcePar
     impl.kernels_valid = true;
   }
 
-  gpu::ForcePush push{};
-  push.min_corner_voxel = {float(config.min_corner_m.x()), float(config.min_corner_m.y()),
-                           float(config.min_corner_m.z()), float(config.voxel_size_m)};
-  push.dims_planes = {uint32_t(config.dims[0]), uint32_t(config.dims[1]), uint32_t(config.dims[2]),
-                      uint32_t(volume_.layout().planes_per_slab)};
-  push.n_step_count_cells = {uint32_t(params.n), uint32_t(params.step), uint32_t(p_cp_W.size()),
-                             min_observed_cells(params)};
-  push.clamp_distance_fill_truncated = {uint32_t(params.clamp), uint32_t(params.distance), uint32_t(params.fill),
-                                        params.truncated_as_unobserved};
-  push.params = {float(params.f_max), float(config.truncation_distance_m * (1.0 - kTruncatedRelativeTolerance)),
-                 float(kMinGradientNorm), float(kPlaneFitRelativePivot)};
-  push.codec = {float(config.truncation_distance_m), 0.0f, 0.0f, 0.0f};  // μ: the compact16 decode's scale
+  const gpu::ForcePush push = pack_push(config, volume_.layout().planes_per_slab, p_cp_W.size(), params);
 
   impl.commands.run([&](const vk::raii::CommandBuffer& cmd) {
     // Integration/clear writes of the volume and host writes of points → this pass's reads.
@@ -225,17 +253,7 @@ void ForceQuery::compute(std::span<const Eigen::Vector3d> p_cp_W, const ForcePar
   }
 
   const auto* gpu_results = static_cast<const gpu::ForceResultGpu*>(impl.results.mapped());
-  for (size_t i = 0; i < out.size(); ++i) {
-    const gpu::ForceResultGpu& g = gpu_results[i];
-    out[i] = ForceResult{};
-    out[i].force_W = Eigen::Vector3d(g.force_d.x, g.force_d.y, g.force_d.z);
-    out[i].distance_m = g.force_d.w;
-    out[i].gradient_W = Eigen::Vector3d(g.gradient_fraction.x, g.gradient_fraction.y, g.gradient_fraction.z);
-    out[i].observed_fraction = g.gradient_fraction.w;
-    out[i].status = g.status_filled_count.x;
-    out[i].filled = g.status_filled_count.y;
-    out[i].observed_count = g.status_filled_count.z;
-  }
+  for (size_t i = 0; i < out.size(); ++i) out[i] = unpack_result(gpu_results[i]);
 }
 
 ForceQueryResult ForceQuery::query(std::span<const Eigen::Vector3d> p_cp_W, const ForceParams& params,

@@ -1,0 +1,142 @@
+#pragma once
+// Private: where the optimised evaluator's voxels come from. A Source hides the storage:
+//   Source::Plane plane(i)                                  the x-plane i (bounds checked by the caller)
+//   void read(const Plane&, v, tsdf_m, weight)              voxel v = j·nz + k of that plane
+//   template <int N> void load4(plane, v, s, c0, t, w)      cells c0 … c0 + 3 of a row of N cells
+//                                                           from voxel v on, s apart (clamped to
+//                                                           the last cell), as tsdf and weight vectors
+// Three sources: a VolumeData covering the volume (compute_forces_cpu) and the slabs of a volume
+// in host-visible memory in either VoxelStorage (compute_forces_from_slabs, ForceQuery's host
+// path). Plus the usable-voxel test every source's values go through.
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <cstring>
+#include <limits>
+#include <span>
+
+#include "forcefield/voxel_codec.h"
+#include "row_sums.h"
+
+namespace forcefield::forces_detail {
+
+// The generic four-cell load: one read() per cell.
+template <int N, typename Source>
+inline void load4_by_read(const Source& src, const typename Source::Plane& plane, int64_t v, int64_t s, int c0,
+                          v4f& t, v4f& w) {
+  for (int l = 0; l < 4; ++l) {
+    float tsdf_m, weight;
+    src.read(plane, v + std::min(c0 + l, N - 1) * s, tsdf_m, weight);
+    t[l] = tsdf_m;
+    w[l] = weight;
+  }
+}
+
+// Reads voxels of a VolumeData that covers the whole volume.
+struct VolumeDataSource {
+  const float* tsdf_m;
+  const float* weight;
+  int64_t plane_voxels;
+  struct Plane {
+    const float* tsdf_m;
+    const float* weight;
+  };
+  Plane plane(int64_t i) const { return {tsdf_m + i * plane_voxels, weight + i * plane_voxels}; }
+  static void read(const Plane& p, int64_t v, float& tsdf, float& w) {
+    tsdf = p.tsdf_m[v];
+    w = p.weight[v];
+  }
+  template <int N>
+  void load4(const Plane& plane, int64_t v, int64_t s, int c0, v4f& t, v4f& w) const {
+    load4_by_read<N>(*this, plane, v, s, c0, t, w);
+  }
+};
+
+// VoxelStorage::kFloat32: interleaved (tsdf_m, weight) floats.
+struct Float32Voxels {
+  static constexpr int64_t kBytes = 2 * sizeof(float);
+  static void load(const std::byte* p, float& tsdf, float& w) {
+    std::memcpy(&tsdf, p, sizeof(float));
+    std::memcpy(&w, p + sizeof(float), sizeof(float));
+  }
+  // Interleaved pairs: two 8-byte loads per half, then split tsdf and weight lanes.
+  template <int N>
+  static void load4(const std::byte* base, int64_t v, int64_t s, int c0, v4f& t, v4f& w) {
+    double lo[2], hi[2];  // bit containers for (tsdf, weight) pairs
+    std::memcpy(&lo[0], base + (v + std::min(c0 + 0, N - 1) * s) * 8, 8);
+    std::memcpy(&lo[1], base + (v + std::min(c0 + 1, N - 1) * s) * 8, 8);
+    std::memcpy(&hi[0], base + (v + std::min(c0 + 2, N - 1) * s) * 8, 8);
+    std::memcpy(&hi[1], base + (v + std::min(c0 + 3, N - 1) * s) * 8, 8);
+    v4f a, b;
+    std::memcpy(&a, lo, sizeof a);
+    std::memcpy(&b, hi, sizeof b);
+    t = __builtin_shufflevector(a, b, 0, 2, 4, 6);
+    w = __builtin_shufflevector(a, b, 1, 3, 5, 7);
+  }
+};
+
+// VoxelStorage::kCompact16: one uint32 per voxel (forcefield/voxel_codec.h).
+struct Compact16Voxels {
+  static constexpr int64_t kBytes = sizeof(uint32_t);
+  float mu_m;
+  float scale;  // mu_m / 32767 in float, as decode_tsdf16 computes it
+  explicit Compact16Voxels(float mu) : mu_m(mu), scale(mu / codec::kSnorm16Max) {}
+  void load(const std::byte* p, float& tsdf, float& w) const {
+    uint32_t raw;
+    std::memcpy(&raw, p, sizeof raw);
+    codec::decode_voxel16(raw, mu_m, tsdf, w);
+  }
+  // codec::decode_voxel16 on four words at once, the same integer and float steps; an
+  // unobserved voxel's tsdf is not set to μ here (its weight 0 makes it unusable anyway).
+  template <int N>
+  void load4(const std::byte* base, int64_t v, int64_t s, int c0, v4f& t, v4f& w) const {
+    v4u raw;
+    for (int l = 0; l < 4; ++l) std::memcpy(&raw[l], base + (v + std::min(c0 + l, N - 1) * s) * 4, 4);
+    const v4u h = raw >> 16;
+    const v4u weight_bits = ((h + (112u << 10)) << 13) & (v4u)(h != 0u);
+    std::memcpy(&w, &weight_bits, sizeof w);
+    const v4i q = (v4i)(raw << 16) >> 16;  // the low half, sign-extended
+    t = __builtin_convertvector(q, v4f) * scale;
+  }
+};
+
+// Reads voxels straight from the slabs of a volume in host-visible memory, through one of the
+// voxel loaders above: the only place that knows the layout.
+template <typename Voxels>
+struct SlabSource {
+  std::span<const void* const> slabs;
+  int64_t planes_per_slab;
+  int64_t plane_voxels;
+  Voxels voxels;
+  struct Plane {
+    const std::byte* base;
+  };
+  Plane plane(int64_t i) const {
+    const int64_t slab = i / planes_per_slab;  // once per plane, not per voxel
+    const auto* base = static_cast<const std::byte*>(slabs[static_cast<size_t>(slab)]);
+    return {base + (i - slab * planes_per_slab) * plane_voxels * Voxels::kBytes};
+  }
+  void read(const Plane& p, int64_t v, float& tsdf, float& w) const { voxels.load(p.base + v * Voxels::kBytes, tsdf, w); }
+  template <int N>
+  void load4(const Plane& p, int64_t v, int64_t s, int c0, v4f& t, v4f& w) const {
+    voxels.template load4<N>(p.base, v, s, c0, t, w);
+  }
+};
+
+// A voxel's value is usable when it was observed (weight > 0) with a finite tsdf and, if asked,
+// is not truncated at ±μ (|tsdf| ≥ μ(1 − kTruncatedRelativeTolerance) in double). In float this
+// is exactly weight > 0 && |tsdf| < limit, with limit = +∞ (rejects ∞ and NaN) or the smallest
+// float ≥ the double threshold (so the comparison agrees with the double one for every float).
+inline float usable_limit(double truncated_at_m, bool truncated_unobserved) {
+  if (!truncated_unobserved) return std::numeric_limits<float>::infinity();
+  float limit = static_cast<float>(truncated_at_m);
+  if (double(limit) < truncated_at_m) limit = std::nextafter(limit, std::numeric_limits<float>::infinity());
+  return limit;
+}
+
+inline bool usable_voxel(float tsdf_m, float weight, float limit) {
+  return (weight > 0.0f) & (std::abs(tsdf_m) < limit);
+}
+
+}  // namespace forcefield::forces_detail
