@@ -20,7 +20,7 @@ enum class BlockClass : uint32_t {
   kGeneral = 2,  // every voxel takes the per-voxel projection
 };
 
-/// Blocks along each axis of a volume of `dims` voxels, and their count.
+/// Blocks along an axis of dims_voxels voxels (the last one may be cut short by the volume edge).
 inline int64_t blocks_along(int64_t dims_voxels) { return (dims_voxels + kBlockEdgeVoxels - 1) / kBlockEdgeVoxels; }
 
 }  // namespace forcefield
