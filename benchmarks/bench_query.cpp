@@ -141,12 +141,7 @@ int main(int argc, char** argv) {
     cylinder.radius_m = 0.025;
     cylinder.height_m = 0.10;
     const ff::Scene scene({ff::Solid(table), ff::Solid(cylinder)});
-    ff::Intrinsics K;
-    K.width = 640;
-    K.height = 480;
-    K.fx = K.fy = 615.0;
-    K.cx = 319.5;
-    K.cy = 239.5;
+    const ff::Intrinsics K = ff::pinhole(615.0, 615.0, 319.5, 239.5, 640, 480);
     const auto poses = ff::orbit_trajectory({0, 0, 0.05}, 0.45, 0.30, -165, -15, kFrames);
     std::vector<ff::DepthImage> frames;
     for (size_t f = 0; f < poses.size(); ++f) {

@@ -224,7 +224,7 @@ class Open3dPeer final : public Peer {
           float& z = d[static_cast<size_t>(v) * static_cast<size_t>(w_.K.width) + static_cast<size_t>(u)];
           if (z <= 0) continue;
           ++valid_pixels_;
-          const Eigen::Vector3d p_C((u - w_.K.cx) / w_.K.fx * z, (v - w_.K.cy) / w_.K.fy * z, z);
+          const Eigen::Vector3d p_C = ff::unproject(w_.K, u, v, z);
           const Eigen::Vector3d p_W = fr.T_W_C.topLeftCorner<3, 3>() * p_C + fr.T_W_C.topRightCorner<3, 1>();
           if ((p_W.array() < lo.array()).any() || (p_W.array() > hi.array()).any()) {
             z = 0;

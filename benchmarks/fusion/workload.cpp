@@ -27,11 +27,8 @@ ff::Scene make_scene() {
 Workload make_workload(int frames) {
   Workload w;
   w.scene = make_scene();
-  w.K.width = workload::kWidth_px;
-  w.K.height = workload::kHeight_px;
-  w.K.fx = w.K.fy = workload::kFocal_px;
-  w.K.cx = workload::kCx_px;
-  w.K.cy = workload::kCy_px;
+  w.K = ff::pinhole(workload::kFocal_px, workload::kFocal_px, workload::kCx_px, workload::kCy_px, workload::kWidth_px,
+                    workload::kHeight_px);
   w.params = ff::IntegrationParams{workload::kMinDepth_m, workload::kMaxDepth_m};
   const Eigen::Vector3d center(workload::kOrbitCenter_m[0], workload::kOrbitCenter_m[1], workload::kOrbitCenter_m[2]);
   const double end_deg = workload::kOrbitStartAzimuth_deg + workload::kOrbitStepAzimuth_deg * (frames - 1);

@@ -14,16 +14,7 @@ namespace {
 
 using Eigen::Vector3d;
 
-Intrinsics small_camera() {
-  Intrinsics K;
-  K.width = 160;
-  K.height = 120;
-  K.fx = 150;
-  K.fy = 140;
-  K.cx = 79.5;
-  K.cy = 61.0;
-  return K;
-}
+Intrinsics small_camera() { return pinhole(150, 140, 79.5, 61.0, 160, 120); }
 
 // A floor plane z = 0 and a sphere on it; the z-depth through each pixel centre is computed
 // here independently (unit ray, textbook ray–plane and ray–sphere formulas) and compared.
@@ -94,7 +85,7 @@ TEST(SceneRender, BoxAndCylinderPixelsBackProjectOntoTheSurface) {
       const double z = depth.at(u, v);
       if (z == 0) continue;
       ++valid;
-      const Vector3d p_C((u - K.cx) / K.fx * z, (v - K.cy) / K.fy * z, z);
+      const Vector3d p_C = unproject(K, u, v, z);
       const Vector3d p_W = T_W_C.topLeftCorner<3, 3>() * p_C + T_W_C.topRightCorner<3, 1>();
       EXPECT_NEAR(scene.signed_distance(p_W), 0.0, 1e-6) << u << "," << v;
     }
@@ -121,12 +112,7 @@ TEST(SceneRender, VgaWithFourSolidsIsFast) {
   scene.add(Box{{-0.1, 0.1, 0.05}, {0.15, 0.1, 0.1}, Eigen::Matrix3d::Identity()});
   scene.add(Sphere{{0.1, 0.1, 0.06}, 0.06});
   scene.add(Cylinder{{0.12, -0.05, 0}, {0, 0, 1}, 0.025, 0.1});
-  Intrinsics K;
-  K.width = 640;
-  K.height = 480;
-  K.fx = K.fy = 600;
-  K.cx = 319.5;
-  K.cy = 239.5;
+  const Intrinsics K = pinhole(600, 600, 319.5, 239.5, 640, 480);
   const Eigen::Matrix4d T_W_C = look_at_T_W_C({0.4, 0.3, 0.5}, {0, 0, 0.05}, {0, 0, 1});
   render_depth(scene, K, T_W_C, 0.1, 3.0);  // warm-up
   const auto t0 = std::chrono::steady_clock::now();
@@ -149,7 +135,7 @@ void expect_rigid(const Eigen::Matrix4d& T) {
 
 Eigen::Vector2d project(const Intrinsics& K, const Eigen::Matrix4d& T_W_C, const Vector3d& p_W) {
   const Vector3d p_C = T_W_C.topLeftCorner<3, 3>().transpose() * (p_W - T_W_C.topRightCorner<3, 1>());
-  return {K.fx * p_C.x() / p_C.z() + K.cx, K.fy * p_C.y() / p_C.z() + K.cy};
+  return forcefield::project(K, p_C);
 }
 
 TEST(SceneTrajectory, LookAtIsRigidAndCentresTheTarget) {
