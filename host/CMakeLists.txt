@@ -7,6 +7,10 @@ function(forcefield_host_lib name dir)
   target_link_libraries(${name} PUBLIC forcefield_core nlohmann_json::nlohmann_json
                         ${OpenCV_LIBS} PRIVATE forcefield_warnings)
 endfunction()
+# The progress printer and clock of the command line and the demo (standard library only).
+add_library(forcefield_util STATIC util/progress.cpp)
+target_include_directories(forcefield_util PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(forcefield_util PUBLIC forcefield_sanitizers PRIVATE forcefield_warnings)
 forcefield_host_lib(forcefield_io dataset)
 forcefield_host_lib(forcefield_scene scene)
 forcefield_host_lib(forcefield_figures figures)
@@ -15,11 +19,12 @@ forcefield_host_lib(forcefield_control control)
 target_link_libraries(forcefield_control PUBLIC forcefield_scene)
 # The paper's experiment (forcefield demo): uses the GPU engine and every host library.
 forcefield_host_lib(forcefield_demo demo)
-target_link_libraries(forcefield_demo PUBLIC forcefield_engine forcefield_io forcefield_scene forcefield_figures)
+target_link_libraries(forcefield_demo PUBLIC forcefield_engine forcefield_io forcefield_scene forcefield_figures
+                      forcefield_util)
 
 add_library(forcefield_host INTERFACE)
 target_link_libraries(forcefield_host INTERFACE forcefield_io forcefield_scene forcefield_figures forcefield_demo
-                      forcefield_control)
+                      forcefield_control forcefield_util)
 
 file(GLOB FORCEFIELD_CLI_SOURCES CONFIGURE_DEPENDS cli/*.cpp)
 add_executable(forcefield ${FORCEFIELD_CLI_SOURCES})

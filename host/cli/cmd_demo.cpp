@@ -1,13 +1,16 @@
 // forcefield demo: the main job — the paper's merging-scheme experiment (§IV-A, Fig. 2, Fig. 3)
-// in simulation. The experiment itself lives in host/demo/experiment.h; this file parses the
-// options, creates the engine and prints the summary.
+// in simulation. The experiment itself lives in host/demo/experiment.h, its findings in
+// host/demo/findings.h and the writers in host/demo/report.h; this file parses the options,
+// creates the engine, runs the experiment, writes its outputs and prints the summary.
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 
 #include "cli/commands.h"
-#include "cli/volume_options.h"
+#include "cli/engine_options.h"
 #include "demo/experiment.h"
+#include "demo/findings.h"
+#include "demo/report.h"
 #include "forcefield/error.h"
 
 namespace forcefield::cli {
@@ -28,8 +31,7 @@ int cmd_demo(const std::vector<std::string>& argv) {
   args.flag("no-volumes", "do not write each volume to DIR/volumes/<scheme>/ (1 GiB each at 512^3, 8 GiB in all)");
   args.option("storage", "LAYOUT", "float32 (default) | compact16: the volumes' device layout (4 B/voxel compact)");
   args.flag("no-datasets", "do not write the rendered datasets DIR/dataset and DIR/dataset_twin");
-  args.option("device", "SUBSTRING", "use the Vulkan device whose name contains SUBSTRING (or FORCEFIELD_DEVICE)");
-  args.flag("validate", "enable the Khronos validation layer (or FORCEFIELD_VALIDATION=1)");
+  add_engine_options(args);
   if (!args.parse(argv)) return 0;
 
   demo::DemoOptions options;
@@ -50,7 +52,8 @@ int cmd_demo(const std::vector<std::string>& argv) {
   }
 
   Engine engine(engine_options_from(args));
-  const demo::DemoResult result = demo::run_demo(engine, options);
+  demo::DemoResult result = demo::run_demo(engine, options);
+  demo::write_outputs(result, options);
   fail_on_validation_messages(engine);
 
   std::printf("demo: %lld^3 voxels (%.2f mm), %d frames, %s, on %s\n", (long long)result.resolution,

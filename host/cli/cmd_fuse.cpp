@@ -6,6 +6,7 @@
 #include <filesystem>
 
 #include "cli/commands.h"
+#include "cli/engine_options.h"
 #include "cli/volume_options.h"
 #include "dataset/tum_dataset.h"
 #include "dataset/volume_io.h"
@@ -13,6 +14,7 @@
 #include "figures/slices.h"
 #include "forcefield/error.h"
 #include "forcefield/tsdf_volume.h"
+#include "util/progress.h"
 
 namespace forcefield::cli {
 namespace {
@@ -48,6 +50,7 @@ int cmd_fuse(const std::vector<std::string>& argv) {
   args.option("dataset", "DIR", "dataset directory (required)");
   args.option("out", "DIR", "output directory (required)");
   add_volume_options(args);
+  add_engine_options(args);
   args.option("depth-scale", "UNITS", "raw depth units per metre (overrides camera.json; TUM: 5000)");
   args.option("fx", "PX", "override camera.json fx");
   args.option("fy", "PX", "override camera.json fy");

@@ -6,7 +6,7 @@
 #include <sstream>
 
 #include "cli/commands.h"
-#include "cli/volume_options.h"
+#include "cli/engine_options.h"
 #include "dataset/volume_io.h"
 #include "forcefield/camera.h"
 #include "forcefield/error.h"
@@ -97,8 +97,7 @@ int cmd_query(const std::vector<std::string>& argv) {
   args.flag("cpu", "use the double-precision CPU reference on a host copy of the volume (no Vulkan)");
   args.option("backend", "auto|device|host", "force pass on the device or on the host over the volume's memory "
                                              "(default auto: host on CPU devices such as lavapipe)");
-  args.option("device", "SUBSTRING", "use the Vulkan device whose name contains SUBSTRING");
-  args.flag("validate", "enable the Khronos validation layer");
+  add_engine_options(args);
   if (!args.parse(argv)) return 0;
 
   ForceParams params;

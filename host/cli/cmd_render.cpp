@@ -10,13 +10,14 @@
 #include <utility>
 #include <vector>
 
+#include "cli/args.h"
 #include "cli/commands.h"
-#include "cli/volume_options.h"
 #include "dataset/tum_dataset.h"
 #include "forcefield/error.h"
 #include "scene/d435_noise.h"
 #include "scene/scene.h"
 #include "scene/scene_json.h"
+#include "util/progress.h"
 
 namespace forcefield::cli {
 

@@ -11,7 +11,7 @@
 #include <sstream>
 
 #include "cli/commands.h"
-#include "cli/volume_options.h"
+#include "cli/engine_options.h"
 #include "control/scenarios.h"
 #include "control/simulation.h"
 #include "figures/plots.h"
@@ -20,6 +20,7 @@
 #include "forcefield/tsdf_volume.h"
 #include "scene/d435_noise.h"
 #include "scene/scene.h"
+#include "util/progress.h"
 
 namespace forcefield::cli {
 
@@ -127,8 +128,7 @@ int cmd_simulate(const std::vector<std::string>& argv) {
   args.option("inertia-scale", "S", "multiply the simulated joint inertias by S (default 1)");
   args.flag("no-noise", "fuse noise-free depth");
   args.flag("haptics-only", "packing: forces on turns on only the haptic force, not the robot's F_ext");
-  args.option("device", "SUBSTRING", "use the Vulkan device whose name contains SUBSTRING");
-  args.flag("validate", "enable the Khronos validation layer (or FORCEFIELD_VALIDATION=1)");
+  add_engine_options(args);
   if (!args.parse(argv)) return 0;
 
   const std::filesystem::path out_dir = args.get("out", "out/simulate");

@@ -1,8 +1,5 @@
 #include "cli/volume_options.h"
 
-#include <chrono>
-#include <cstdio>
-
 #include "forcefield/error.h"
 
 namespace forcefield::cli {
@@ -17,8 +14,6 @@ void add_volume_options(ArgParser& args) {
   args.option("exp-n", "N", "parameter n of the exp weighting, eq. 5 (default 3, the paper's best)");
   args.option("max-weight", "W", "cap on the accumulated weight (default 0 = no cap)");
   args.option("storage", "LAYOUT", "float32 (8 B/voxel, default) | compact16 (4 B/voxel: int16 tsdf, binary16 weight)");
-  args.option("device", "SUBSTRING", "use the Vulkan device whose name contains SUBSTRING (or FORCEFIELD_DEVICE)");
-  args.flag("validate", "enable the Khronos validation layer (or FORCEFIELD_VALIDATION=1)");
 }
 
 VolumeConfig volume_config_from(const ArgParser& args, const Eigen::Vector3d& default_center_W,
@@ -54,44 +49,6 @@ VolumeConfig volume_config_from(const ArgParser& args, const Eigen::Vector3d& de
   }
   validate(c);
   return c;
-}
-
-EngineOptions engine_options_from(const ArgParser& args) {
-  EngineOptions o;
-  o.device_substring = args.get("device", "");
-  o.enable_validation = args.has("validate");
-  return o;
-}
-
-double now_s() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
-}
-
-Progress::Progress(const char* what, size_t total, double period_s)
-    : what_(what), total_(total), period_s_(period_s), start_s_(now_s()), last_s_(start_s_) {}
-
-void Progress::update(size_t done) {
-  const double t = now_s();
-  if (done < total_ && t - last_s_ < period_s_) return;
-  last_s_ = t;
-  const double elapsed = t - start_s_;
-  const double rate = elapsed > 0 ? double(done) / elapsed : 0.0;
-  const double eta = rate > 0 ? double(total_ - done) / rate : 0.0;
-  std::fprintf(stderr, "\r%s %zu/%zu (%.1f/s, %.0f s left)   ", what_, done, total_, rate, eta);
-  if (done >= total_) std::fprintf(stderr, "\n");
-  std::fflush(stderr);
-}
-
-}  // namespace forcefield::cli
-
-namespace forcefield::cli {
-
-void fail_on_validation_messages(const Engine& engine) {
-  const auto messages = engine.validation_messages();
-  if (messages.empty()) return;
-  std::string text = std::to_string(messages.size()) + " Vulkan validation message(s):";
-  for (const auto& m : messages) text += "\n  " + m;
-  throw Error(ErrorCode::kVulkan, text);
 }
 
 }  // namespace forcefield::cli

@@ -1,27 +1,27 @@
-// The experiment of experiment.h: render, fuse each scheme one volume at a time, measure, query
-// forces, then hand everything to the report writers (report.cpp).
+// The experiment of experiment.h: render, fuse each scheme one volume at a time, measure and query
+// forces. It writes the datasets and volumes it makes; the report, the CSV and the figures are
+// written from its result by report.h's writers (called by `forcefield demo`).
 #include "demo/experiment.h"
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <limits>
 #include <map>
 #include <memory>
-#include <thread>
 #include <utility>
 
 #include "dataset/tum_dataset.h"
 #include "dataset/volume_io.h"
-#include "demo/report.h"
 #include "figures/slices.h"
 #include "forcefield/cpu_integrator.h"
 #include "forcefield/error.h"
 #include "forcefield/force_query.h"
+#include "forcefield/parallel_for.h"
 #include "forcefield/tsdf_volume.h"
 #include "scene/d435_noise.h"
 #include "scene/scene.h"
+#include "util/progress.h"
 
 namespace forcefield::demo {
 namespace {
@@ -30,42 +30,7 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 /// The volumes shown in Fig. 2 after the analytic panel, in this order.
 constexpr const char* kFig2Panels[] = {"twin", "average", "minimum", "exp n=1", "exp n=3", "exp n=5"};
 
-double now_s() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
-}
-
 [[noreturn]] void invalid(const std::string& message) { throw Error(ErrorCode::kInvalidArgument, "demo: " + message); }
-
-/// One progress line on stderr, rewritten in place at most once a second and on the last item.
-class ProgressLine {
- public:
-  ProgressLine(bool enabled, std::string what, size_t total)
-      : enabled_(enabled), what_(std::move(what)), total_(total), start_s_(now_s()), last_s_(-1e9) {}
-  void update(size_t done) {
-    if (!enabled_) return;
-    const double t = now_s();
-    if (done < total_ && t - last_s_ < 1.0) return;
-    last_s_ = t;
-    const double elapsed = t - start_s_;
-    const double rate = elapsed > 0 ? double(done) / elapsed : 0.0;
-    const double left = rate > 0 ? double(total_ - done) / rate : 0.0;
-    std::fprintf(stderr, "\r%s %zu/%zu (%.1f/s, %.0f s left)   ", what_.c_str(), done, total_, rate, left);
-    if (done >= total_) std::fprintf(stderr, "\n");
-    std::fflush(stderr);
-  }
-
- private:
-  bool enabled_;
-  std::string what_;
-  size_t total_;
-  double start_s_, last_s_;
-};
-
-void say(bool enabled, const std::string& text) {
-  if (!enabled) return;
-  std::fprintf(stderr, "%s\n", text.c_str());
-  std::fflush(stderr);
-}
 
 /// Poses used: `frames` evenly spaced indices into a trajectory of `available` poses (first and
 /// last included), all of them when frames == available.
@@ -100,48 +65,38 @@ Band compute_band(const VolumeConfig& config, const std::array<int64_t, 3>& orig
     if (!std::holds_alternative<Plane>(s)) objects.push_back(s);
   }
   const double mu = config.truncation_distance_m;
-  const unsigned threads = std::clamp(std::thread::hardware_concurrency(), 1u, 8u);
-  std::vector<Band> parts(threads);
-  std::vector<std::thread> workers;
-  for (unsigned t = 0; t < threads; ++t) {
-    workers.emplace_back([&, t] {
-      Band& part = parts[t];
-      for (int64_t i = t; i < dims[0]; i += threads) {
-        for (int64_t j = 0; j < dims[1]; ++j) {
-          for (int64_t k = 0; k < dims[2]; ++k) {
-            const Eigen::Vector3d p_W = config.voxel_center_m(origin[0] + i, origin[1] + j, origin[2] + k);
-            const double d = scene.signed_distance(p_W);
-            if (!(std::abs(d) < mu)) continue;
-            double d_object = std::numeric_limits<double>::infinity();
-            for (const Solid& s : objects) d_object = std::min(d_object, signed_distance(s, p_W));
-            part.index.push_back(static_cast<uint32_t>((i * dims[1] + j) * dims[2] + k));
-            part.truth_m.push_back(static_cast<float>(d));
-            part.flags.push_back(static_cast<uint8_t>((d_object < kNearObjectDistance_m ? kNearObject : 0) |
-                                                      (std::abs(d) < kSurfaceShell_m ? kSurfaceShell : 0)));
-          }
+  const int threads = parallel_threads(8);
+  std::vector<Band> parts(static_cast<size_t>(threads));
+  parallel_for_chunks(0, dims[0], threads, [&](int64_t i_begin, int64_t i_end, int t) {
+    Band& part = parts[static_cast<size_t>(t)];
+    for (int64_t i = i_begin; i < i_end; ++i) {
+      for (int64_t j = 0; j < dims[1]; ++j) {
+        for (int64_t k = 0; k < dims[2]; ++k) {
+          const Eigen::Vector3d p_W = config.voxel_center_m(origin[0] + i, origin[1] + j, origin[2] + k);
+          const double d = scene.signed_distance(p_W);
+          if (!(std::abs(d) < mu)) continue;
+          double d_object = std::numeric_limits<double>::infinity();
+          for (const Solid& s : objects) d_object = std::min(d_object, signed_distance(s, p_W));
+          part.index.push_back(static_cast<uint32_t>((i * dims[1] + j) * dims[2] + k));
+          part.truth_m.push_back(static_cast<float>(d));
+          part.flags.push_back(static_cast<uint8_t>((d_object < kNearObjectDistance_m ? kNearObject : 0) |
+                                                    (std::abs(d) < kSurfaceShell_m ? kSurfaceShell : 0)));
         }
       }
-    });
-  }
-  for (auto& w : workers) w.join();
-  // Interleaved x-planes: merge back into increasing index order (each part is sorted).
+    }
+  });
+  // Part t holds the contiguous x-slab t, in index order: concatenated in t order they give the
+  // band in increasing index order, whatever the thread count (the report's sums depend on it).
   Band band;
   size_t total = 0;
   for (const Band& p : parts) total += p.index.size();
   band.index.reserve(total);
   band.truth_m.reserve(total);
   band.flags.reserve(total);
-  std::vector<size_t> at(threads, 0);
-  const int64_t plane = dims[1] * dims[2];
-  for (int64_t i = 0; i < dims[0]; ++i) {
-    Band& p = parts[static_cast<size_t>(i % threads)];
-    size_t& a = at[static_cast<size_t>(i % threads)];
-    while (a < p.index.size() && int64_t(p.index[a]) / plane == i) {
-      band.index.push_back(p.index[a]);
-      band.truth_m.push_back(p.truth_m[a]);
-      band.flags.push_back(p.flags[a]);
-      ++a;
-    }
+  for (const Band& p : parts) {
+    band.index.insert(band.index.end(), p.index.begin(), p.index.end());
+    band.truth_m.insert(band.truth_m.end(), p.truth_m.begin(), p.truth_m.end());
+    band.flags.insert(band.flags.end(), p.flags.begin(), p.flags.end());
   }
   return band;
 }
@@ -211,7 +166,7 @@ struct Frames {
 };
 
 void fuse(TsdfVolume& volume, const std::vector<DepthImage>& depth, const SceneSpec& spec, const Frames& frames,
-          ProgressLine& progress) {
+          Progress& progress) {
   const IntegrationParams params{spec.min_depth_m, spec.max_depth_m};
   for (size_t f = 0; f < depth.size(); ++f) {
     volume.integrate(depth[f], spec.K, spec.T_W_C[frames.pose_index[f]], params);
@@ -381,13 +336,13 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
     std::snprintf(text, sizeof text, "demo: %lld^3 voxels of %.2f mm over %.1f m, mu %.2f m, %zu frames, %s, device %s",
                   (long long)resolution, 1e3 * base.voxel_size_m, kVolumeSize_m, kTruncation_m, frame_count,
                   result.noisy ? "D435 noise" : "no noise", result.device.c_str());
-    say(talk, text);
+    progress_message(talk, text);
   }
 
   // --- Render ----------------------------------------------------------------------------------
   {
     const double t0 = now_s();
-    ProgressLine progress(talk, "demo: render frame", frame_count);
+    Progress progress("demo: render frame", frame_count, talk);
     for (size_t f = 0; f < frame_count; ++f) {
       const size_t pose = frames.pose_index[f];
       DepthImage clean = render_depth(spec.scene, spec.K, spec.T_W_C[pose], spec.min_depth_m, spec.max_depth_m);
@@ -410,7 +365,7 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
   }
 
   // --- Ground truth ----------------------------------------------------------------------------
-  say(talk, "demo: analytic distance of every voxel (the band |sdf| < mu)");
+  progress_message(talk, "demo: analytic distance of every voxel (the band |sdf| < mu)");
   const double t_band = now_s();
   const Band band = compute_band(base, {0, 0, 0}, base.dims, spec.scene);
   // The detail box: the same voxel grid as the full volume, a cube around the cylinder.
@@ -449,12 +404,12 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
   }
 
   // --- The slice of Fig. 2 ---------------------------------------------------------------------
+  result.volume = base;
   const SliceSpec slice_spec = slice_at_position(base, SliceAxis::kX, 0.0);
   const SliceWindow window{-0.15, 0.15, -0.08, 0.20};  // y and z, metres
-  std::vector<TitledSlice> slices;
-  slices.push_back({"analytic", analytic_slice(base, slice_spec, [&](const Eigen::Vector3d& p) {
-                      return spec.scene.signed_distance(p);
-                    }, window)});
+  result.slices.push_back({"analytic", analytic_slice(base, slice_spec, [&](const Eigen::Vector3d& p) {
+                             return spec.scene.signed_distance(p);
+                           }, window)});
 
   // --- Fuse each volume ------------------------------------------------------------------------
   const std::vector<SchemeSpec> paper_order = paper_schemes();
@@ -488,9 +443,9 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
     VolumeData data;
     {
       TsdfVolume volume(engine, config);
-      ProgressLine progress(talk, "demo: [" + std::to_string(s + 1) + "/" + std::to_string(order.size()) + "] fuse " +
-                                      scheme.name + (clean_input ? " (noise-free)" : " (D435 noise)") + ", frame",
-                            depth.size());
+      Progress progress("demo: [" + std::to_string(s + 1) + "/" + std::to_string(order.size()) + "] fuse " +
+                            scheme.name + (clean_input ? " (noise-free)" : " (D435 noise)") + ", frame",
+                        depth.size(), talk);
       const double t0 = now_s();
       fuse(volume, depth, spec, frames, progress);
       out.fuse_s = now_s() - t0;
@@ -544,11 +499,14 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
       clean_config.merge = scheme.merge;
       clean_config.exp_n = scheme.exp_n;
       TsdfVolume clean_volume(engine, clean_config);
-      ProgressLine progress(talk, "demo:       and noise-free in the " + std::to_string(box_dims[0]) + "^3 box, frame",
-                            depth.size());
+      Progress progress("demo:       and noise-free in the " + std::to_string(box_dims[0]) + "^3 box, frame",
+                        depth.size(), talk);
       fuse(clean_volume, frames.clean, spec, frames, progress);
       ForceQuery query(engine, clean_volume, ForceQueryOptions{ForceBackend::kDevice});
       out.noise_free_forces = query.compute(points_W, options.force);
+      for (size_t p = 0; p < out.noise_free_forces.size(); ++p) {
+        out.noise_free_vs_analytic.push_back(compare_forces(out.noise_free_forces[p].force_W, result.analytic_force_W[p]));
+      }
       const VolumeData clean = clean_volume.read_all();
       double sum = 0;
       int64_t n = 0;
@@ -568,24 +526,9 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
   }
   result.schemes = std::move(outcomes);
   for (const char* name : kFig2Panels) {
-    if (scheme_slices.count(name)) slices.push_back({name, scheme_slices.at(name)});
+    if (scheme_slices.count(name)) result.slices.push_back({name, scheme_slices.at(name)});
   }
-
-  // --- Outputs ---------------------------------------------------------------------------------
-  say(talk, "demo: writing figures and the report");
-  const auto slices_png = options.out_dir / "fig_slices.png";
-  write_slice_figure(slices_png, slices, result, slice_spec, base);
-  result.files.push_back(slices_png);
-  const auto forces_png = options.out_dir / "fig_forces.png";
-  write_force_figure(forces_png, result);
-  result.files.push_back(forces_png);
-  const auto csv = options.out_dir / "results.csv";
-  write_results_csv(csv, result);
-  result.files.push_back(csv);
   result.wall_s = now_s() - t_start;
-  const auto report = options.out_dir / "report.md";
-  result.files.push_back(report);
-  write_report_md(report, result, options);
   return result;
 }
 

@@ -12,8 +12,9 @@
 // TSDF's mean absolute error against the analytic distance is measured, and its sensitivity to
 // noise: the same scheme is also fused from the noise-free frames in a box around the cylinder
 // (cheap: the box has the full volume's voxel grid), and the noisy and noise-free volumes are
-// compared voxel by voxel. Outputs: results.csv, report.md, fig_slices.png, fig_forces.png,
-// the datasets and (unless --no-volumes) each volume as `forcefield fuse` writes it.
+// compared voxel by voxel. Outputs: the datasets and (unless --no-volumes) each volume as
+// `forcefield fuse` writes it, written by run_demo(); results.csv, report.md, fig_slices.png and
+// fig_forces.png, written from its result by demo/report.h (the findings: demo/findings.h).
 //
 // Frames and units: world frame W with z up, the table top at z = 0 and the cylinder's axis on
 // the z axis; metres; forces are Ψ(1/d) in 1/m (forcefield/force.h).
@@ -29,6 +30,7 @@
 #include "forcefield/engine.h"
 #include "forcefield/force.h"
 #include "forcefield/volume_config.h"
+#include "figures/slices.h"
 #include "scene/scene_json.h"
 
 namespace forcefield::demo {
@@ -143,6 +145,7 @@ struct SchemeOutcome {
   double noise_sensitivity_m = 0;
   std::vector<PointOutcome> points;        // one per control point
   std::vector<ForceResult> noise_free_forces;  // the same scheme on noise-free depth (detail box)
+  std::vector<ForceComparison> noise_free_vs_analytic;  // noise_free_forces against the analytic force
 };
 
 struct DemoResult {
@@ -162,6 +165,8 @@ struct DemoResult {
   // surface within μ behind it (a distance below μ observed), and frames that observe it at all.
   std::vector<int> frames_within_mu, frames_observing;
   std::vector<SchemeOutcome> schemes;            // paper_schemes() order; the twin last
+  VolumeConfig volume;                           // the voxel grid every scheme shares (average merging)
+  std::vector<TitledSlice> slices;               // Fig. 2's panels: analytic, then the fused volumes
   // GPU vs CPU (compute_forces_cpu on the read-back volume), over every volume and point.
   double cpu_check_max_force_diff = 0;       // max ‖F_gpu − F_cpu‖, 1/m
   double cpu_check_max_distance_diff_m = 0;  // max |d_gpu − d_cpu|
@@ -169,12 +174,13 @@ struct DemoResult {
   int cpu_check_points = 0;
   double render_s = 0;           // rendering and writing the datasets
   double band_s = 0;             // the analytic distance of every voxel
-  double wall_s = 0;
+  double wall_s = 0;              // everything up to the report (demo::write_outputs adds the figures, CSV)
   std::vector<std::filesystem::path> files;  // everything written
 };
 
-/// Runs the experiment on `engine` and writes its outputs into options.out_dir. Throws
-/// forcefield::Error (e.g. kInvalidArgument for a resolution < 16 or more frames than poses).
+/// Runs the experiment on `engine` and writes the datasets and volumes into options.out_dir (the
+/// report, CSV and figures: demo::write_outputs). Throws forcefield::Error (e.g. kInvalidArgument
+/// for a resolution < 16 or more frames than poses).
 DemoResult run_demo(Engine& engine, const DemoOptions& options);
 
 /// Short names of a force status for tables: "ok", "inside", "outside", "unobserved" (fewer than
@@ -184,19 +190,5 @@ std::string status_text(const ForceResult& result);
 
 /// cos ∠(F, F_ref) and ‖F‖ − ‖F_ref‖ (NaN cosine when either is zero).
 ForceComparison compare_forces(const Eigen::Vector3d& force_W, const Eigen::Vector3d& reference_W);
-
-/// One of the paper's findings (§IV-A) checked against our numbers.
-struct Finding {
-  std::string claim;     // the paper's statement
-  std::string verdict;   // "agrees", "partly agrees", "disagrees" or "not tested"
-  std::string evidence;  // the numbers behind the verdict, one or more sentences
-};
-
-/// The paper's findings, judged from `result` (the rules are in docs/validation.md): the three of
-/// §IV-A (exp n = 3 best on average; minimum merging most sensitive to noise; minimum merging
-/// wrongly inside at position 4), its two side remarks (all schemes underestimate the proximity;
-/// minimum has the smallest norm difference) and the two of Fig. 2 (minimum merging closest to the
-/// ideal TSDF; higher n closer to minimum). Force findings are judged against both references.
-std::vector<Finding> compare_with_paper(const DemoResult& result);
 
 }  // namespace forcefield::demo

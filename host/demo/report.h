@@ -1,20 +1,18 @@
 #pragma once
 // The demo's outputs (internal to host/demo): results.csv, report.md, fig_slices.png (Fig. 2) and
-// fig_forces.png (Fig. 3). Each throws Error{kIo} naming the file when it cannot be written.
+// fig_forces.png (Fig. 3), written from run_demo()'s result; the measures they show come from the
+// result and demo/findings.h. Each throws Error{kIo} naming the file when it cannot be written.
 
 #include <filesystem>
-#include <vector>
 
 #include "demo/experiment.h"
-#include "figures/slices.h"
 
 namespace forcefield::demo {
 
-/// Fig. 2: the panels (analytic, twin, average, minimum, exp n = 1, 3, 5) on one colour scale
+/// Fig. 2: result.slices (analytic, twin, average, minimum, exp n = 1, 3, 5) on one colour scale
 /// ±μ with a colour bar in metres, four to a row; the control points lying in the slice plane
 /// are marked with their numbers.
-void write_slice_figure(const std::filesystem::path& png_file, const std::vector<TitledSlice>& panels,
-                        const DemoResult& result, const SliceSpec& slice, const VolumeConfig& config);
+void write_slice_figure(const std::filesystem::path& png_file, const DemoResult& result);
 
 /// Fig. 3: four bar charts in one PNG, 2 × 2: cosine similarity (top) and norm difference
 /// ‖F‖ − ‖F_ref‖ in 1/m (bottom) per position and scheme, against the twin (left, the paper's
@@ -26,5 +24,10 @@ void write_results_csv(const std::filesystem::path& csv_file, const DemoResult& 
 
 /// The tables, the settings, the device, the wall time and compare_with_paper()'s findings.
 void write_report_md(const std::filesystem::path& md_file, const DemoResult& result, const DemoOptions& options);
+
+/// All four into options.out_dir: fig_slices.png, fig_forces.png, results.csv, then report.md,
+/// each added to result.files. The time taken by the first three is added to result.wall_s, so
+/// that the report's wall time covers everything but writing itself.
+void write_outputs(DemoResult& result, const DemoOptions& options);
 
 }  // namespace forcefield::demo

@@ -5,9 +5,9 @@
 #include <limits>
 #include <numbers>
 #include <string>
-#include <thread>
 
 #include "forcefield/error.h"
+#include "forcefield/parallel_for.h"
 
 namespace forcefield {
 namespace {
@@ -324,14 +324,10 @@ DepthImage render_depth(const Scene& scene, const Intrinsics& K, const Eigen::Ma
     }
   };
 
-  const int threads =
-      std::clamp(static_cast<int>(std::thread::hardware_concurrency()), 1, std::min(8, K.height));
-  std::vector<std::thread> workers;
-  for (int i = 1; i < threads; ++i) {
-    workers.emplace_back(render_rows, K.height * i / threads, K.height * (i + 1) / threads);
-  }
-  render_rows(0, K.height / threads);
-  for (std::thread& w : workers) w.join();
+  // Each pixel is written by one row's loop alone, so the image does not depend on the split.
+  parallel_for_chunks(0, K.height, parallel_threads(8), [&](int64_t v_begin, int64_t v_end, int) {
+    render_rows(static_cast<int>(v_begin), static_cast<int>(v_end));
+  });
   return image;
 }
 

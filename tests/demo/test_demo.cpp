@@ -13,6 +13,8 @@
 
 #include "dataset/tum_dataset.h"
 #include "demo/experiment.h"
+#include "demo/findings.h"
+#include "demo/report.h"
 #include "forcefield/force_query.h"
 #include "forcefield/tsdf_volume.h"
 #include "scene/scene_json.h"
@@ -177,14 +179,16 @@ TEST_F(DemoPipeline, RecoversTheTableNormalAtPositionOneForEverySchemeWithoutNoi
   }
 }
 
-// The --quick demo, called as a library: every output file exists and is well formed.
+// The --quick demo, called as a library as `forcefield demo` calls it (the experiment, then the
+// writers): every output file exists and is well formed.
 TEST_F(DemoPipeline, QuickDemoWritesEveryOutput) {
   Scratch scratch;
   demo::DemoOptions options;
   options.out_dir = scratch.path() / "demo";
   options.quick = true;
   options.show_progress = false;
-  const demo::DemoResult result = demo::run_demo(*engine, options);
+  demo::DemoResult result = demo::run_demo(*engine, options);
+  demo::write_outputs(result, options);
   EXPECT_EQ(result.resolution, demo::kQuickResolution);
   EXPECT_EQ(result.frames, demo::kQuickFrames);
   ASSERT_EQ(result.schemes.size(), 8u);
