@@ -1,7 +1,11 @@
 # Warnings as an INTERFACE target (as vk-bootstrap does) and the sanitizer switch.
+option(FORCEFIELD_WERROR "Treat the warnings of forcefield_warnings as errors (-Werror)" OFF)
 add_library(forcefield_warnings INTERFACE)
 target_compile_options(forcefield_warnings INTERFACE
   -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion)
+if(FORCEFIELD_WERROR)
+  target_compile_options(forcefield_warnings INTERFACE -Werror)
+endif()
 
 add_library(forcefield_sanitizers INTERFACE)
 if(FORCEFIELD_SANITIZE)
