@@ -48,10 +48,10 @@ bool ArgParser::parse(const std::vector<std::string>& args) {
     }
     if (it->second.is_flag) {
       if (value) throw Error(ErrorCode::kInvalidArgument, "option --" + name + " takes no value");
-      values_[name] = "1";
-      continue;
-    }
-    if (!value) {
+      // A flag's value is "1". Built in `value` rather than assigned to values_[name] as a literal:
+      // GCC 12 at -O3 reports a false -Wrestrict on std::string::operator=(const char*) here.
+      value = "1";
+    } else if (!value) {
       if (i + 1 >= args.size()) throw Error(ErrorCode::kInvalidArgument, "option --" + name + " needs a value");
       value = args[++i];
     }
