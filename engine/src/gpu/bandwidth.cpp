@@ -9,6 +9,7 @@
 #include "forcefield/error.h"
 #include "vk/buffer.h"
 #include "vk/commands.h"
+#include "vk/gpu_timer.h"
 
 namespace forcefield {
 
@@ -38,12 +39,7 @@ double measure_device_copy_bandwidth_gbps(Engine& engine, uint64_t bytes, int re
   vk_detail::Buffer src(e, bytes, usage, vk_detail::MemoryUse::kDeviceLocal);
   vk_detail::Buffer dst(e, bytes, usage, vk_detail::MemoryUse::kDeviceLocal);
   vk_detail::CommandContext commands(e);
-  vk::raii::QueryPool timestamps{nullptr};
-  if (limits.timestamps) {
-    timestamps = vk_detail::vk_call("create timestamp query pool", [&] {
-      return vk::raii::QueryPool(e.device, vk::QueryPoolCreateInfo({}, vk::QueryType::eTimestamp, 2));
-    });
-  }
+  const vk_detail::GpuTimer timer(e);
   const vk::BufferCopy region(0, 0, bytes);
 
   // Fill both buffers (first touch of every page on CPU-backed devices), then one warm-up copy.
@@ -65,24 +61,13 @@ double measure_device_copy_bandwidth_gbps(Engine& engine, uint64_t bytes, int re
       vk_detail::memory_barrier(cmd, vk::PipelineStageFlagBits::eTransfer, vk::AccessFlagBits::eTransferWrite,
                                 vk::PipelineStageFlagBits::eTransfer,
                                 vk::AccessFlagBits::eTransferRead | vk::AccessFlagBits::eTransferWrite);
-      if (*timestamps) {
-        cmd.resetQueryPool(*timestamps, 0, 2);
-        cmd.writeTimestamp(vk::PipelineStageFlagBits::eTopOfPipe, *timestamps, 0);
-      }
+      timer.begin(cmd);
       cmd.copyBuffer(*src.buffer(), *dst.buffer(), region);
-      if (*timestamps) cmd.writeTimestamp(vk::PipelineStageFlagBits::eBottomOfPipe, *timestamps, 1);
+      timer.end(cmd);
     });
     const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    double seconds = wall_s;
-    if (*timestamps) {
-      const auto [result, ticks] = vk_detail::vk_call("read copy timestamps", [&] {
-        return timestamps.getResults<uint64_t>(0, 2, 2 * sizeof(uint64_t), sizeof(uint64_t),
-                                               vk::QueryResultFlagBits::e64);
-      });
-      if (result == vk::Result::eSuccess && ticks[1] > ticks[0]) {
-        seconds = static_cast<double>(ticks[1] - ticks[0]) * limits.timestamp_period_ns * 1e-9;
-      }
-    }
+    const std::optional<double> gpu_s = timer.elapsed_s();
+    const double seconds = gpu_s && *gpu_s > 0 ? *gpu_s : wall_s;
     best_s = std::min(best_s, seconds);
   }
   return 2.0 * static_cast<double>(bytes) / best_s / 1e9;

@@ -11,6 +11,7 @@
 #include "forcefield/error.h"
 #include "gpu/force_contract.h"
 #include "gpu/tsdf_volume_impl.h"
+#include "vk/gpu_timer.h"
 #include "vk/pipeline.h"
 #include "shaders/force.spv.h"
 #include "shaders/force_compact.spv.h"
@@ -76,7 +77,7 @@ struct ForceQuery::Impl {
   vk_detail::Buffer kernels;  // host-visible: k and dk
   vk::raii::DescriptorPool pool{nullptr};
   vk::raii::DescriptorSet set{nullptr};
-  vk::raii::QueryPool timestamps{nullptr};
+  vk_detail::GpuTimer timer;
   vk_detail::CommandContext commands;
   ForceParams kernel_params{};  // the params `kernels` was last filled for
   bool kernels_valid = false;
@@ -93,6 +94,7 @@ struct ForceQuery::Impl {
                 vk_detail::MemoryUse::kHostVisible),
         kernels(e, 2 * gpu::kForceMaxN * sizeof(float), vk::BufferUsageFlagBits::eStorageBuffer,
                 vk_detail::MemoryUse::kHostVisible),
+        timer(e),
         commands(e) {
     vk_detail::vk_call("create force pass descriptors", [&] {
       const std::vector<vk::DescriptorPoolSize> sizes = force_pool_sizes();
@@ -119,9 +121,6 @@ struct ForceQuery::Impl {
           vk::WriteDescriptorSet(*set, gpu::kForceBindingSlabs, 0, force_binding_type(gpu::kForceBindingSlabs), {},
                                  slabs)};
       e.device.updateDescriptorSets(writes, {});
-      if (e.info.limits.timestamps) {
-        timestamps = vk::raii::QueryPool(e.device, vk::QueryPoolCreateInfo({}, vk::QueryType::eTimestamp, 2));
-      }
     });
   }
 };
@@ -232,26 +231,17 @@ void ForceQuery::compute(std::span<const Eigen::Vector3d> p_cp_W, const ForcePar
     vk_detail::memory_barrier(cmd, vk::PipelineStageFlagBits::eComputeShader | vk::PipelineStageFlagBits::eTransfer,
                               vk::AccessFlagBits::eShaderWrite | vk::AccessFlagBits::eTransferWrite,
                               vk::PipelineStageFlagBits::eComputeShader, vk::AccessFlagBits::eShaderRead);
-    if (*impl.timestamps) {
-      cmd.resetQueryPool(*impl.timestamps, 0, 2);
-      cmd.writeTimestamp(vk::PipelineStageFlagBits::eTopOfPipe, *impl.timestamps, 0);
-    }
+    impl.timer.begin(cmd);
     cmd.bindPipeline(vk::PipelineBindPoint::eCompute, *impl.pipeline.pipeline());
     cmd.bindDescriptorSets(vk::PipelineBindPoint::eCompute, *impl.pipeline.layout(), 0, *impl.set, {});
     cmd.pushConstants<gpu::ForcePush>(*impl.pipeline.layout(), vk::ShaderStageFlagBits::eCompute, 0, push);
     cmd.dispatch(static_cast<uint32_t>(p_cp_W.size()), 1, 1);  // one workgroup per control point
-    if (*impl.timestamps) cmd.writeTimestamp(vk::PipelineStageFlagBits::eBottomOfPipe, *impl.timestamps, 1);
+    impl.timer.end(cmd);
     // Shader writes of the results → host reads of the mapped buffer.
     vk_detail::memory_barrier(cmd, vk::PipelineStageFlagBits::eComputeShader, vk::AccessFlagBits::eShaderWrite,
                               vk::PipelineStageFlagBits::eHost, vk::AccessFlagBits::eHostRead);
   });
-  if (*impl.timestamps) {
-    const auto [result, ticks] = impl.timestamps.getResults<uint64_t>(0, 2, 2 * sizeof(uint64_t), sizeof(uint64_t),
-                                                                      vk::QueryResultFlagBits::e64);
-    if (result == vk::Result::eSuccess && ticks[1] >= ticks[0]) {
-      last_gpu_ms_ = double(ticks[1] - ticks[0]) * engine_.device().limits.timestamp_period_ns * 1e-6;
-    }
-  }
+  if (const std::optional<double> gpu_s = impl.timer.elapsed_s()) last_gpu_ms_ = *gpu_s * 1e3;
 
   const auto* gpu_results = static_cast<const gpu::ForceResultGpu*>(impl.results.mapped());
   for (size_t i = 0; i < out.size(); ++i) out[i] = unpack_result(gpu_results[i]);

@@ -19,6 +19,7 @@
 #include "shared_types.h"
 #include "vk/buffer.h"
 #include "vk/commands.h"
+#include "vk/gpu_timer.h"
 #include "vk/pipeline.h"
 
 namespace forcefield {
@@ -86,7 +87,7 @@ struct ProjectiveIntegrator::Impl {
   vk_detail::ComputePipeline free_pipeline;  // the same, specialised for the free lists
   vk::raii::DescriptorPool descriptor_pool{nullptr};
   std::vector<vk::raii::DescriptorSet> sets;  // per slab s: 2s general list, 2s + 1 free list
-  vk::raii::QueryPool timestamps{nullptr};
+  vk_detail::GpuTimer timer;
   vk_detail::CommandContext commands;
 
   Impl(vk_detail::EngineImpl& e, const VolumeConfig& config, const VolumeLayout& layout)
@@ -104,6 +105,7 @@ struct ProjectiveIntegrator::Impl {
                  integrate_specialization(config, gpu::kListGeneral)),
         free_pipeline(e, integrate_spirv(config, e.info), kIntegrateBindings, sizeof(gpu::IntegratePush),
                       integrate_specialization(config, gpu::kListFree)),
+        timer(e),
         commands(e) {
     vk_detail::vk_call("allocate integration descriptor sets", [&] {
       const auto set_count = static_cast<uint32_t>(list_count(layout));
@@ -112,9 +114,6 @@ struct ProjectiveIntegrator::Impl {
           e.device, vk::DescriptorPoolCreateInfo(vk::DescriptorPoolCreateFlagBits::eFreeDescriptorSet, set_count, sizes));
       std::vector<vk::DescriptorSetLayout> layouts(set_count, *pipeline.set_layout());
       sets = vk::raii::DescriptorSets(e.device, vk::DescriptorSetAllocateInfo(*descriptor_pool, layouts));
-      if (e.info.limits.timestamps) {
-        timestamps = vk::raii::QueryPool(e.device, vk::QueryPoolCreateInfo({}, vk::QueryType::eTimestamp, 2));
-      }
     });
   }
 
@@ -207,10 +206,7 @@ void ProjectiveIntegrator::integrate(TsdfVolume& volume, const DepthImage& depth
                                   vk::AccessFlagBits::eTransferRead,
                               vk::PipelineStageFlagBits::eComputeShader,
                               vk::AccessFlagBits::eShaderRead | vk::AccessFlagBits::eShaderWrite);
-    if (*impl.timestamps) {
-      cmd.resetQueryPool(*impl.timestamps, 0, 2);
-      cmd.writeTimestamp(vk::PipelineStageFlagBits::eTopOfPipe, *impl.timestamps, 0);
-    }
+    impl.timer.begin(cmd);
     // Pass 1: classify the 8³ blocks (cull.comp); it appends the blocks to integrate to each
     // slab's work list and counts them in the slab's dispatch arguments, which start at (0, 1, 1).
     std::vector<uint32_t> args(static_cast<size_t>(list_count(layout)) * gpu::kDispatchArgsWords, 1u);
@@ -249,18 +245,12 @@ void ProjectiveIntegrator::integrate(TsdfVolume& volume, const DepthImage& depth
         }
       }
     }
-    if (*impl.timestamps) cmd.writeTimestamp(vk::PipelineStageFlagBits::eBottomOfPipe, *impl.timestamps, 1);
+    impl.timer.end(cmd);
     // Block classes → host reads (last_block_classes) of the mapped buffer on unified devices.
     vk_detail::memory_barrier(cmd, vk::PipelineStageFlagBits::eComputeShader, vk::AccessFlagBits::eShaderWrite,
                               vk::PipelineStageFlagBits::eHost, vk::AccessFlagBits::eHostRead);
   });
-  if (*impl.timestamps) {
-    const auto [result, ticks] = impl.timestamps.getResults<uint64_t>(0, 2, 2 * sizeof(uint64_t), sizeof(uint64_t),
-                                                                      vk::QueryResultFlagBits::e64);
-    if (result == vk::Result::eSuccess && ticks[1] >= ticks[0]) {
-      last_gpu_ms_ = static_cast<double>(ticks[1] - ticks[0]) * engine_.device().limits.timestamp_period_ns * 1e-6;
-    }
-  }
+  if (const std::optional<double> gpu_s = impl.timer.elapsed_s()) last_gpu_ms_ = *gpu_s * 1e3;
   volume.count_integrated_frame();
 }
 
