@@ -28,7 +28,7 @@ Eigen::Vector3d first_frame_center_W(const DepthImage& depth, const Intrinsics& 
     for (int u = 0; u < depth.width; u += 4) {
       const double d = depth.at(u, v);
       if (!(std::isfinite(d) && d > 0)) continue;
-      const Eigen::Vector3d p_C((u - K.cx) / K.fx * d, (v - K.cy) / K.fy * d, d);
+      const Eigen::Vector3d p_C = unproject(K, u, v, d);
       const Eigen::Vector3d p_W = T_W_C.topLeftCorner<3, 3>() * p_C + T_W_C.topRightCorner<3, 1>();
       xs.push_back(p_W.x());
       ys.push_back(p_W.y());

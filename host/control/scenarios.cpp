@@ -18,15 +18,7 @@ Box make_box(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi) {
   return b;
 }
 
-Intrinsics d435_depth_640() {
-  Intrinsics K;
-  K.width = 640;
-  K.height = 480;
-  K.fx = K.fy = 385.0;
-  K.cx = 319.5;
-  K.cy = 239.5;
-  return K;
-}
+Intrinsics d435_depth_640() { return pinhole(385.0, 385.0, 319.5, 239.5, 640, 480); }
 
 // The hand pointing straight down, fingers opening along world ∓y (the ready orientation).
 Eigen::Matrix3d hand_down() { return Eigen::Vector3d(1, -1, -1).asDiagonal(); }

@@ -235,11 +235,7 @@ SceneSpec paper_scene_spec() {
   cylinder.height_m = 0.10;
   spec.scene.add(table);
   spec.scene.add(cylinder);
-  spec.K.width = 640;
-  spec.K.height = 480;
-  spec.K.fx = spec.K.fy = 615.0;
-  spec.K.cx = 319.5;
-  spec.K.cy = 239.5;
+  spec.K = pinhole(615.0, 615.0, 319.5, 239.5, 640, 480);
   spec.min_depth_m = 0.1;
   spec.max_depth_m = 3.0;
   const int frames = 30;

@@ -312,10 +312,9 @@ DepthImage render_depth(const Scene& scene, const Intrinsics& K, const Eigen::Ma
   const Eigen::Vector3d origin_W = T_W_C.topRightCorner<3, 1>();
   auto render_rows = [&](int v0, int v1) {
     for (int v = v0; v < v1; ++v) {
-      const double y = (v - K.cy) / K.fy;
       for (int u = 0; u < K.width; ++u) {
-        const double x = (u - K.cx) / K.fx;
-        const Eigen::Vector3d dir_W = R.col(0) * x + R.col(1) * y + R.col(2);
+        const Eigen::Vector3d ray_C = unproject(K, u, v, 1.0);  // the ray through pixel (u, v), z = 1
+        const Eigen::Vector3d dir_W = R.col(0) * ray_C.x() + R.col(1) * ray_C.y() + R.col(2);
         const std::optional<double> t = scene.intersect_ray(origin_W, dir_W);
         if (t && *t > 0 && *t >= min_depth_m && *t <= max_depth_m) {
           image.depth_m[static_cast<size_t>(v) * K.width + u] = static_cast<float>(*t);

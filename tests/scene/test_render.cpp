@@ -37,7 +37,7 @@ TEST(SceneRender, PlaneAndSphereMatchIndependentIntersection) {
   int sphere_pixels = 0, plane_pixels = 0, clipped = 0;
   for (int v = 0; v < K.height; ++v) {
     for (int u = 0; u < K.width; ++u) {
-      const Vector3d ray_C = Vector3d((u - K.cx) / K.fx, (v - K.cy) / K.fy, 1.0).normalized();
+      const Vector3d ray_C = unproject(K, u, v, 1.0).normalized();
       const Vector3d d = R * ray_C;
       double t = INFINITY;
       bool sphere = false;
