@@ -30,12 +30,12 @@ using Clock = std::chrono::steady_clock;
 namespace {
 
 // Workload. FROZEN: do not modify, or results stop being comparable.
-constexpr int kResolution = 256;          // voxels per axis over kVolumeEdge_m
+constexpr int kResolution = 256;  // voxels per axis over kVolumeEdge_m
 constexpr double kVolumeEdge_m = 1.2;
 constexpr double kTruncation_m = 0.15;
-constexpr int kFrames = 12;               // fused before the queries; cycled while integrating
-constexpr double kCameraRate_hz = 30.0;   // integration rate of the "integrating" mode
-constexpr double kLoopRate_hz = 1000.0;   // query pacing
+constexpr int kFrames = 12;              // fused before the queries; cycled while integrating
+constexpr double kCameraRate_hz = 30.0;  // integration rate of the "integrating" mode
+constexpr double kLoopRate_hz = 1000.0;  // query pacing
 constexpr uint64_t kPointSeed = 11;
 constexpr int kDeviceQueriesOnCpu = 500;  // device-pass queries per case on a CPU device
 
@@ -88,17 +88,22 @@ int main(int argc, char** argv) {
   int queries = 10000;
   bool quick = false;
   std::string device;
-  std::string paths = "both";  // which force paths to measure: host, device or both
-  std::string modes = "both";  // idle, integrating or both
-  int only_points = 0, only_n = 0, only_s = 0;  // --only P,N,S: one case (0 = all)
+  std::string paths = "both";                             // which force paths to measure: host, device or both
+  std::string modes = "both";                             // idle, integrating or both
+  int only_points = 0, only_n = 0, only_s = 0;            // --only P,N,S: one case (0 = all)
   ff::VoxelStorage storage = ff::VoxelStorage::kFloat32;  // the frozen workload's; --storage to compare
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
-    if (a == "--out" && i + 1 < argc) out_dir = argv[++i];
-    else if (a == "--queries" && i + 1 < argc) queries = std::stoi(argv[++i]);
-    else if (a == "--device" && i + 1 < argc) device = argv[++i];
-    else if (a == "--path" && i + 1 < argc) paths = argv[++i];
-    else if (a == "--mode" && i + 1 < argc) modes = argv[++i];
+    if (a == "--out" && i + 1 < argc)
+      out_dir = argv[++i];
+    else if (a == "--queries" && i + 1 < argc)
+      queries = std::stoi(argv[++i]);
+    else if (a == "--device" && i + 1 < argc)
+      device = argv[++i];
+    else if (a == "--path" && i + 1 < argc)
+      paths = argv[++i];
+    else if (a == "--mode" && i + 1 < argc)
+      modes = argv[++i];
     else if (a == "--storage" && i + 1 < argc) {
       try {
         storage = ff::parse_voxel_storage(argv[++i]);
@@ -106,13 +111,13 @@ int main(int argc, char** argv) {
         std::fprintf(stderr, "bench_query: %s\n", e.what());
         return 2;
       }
-    }
-    else if (a == "--only" && i + 1 < argc) {
+    } else if (a == "--only" && i + 1 < argc) {
       if (std::sscanf(argv[++i], "%d,%d,%d", &only_points, &only_n, &only_s) != 3) {
         std::fprintf(stderr, "bench_query: --only takes POINTS,N,S\n");
         return 2;
       }
-    } else if (a == "--quick") quick = true;
+    } else if (a == "--quick")
+      quick = true;
     else {
       std::fprintf(stderr,
                    "usage: bench_query [--out DIR] [--queries N] [--quick] [--device SUBSTRING]\n"
@@ -159,7 +164,8 @@ int main(int argc, char** argv) {
     // emulating a GPU), so it runs kDeviceQueriesOnCpu queries per case to keep the suite short.
     std::vector<std::unique_ptr<ff::ForceQuery>> backends;
     if (paths != "host") {
-      backends.push_back(std::make_unique<ff::ForceQuery>(engine, volume, ff::ForceQueryOptions{ff::ForceBackend::kDevice}));
+      backends.push_back(
+          std::make_unique<ff::ForceQuery>(engine, volume, ff::ForceQueryOptions{ff::ForceBackend::kDevice}));
     }
     if (paths != "device") {
       auto automatic = std::make_unique<ff::ForceQuery>(engine, volume);
@@ -179,17 +185,20 @@ int main(int argc, char** argv) {
     nlohmann::json report;
     report["device"] = engine.device().name;
     report["driver"] = engine.device().driver_info;
-    report["volume"] = {{"resolution", resolution}, {"edge_m", kVolumeEdge_m}, {"truncation_m", kTruncation_m},
+    report["volume"] = {{"resolution", resolution},
+                        {"edge_m", kVolumeEdge_m},
+                        {"truncation_m", kTruncation_m},
                         {"storage", ff::to_string(storage)}};
     report["queries_per_case"] = queries;
     report["loop_rate_hz"] = kLoopRate_hz;
-    std::string md = "# Force-query latency\n\nDevice: " + engine.device().name + " (" + engine.device().driver_info +
-                     "). Volume " + std::to_string(resolution) + "³ over 1.2 m, μ = 0.15 m, " + ff::to_string(storage) +
-                     " voxels. " +
-                     std::to_string(queries) + " queries per case paced at 1 kHz; latency = host call → results "
-                     "on the host. Fill: plane fit (default); Ψ tanh; trilinear d.\n\n"
-                     "| path | mode | points | n | s | queries | median µs | p99 µs | p99.9 µs | max µs | > 1 ms | GPU µs (mean) |\n"
-                     "|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+    std::string md =
+        "# Force-query latency\n\nDevice: " + engine.device().name + " (" + engine.device().driver_info + "). Volume " +
+        std::to_string(resolution) + "³ over 1.2 m, μ = 0.15 m, " + ff::to_string(storage) + " voxels. " +
+        std::to_string(queries) +
+        " queries per case paced at 1 kHz; latency = host call → results "
+        "on the host. Fill: plane fit (default); Ψ tanh; trilinear d.\n\n"
+        "| path | mode | points | n | s | queries | median µs | p99 µs | p99.9 µs | max µs | > 1 ms | GPU µs (mean) |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     for (const bool integrating : {false, true}) {
       if ((integrating && modes == "idle") || (!integrating && modes == "integrating")) continue;
       std::atomic<bool> stop{false};
@@ -197,7 +206,8 @@ int main(int argc, char** argv) {
       std::thread integrator;
       if (integrating) {
         integrator = std::thread([&] {
-          const auto period = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / kCameraRate_hz));
+          const auto period =
+              std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / kCameraRate_hz));
           auto next = Clock::now();
           for (size_t f = 0; !stop; ++f) {
             std::this_thread::sleep_until(next);
@@ -210,36 +220,48 @@ int main(int argc, char** argv) {
       }
       const auto t0 = Clock::now();
       for (auto& query_ptr : backends) {
-      ff::ForceQuery& query = *query_ptr;
-      const char* path = ff::to_string(query.backend());
-      const int case_queries =
-          query.backend() == ff::ForceBackend::kDevice && cpu_device ? std::min(queries, kDeviceQueriesOnCpu) : queries;
-      for (const int count : {1, 16, 64}) {
-        for (const int n : {7, 15}) {
-          for (const int s : {1, 2}) {
-            if (only_points && (count != only_points || n != only_n || s != only_s)) continue;
-            ff::ForceParams params;
-            params.n = n;
-            params.step = s;
-            params.sigma_samples = ff::default_sigma_samples(n);
-            const std::vector<Eigen::Vector3d> points(all_points.begin(), all_points.begin() + count);
-            (void)query.compute(points, params);  // warm-up
-            const Stats st = run_queries(query, points, params, case_queries);
-            const char* mode = integrating ? "integrating" : "idle";
-            std::fprintf(stderr, "bench_query: %-6s %-11s %2d points n=%2d s=%d: median %.0f us, p99 %.0f us, p99.9 %.0f us, "
-                                 "%d over 1 ms\n", path, mode, count, n, s, st.median_us, st.p99_us, st.p999_us, st.over_1ms);
-            report["cases"].push_back({{"path", path}, {"mode", mode}, {"points", count}, {"n", n}, {"step", s},
-                                       {"median_us", st.median_us}, {"p99_us", st.p99_us}, {"p999_us", st.p999_us},
-                                       {"max_us", st.max_us}, {"over_1ms", st.over_1ms}, {"queries", st.queries},
-                                       {"mean_gpu_us", st.mean_gpu_us}});
-            char row[256];
-            std::snprintf(row, sizeof row, "| %s | %s | %d | %d | %d | %d | %.0f | %.0f | %.0f | %.0f | %d | %.0f |\n",
-                          path, mode, count, n, s, st.queries, st.median_us, st.p99_us, st.p999_us, st.max_us,
-                          st.over_1ms, st.mean_gpu_us);
-            md += row;
+        ff::ForceQuery& query = *query_ptr;
+        const char* path = ff::to_string(query.backend());
+        const int case_queries = query.backend() == ff::ForceBackend::kDevice && cpu_device
+                                     ? std::min(queries, kDeviceQueriesOnCpu)
+                                     : queries;
+        for (const int count : {1, 16, 64}) {
+          for (const int n : {7, 15}) {
+            for (const int s : {1, 2}) {
+              if (only_points && (count != only_points || n != only_n || s != only_s)) continue;
+              ff::ForceParams params;
+              params.n = n;
+              params.step = s;
+              params.sigma_samples = ff::default_sigma_samples(n);
+              const std::vector<Eigen::Vector3d> points(all_points.begin(), all_points.begin() + count);
+              (void)query.compute(points, params);  // warm-up
+              const Stats st = run_queries(query, points, params, case_queries);
+              const char* mode = integrating ? "integrating" : "idle";
+              std::fprintf(stderr,
+                           "bench_query: %-6s %-11s %2d points n=%2d s=%d: median %.0f us, p99 %.0f us, p99.9 %.0f us, "
+                           "%d over 1 ms\n",
+                           path, mode, count, n, s, st.median_us, st.p99_us, st.p999_us, st.over_1ms);
+              report["cases"].push_back({{"path", path},
+                                         {"mode", mode},
+                                         {"points", count},
+                                         {"n", n},
+                                         {"step", s},
+                                         {"median_us", st.median_us},
+                                         {"p99_us", st.p99_us},
+                                         {"p999_us", st.p999_us},
+                                         {"max_us", st.max_us},
+                                         {"over_1ms", st.over_1ms},
+                                         {"queries", st.queries},
+                                         {"mean_gpu_us", st.mean_gpu_us}});
+              char row[256];
+              std::snprintf(row, sizeof row,
+                            "| %s | %s | %d | %d | %d | %d | %.0f | %.0f | %.0f | %.0f | %d | %.0f |\n", path, mode,
+                            count, n, s, st.queries, st.median_us, st.p99_us, st.p999_us, st.max_us, st.over_1ms,
+                            st.mean_gpu_us);
+              md += row;
+            }
           }
         }
-      }
       }
       stop = true;
       if (integrator.joinable()) integrator.join();

@@ -10,8 +10,12 @@
 namespace forcefield::gpu {
 using uint = uint32_t;
 // std430 aligns a vec4 / uvec4 member to 16 bytes; so does C++ with these.
-struct alignas(16) vec4 { float x, y, z, w; };
-struct alignas(16) uvec4 { uint32_t x, y, z, w; };
+struct alignas(16) vec4 {
+  float x, y, z, w;
+};
+struct alignas(16) uvec4 {
+  uint32_t x, y, z, w;
+};
 #define FF_CONST inline constexpr uint32_t
 #else
 #define FF_CONST const uint
@@ -29,14 +33,14 @@ struct alignas(16) uvec4 { uint32_t x, y, z, w; };
 // projection. In a workgroup, invocation (quad, row, plane pair) owns kIntegrateQuad voxels
 // consecutive along k — 16 bytes of compact16 storage — in kIntegratePlanesPerInvocation
 // consecutive x-planes.
-FF_CONST kBlockEdge = 8;                 // voxels per block edge
-FF_CONST kBlockShift = 3;                // log2(kBlockEdge)
+FF_CONST kBlockEdge = 8;   // voxels per block edge
+FF_CONST kBlockShift = 3;  // log2(kBlockEdge)
 FF_CONST kCullLocalSize = 64;
-FF_CONST kIntegrateQuad = 4;             // voxels per invocation and plane, consecutive along k
+FF_CONST kIntegrateQuad = 4;  // voxels per invocation and plane, consecutive along k
 FF_CONST kIntegrateQuadsPerRow = kBlockEdge / kIntegrateQuad;
 FF_CONST kIntegrateLocalSize = 64;
 FF_CONST kIntegratePlanesPerInvocation = kBlockEdge * kBlockEdge * kIntegrateQuadsPerRow / kIntegrateLocalSize;
-FF_CONST kDepthTileBasePx = 8;           // pyramid level 0: 8 × 8 pixel tiles
+FF_CONST kDepthTileBasePx = 8;  // pyramid level 0: 8 × 8 pixel tiles
 FF_CONST kDepthTileBaseShift = 3;
 FF_CONST kDepthPyramidMaxLevels = 12;
 FF_CONST kBlockSkip = 0;
@@ -82,26 +86,26 @@ FF_CONST kMergeMinimum = 1;
 FF_CONST kMergeExp = 2;
 
 struct IntegratePush {
-  vec4 T_C_W_row0;        // rows of the world → camera transform (rotation | translation)
+  vec4 T_C_W_row0;  // rows of the world → camera transform (rotation | translation)
   vec4 T_C_W_row1;
   vec4 T_C_W_row2;
-  vec4 intrinsics;        // fx, fy, cx, cy in pixels
-  vec4 min_corner_voxel;  // xyz: world min corner of voxel [0,0,0] (m); w: voxel size (m)
-  uvec4 dims_first_i;     // nx, ny, nz, first x-plane of this slab
+  vec4 intrinsics;           // fx, fy, cx, cy in pixels
+  vec4 min_corner_voxel;     // xyz: world min corner of voxel [0,0,0] (m); w: voxel size (m)
+  uvec4 dims_first_i;        // nx, ny, nz, first x-plane of this slab
   uvec4 image_planes_merge;  // width, height, x-planes in this slab, unused (the merge scheme is a
                              // specialisation constant, kIntegrateSpecScheme)
-  vec4 params;            // μ (m), exp n, max weight (0 = none), unused
+  vec4 params;               // μ (m), exp n, max weight (0 = none), unused
 };
 
 struct CullPush {
-  vec4 T_C_W_row0;        // as IntegratePush
+  vec4 T_C_W_row0;  // as IntegratePush
   vec4 T_C_W_row1;
   vec4 T_C_W_row2;
   vec4 intrinsics;
   vec4 min_corner_voxel;
-  uvec4 dims_levels;      // nx, ny, nz, depth pyramid levels
-  uvec4 image;            // width, height, planes per slab, work-list capacity per slab (entries)
-  vec4 params;            // μ (m), safety margin (m), 1 = culling off (every block general), unused
+  uvec4 dims_levels;  // nx, ny, nz, depth pyramid levels
+  uvec4 image;        // width, height, planes per slab, work-list capacity per slab (entries)
+  vec4 params;        // μ (m), safety margin (m), 1 = culling off (every block general), unused
 };
 
 #ifdef __cplusplus
@@ -128,10 +132,10 @@ static_assert(sizeof(CullPush) == 128, "CullPush has members beyond the listed o
 // each mirror equal (engine/src/gpu/force_contract.h) and, below, the std430 offset of every
 // field of ForcePush and ForceResultGpu, so a field added on one side only does not build.
 FF_CONST kForceLocalSize = 64;
-FF_CONST kForceMaxN = 15;                        // kMaxNeighbourhoodSize
-FF_CONST kForceMaxCells = 15 * 15 * 15;          // kMaxNeighbourhoodCells
+FF_CONST kForceMaxN = 15;                // kMaxNeighbourhoodSize
+FF_CONST kForceMaxCells = 15 * 15 * 15;  // kMaxNeighbourhoodCells
 FF_CONST kForceMaskWords = (kForceMaxCells + 31) / 32;
-FF_CONST kForceMaxSlabs = 16;                    // kMaxVolumeSlabs
+FF_CONST kForceMaxSlabs = 16;       // kMaxVolumeSlabs
 FF_CONST kForceBindingPoints = 0;   // vec4 p_cp_W[] (xyz, metres)
 FF_CONST kForceBindingResults = 1;  // ForceResultGpu results[]
 FF_CONST kForceBindingKernels = 2;  // float k[kForceMaxN], dk[kForceMaxN] (eq. 11–12)
@@ -154,17 +158,17 @@ FF_CONST kStatusZeroGradient = 16u;
 FF_CONST kStatusDistanceFallback = 32u;
 
 struct ForcePush {
-  vec4 min_corner_voxel;     // xyz: world min corner of voxel [0,0,0] (m); w: voxel size (m)
-  uvec4 dims_planes;         // nx, ny, nz, x-planes per slab
-  uvec4 n_step_count_cells;  // n, step s, control points, observed cells needed (ceil(v·n³))
+  vec4 min_corner_voxel;                // xyz: world min corner of voxel [0,0,0] (m); w: voxel size (m)
+  uvec4 dims_planes;                    // nx, ny, nz, x-planes per slab
+  uvec4 n_step_count_cells;             // n, step s, control points, observed cells needed (ceil(v·n³))
   uvec4 clamp_distance_fill_truncated;  // ForceClamp, DistanceSampling, FillRule, 0/1
-  vec4 params;               // F_max (1/m), truncation test |tsdf| ≥ this (m), min ‖∇C‖, pivot
-  vec4 codec;                // x: μ (m), to decode compact16 voxels; unused
+  vec4 params;                          // F_max (1/m), truncation test |tsdf| ≥ this (m), min ‖∇C‖, pivot
+  vec4 codec;                           // x: μ (m), to decode compact16 voxels; unused
 };
 
 struct ForceResultGpu {
-  vec4 force_d;            // F (1/m, world axes), d (m)
-  vec4 gradient_fraction;  // ∇C (m/m, world axes), observed fraction
+  vec4 force_d;               // F (1/m, world axes), d (m)
+  vec4 gradient_fraction;     // ∇C (m/m, world axes), observed fraction
   uvec4 status_filled_count;  // status bits, fill ran, observed cells, 0
 };
 
@@ -172,7 +176,8 @@ struct ForceResultGpu {
 static_assert(sizeof(ForcePush) <= 128, "push constants must fit the Vulkan minimum");
 // std430 offsets of the force pass's structs (every member is a 16-byte vec4/uvec4); the builtin
 // is what offsetof expands to, without <cstddef> in a header GLSL also reads.
-static_assert(__builtin_offsetof(ForcePush, min_corner_voxel) == 0 && __builtin_offsetof(ForcePush, dims_planes) == 16 &&
+static_assert(__builtin_offsetof(ForcePush, min_corner_voxel) == 0 &&
+                  __builtin_offsetof(ForcePush, dims_planes) == 16 &&
                   __builtin_offsetof(ForcePush, n_step_count_cells) == 32 &&
                   __builtin_offsetof(ForcePush, clamp_distance_fill_truncated) == 48 &&
                   __builtin_offsetof(ForcePush, params) == 64 && __builtin_offsetof(ForcePush, codec) == 80,

@@ -52,7 +52,8 @@ json measure_host_copy(uint64_t bytes, int repeats, int threads) {
         sync.arrive_and_wait();
         part(t);
         sync.arrive_and_wait();
-        if (t == 0) best_s = std::min(best_s, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+        if (t == 0)
+          best_s = std::min(best_s, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
       }
     });
     return 2.0 * to_d(bytes) / best_s / 1e9;
@@ -85,9 +86,10 @@ Limits measure_limits(ff::Engine& engine, bool quick, int threads, json& out) {
   json dev;
   dev["buffer_bytes"] = dev_bytes;
   dev["repeats"] = kCopyRepeats;
-  dev["method"] = engine.device().limits.timestamps
-                      ? "vkCmdCopyBuffer device-local -> device-local, GPU timestamps, best of repeats, (read + written) bytes/s"
-                      : "vkCmdCopyBuffer device-local -> device-local, host wall submit->fence, best of repeats";
+  dev["method"] =
+      engine.device().limits.timestamps
+          ? "vkCmdCopyBuffer device-local -> device-local, GPU timestamps, best of repeats, (read + written) bytes/s"
+          : "vkCmdCopyBuffer device-local -> device-local, host wall submit->fence, best of repeats";
   try {
     lim.device_copy_gbps = ff::measure_device_copy_bandwidth_gbps(engine, dev_bytes, kCopyRepeats);
     dev["gb_per_s"] = lim.device_copy_gbps;

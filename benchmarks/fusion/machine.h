@@ -13,7 +13,7 @@
 
 namespace bench_fusion {
 
-constexpr uint64_t kHostCopyBytes = 256ull << 20;    // per array
+constexpr uint64_t kHostCopyBytes = 256ull << 20;  // per array
 constexpr uint64_t kDeviceCopyBytes = 128ull << 20;
 constexpr int kCopyRepeats = 5;
 constexpr uint64_t kQuickHostCopyBytes = 32ull << 20;

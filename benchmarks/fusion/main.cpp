@@ -43,14 +43,18 @@ namespace {
 
 int run(const Options& o) {
   const int threads = worker_threads();
-  progress("forcefield bench_fusion: sizes %s, %d frames (%d for CPU engines), out %s%s", [&] {
-    std::string s;
-    for (auto n : o.sizes) {
-      if (!s.empty()) s += ',';
-      s += std::to_string(n);
-    }
-    return s;
-  }().c_str(), o.frames, o.cpu_frames, o.out_dir.string().c_str(), o.quick ? " (quick)" : "");
+  progress(
+      "forcefield bench_fusion: sizes %s, %d frames (%d for CPU engines), out %s%s",
+      [&] {
+        std::string s;
+        for (auto n : o.sizes) {
+          if (!s.empty()) s += ',';
+          s += std::to_string(n);
+        }
+        return s;
+      }()
+          .c_str(),
+      o.frames, o.cpu_frames, o.out_dir.string().c_str(), o.quick ? " (quick)" : "");
   std::filesystem::create_directories(o.out_dir);
 
   json r = describe_run(o, threads);
@@ -61,13 +65,18 @@ int run(const Options& o) {
   eo.enable_validation = o.validate;
   ff::Engine engine(eo);
   const ff::DeviceInfo& di = engine.device();
-  r["device"] = {{"name", di.name}, {"type", ff::to_string(di.type)}, {"driver_name", di.driver_name},
-                 {"driver_info", di.driver_info}, {"api_version", di.api_version},
-                 {"timestamps", di.limits.timestamps}, {"timestamp_period_ns", di.limits.timestamp_period_ns},
+  r["device"] = {{"name", di.name},
+                 {"type", ff::to_string(di.type)},
+                 {"driver_name", di.driver_name},
+                 {"driver_info", di.driver_info},
+                 {"api_version", di.api_version},
+                 {"timestamps", di.limits.timestamps},
+                 {"timestamp_period_ns", di.limits.timestamp_period_ns},
                  {"max_storage_buffer_range_bytes", di.limits.max_storage_buffer_range},
                  {"device_local_heap_bytes", di.limits.device_local_heap_bytes},
                  {"validation", engine.validation_enabled()}};
-  progress("device: %s (%s), %s %s", di.name.c_str(), ff::to_string(di.type), di.driver_name.c_str(), di.driver_info.c_str());
+  progress("device: %s (%s), %s %s", di.name.c_str(), ff::to_string(di.type), di.driver_name.c_str(),
+           di.driver_info.c_str());
 
   // ---- limits --------------------------------------------------------------------------------
   const Limits lim = measure_limits(engine, o.quick, threads, r["limits"]);
@@ -77,7 +86,8 @@ int run(const Options& o) {
   const int V = std::min(o.frames, kVerifyFrames);
   auto peers = make_peers(o, w, threads);
   r["engines"][kEngineOurs] = "TsdfVolume on " + di.name + " (" + std::string(ff::to_string(di.type)) + ")";
-  r["engines"][kEngineCpu] = "built: CpuTsdfVolume, double precision, single-threaded (a reference, not a tuned engine)";
+  r["engines"][kEngineCpu] =
+      "built: CpuTsdfVolume, double precision, single-threaded (a reference, not a tuned engine)";
   for (const auto& p : peers) {
     r["engines"][p.name] = p.peer ? "built: " + p.peer->description() : p.status;
     progress("peer %s: %s", p.name.c_str(), r["engines"][p.name].get<std::string>().c_str());

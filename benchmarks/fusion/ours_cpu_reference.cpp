@@ -37,8 +37,9 @@ CpuReference verify_cpu_reference(const CaseRun& run, json& e) {
   v["touched_fraction_last_frame"] = out.touched;
   v["passed"] = out.verified;
   e["verification"] = v;
-  progress("%s: cpu-reference %s (sign agreement %.2f %%, touched %.2f %%)", run.tag.c_str(), out.verified ? "verified" : "FAILED",
-           100 * v["vs_analytic"]["band_sign_agreement"].get<double>(), 100 * out.touched);
+  progress("%s: cpu-reference %s (sign agreement %.2f %%, touched %.2f %%)", run.tag.c_str(),
+           out.verified ? "verified" : "FAILED", 100 * v["vs_analytic"]["band_sign_agreement"].get<double>(),
+           100 * out.touched);
   return out;
 }
 
@@ -50,11 +51,11 @@ void time_cpu_reference(const CaseRun& run, const CpuReference& ref, json& e) {
   } else if (ref.verified) {
     ff::CpuTsdfVolume cpu(config);
     std::vector<double> wall, gms;
-    time_frames(run.tag + " cpu-reference", run.cpu_frames,
-                [&](size_t f) { fuse_cpu(cpu, w, f); },
-                [] { return -1.0; }, wall, gms);
-    e["metrics"] =
-        metrics(wall, {}, config.voxel_count(), ref.touched, "measured: weight changes on the CPU reference volume", 32.0, run.lim);
+    time_frames(
+        run.tag + " cpu-reference", run.cpu_frames, [&](size_t f) { fuse_cpu(cpu, w, f); }, [] { return -1.0; }, wall,
+        gms);
+    e["metrics"] = metrics(wall, {}, config.voxel_count(), ref.touched,
+                           "measured: weight changes on the CPU reference volume", 32.0, run.lim);
     e["frames_timed"] = run.cpu_frames;
   } else {
     e["status"] = "not timed: verification failed";

@@ -45,7 +45,8 @@ bool run_ours_gpu(ff::Engine& engine, const CaseRun& run, const ff::VolumeData& 
   v["vs_analytic"] = analytic_check(after, config, w.scene, analytic_ok);  // informational
   after = ff::VolumeData{};
   v["touched_fraction_last_frame"] = touched;
-  v["touched_fraction_method"] = "voxels whose weight changed between readbacks before and after the last verification frame";
+  v["touched_fraction_method"] =
+      "voxels whose weight changed between readbacks before and after the last verification frame";
   const bool ok = to_d(a.agree) >= kMinAgreeFraction * to_d(a.voxels);
   v["passed"] = ok;
   e["verification"] = v;
@@ -57,12 +58,10 @@ bool run_ours_gpu(ff::Engine& engine, const CaseRun& run, const ff::VolumeData& 
     fuse(0);  // warm-up, untimed
     gpu.reset();
     std::vector<double> wall, gms;
-    time_frames(tag + " forcefield-gpu", run.frames,
-                fuse,
-                [&] { return integrator.last_integration_gpu_ms(); }, wall, gms);
-    e["metrics"] =
-        metrics(wall, gms, config.voxel_count(), touched, "measured: weight changes between GPU readbacks",
-                cs.device_bytes_per_touched_voxel(), run.lim);
+    time_frames(
+        tag + " forcefield-gpu", run.frames, fuse, [&] { return integrator.last_integration_gpu_ms(); }, wall, gms);
+    e["metrics"] = metrics(wall, gms, config.voxel_count(), touched, "measured: weight changes between GPU readbacks",
+                           cs.device_bytes_per_touched_voxel(), run.lim);
     e["frames_timed"] = run.frames;
     {  // What the block culling buys: how it classified the last frame, and the same frames
        // with culling off (bit-identical results, IntegrationTest.BlockCulling*).
@@ -70,7 +69,8 @@ bool run_ours_gpu(ff::Engine& engine, const CaseRun& run, const ff::VolumeData& 
       json cull;
       if (stats.available) {
         const double blocks = to_d(stats.skipped + stats.free_space + stats.general);
-        cull["blocks_last_frame"] = {{"skipped", stats.skipped}, {"free_space", stats.free_space},
+        cull["blocks_last_frame"] = {{"skipped", stats.skipped},
+                                     {"free_space", stats.free_space},
                                      {"general", stats.general},
                                      {"skipped_fraction", to_d(stats.skipped) / blocks},
                                      {"free_space_fraction", to_d(stats.free_space) / blocks},
@@ -80,9 +80,9 @@ bool run_ours_gpu(ff::Engine& engine, const CaseRun& run, const ff::VolumeData& 
         gpu.reset();
         integrator.set_block_culling(false);
         std::vector<double> wall_off, gms_off;
-        time_frames(tag + " forcefield-gpu, culling off", run.cpu_frames,
-                    fuse,
-                    [&] { return integrator.last_integration_gpu_ms(); }, wall_off, gms_off);
+        time_frames(
+            tag + " forcefield-gpu, culling off", run.cpu_frames, fuse,
+            [&] { return integrator.last_integration_gpu_ms(); }, wall_off, gms_off);
         integrator.set_block_culling(true);
         cull["unculled_frames_timed"] = run.cpu_frames;
         cull["unculled_ms_per_frame_wall"] = summary(wall_off);

@@ -41,13 +41,13 @@ class KinfuPeer final : public Peer {
     // adds the step before using the point), so a pure translation to min corner + s·(½, ½, −½)
     // puts every kinfu voxel on our voxel's centre min corner + s·(i + ½, j + ½, k + ½).
     cv::Matx44f pose = cv::Matx44f::eye();
-    for (int a = 0; a < 3; ++a) pose(a, 3) = static_cast<float>(c.min_corner_m[a] + kKinfuSampleShift[a] * c.voxel_size_m);
+    for (int a = 0; a < 3; ++a)
+      pose(a, 3) = static_cast<float>(c.min_corner_m[a] + kKinfuSampleShift[a] * c.voxel_size_m);
     constexpr float kRaycastStepFactor = 0.25f;  // raycasting only; unused by integration
-    volume_ = cv::kinfu::makeVolume(cv::kinfu::VolumeType::TSDF, static_cast<float>(c.voxel_size_m), pose,
-                                    kRaycastStepFactor, static_cast<float>(c.truncation_distance_m), kKinfuMaxWeight,
-                                    static_cast<float>(workload::kMaxDepth_m),
-                                    cv::Vec3i(static_cast<int>(c.dims[0]), static_cast<int>(c.dims[1]),
-                                              static_cast<int>(c.dims[2])));
+    volume_ = cv::kinfu::makeVolume(
+        cv::kinfu::VolumeType::TSDF, static_cast<float>(c.voxel_size_m), pose, kRaycastStepFactor,
+        static_cast<float>(c.truncation_distance_m), kKinfuMaxWeight, static_cast<float>(workload::kMaxDepth_m),
+        cv::Vec3i(static_cast<int>(c.dims[0]), static_cast<int>(c.dims[1]), static_cast<int>(c.dims[2])));
     if (!volume_) throw std::runtime_error("cv::kinfu::makeVolume returned null");
     voxel_m_ = c.voxel_size_m;
   }
@@ -73,17 +73,18 @@ class KinfuPeer final : public Peer {
   double bytes_per_touched_voxel() const override { return 4.0; }  // int8 tsdf + uint8 weight, read + written
   std::string description() const override {
     return "cv::kinfu::makeVolume(VolumeType::TSDF), CPU (OpenCL off), " + std::to_string(cv_threads_) +
-           " threads (cv::setNumThreads(" + std::to_string(threads_) + "), cv::getNumThreads() = " +
-           std::to_string(cv_threads_) + "), truncDist = mu, maxWeight " + std::to_string(kKinfuMaxWeight) +
-           ", OpenCV " CV_VERSION;
+           " threads (cv::setNumThreads(" + std::to_string(threads_) +
+           "), cv::getNumThreads() = " + std::to_string(cv_threads_) + "), truncDist = mu, maxWeight " +
+           std::to_string(kKinfuMaxWeight) + ", OpenCV " CV_VERSION;
   }
   std::string timed_call() const override {
     return "Volume::integrate(depth CV_32FC1 metres, depthFactor 1, cameraPose, intrinsics): the whole dense sweep";
   }
   json grid_mapping(const ff::VolumeConfig& c) const override {
     return {{"voxel_centres_coincide", true},
-            {"how", "volume pose = translation to min_corner + s*(1/2, 1/2, -1/2) (its integration samples "
-                    "pose*(s*(i, j, k+1))); surface points moved by s*(-1/2, -1/2, +1/2)"},
+            {"how",
+             "volume pose = translation to min_corner + s*(1/2, 1/2, -1/2) (its integration samples "
+             "pose*(s*(i, j, k+1))); surface points moved by s*(-1/2, -1/2, +1/2)"},
             {"voxel_check", "not possible: cv::kinfu::Volume exposes no voxels (surface points only)"},
             {"truncDist_m", std::max(c.truncation_distance_m, 2.1 * c.voxel_size_m)}};
   }
@@ -101,6 +102,8 @@ class KinfuPeer final : public Peer {
 
 }  // namespace
 
-std::unique_ptr<Peer> make_kinfu_peer(const Workload& w, int threads) { return std::make_unique<KinfuPeer>(w, threads); }
+std::unique_ptr<Peer> make_kinfu_peer(const Workload& w, int threads) {
+  return std::make_unique<KinfuPeer>(w, threads);
+}
 
 }  // namespace bench_fusion

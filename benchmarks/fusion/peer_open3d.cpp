@@ -31,7 +31,7 @@ namespace {
 constexpr double kO3dDepthScale = 1.0;  // its depth image holds metres already (float)
 // RGBDImage::CreateFromColorAndDepth zeroes depth >= depth_trunc: just above our 3.0 m maximum.
 const double kO3dDepthTrunc_m = std::nextafter(workload::kMaxDepth_m, 2 * workload::kMaxDepth_m);
-constexpr int kO3dUnitResolution = 16;    // ScalableTSDFVolume's volume_unit_resolution (its default)
+constexpr int kO3dUnitResolution = 16;      // ScalableTSDFVolume's volume_unit_resolution (its default)
 constexpr int kO3dDepthSamplingStride = 4;  // ScalableTSDFVolume's depth_sampling_stride (its default)
 
 // Open3D 0.16 legacy integration pipeline: UniformTSDFVolume (dense) or ScalableTSDFVolume
@@ -39,8 +39,7 @@ constexpr int kO3dDepthSamplingStride = 4;  // ScalableTSDFVolume's depth_sampli
 class Open3dPeer final : public Peer {
  public:
   Open3dPeer(const Workload& w, bool scalable, int threads)
-      : w_(w), scalable_(scalable), threads_(threads),
-        intr_(w.K.width, w.K.height, w.K.fx, w.K.fy, w.K.cx, w.K.cy) {
+      : w_(w), scalable_(scalable), threads_(threads), intr_(w.K.width, w.K.height, w.K.fx, w.K.fy, w.K.cx, w.K.cy) {
     // Open3D 0.16's integration loops are `omp parallel for num_threads(EstimateMaxThreads())`, and
     // EstimateMaxThreads() is the number of physical cores unless OMP_NUM_THREADS (or OMP_DYNAMIC)
     // is set, when it is omp_get_max_threads(). So: the variable for Open3D's test (libgomp read
@@ -101,7 +100,8 @@ class Open3dPeer final : public Peer {
       const int64_t r = u.resolution_;
       for (int64_t i = 0; i < r; ++i)
         for (int64_t j = 0; j < r; ++j)
-          for (int64_t k = 0; k < r; ++k) put(i, j, k, u.voxels_[static_cast<size_t>(u.IndexOf(int(i), int(j), int(k)))]);
+          for (int64_t k = 0; k < r; ++k)
+            put(i, j, k, u.voxels_[static_cast<size_t>(u.IndexOf(int(i), int(j), int(k)))]);
       return true;
     }
     // Scalable: block b holds global voxels 16·b + (0 … 15); global voxel g has its centre at
@@ -125,11 +125,13 @@ class Open3dPeer final : public Peer {
   }
   double bytes_per_touched_voxel() const override { return 16.0; }  // float tsdf_ + weight_, read + written
   std::string description() const override {
-    std::string s = scalable_ ? "open3d::pipelines::integration::ScalableTSDFVolume(voxel_length s, sdf_trunc mu, NoColor, "
-                                "volume_unit_resolution " + std::to_string(kO3dUnitResolution) +
-                                    ", depth_sampling_stride " + std::to_string(kO3dDepthSamplingStride) + ")"
-                              : "open3d::pipelines::integration::UniformTSDFVolume(length N*s, resolution N, sdf_trunc mu, "
-                                "NoColor, origin min_corner)";
+    std::string s = scalable_
+                        ? "open3d::pipelines::integration::ScalableTSDFVolume(voxel_length s, sdf_trunc mu, NoColor, "
+                          "volume_unit_resolution " +
+                              std::to_string(kO3dUnitResolution) + ", depth_sampling_stride " +
+                              std::to_string(kO3dDepthSamplingStride) + ")"
+                        : "open3d::pipelines::integration::UniformTSDFVolume(length N*s, resolution N, sdf_trunc mu, "
+                          "NoColor, origin min_corner)";
     s += ", " + std::to_string(o3d_threads_) + " OpenMP threads (OMP_NUM_THREADS=" + std::to_string(threads_) +
 #if FORCEFIELD_HAVE_OPENMP
          " and omp_set_num_threads(" + std::to_string(threads_) + ")" +
@@ -156,18 +158,22 @@ class Open3dPeer final : public Peer {
     const bool ok = grid_offset(c, offset);
     j["voxel_centres_coincide"] = ok;
     if (scalable_) {
-      j["how"] = "Scalable's grid is fixed at the world origin: global voxel g has its centre at s*(g + 1/2); "
-                 "it coincides with ours (min_corner + s*(i + 1/2)) when min_corner/s is an integer vector, "
-                 "then i = g - min_corner/s";
+      j["how"] =
+          "Scalable's grid is fixed at the world origin: global voxel g has its centre at s*(g + 1/2); "
+          "it coincides with ours (min_corner + s*(i + 1/2)) when min_corner/s is an integer vector, "
+          "then i = g - min_corner/s";
       if (ok) j["global_voxel_of_our_voxel_0"] = {-offset[0], -offset[1], -offset[2]};
-      j["extent"] = "unbounded: depth pixels whose point lies outside the cube grown by mu are set to 0 "
-                    "(so it allocates blocks for our region only); blocks it allocates outside are not compared";
+      j["extent"] =
+          "unbounded: depth pixels whose point lies outside the cube grown by mu are set to 0 "
+          "(so it allocates blocks for our region only); blocks it allocates outside are not compared";
       j["cropped_valid_pixels_fraction"] = valid_pixels_ ? to_d(cropped_pixels_) / to_d(valid_pixels_) : 0.0;
     } else {
-      j["how"] = "origin = min_corner, length = N*s: its voxel (x, y, z) has its centre at origin + s*(x + 1/2, "
-                 "y + 1/2, z + 1/2), x-major with z fastest, exactly ours";
+      j["how"] =
+          "origin = min_corner, length = N*s: its voxel (x, y, z) has its centre at origin + s*(x + 1/2, "
+          "y + 1/2, z + 1/2), x-major with z fastest, exactly ours";
     }
-    j["voxel_check"] = ok ? "every voxel it stores vs the CPU reference" : "not possible (grids differ): surface points only";
+    j["voxel_check"] =
+        ok ? "every voxel it stores vs the CPU reference" : "not possible (grids differ): surface points only";
     j["rgbd_image"] = "RGBDImage::CreateFromColorAndDepth(dummy 3x8-bit colour, float depth in metres, depth_scale " +
                       fmt_num(kO3dDepthScale) + ", depth_trunc " + fmt_num(kO3dDepthTrunc_m) +
                       " m, convert_rgb_to_intensity false), built before timing (median ms per frame)";
@@ -204,13 +210,13 @@ class Open3dPeer final : public Peer {
                                                             integ::TSDFVolumeColorType::NoColor, kO3dUnitResolution,
                                                             kO3dDepthSamplingStride);
     } else {
-      volume_ = std::make_unique<integ::UniformTSDFVolume>(c.voxel_size_m * to_d(c.dims[0]), static_cast<int>(c.dims[0]),
-                                                           c.truncation_distance_m, integ::TSDFVolumeColorType::NoColor,
-                                                           c.min_corner_m);
+      volume_ = std::make_unique<integ::UniformTSDFVolume>(c.voxel_size_m * to_d(c.dims[0]),
+                                                           static_cast<int>(c.dims[0]), c.truncation_distance_m,
+                                                           integ::TSDFVolumeColorType::NoColor, c.min_corner_m);
     }
   }
   std::shared_ptr<open3d::geometry::RGBDImage> make_image(size_t f, const ff::VolumeConfig& c,
-                                                         std::vector<double>& prepare_ms) {
+                                                          std::vector<double>& prepare_ms) {
     const Frame& fr = w_.frames[f];
     std::vector<float> d = fr.peer_m;
     if (scalable_) {

@@ -88,8 +88,10 @@ PeerOutcome run_peer_case(Peer& peer, const std::string& name, const CaseRun& ru
       peer.integrate(0);  // warm-up, untimed
       peer.reset();
       std::vector<double> wall, gms;
-      time_frames(tag + " " + name, run.cpu_frames, [&](size_t f) { peer.integrate(f); }, [] { return -1.0; }, wall, gms);
-      pe["metrics"] = metrics(wall, {}, config.voxel_count(), touched, touched_source, peer.bytes_per_touched_voxel(), run.lim);
+      time_frames(
+          tag + " " + name, run.cpu_frames, [&](size_t f) { peer.integrate(f); }, [] { return -1.0; }, wall, gms);
+      pe["metrics"] =
+          metrics(wall, {}, config.voxel_count(), touched, touched_source, peer.bytes_per_touched_voxel(), run.lim);
       pe["frames_timed"] = run.cpu_frames;
       if (std::isfinite(peer.prepare_ms_per_frame())) pe["excluded_prepare_ms_per_frame"] = peer.prepare_ms_per_frame();
     } else {

@@ -65,15 +65,21 @@ json describe_run(const Options& o, int threads) {
     lib["compiler"] = std::string("gcc ") + __VERSION__;
 #endif
   }
-  r["options"] = {{"quick", o.quick}, {"sizes", o.sizes}, {"frames", o.frames}, {"cpu_frames", o.cpu_frames},
-                  {"verify_frames", std::min(o.frames, kVerifyFrames)}, {"device", o.device},
+  r["options"] = {{"quick", o.quick},
+                  {"sizes", o.sizes},
+                  {"frames", o.frames},
+                  {"cpu_frames", o.cpu_frames},
+                  {"verify_frames", std::min(o.frames, kVerifyFrames)},
+                  {"device", o.device},
                   {"validate", o.validate}};
   r["workload"] = {
       {"image_px", {workload::kWidth_px, workload::kHeight_px}},
-      {"intrinsics_px", {{"fx", workload::kFocal_px}, {"fy", workload::kFocal_px}, {"cx", workload::kCx_px}, {"cy", workload::kCy_px}}},
+      {"intrinsics_px",
+       {{"fx", workload::kFocal_px}, {"fy", workload::kFocal_px}, {"cx", workload::kCx_px}, {"cy", workload::kCy_px}}},
       {"depth_range_m", {workload::kMinDepth_m, workload::kMaxDepth_m}},
-      {"scene", "table plane z=0 (solid below); cylinder r=0.025 m h=0.10 m at the origin; box 0.10x0.06x0.05 m at "
-                "(0.12, 0.06, 0.025) m, yaw 30 deg"},
+      {"scene",
+       "table plane z=0 (solid below); cylinder r=0.025 m h=0.10 m at the origin; box 0.10x0.06x0.05 m at "
+       "(0.12, 0.06, 0.025) m, yaw 30 deg"},
       {"noise", "apply_d435_noise, default D435NoiseParams, seed 1, frame index f"},
       {"orbit", "center (0,0,0.05) m, radius 0.45 m, height 0.30 m, azimuth -165 + 5*f deg, looking at the center"},
       {"volume_edge_m", workload::kVolumeEdge_m},

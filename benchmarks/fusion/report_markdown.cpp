@@ -36,8 +36,9 @@ std::string write_markdown(const json& r) {
   md << "- **Device:** " << dev["name"].get<std::string>() << " (" << dev["type"].get<std::string>() << "), driver "
      << dev["driver_name"].get<std::string>() << " " << dev["driver_info"].get<std::string>() << ", Vulkan "
      << dev["api_version"].get<std::string>() << "\n";
-  md << "- **CPU:** " << r["machine"]["cpu_model"].get<std::string>() << ", " << r["machine"]["logical_cores"].get<int>()
-     << " logical cores, " << fmt(jnum(r["machine"], "memory_total_bytes") / double(1ull << 30), 1) << " GiB\n";
+  md << "- **CPU:** " << r["machine"]["cpu_model"].get<std::string>() << ", "
+     << r["machine"]["logical_cores"].get<int>() << " logical cores, "
+     << fmt(jnum(r["machine"], "memory_total_bytes") / double(1ull << 30), 1) << " GiB\n";
   md << "- **Threads:** lavapipe/LP_NUM_THREADS and peers " << r["threads"]["workers"].get<int>()
      << "; CPU reference 1 (single-threaded)\n";
   auto load = [](const json& l) { return l.is_object() ? fmt(l["1_min"].get<double>(), 2) : std::string("?"); };
@@ -73,14 +74,14 @@ std::string write_markdown(const json& r) {
   const json& lim = r["limits"];
   md << "## Machine limits (measured in this run)\n\n";
   md << "| probe | GB/s | how |\n|---|---:|---|\n";
-  md << "| host memcpy, 1 thread | " << fmt(lim["host_copy"]["single_thread_gb_per_s"].get<double>(), 2)
-     << " | two " << lim["host_copy"]["array_bytes"].get<uint64_t>() / (1 << 20)
-     << " MiB arrays, best of " << lim["host_copy"]["repeats"].get<int>() << ", read + written bytes |\n";
+  md << "| host memcpy, 1 thread | " << fmt(lim["host_copy"]["single_thread_gb_per_s"].get<double>(), 2) << " | two "
+     << lim["host_copy"]["array_bytes"].get<uint64_t>() / (1 << 20) << " MiB arrays, best of "
+     << lim["host_copy"]["repeats"].get<int>() << ", read + written bytes |\n";
   md << "| host memcpy, " << lim["host_copy"]["all_threads"].get<int>() << " threads | "
      << fmt(lim["host_copy"]["all_threads_gb_per_s"].get<double>(), 2) << " | same, array split in equal parts |\n";
   md << "| Vulkan vkCmdCopyBuffer, device-local | " << fmt(jnum(lim["device_copy"], "gb_per_s"), 2) << " | "
-     << lim["device_copy"]["buffer_bytes"].get<uint64_t>() / (1 << 20)
-     << " MiB, GPU timestamps, best of " << lim["device_copy"]["repeats"].get<int>() << ", read + written bytes |\n\n";
+     << lim["device_copy"]["buffer_bytes"].get<uint64_t>() / (1 << 20) << " MiB, GPU timestamps, best of "
+     << lim["device_copy"]["repeats"].get<int>() << ", read + written bytes |\n\n";
 
   md << "## Verification (before timing)\n\n";
   md << "Every engine is verified on the first " << r["options"]["verify_frames"].get<int>()
@@ -96,8 +97,8 @@ std::string write_markdown(const json& r) {
       if (!c["engines"].contains(name)) continue;
       const json& e = c["engines"][name];
       auto row = [&](const std::string& check, const std::string& figure, bool passed) {
-        md << "| " << size << " | " << c["scheme"].get<std::string>() << " | " << name << " | " << check << " | " << figure
-           << " | " << (passed ? "yes" : "**NO — failed**") << " |\n";
+        md << "| " << size << " | " << c["scheme"].get<std::string>() << " | " << name << " | " << check << " | "
+           << figure << " | " << (passed ? "yes" : "**NO — failed**") << " |\n";
       };
       if (!e.contains("verification")) {
         if (e.contains("status") && e["status"].get<std::string>().rfind("error", 0) == 0) {
@@ -109,26 +110,29 @@ std::string write_markdown(const json& r) {
       if (v.contains("vs_cpu_reference")) {
         const json& a = v["vs_cpu_reference"];
         row("vs CPU reference, every voxel",
-            pct(a["agree_fraction"].get<double>(), 3) + " agree (" + pct(a["agree_fraction_observed"].get<double>(), 2) +
-                " of observed), max \\|Δ\\| " + fmt(a["max_abs_diff_m"].get<double>() * 1e3, 4) + " mm",
+            pct(a["agree_fraction"].get<double>(), 3) + " agree (" +
+                pct(a["agree_fraction_observed"].get<double>(), 2) + " of observed), max \\|Δ\\| " +
+                fmt(a["max_abs_diff_m"].get<double>() * 1e3, 4) + " mm",
             v["passed"].get<bool>());
       } else if (v.contains("vs_analytic")) {
         const json& a = v["vs_analytic"];
         row("vs analytic scene",
-            "sign " + pct(a["band_sign_agreement"].get<double>(), 2) + " (1 voxel ≤ \\|d\\| ≤ μ/2), median \\|error\\| " +
+            "sign " + pct(a["band_sign_agreement"].get<double>(), 2) +
+                " (1 voxel ≤ \\|d\\| ≤ μ/2), median \\|error\\| " +
                 fmt(a["near_surface_median_abs_error_m"].get<double>() * 1e3, 1) + " mm at \\|d\\| ≤ voxel/2",
             v["passed"].get<bool>());
       }
       if (v.contains("surface_points")) {
         const json& a = v["surface_points"];
         row("surface points vs analytic",
-            std::to_string(a["points"].get<int64_t>()) + " points, median \\|d\\| " + mm(a, "median_abs_distance_m", 2) +
-                " mm",
+            std::to_string(a["points"].get<int64_t>()) + " points, median \\|d\\| " +
+                mm(a, "median_abs_distance_m", 2) + " mm",
             a["passed"].get<bool>());
       }
       if (e.contains("grid_mapping") && !e["grid_mapping"]["voxel_centres_coincide"].get<bool>()) {
         md << "| " << size << " | " << c["scheme"].get<std::string>() << " | " << name
-           << " | voxels vs CPU reference | not compared: its voxel centres do not coincide with ours at this size | – |\n";
+           << " | voxels vs CPU reference | not compared: its voxel centres do not coincide with ours at this size | – "
+              "|\n";
       }
       if (v.contains("voxels_vs_cpu_reference")) {
         const json& a = v["voxels_vs_cpu_reference"];
@@ -180,8 +184,8 @@ std::string write_markdown(const json& r) {
       const double gpu = m["ms_per_frame_gpu"].is_object() ? m["ms_per_frame_gpu"]["median"].get<double>() : NAN;
       md << "| " << size << " | " << c["scheme"].get<std::string>() << " | " << name << " | " << fmt_ms(gpu) << " | "
          << fmt_ms(m["ms_per_frame_wall"]["median"].get<double>()) << " | "
-         << fmt_ms(m["ms_per_frame_wall"]["min"].get<double>()) << "–" << fmt_ms(m["ms_per_frame_wall"]["max"].get<double>())
-         << " | " << fmt(jnum(m, "volume_gvoxels_per_s"), 3)
+         << fmt_ms(m["ms_per_frame_wall"]["min"].get<double>()) << "–"
+         << fmt_ms(m["ms_per_frame_wall"]["max"].get<double>()) << " | " << fmt(jnum(m, "volume_gvoxels_per_s"), 3)
          << " | " << fmt(jnum(m, "touched_gvoxels_per_s"), 3) << " | " << pct(jnum(m, "touched_fraction")) << " | "
          << fmt(jnum(m, "effective_gb_per_s"), 2) << " | " << pct(jnum(m, "fraction_of_device_copy")) << " | "
          << pct(jnum(m, "fraction_of_host_copy_1_thread")) << " | " << pct(jnum(m, "fraction_of_host_copy_all_threads"))

@@ -27,7 +27,8 @@ json metrics(const std::vector<double>& wall_ms, const std::vector<double>& gpu_
   m["ms_per_frame_wall"] = summary(wall_ms);
   const bool have_gpu = !gpu_ms.empty() && std::all_of(gpu_ms.begin(), gpu_ms.end(), [](double x) { return x >= 0; });
   m["ms_per_frame_gpu"] = have_gpu ? summary(gpu_ms) : json(nullptr);
-  const double ms = have_gpu ? m["ms_per_frame_gpu"]["median"].get<double>() : m["ms_per_frame_wall"]["median"].get<double>();
+  const double ms =
+      have_gpu ? m["ms_per_frame_gpu"]["median"].get<double>() : m["ms_per_frame_wall"]["median"].get<double>();
   m["basis"] = have_gpu ? "gpu_timestamps_median" : "host_wall_median";
   m["ms_per_frame"] = ms;
   const double s = ms * 1e-3;
@@ -46,7 +47,8 @@ json metrics(const std::vector<double>& wall_ms, const std::vector<double>& gpu_
   m["fraction_of_device_copy"] = lim.device_copy_gbps > 0 ? gbps / lim.device_copy_gbps : 0.0;
   m["fraction_of_host_copy_1_thread"] = gbps / lim.host_copy_1t_gbps;
   m["fraction_of_host_copy_all_threads"] = gbps / lim.host_copy_all_gbps;
-  m["bandwidth_bound_ms_per_frame_device_copy"] = lim.device_copy_gbps > 0 ? bytes / (lim.device_copy_gbps * 1e9) * 1e3 : 0.0;
+  m["bandwidth_bound_ms_per_frame_device_copy"] =
+      lim.device_copy_gbps > 0 ? bytes / (lim.device_copy_gbps * 1e9) * 1e3 : 0.0;
   m["bandwidth_bound_ms_per_frame_host_copy_all_threads"] = bytes / (lim.host_copy_all_gbps * 1e9) * 1e3;
   return m;
 }

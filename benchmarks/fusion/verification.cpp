@@ -187,8 +187,9 @@ json peer_voxel_check(const PeerVoxels& p, const ff::VolumeData& ref, const ff::
   j["coverage_definition"] = "reference observed, |tsdf| <= mu/2";
   j["coverage"] = cover_ref ? to_d(cover_peer) / to_d(cover_ref) : 0.0;
   j["tolerance_m"] = kPeerAgreeToleranceM;
-  j["criteria"] = std::string("agree_fraction_band >= 0.98, agree_fraction_same_weight >= 0.99, coverage >= 0.99") +
-                  (p.sparse ? " (sparse: agree_fraction_observed reported, not judged)" : ", agree_fraction_observed >= 0.99");
+  j["criteria"] =
+      std::string("agree_fraction_band >= 0.98, agree_fraction_same_weight >= 0.99, coverage >= 0.99") +
+      (p.sparse ? " (sparse: agree_fraction_observed reported, not judged)" : ", agree_fraction_observed >= 0.99");
   passed = observed_either > 0 && band > 0 && same_weight > 0 && to_d(agree_band) >= kPeerMinAgreeBand * to_d(band) &&
            to_d(same_weight_agree) >= kPeerMinAgreeObserved * to_d(same_weight) &&
            to_d(cover_peer) >= kPeerMinCoverage * to_d(cover_ref) &&

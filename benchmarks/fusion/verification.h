@@ -24,9 +24,9 @@
 //    of the voxels both observed equally often, ≥ 99 % coverage of the reference's |tsdf| ≤ μ/2
 //    voxels, and for Uniform ≥ 99 % of every voxel either observed. Negative controls run while
 //    writing this (not part of the suite): Uniform's origin moved by s/2 along x passes the surface
-//    check (a self-consistent grid) but fails the band (9.8 % agree at 128³, 13.4 % at 512³); Scalable read one voxel off
-//    fails it (8 %); extrinsic = T_W_C instead of T_C_W fails both checks for both.
-//    Kinfu exposes no voxels: surface points only.
+//    check (a self-consistent grid) but fails the band (9.8 % agree at 128³, 13.4 % at 512³); Scalable read one voxel
+//    off fails it (8 %); extrinsic = T_W_C instead of T_C_W fails both checks for both. Kinfu exposes no voxels:
+//    surface points only.
 #include <cstdint>
 #include <vector>
 
@@ -38,10 +38,10 @@
 
 namespace bench_fusion {
 
-constexpr double kAgreeToleranceM = 1e-4;            // GPU float vs CPU double, per voxel
+constexpr double kAgreeToleranceM = 1e-4;  // GPU float vs CPU double, per voxel
 constexpr double kAgreeWeightRelTolerance = 1e-4;
 constexpr double kMinAgreeFraction = 0.998;
-constexpr double kMinSignAgreement = 0.90;           // CPU reference vs the analytic scene
+constexpr double kMinSignAgreement = 0.90;  // CPU reference vs the analytic scene
 constexpr int64_t kAnalyticSamples = 1000000;
 constexpr int64_t kMinSurfacePoints = 100;
 // Peer voxels vs the CPU reference (Open3D, whose grid coincides with ours): float vs double,
@@ -49,9 +49,9 @@ constexpr int64_t kMinSurfacePoints = 100;
 // its incremental float walk along z. A half-voxel grid offset moves |Δ| by up to s/2 (≥ 1.2 mm at
 // 512³) in the band and fails it.
 constexpr double kPeerAgreeToleranceM = 2e-4;
-constexpr double kPeerMinAgreeObserved = 0.99;     // of the voxels either engine observed
-constexpr double kPeerMinAgreeBand = 0.98;         // of the voxels with |tsdf| < μ (not clamped)
-constexpr double kPeerMinCoverage = 0.99;          // of the reference's voxels with |tsdf| ≤ μ/2
+constexpr double kPeerMinAgreeObserved = 0.99;  // of the voxels either engine observed
+constexpr double kPeerMinAgreeBand = 0.98;      // of the voxels with |tsdf| < μ (not clamped)
+constexpr double kPeerMinCoverage = 0.99;       // of the reference's voxels with |tsdf| ≤ μ/2
 
 struct Agreement {
   int64_t voxels = 0, agree = 0, observed_either = 0, agree_observed = 0;

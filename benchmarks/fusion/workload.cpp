@@ -39,8 +39,7 @@ Workload make_workload(int frames) {
   for (int f = 0; f < frames; ++f) {
     Frame fr;
     fr.T_W_C = poses[static_cast<size_t>(f)];
-    const ff::DepthImage clean =
-        ff::render_depth(w.scene, w.K, fr.T_W_C, workload::kMinDepth_m, workload::kMaxDepth_m);
+    const ff::DepthImage clean = ff::render_depth(w.scene, w.K, fr.T_W_C, workload::kMinDepth_m, workload::kMaxDepth_m);
     fr.depth = ff::apply_d435_noise(clean, w.K.fx, noise, static_cast<uint64_t>(f));
     fr.peer_m.resize(fr.depth.depth_m.size());
     for (size_t p = 0; p < fr.peer_m.size(); ++p) {

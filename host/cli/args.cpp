@@ -119,7 +119,8 @@ std::optional<std::array<double, 3>> ArgParser::get_triple(const std::string& na
     out[static_cast<size_t>(n++)] = parse_number(name, part);
   }
   if (n != 3 || ss.rdbuf()->in_avail() > 0) {
-    throw Error(ErrorCode::kInvalidArgument, "option --" + name + " needs three comma-separated numbers, got '" + *v + "'");
+    throw Error(ErrorCode::kInvalidArgument,
+                "option --" + name + " needs three comma-separated numbers, got '" + *v + "'");
   }
   return out;
 }

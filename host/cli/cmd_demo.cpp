@@ -16,12 +16,13 @@
 namespace forcefield::cli {
 
 int cmd_demo(const std::vector<std::string>& argv) {
-  ArgParser args("demo",
-                 "The paper's experiment in simulation: render a 5 cm x 10 cm cylinder on a table from a wrist-camera\n"
-                 "arc with D435 noise, fuse it with average, minimum and exp n = 1..5 merging (512^3 voxels over 1.2 m,\n"
-                 "mu = 0.15 m) and a noise-free twin, query forces at four control points (n = 3, s = 2) and compare\n"
-                 "them with the analytic scene and the twin. Writes results.csv, report.md, fig_slices.png (Fig. 2)\n"
-                 "and fig_forces.png (Fig. 3) to --out.");
+  ArgParser args(
+      "demo",
+      "The paper's experiment in simulation: render a 5 cm x 10 cm cylinder on a table from a wrist-camera\n"
+      "arc with D435 noise, fuse it with average, minimum and exp n = 1..5 merging (512^3 voxels over 1.2 m,\n"
+      "mu = 0.15 m) and a noise-free twin, query forces at four control points (n = 3, s = 2) and compare\n"
+      "them with the analytic scene and the twin. Writes results.csv, report.md, fig_slices.png (Fig. 2)\n"
+      "and fig_forces.png (Fig. 3) to --out.");
   args.option("out", "DIR", "output directory (default out/demo)");
   args.flag("quick", "a first look: 128^3 voxels and 10 frames (and each volume written to DIR/volumes/)");
   args.option("scene", "FILE", "scene file (JSON, host/scenes/) instead of the built-in paper scene");
@@ -57,9 +58,11 @@ int cmd_demo(const std::vector<std::string>& argv) {
   fail_on_validation_messages(engine);
 
   std::printf("demo: %lld^3 voxels (%.2f mm), %d frames, %s, on %s\n", (long long)result.resolution,
-              1e3 * result.voxel_size_m, result.frames, result.noisy ? "D435 noise" : "no noise", result.device.c_str());
+              1e3 * result.voxel_size_m, result.frames, result.noisy ? "D435 noise" : "no noise",
+              result.device.c_str());
   std::printf("\n%-8s %9s %9s %9s %8s", "scheme", "MAE(mm)", "near(mm)", "noise(mm)", "fuse(s)");
-  for (const auto& cp : result.points) std::printf("  %-18s", ("cos vs twin/anl @" + std::to_string(cp.number)).c_str());
+  for (const auto& cp : result.points)
+    std::printf("  %-18s", ("cos vs twin/anl @" + std::to_string(cp.number)).c_str());
   std::printf("\n");
   for (const auto& s : result.schemes) {
     std::printf("%-8s %9.2f %9.2f %9.2f %8.1f", s.spec.name.c_str(), 1e3 * s.mae_band_m, 1e3 * s.mae_near_m,
@@ -79,8 +82,8 @@ int cmd_demo(const std::vector<std::string>& argv) {
   for (const demo::Finding& f : demo::compare_with_paper(result)) {
     std::printf("  - %s: %s\n", f.claim.c_str(), f.verdict.c_str());
   }
-  std::printf("\ndemo: %.1f s in all; wrote %s/{report.md,results.csv,fig_slices.png,fig_forces.png}%s\n", result.wall_s,
-              options.out_dir.string().c_str(),
+  std::printf("\ndemo: %.1f s in all; wrote %s/{report.md,results.csv,fig_slices.png,fig_forces.png}%s\n",
+              result.wall_s, options.out_dir.string().c_str(),
               options.write_datasets ? " and the datasets dataset/, dataset_twin/" : "");
   return 0;
 }

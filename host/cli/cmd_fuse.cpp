@@ -46,8 +46,9 @@ Eigen::Vector3d first_frame_center_W(const DepthImage& depth, const Intrinsics& 
 }  // namespace
 
 int cmd_fuse(const std::vector<std::string>& argv) {
-  ArgParser args("fuse", "Fuse a depth dataset in the TUM RGB-D layout (depth.txt, depth/*.png, groundtruth.txt,\n"
-                         "camera.json) into a TSDF volume; writes tsdf.npy, weight.npy and volume.json to --out.");
+  ArgParser args("fuse",
+                 "Fuse a depth dataset in the TUM RGB-D layout (depth.txt, depth/*.png, groundtruth.txt,\n"
+                 "camera.json) into a TSDF volume; writes tsdf.npy, weight.npy and volume.json to --out.");
   args.option("dataset", "DIR", "dataset directory (required)");
   args.option("out", "DIR", "output directory (required)");
   add_volume_options(args);
@@ -65,7 +66,8 @@ int cmd_fuse(const std::vector<std::string>& argv) {
               "also write colour-mapped slice PNGs, comma-separated AXIS:INDEX (voxel index) or AXIS@METRES\n"
               "(world coordinate), e.g. x:256,z@0.05 -> <out>/slice_x_256.png ... (colour scale +/-mu)");
   args.flag("slices-csv", "with --slices, also write each slice as CSV (i,j,tsdf_m,weight) next to its PNG");
-  args.flag("mesh", "also write <out>/mesh.ply: binary PLY triangle mesh of the zero crossing (unobserved voxels skipped)");
+  args.flag("mesh",
+            "also write <out>/mesh.ply: binary PLY triangle mesh of the zero crossing (unobserved voxels skipped)");
   if (!args.parse(argv)) return 0;
 
   const std::filesystem::path dataset_dir = args.require("dataset");
@@ -106,12 +108,13 @@ int cmd_fuse(const std::vector<std::string>& argv) {
   ProjectiveIntegrator integrator(engine, volume);
   std::printf("fuse: %zu frames from %s (%zu without a pose within 20 ms dropped)\n", frames.size(),
               dataset_dir.string().c_str(), dataset.dropped_unassociated);
-  std::printf("fuse: volume %lldx%lldx%lld, voxel %.4f m, min corner (%.3f, %.3f, %.3f) m, mu %.3f m, merge %s%s, "
-              "%.0f MiB on %s\n",
-              (long long)config.dims[0], (long long)config.dims[1], (long long)config.dims[2], config.voxel_size_m,
-              config.min_corner_m.x(), config.min_corner_m.y(), config.min_corner_m.z(), config.truncation_distance_m,
-              to_string(config.merge), config.merge == MergeScheme::kExp ? (" n=" + std::to_string(config.exp_n)).c_str() : "",
-              double(volume.layout().total_bytes) / (1 << 20), engine.device().name.c_str());
+  std::printf(
+      "fuse: volume %lldx%lldx%lld, voxel %.4f m, min corner (%.3f, %.3f, %.3f) m, mu %.3f m, merge %s%s, "
+      "%.0f MiB on %s\n",
+      (long long)config.dims[0], (long long)config.dims[1], (long long)config.dims[2], config.voxel_size_m,
+      config.min_corner_m.x(), config.min_corner_m.y(), config.min_corner_m.z(), config.truncation_distance_m,
+      to_string(config.merge), config.merge == MergeScheme::kExp ? (" n=" + std::to_string(config.exp_n)).c_str() : "",
+      double(volume.layout().total_bytes) / (1 << 20), engine.device().name.c_str());
 
   Progress progress("fuse: frame", frames.size());
   double integrate_s = 0;
@@ -131,8 +134,8 @@ int cmd_fuse(const std::vector<std::string>& argv) {
     SliceFigureOptions options;
     options.scale_m = config.truncation_distance_m;
     options.write_csv = args.has("slices-csv");
-    const std::filesystem::path png = out_dir / ("slice_" + std::string(to_string(spec.axis)) + "_" +
-                                                 std::to_string(spec.index) + ".png");
+    const std::filesystem::path png =
+        out_dir / ("slice_" + std::string(to_string(spec.axis)) + "_" + std::to_string(spec.index) + ".png");
     write_slice_png(png, config, data, spec, options);
     std::printf("fuse: wrote %s%s\n", png.string().c_str(), options.write_csv ? " (and .csv)" : "");
   }
@@ -144,13 +147,14 @@ int cmd_fuse(const std::vector<std::string>& argv) {
   }
   int64_t observed = 0;
   for (float w : data.weight) observed += w > 0;
-  std::printf("fuse: %lld frames in %.2f s: %.2f frames/s overall (reading PNGs included), %.2f frames/s integration "
-              "alone (%.1f ms/frame)\n",
-              (long long)volume.frames_integrated(), total_s, double(frames.size()) / total_s,
-              double(frames.size()) / integrate_s, 1e3 * integrate_s / double(frames.size()));
+  std::printf(
+      "fuse: %lld frames in %.2f s: %.2f frames/s overall (reading PNGs included), %.2f frames/s integration "
+      "alone (%.1f ms/frame)\n",
+      (long long)volume.frames_integrated(), total_s, double(frames.size()) / total_s,
+      double(frames.size()) / integrate_s, 1e3 * integrate_s / double(frames.size()));
   std::printf("fuse: %lld of %lld voxels observed (%.1f %%); wrote %s/{tsdf.npy,weight.npy,volume.json}\n",
-              (long long)observed, (long long)config.voxel_count(), 100.0 * double(observed) / double(config.voxel_count()),
-              out_dir.string().c_str());
+              (long long)observed, (long long)config.voxel_count(),
+              100.0 * double(observed) / double(config.voxel_count()), out_dir.string().c_str());
   return 0;
 }
 

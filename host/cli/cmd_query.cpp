@@ -95,8 +95,9 @@ int cmd_query(const std::vector<std::string>& argv) {
   args.option("fill", "plane|nearest|arrival", "completion of unobserved cells (default plane; nearest = paper)");
   args.flag("truncated-unobserved", "treat cells at +-mu as unobserved (and fill them)");
   args.flag("cpu", "use the double-precision CPU reference on a host copy of the volume (no Vulkan)");
-  args.option("backend", "auto|device|host", "force pass on the device or on the host over the volume's memory "
-                                             "(default auto: host on CPU devices such as lavapipe)");
+  args.option("backend", "auto|device|host",
+              "force pass on the device or on the host over the volume's memory "
+              "(default auto: host on CPU devices such as lavapipe)");
   add_engine_options(args);
   if (!args.parse(argv)) return 0;
 
@@ -111,7 +112,8 @@ int cmd_query(const std::vector<std::string>& argv) {
   if (const auto v = args.get("fill")) params.fill = parse_fill_rule(*v);
   params.truncated_as_unobserved = args.has("truncated-unobserved");
   validate(params);
-  const Eigen::Matrix4d T_W_R = args.has("ref-pose") ? parse_pose(args.require("ref-pose")) : Eigen::Matrix4d::Identity();
+  const Eigen::Matrix4d T_W_R =
+      args.has("ref-pose") ? parse_pose(args.require("ref-pose")) : Eigen::Matrix4d::Identity();
   validate_pose(T_W_R);
   const double wrench_max = args.get_double("wrench-max").value_or(100.0);
 
@@ -130,9 +132,12 @@ int cmd_query(const std::vector<std::string>& argv) {
     volume.write(file.data);
     ForceQueryOptions query_options;
     const std::string backend = args.get("backend", "auto");
-    if (backend == "device") query_options.backend = ForceBackend::kDevice;
-    else if (backend == "host") query_options.backend = ForceBackend::kHost;
-    else if (backend != "auto") throw Error(ErrorCode::kInvalidArgument, "--backend must be auto, device or host");
+    if (backend == "device")
+      query_options.backend = ForceBackend::kDevice;
+    else if (backend == "host")
+      query_options.backend = ForceBackend::kHost;
+    else if (backend != "auto")
+      throw Error(ErrorCode::kInvalidArgument, "--backend must be auto, device or host");
     ForceQuery query(*engine, volume, query_options);
     results = query.compute(points, params);
     gpu_ms = query.last_gpu_ms();
@@ -151,15 +156,15 @@ int cmd_query(const std::vector<std::string>& argv) {
   out << "x,y,z,fx,fy,fz,d,gx,gy,gz,observed_fraction,filled,status\n";
   for (size_t i = 0; i < points.size(); ++i) {
     const ForceResult& r = results[i];
-    out << points[i].x() << ',' << points[i].y() << ',' << points[i].z() << ',' << r.force_W.x() << ','
-        << r.force_W.y() << ',' << r.force_W.z() << ',' << r.distance_m << ',' << r.gradient_W.x() << ','
-        << r.gradient_W.y() << ',' << r.gradient_W.z() << ',' << r.observed_fraction << ',' << r.filled << ','
-        << force_status::names(r.status) << '\n';
+    out << points[i].x() << ',' << points[i].y() << ',' << points[i].z() << ',' << r.force_W.x() << ',' << r.force_W.y()
+        << ',' << r.force_W.z() << ',' << r.distance_m << ',' << r.gradient_W.x() << ',' << r.gradient_W.y() << ','
+        << r.gradient_W.z() << ',' << r.observed_fraction << ',' << r.filled << ',' << force_status::names(r.status)
+        << '\n';
   }
   std::ostringstream w;
   w.precision(9);
-  w << wrench.force_R.x() << ',' << wrench.force_R.y() << ',' << wrench.force_R.z() << ',' << wrench.torque_R.x()
-    << ',' << wrench.torque_R.y() << ',' << wrench.torque_R.z() << ',' << wrench.n_cp << ',' << wrench.scale;
+  w << wrench.force_R.x() << ',' << wrench.force_R.y() << ',' << wrench.force_R.z() << ',' << wrench.torque_R.x() << ','
+    << wrench.torque_R.y() << ',' << wrench.torque_R.z() << ',' << wrench.n_cp << ',' << wrench.scale;
   if (args.has("wrench-out")) {
     std::ofstream wf(args.require("wrench-out"));
     if (!wf) throw Error(ErrorCode::kIo, "cannot write " + args.require("wrench-out"));

@@ -22,8 +22,9 @@
 namespace forcefield::cli {
 
 int cmd_render(const std::vector<std::string>& argv) {
-  ArgParser args("render", "Ray-cast a scene file's trajectory into a depth dataset in the TUM RGB-D layout\n"
-                           "(depth/*.png in mm, depth.txt, groundtruth.txt, camera.json) that 'forcefield fuse' reads.");
+  ArgParser args("render",
+                 "Ray-cast a scene file's trajectory into a depth dataset in the TUM RGB-D layout\n"
+                 "(depth/*.png in mm, depth.txt, groundtruth.txt, camera.json) that 'forcefield fuse' reads.");
   args.option("scene", "FILE", "scene file (JSON; see host/scene/scene_json.h and host/scenes/) (required)");
   args.option("out", "DIR", "output dataset directory (required)");
   args.flag("no-noise", "write noise-free depth even if the scene asks for a noise model");

@@ -46,13 +46,13 @@ void fuse(Engine& engine, TsdfVolume& volume, const Scenario& s, bool noise, uin
 
 std::string summary_row(const SimSummary& r) {
   char line[1024];
-  std::snprintf(line, sizeof line, "%s,%s,%d,%d,%.6f,%.3f,%d,%.6f,%.4f,%d,%.6f,%.4f,%.4f,%.3f,%.4f,%d,%d,%d,%d,%.4f,%d,%d",
-                r.name.c_str(), r.robot_forces || r.haptics ? "on" : "off", int(r.robot_forces), int(r.haptics),
-                r.min_clearance_m, r.min_clearance_t_s, r.penetrations, r.max_penetration_depth_m, r.penetration_time_s,
-                int(r.goal_reached), r.final_goal_error_m, r.peak_ext_force_N, r.peak_ext_torque_Nm,
-                r.peak_wrench_force_inv_m, r.peak_abs_tau_Nm.maxCoeff(), r.rate_limit_steps, r.torque_limit_steps,
-                r.joint_position_limit_hits, r.joint_velocity_limit_steps, r.peak_haptic_force_N,
-                r.haptic_rate_limited_steps, int(r.operator_finished));
+  std::snprintf(
+      line, sizeof line, "%s,%s,%d,%d,%.6f,%.3f,%d,%.6f,%.4f,%d,%.6f,%.4f,%.4f,%.3f,%.4f,%d,%d,%d,%d,%.4f,%d,%d",
+      r.name.c_str(), r.robot_forces || r.haptics ? "on" : "off", int(r.robot_forces), int(r.haptics),
+      r.min_clearance_m, r.min_clearance_t_s, r.penetrations, r.max_penetration_depth_m, r.penetration_time_s,
+      int(r.goal_reached), r.final_goal_error_m, r.peak_ext_force_N, r.peak_ext_torque_Nm, r.peak_wrench_force_inv_m,
+      r.peak_abs_tau_Nm.maxCoeff(), r.rate_limit_steps, r.torque_limit_steps, r.joint_position_limit_hits,
+      r.joint_velocity_limit_steps, r.peak_haptic_force_N, r.haptic_rate_limited_steps, int(r.operator_finished));
   std::string s = line;
   for (int i = 0; i < control::kPandaJoints; ++i) {
     char v[32];
@@ -96,13 +96,17 @@ void plot(const std::filesystem::path& png, const Scenario& s, const SimResult& 
     }
     return l;
   };
-  chart.series.push_back(series("clearance, forces off", off, [](const control::SimSample& r) { return r.clearance_m; }, false));
-  chart.series.push_back(series("clearance, forces on", on, [](const control::SimSample& r) { return r.clearance_m; }, false));
+  chart.series.push_back(series(
+      "clearance, forces off", off, [](const control::SimSample& r) { return r.clearance_m; }, false));
+  chart.series.push_back(series(
+      "clearance, forces on", on, [](const control::SimSample& r) { return r.clearance_m; }, false));
   if (on.summary.robot_forces) {
-    chart.series.push_back(series("|F_ext| robot, on [N]", on, [](const control::SimSample& r) { return r.ext_force_N; }, true));
+    chart.series.push_back(series(
+        "|F_ext| robot, on [N]", on, [](const control::SimSample& r) { return r.ext_force_N; }, true));
   }
   if (on.summary.haptics) {
-    chart.series.push_back(series("|F_omega| haptic, on [N]", on, [](const control::SimSample& r) { return r.haptic_force_N; }, true));
+    chart.series.push_back(series(
+        "|F_omega| haptic, on [N]", on, [](const control::SimSample& r) { return r.haptic_force_N; }, true));
   }
   chart.y2_min = 0.0;
   write_line_chart_png(png, chart);
@@ -111,11 +115,12 @@ void plot(const std::filesystem::path& png, const Scenario& s, const SimResult& 
 }  // namespace
 
 int cmd_simulate(const std::vector<std::string>& argv) {
-  ArgParser args("simulate",
-                 "Closed-loop simulation of the Panda under the Cartesian impedance controller of eq. 19-21 in a scene\n"
-                 "fused from rendered D435-like depth: (a) 'reach', a straight-line move whose path grazes a cylinder;\n"
-                 "(b) 'packing', a scripted operator on a simulated haptic device (TTI force, eq. 22-23) putting a cube\n"
-                 "into one of three openings of a box. Each runs with forces off and on. See docs/control.md.");
+  ArgParser args(
+      "simulate",
+      "Closed-loop simulation of the Panda under the Cartesian impedance controller of eq. 19-21 in a scene\n"
+      "fused from rendered D435-like depth: (a) 'reach', a straight-line move whose path grazes a cylinder;\n"
+      "(b) 'packing', a scripted operator on a simulated haptic device (TTI force, eq. 22-23) putting a cube\n"
+      "into one of three openings of a box. Each runs with forces off and on. See docs/control.md.");
   args.option("out", "DIR", "output directory (default out/simulate)");
   args.option("scenarios", "LIST", "comma-separated: reach, packing (default both)");
   args.option("resolution", "N", "N^3 voxels over the 0.8 m volume (default 128)");
@@ -125,7 +130,8 @@ int cmd_simulate(const std::vector<std::string>& argv) {
   args.option("tti-reference", "INV_M", "||f|| of eq. 22: 0 = ||F|| (default), else this constant in 1/m");
   args.option("overlap-m", "M", "reach: how far the straight path's hand body cuts into the cylinder (default 0.015)");
   args.option("opening", "I", "packing: the target opening 0, 1 or 2 (default 2)");
-  args.option("aim-error-m", "X,Y,Z", "packing: the operator's misjudgement of the opening's place (default 0.02,0.035,0)");
+  args.option("aim-error-m", "X,Y,Z",
+              "packing: the operator's misjudgement of the opening's place (default 0.02,0.035,0)");
   args.option("force-rate-hz", "HZ", "how often the force pass runs; the 1 kHz loop holds its result (default 100)");
   args.option("inertia-scale", "S", "multiply the simulated joint inertias by S (default 1)");
   args.flag("no-noise", "fuse noise-free depth");
@@ -150,14 +156,16 @@ int cmd_simulate(const std::vector<std::string>& argv) {
     throw Error(ErrorCode::kInvalidArgument, "--force-rate-hz must be in (0, 1000]");
   }
   const double inertia_scale = args.get_double("inertia-scale").value_or(1.0);
-  if (!(inertia_scale > 0) || !std::isfinite(inertia_scale)) throw Error(ErrorCode::kInvalidArgument, "--inertia-scale must be > 0");
+  if (!(inertia_scale > 0) || !std::isfinite(inertia_scale))
+    throw Error(ErrorCode::kInvalidArgument, "--inertia-scale must be > 0");
   if (base.frames < 1) throw Error(ErrorCode::kInvalidArgument, "--frames must be >= 1");
   std::vector<std::string> names;
   {
     std::stringstream ss(args.get("scenarios", "reach,packing"));
     std::string item;
     while (std::getline(ss, item, ',')) {
-      if (item != "reach" && item != "packing") throw Error(ErrorCode::kInvalidArgument, "--scenarios: unknown '" + item + "'");
+      if (item != "reach" && item != "packing")
+        throw Error(ErrorCode::kInvalidArgument, "--scenarios: unknown '" + item + "'");
       names.push_back(item);
     }
   }
@@ -182,9 +190,9 @@ int cmd_simulate(const std::vector<std::string>& argv) {
     };
     const Scenario off = make(false), on = make(true);
     std::printf("\nsimulate: %s — %s\n", name.c_str(), on.description.c_str());
-    std::printf("simulate: fusing %zu views into %lld^3 voxels of %.2f mm (mu = %.0f mm, %s)\n", on.camera_poses_W.size(),
-                static_cast<long long>(on.volume.dims[0]), 1e3 * on.volume.voxel_size_m, 1e3 * on.volume.truncation_distance_m,
-                args.has("no-noise") ? "noise-free" : "D435 noise");
+    std::printf("simulate: fusing %zu views into %lld^3 voxels of %.2f mm (mu = %.0f mm, %s)\n",
+                on.camera_poses_W.size(), static_cast<long long>(on.volume.dims[0]), 1e3 * on.volume.voxel_size_m,
+                1e3 * on.volume.truncation_distance_m, args.has("no-noise") ? "noise-free" : "D435 noise");
     TsdfVolume volume(engine, on.volume);
     const double t0 = now_s();
     fuse(engine, volume, on, !args.has("no-noise"), 1);
@@ -221,7 +229,8 @@ int cmd_simulate(const std::vector<std::string>& argv) {
   std::printf("\n%-8s %-4s %9s %5s %9s %6s %5s %8s %8s %8s %8s %6s %6s %8s\n", "scenario", "F", "clear mm", "pen",
               "depth mm", "pen s", "goal", "err mm", "F_ext N", "M_ext Nm", "tau Nm", "rate", "tauLim", "F_hap N");
   for (const auto& r : all) print_summary(r);
-  std::printf("\nsimulate: wrote %s/{summary.csv, <scenario>_{off,on}.csv, <scenario>.png}\n", out_dir.string().c_str());
+  std::printf("\nsimulate: wrote %s/{summary.csv, <scenario>_{off,on}.csv, <scenario>.png}\n",
+              out_dir.string().c_str());
   return 0;
 }
 

@@ -9,8 +9,7 @@
 
 namespace forcefield::control {
 
-std::vector<Eigen::Vector3d> control_point_positions_W(const PandaPoses& T_B,
-                                                       const Eigen::Isometry3d& T_W_B,
+std::vector<Eigen::Vector3d> control_point_positions_W(const PandaPoses& T_B, const Eigen::Isometry3d& T_W_B,
                                                        std::span<const ControlPoint> points) {
   std::vector<Eigen::Vector3d> p_W;
   p_W.reserve(points.size());
@@ -24,8 +23,7 @@ std::vector<Eigen::Vector3d> control_point_positions_W(const PandaPoses& T_B,
   return p_W;
 }
 
-std::vector<Eigen::Vector3d> control_point_positions_W(const PandaKinematics& robot,
-                                                       const Eigen::VectorXd& q_rad,
+std::vector<Eigen::Vector3d> control_point_positions_W(const PandaKinematics& robot, const Eigen::VectorXd& q_rad,
                                                        const Eigen::Isometry3d& T_W_B,
                                                        std::span<const ControlPoint> points) {
   if (q_rad.size() != kPandaJoints) {
@@ -56,7 +54,8 @@ std::vector<ControlPoint> box_surface_points(const std::string& name, PandaFrame
     throw Error(ErrorCode::kInvalidArgument, "box_surface_points: need lo <= hi and spacing > 0");
   }
   std::array<int, 3> n{};
-  for (int a = 0; a < 3; ++a) n[static_cast<size_t>(a)] = std::max(1, int(std::ceil((hi[a] - lo[a]) / spacing_m - 1e-9)));
+  for (int a = 0; a < 3; ++a)
+    n[static_cast<size_t>(a)] = std::max(1, int(std::ceil((hi[a] - lo[a]) / spacing_m - 1e-9)));
   std::vector<ControlPoint> out;
   for (int i = 0; i <= n[0]; ++i)
     for (int j = 0; j <= n[1]; ++j)
@@ -71,13 +70,15 @@ std::vector<ControlPoint> box_surface_points(const std::string& name, PandaFrame
 
 std::vector<ControlPoint> gripper_probe_points(const HandGeometry& h, double body_spacing_m, double finger_spacing_m) {
   const double body_z = -h.finger_length_m;
-  std::vector<ControlPoint> out = box_surface_points("hand_body", PandaFrame::kEndEffector,
-                                                     {-h.body_half_x_m, -h.body_half_y_m, h.body_top_z_m},
-                                                     {h.body_half_x_m, h.body_half_y_m, body_z}, body_spacing_m);
+  std::vector<ControlPoint> out =
+      box_surface_points("hand_body", PandaFrame::kEndEffector, {-h.body_half_x_m, -h.body_half_y_m, h.body_top_z_m},
+                         {h.body_half_x_m, h.body_half_y_m, body_z}, body_spacing_m);
   const double inner_y = h.finger_inner_y_m;
   for (const double sy : {1.0, -1.0}) {
-    const Eigen::Vector3d a(-h.finger_half_x_m, sy * inner_y, body_z), b(h.finger_half_x_m, sy * h.finger_outer_y_m, 0.0);
-    const auto f = box_surface_points("finger", PandaFrame::kEndEffector, a.cwiseMin(b), a.cwiseMax(b), finger_spacing_m);
+    const Eigen::Vector3d a(-h.finger_half_x_m, sy * inner_y, body_z),
+        b(h.finger_half_x_m, sy * h.finger_outer_y_m, 0.0);
+    const auto f =
+        box_surface_points("finger", PandaFrame::kEndEffector, a.cwiseMin(b), a.cwiseMax(b), finger_spacing_m);
     out.insert(out.end(), f.begin(), f.end());
   }
   return out;
@@ -91,7 +92,8 @@ std::vector<ControlPoint> held_cube_corners(double edge_m, const Eigen::Vector3d
   const double h = 0.5 * edge_m;
   for (const double x : {-h, h})
     for (const double y : {-h, h})
-      for (const double z : {-h, h}) out.push_back({"cube_corner", PandaFrame::kEndEffector, center_EE_m + Eigen::Vector3d(x, y, z)});
+      for (const double z : {-h, h})
+        out.push_back({"cube_corner", PandaFrame::kEndEffector, center_EE_m + Eigen::Vector3d(x, y, z)});
   return out;
 }
 

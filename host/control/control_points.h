@@ -24,11 +24,9 @@ struct ControlPoint {
 };
 
 /// World positions p_W = T_W_B · T_B_X(q) · p_X of every point.
-std::vector<Eigen::Vector3d> control_point_positions_W(const PandaPoses& T_B,
-                                                       const Eigen::Isometry3d& T_W_B,
+std::vector<Eigen::Vector3d> control_point_positions_W(const PandaPoses& T_B, const Eigen::Isometry3d& T_W_B,
                                                        std::span<const ControlPoint> points);
-std::vector<Eigen::Vector3d> control_point_positions_W(const PandaKinematics& robot,
-                                                       const Eigen::VectorXd& q_rad,
+std::vector<Eigen::Vector3d> control_point_positions_W(const PandaKinematics& robot, const Eigen::VectorXd& q_rad,
                                                        const Eigen::Isometry3d& T_W_B,
                                                        std::span<const ControlPoint> points);
 
@@ -37,13 +35,13 @@ std::vector<Eigen::Vector3d> control_point_positions_W(const PandaKinematics& ro
 /// body at z = −0.045, the body is ±0.030 (x) × ±0.100 (y) and reaches up to the flange at
 /// z = −0.1034.
 struct HandGeometry {
-  double finger_outer_y_m = 0.03;   // outer face of a finger (fingers holding a 4 cm cube)
-  double finger_inner_y_m = 0.02;   // inner face (the pads on the cube)
-  double finger_half_x_m = 0.01;    // finger half width along x
-  double finger_length_m = 0.045;   // fingertip (z = 0) to the hand body
+  double finger_outer_y_m = 0.03;  // outer face of a finger (fingers holding a 4 cm cube)
+  double finger_inner_y_m = 0.02;  // inner face (the pads on the cube)
+  double finger_half_x_m = 0.01;   // finger half width along x
+  double finger_length_m = 0.045;  // fingertip (z = 0) to the hand body
   double body_half_x_m = 0.030;
   double body_half_y_m = 0.100;
-  double body_top_z_m = -0.1034;    // the flange
+  double body_top_z_m = -0.1034;  // the flange
 };
 
 /// Control points around the gripper as in the paper's Fig. 3a: the two fingertips (outer

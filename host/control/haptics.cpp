@@ -111,7 +111,8 @@ void SimulatedHapticDevice::step(const Eigen::Vector3d& hand_force_D_N, double d
     f.head<2>() -= params_.wall_stiffness_N_per_m * (r - params_.workspace_radius_m) * p.head<2>() / r;
   }
   if (std::abs(p.z()) > params_.workspace_half_height_m) {
-    f.z() -= params_.wall_stiffness_N_per_m * (std::abs(p.z()) - params_.workspace_half_height_m) * (p.z() > 0 ? 1.0 : -1.0);
+    f.z() -=
+        params_.wall_stiffness_N_per_m * (std::abs(p.z()) - params_.workspace_half_height_m) * (p.z() > 0 ? 1.0 : -1.0);
   }
   state_.v_D_mps += dt_s * f / params_.mass_kg;
   state_.p_D_m += dt_s * state_.v_D_mps;

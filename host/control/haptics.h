@@ -30,11 +30,11 @@
 namespace forcefield::control {
 
 struct TtiParams {
-  double gain_Ns_per_m = 40.0;          // k_Ω
-  double force_limit_N = 12.0;          // Φ's limit: the omega.7's continuous force
-  ForceClamp clamp = ForceClamp::kTanh; // Φ's shape: kHard = min(|x|, L), kTanh = L·tanh(|x|/L)
-  double rate_limit_N_per_s = 200.0;    // most change of F_Ω per second (12 N in 60 ms)
-  double reference_force_inv_m = 0.0;   // ‖f‖ of eq. 22: 0 → ‖F‖, else this constant (1/m)
+  double gain_Ns_per_m = 40.0;           // k_Ω
+  double force_limit_N = 12.0;           // Φ's limit: the omega.7's continuous force
+  ForceClamp clamp = ForceClamp::kTanh;  // Φ's shape: kHard = min(|x|, L), kTanh = L·tanh(|x|/L)
+  double rate_limit_N_per_s = 200.0;     // most change of F_Ω per second (12 N in 60 ms)
+  double reference_force_inv_m = 0.0;    // ‖f‖ of eq. 22: 0 → ‖F‖, else this constant (1/m)
 };
 /// Throws Error{kInvalidArgument} naming the field: gain < 0, limit ≤ 0, rate ≤ 0,
 /// reference < 0, anything non-finite, an unknown clamp.
@@ -42,10 +42,10 @@ void validate(const TtiParams& params);
 
 struct TtiResult {
   Eigen::Vector3d force_R_N = Eigen::Vector3d::Zero();  // F_Ω in robot axes
-  double v_d_mps = 0.0;            // eq. 22 (≤ 0)
-  double approach_speed_mps = 0.0; // max(−v·F̂, 0)
-  bool clamped = false;            // Φ reduced the magnitude (hard) / ‖k·v_d‖ > limit (tanh)
-  bool rate_limited = false;       // the rate limit bound (TtiHaptics only)
+  double v_d_mps = 0.0;                                 // eq. 22 (≤ 0)
+  double approach_speed_mps = 0.0;                      // max(−v·F̂, 0)
+  bool clamped = false;                                 // Φ reduced the magnitude (hard) / ‖k·v_d‖ > limit (tanh)
+  bool rate_limited = false;                            // the rate limit bound (TtiHaptics only)
 };
 
 /// eq. 22–23 with Φ, no rate limit. v_R_mps and F_R_inv_m in the same (robot) axes.
@@ -115,8 +115,7 @@ struct SimulatedDeviceParams {
 
 class SimulatedHapticDevice : public HapticDevice {
  public:
-  explicit SimulatedHapticDevice(const SimulatedDeviceParams& params = {},
-                                 const HapticState& initial = {});
+  explicit SimulatedHapticDevice(const SimulatedDeviceParams& params = {}, const HapticState& initial = {});
   std::string name() const override { return "simulated omega.7-like device"; }
   HapticState state() const override { return state_; }
   void set_force(const Eigen::Vector3d& f_D_N) override;

@@ -56,8 +56,8 @@ Vector6d pose_error(const Eigen::Isometry3d& T_B_EE, const Eigen::Isometry3d& T_
   return e;
 }
 
-Vector6d external_wrench_B(const Wrench& wrench_R, const Eigen::Isometry3d& T_B_R,
-                           const Eigen::Vector3d& p_B_m, double gain_Nm) {
+Vector6d external_wrench_B(const Wrench& wrench_R, const Eigen::Isometry3d& T_B_R, const Eigen::Vector3d& p_B_m,
+                           double gain_Nm) {
   if (!std::isfinite(gain_Nm)) throw Error(ErrorCode::kInvalidArgument, "external_wrench_B: gain must be finite");
   const Eigen::Matrix3d R_B_R = T_B_R.linear();
   const Eigen::Vector3d F_B = R_B_R * wrench_R.force_R;
@@ -152,8 +152,8 @@ ControllerOutput ImpedanceController::step(const ControllerInput& in) {
   out.error = pose_error(out.T_B_EE, in.T_B_EE_desired);
   const Vector6d twist_B = out.J * in.dq_radps;
   out.wrench_task_B = -gains_.K_p * out.error - gains_.K_d * twist_B;
-  out.tau_task_Nm = out.J.transpose() * out.wrench_task_B;  // eq. 20
-  out.tau_ext_Nm = out.J.transpose() * in.wrench_ext_B;     // eq. 21
+  out.tau_task_Nm = out.J.transpose() * out.wrench_task_B;                                                // eq. 20
+  out.tau_ext_Nm = out.J.transpose() * in.wrench_ext_B;                                                   // eq. 21
   out.tau_unlimited_Nm = out.tau_task_Nm + in.tau_nullspace_Nm + in.tau_feedforward_Nm + out.tau_ext_Nm;  // eq. 19
   out.tau_Nm = limit_torque(out.tau_unlimited_Nm, tau_prev_, dt_s_, robot_.limits(), out.limits);
   tau_prev_ = out.tau_Nm;

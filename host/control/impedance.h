@@ -37,8 +37,7 @@ struct ImpedanceGains {
   Matrix6d K_d = Matrix6d::Zero();
   /// Diagonal stiffness and critical damping 2·sqrt(K) (critical for a unit mass / inertia):
   /// the defaults of 150 N/m and 10 N·m/rad.
-  static ImpedanceGains diagonal(double translational_N_per_m = 150.0,
-                                 double rotational_Nm_per_rad = 10.0);
+  static ImpedanceGains diagonal(double translational_N_per_m = 150.0, double rotational_Nm_per_rad = 10.0);
 };
 
 /// e = [p − p_d; −R · vec(q⁻¹ q_d)] (see above), base axes. Throws Error{kInvalidPose} for a
@@ -48,14 +47,13 @@ Vector6d pose_error(const Eigen::Isometry3d& T_B_EE, const Eigen::Isometry3d& T_
 /// Re-expresses a force-pass wrench about frame R (axes of R, torque about R's origin) as a
 /// wrench in base axes about the point p_B_m, in newtons: F_B = k·R_B_R·F_R,
 /// M_B = k·(R_B_R·T_R + (t_B_R − p_B) × R_B_R·F_R). gain_Nm = k.
-Vector6d external_wrench_B(const Wrench& wrench_R, const Eigen::Isometry3d& T_B_R,
-                           const Eigen::Vector3d& p_B_m, double gain_Nm);
+Vector6d external_wrench_B(const Wrench& wrench_R, const Eigen::Isometry3d& T_B_R, const Eigen::Vector3d& p_B_m,
+                           double gain_Nm);
 
 /// A nullspace term that pulls q towards q_rest_rad without disturbing the end effector:
 /// τ_N = (I − Jᵀ·(Jᵀ)⁺)·(K_null·(q_rest − q) − D_null·q̇), (Jᵀ)⁺ the SVD pseudo-inverse.
 JointVector nullspace_torque(const Jacobian& J, const JointVector& q_rad, const JointVector& dq_radps,
-                             const JointVector& q_rest_rad, double k_null_Nm_per_rad,
-                             double d_null_Nms_per_rad);
+                             const JointVector& q_rest_rad, double k_null_Nm_per_rad, double d_null_Nms_per_rad);
 
 /// Which joints had their commanded torque limited in the last step.
 struct TorqueLimitReport {
@@ -75,12 +73,12 @@ struct ControllerInput {
 };
 
 struct ControllerOutput {
-  JointVector tau_Nm = JointVector::Zero();             // commanded, after both limits
-  JointVector tau_unlimited_Nm = JointVector::Zero();   // τ_a of eq. 19 before the limits
-  JointVector tau_task_Nm = JointVector::Zero();        // eq. 20
-  JointVector tau_ext_Nm = JointVector::Zero();         // eq. 21
-  Vector6d error = Vector6d::Zero();                    // e [m; quaternion-vector units]
-  Vector6d wrench_task_B = Vector6d::Zero();            // −K_p·e − K_d·J·q̇ [N; N·m]
+  JointVector tau_Nm = JointVector::Zero();            // commanded, after both limits
+  JointVector tau_unlimited_Nm = JointVector::Zero();  // τ_a of eq. 19 before the limits
+  JointVector tau_task_Nm = JointVector::Zero();       // eq. 20
+  JointVector tau_ext_Nm = JointVector::Zero();        // eq. 21
+  Vector6d error = Vector6d::Zero();                   // e [m; quaternion-vector units]
+  Vector6d wrench_task_B = Vector6d::Zero();           // −K_p·e − K_d·J·q̇ [N; N·m]
   Eigen::Isometry3d T_B_EE = Eigen::Isometry3d::Identity();
   Jacobian J = Jacobian::Zero();
   TorqueLimitReport limits;

@@ -65,8 +65,7 @@ bool JointLimitReport::any() const {
   return false;
 }
 
-JointLimitReport check_joint_limits(const JointLimits& limits, const JointVector& q_rad,
-                                    const JointVector& dq_radps) {
+JointLimitReport check_joint_limits(const JointLimits& limits, const JointVector& q_rad, const JointVector& dq_radps) {
   JointLimitReport r;
   for (int i = 0; i < kPandaJoints; ++i) {
     r.position[static_cast<size_t>(i)] = q_rad[i] < limits.q_min_rad[i] || q_rad[i] > limits.q_max_rad[i];
@@ -98,8 +97,7 @@ Eigen::Isometry3d PandaKinematics::franka_hand_T_F_EE() {
 
 PandaKinematics::PandaKinematics() : PandaKinematics(franka_hand_T_F_EE()) {}
 
-PandaKinematics::PandaKinematics(const Eigen::Isometry3d& T_F_EE)
-    : T_F_EE_(T_F_EE), limits_(JointLimits::panda()) {
+PandaKinematics::PandaKinematics(const Eigen::Isometry3d& T_F_EE) : T_F_EE_(T_F_EE), limits_(JointLimits::panda()) {
   if (!T_F_EE.matrix().allFinite()) {
     throw Error(ErrorCode::kInvalidPose, "PandaKinematics: T_F_EE must be finite");
   }
@@ -124,13 +122,11 @@ Eigen::Isometry3d PandaKinematics::pose(const JointVector& q_rad, PandaFrame fra
   return forward_kinematics(q_rad)[static_cast<size_t>(frame)];
 }
 
-Jacobian PandaKinematics::jacobian(const JointVector& q_rad, PandaFrame frame,
-                                   const Eigen::Vector3d& p_X_m) const {
+Jacobian PandaKinematics::jacobian(const JointVector& q_rad, PandaFrame frame, const Eigen::Vector3d& p_X_m) const {
   return jacobian(forward_kinematics(q_rad), frame, p_X_m);
 }
 
-Jacobian PandaKinematics::jacobian(const PandaPoses& T_B, PandaFrame frame,
-                                   const Eigen::Vector3d& p_X_m) const {
+Jacobian PandaKinematics::jacobian(const PandaPoses& T_B, PandaFrame frame, const Eigen::Vector3d& p_X_m) const {
   const int k = static_cast<int>(frame);
   if (k < 0 || k >= kPandaFrameCount) {
     throw Error(ErrorCode::kInvalidArgument, "jacobian: unknown frame");
@@ -148,9 +144,8 @@ Jacobian PandaKinematics::jacobian(const PandaPoses& T_B, PandaFrame frame,
   return J;
 }
 
-bool PandaKinematics::inverse_kinematics(const Eigen::Isometry3d& T_B_EE_goal,
-                                         const JointVector& q_seed_rad, JointVector& q_out_rad,
-                                         int max_iterations) const {
+bool PandaKinematics::inverse_kinematics(const Eigen::Isometry3d& T_B_EE_goal, const JointVector& q_seed_rad,
+                                         JointVector& q_out_rad, int max_iterations) const {
   require_finite(q_seed_rad, "inverse_kinematics");
   JointVector q = q_seed_rad;
   const double lambda2 = 1e-4;  // damping² (m², rad²): keeps steps bounded near singularities

@@ -58,8 +58,8 @@ const char* to_string(PandaFrame frame) noexcept;
 struct JointLimits {
   JointVector q_min_rad, q_max_rad;
   JointVector dq_max_radps;
-  JointVector tau_max_Nm;            // |τ_i| ≤ this: 87 N·m (joints 1–4), 12 N·m (5–7)
-  double dtau_max_Nmps = 1000.0;     // |dτ_i/dt| ≤ this
+  JointVector tau_max_Nm;         // |τ_i| ≤ this: 87 N·m (joints 1–4), 12 N·m (5–7)
+  double dtau_max_Nmps = 1000.0;  // |dτ_i/dt| ≤ this
   static JointLimits panda();
 };
 
@@ -68,8 +68,7 @@ struct JointLimitReport {
   std::array<bool, kPandaJoints> position{}, velocity{};
   bool any() const;
 };
-JointLimitReport check_joint_limits(const JointLimits& limits, const JointVector& q_rad,
-                                    const JointVector& dq_radps);
+JointLimitReport check_joint_limits(const JointLimits& limits, const JointVector& q_rad, const JointVector& dq_radps);
 
 /// Homogeneous transforms of every frame in the base frame, indexed by PandaFrame.
 using PandaPoses = std::array<Eigen::Isometry3d, kPandaFrameCount>;
@@ -109,8 +108,8 @@ class PandaKinematics {
   /// iterates on the pose error until ‖position error‖ < 1e-6 m and the rotation error < 1e-6 rad,
   /// keeping q inside the position limits. Returns false (q_out = best found) when it does not
   /// converge in max_iterations. For setting up simulations, not a real-time solver.
-  bool inverse_kinematics(const Eigen::Isometry3d& T_B_EE_goal, const JointVector& q_seed_rad,
-                          JointVector& q_out_rad, int max_iterations = 500) const;
+  bool inverse_kinematics(const Eigen::Isometry3d& T_B_EE_goal, const JointVector& q_seed_rad, JointVector& q_out_rad,
+                          int max_iterations = 500) const;
 
  private:
   Eigen::Isometry3d T_F_EE_;

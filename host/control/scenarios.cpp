@@ -133,7 +133,8 @@ Scenario packing_scenario(const ScenarioOptions& o) {
   // Views from above into each opening, as the arm-mounted camera of the study would give.
   for (int i = 0; i < 3; ++i) {
     const Eigen::Vector3d c = box.opening_center_W(i);
-    s.camera_poses_W.push_back(look_at_T_W_C(c + Eigen::Vector3d(0.20, 0.05, 0.45), c - Eigen::Vector3d(0, 0, 0.1), Eigen::Vector3d::UnitZ()));
+    s.camera_poses_W.push_back(
+        look_at_T_W_C(c + Eigen::Vector3d(0.20, 0.05, 0.45), c - Eigen::Vector3d(0, 0, 0.1), Eigen::Vector3d::UnitZ()));
   }
   s.volume = scene_volume(o.resolution, {0.0, 0.0, 0.25});
 
@@ -149,9 +150,9 @@ Scenario packing_scenario(const ScenarioOptions& o) {
   const Eigen::Vector3d goal_W = opening_W - Eigen::Vector3d(0, 0, 0.02);
   const Eigen::Vector3d aimed_W = goal_W + o.aim_error_W_m;
   const std::vector<Eigen::Vector3d> path_W = {
-      {-0.05, -0.25, 0.40},                       // start, up and to the side
-      aimed_W + Eigen::Vector3d(0, 0, 0.12),      // above the (misjudged) opening
-      aimed_W,                                    // down into it
+      {-0.05, -0.25, 0.40},                   // start, up and to the side
+      aimed_W + Eigen::Vector3d(0, 0, 0.12),  // above the (misjudged) opening
+      aimed_W,                                // down into it
   };
   TeleopTask& t = c.teleop;
   for (const auto& p : path_W) t.op.waypoints_B_m.push_back(T_B_W * p);
@@ -184,8 +185,8 @@ Scenario packing_scenario(const ScenarioOptions& o) {
   c.robot_forces = o.forces;
   c.robot_force_gain_Nm = o.robot_force_gain_Nm;
   c.goal_W_m = goal_W;
-  c.goal_tolerance_m = Eigen::Vector3d(0.5 * (box.opening_m - cube_m), 0.5 * (box.opening_m - cube_m),
-                                       0.02 + 0.5 * cube_m + 0.01);
+  c.goal_tolerance_m =
+      Eigen::Vector3d(0.5 * (box.opening_m - cube_m), 0.5 * (box.opening_m - cube_m), 0.02 + 0.5 * cube_m + 0.01);
   return s;
 }
 

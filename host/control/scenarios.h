@@ -26,29 +26,29 @@
 namespace forcefield::control {
 
 struct Scenario {
-  std::string name;         // "reach" | "packing"
+  std::string name;  // "reach" | "packing"
   std::string description;
-  Scene scene;              // analytic, world frame
-  Intrinsics K;             // the depth camera (a D435 depth stream at 640×480)
+  Scene scene;   // analytic, world frame
+  Intrinsics K;  // the depth camera (a D435 depth stream at 640×480)
   std::vector<Eigen::Matrix4d> camera_poses_W;
   double min_depth_m = 0.1, max_depth_m = 3.0;
   VolumeConfig volume;
   ForceParams force_params;
   double wrench_f_max_inv_m = 100.0;  // combine_wrench's clamp (1/m)
-  SimConfig sim;            // robot_forces / haptics as asked
+  SimConfig sim;                      // robot_forces / haptics as asked
 };
 
 struct ScenarioOptions {
-  bool forces = true;             // robot 𝓕_ext (and, for packing, the haptic force) on
-  int64_t resolution = 128;       // voxels along each axis of the 0.8 m volume
-  int frames = 24;                // depth views to fuse
-  double robot_force_gain_Nm = 0.4;   // N per (1/m), see docs/control.md
+  bool forces = true;                // robot 𝓕_ext (and, for packing, the haptic force) on
+  int64_t resolution = 128;          // voxels along each axis of the 0.8 m volume
+  int frames = 24;                   // depth views to fuse
+  double robot_force_gain_Nm = 0.4;  // N per (1/m), see docs/control.md
   double tti_gain_Ns_per_m = 40.0;
-  double tti_reference_inv_m = 0.0;   // ‖f‖ of eq. 22 (0: ‖F‖)
-  double overlap_m = 0.015;       // (a) how far the straight path cuts into the cylinder
-  int opening = 2;                // (b) which opening, 0 … 2 (along +y)
+  double tti_reference_inv_m = 0.0;  // ‖f‖ of eq. 22 (0: ‖F‖)
+  double overlap_m = 0.015;          // (a) how far the straight path cuts into the cylinder
+  int opening = 2;                   // (b) which opening, 0 … 2 (along +y)
   Eigen::Vector3d aim_error_W_m = Eigen::Vector3d(0.02, 0.035, 0.0);  // (b) operator's misjudgement
-  bool haptics_with_forces = true;  // (b) forces on also turns the haptic force on
+  bool haptics_with_forces = true;                                    // (b) forces on also turns the haptic force on
 };
 
 Scenario reach_scenario(const ScenarioOptions& options);
@@ -62,8 +62,8 @@ struct PackingBox {
   double wall_m = 0.02;
   double opening_m = 0.10;
   double pitch_m = 0.13;
-  double half_x_m = 0.12;     // outer half size along x
-  double half_y_m = 0.21;     // outer half size along y
+  double half_x_m = 0.12;  // outer half size along x
+  double half_y_m = 0.21;  // outer half size along y
   Eigen::Vector3d opening_center_W(int i) const;
   std::vector<Solid> solids() const;
 };

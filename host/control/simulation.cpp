@@ -31,9 +31,11 @@ void validate(const SimConfig& c) {
   require(std::isfinite(c.duration_s) && c.duration_s > 0, "SimConfig.duration_s: must be > 0");
   require(!c.control_points.empty(), "SimConfig.control_points: at least one is needed");
   require(c.control_points.size() <= kMaxControlPoints, "SimConfig.control_points: too many");
-  require(std::isfinite(c.robot_force_gain_Nm) && c.robot_force_gain_Nm >= 0, "SimConfig.robot_force_gain_Nm: must be >= 0");
+  require(std::isfinite(c.robot_force_gain_Nm) && c.robot_force_gain_Nm >= 0,
+          "SimConfig.robot_force_gain_Nm: must be >= 0");
   require(c.q_start_rad.allFinite(), "SimConfig.q_start_rad: must be finite");
-  require(c.goal_tolerance_m.allFinite() && (c.goal_tolerance_m.array() > 0).all(), "SimConfig.goal_tolerance_m: must be > 0");
+  require(c.goal_tolerance_m.allFinite() && (c.goal_tolerance_m.array() > 0).all(),
+          "SimConfig.goal_tolerance_m: must be > 0");
   if (c.teleoperation) {
     require(c.teleop.op.waypoints_B_m.size() >= 2, "SimConfig.teleop.op.waypoints_B_m: at least two waypoints");
     validate(c.teleop.mapping);
@@ -61,7 +63,8 @@ ArmPlantParams ArmPlantParams::panda_like() {
 
 ArmPlant::ArmPlant(const PandaKinematics& robot, const ArmPlantParams& params, const JointVector& q0_rad)
     : robot_(robot), params_(params), q_(q0_rad), dq_(JointVector::Zero()) {
-  require((params.inertia_kgm2.array() > 0).all() && params.inertia_kgm2.allFinite(), "ArmPlantParams.inertia_kgm2: must be > 0");
+  require((params.inertia_kgm2.array() > 0).all() && params.inertia_kgm2.allFinite(),
+          "ArmPlantParams.inertia_kgm2: must be > 0");
   require((params.viscous_Nms_per_rad.array() >= 0).all(), "ArmPlantParams.viscous_Nms_per_rad: must be >= 0");
   require(q0_rad.allFinite(), "ArmPlant: q0 must be finite");
 }
@@ -117,7 +120,8 @@ Eigen::Vector3d ScriptedOperator::advance(const Eigen::Vector3d& device_B_m, dou
 
 Eigen::Vector3d ScriptedOperator::hand_force_D_N(const DeviceMapping& mapping, const HapticState& device) const {
   const Eigen::Vector3d target_D = mapping.position_D(target_B_);
-  Eigen::Vector3d f = params_.hand_stiffness_N_per_m * (target_D - device.p_D_m) - params_.hand_damping_Ns_per_m * device.v_D_mps;
+  Eigen::Vector3d f =
+      params_.hand_stiffness_N_per_m * (target_D - device.p_D_m) - params_.hand_damping_Ns_per_m * device.v_D_mps;
   const double n = f.norm();
   if (n > params_.hand_force_max_N) f *= params_.hand_force_max_N / n;
   return f;
@@ -138,7 +142,8 @@ SimResult run_simulation(const SimConfig& c, const ForceFieldFn& field, const Di
   probes.insert(probes.end(), c.probe_points.begin(), c.probe_points.end());
 
   // Operator side (teleoperation only).
-  ScriptedOperator op(c.teleoperation ? c.teleop.op : OperatorParams{{Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitX()}});
+  ScriptedOperator op(c.teleoperation ? c.teleop.op
+                                      : OperatorParams{{Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitX()}});
   HapticState device0;
   if (c.teleoperation) device0.p_D_m = c.teleop.mapping.position_D(c.teleop.op.waypoints_B_m.front());
   SimulatedHapticDevice device(c.teleop.device, device0);
@@ -178,7 +183,8 @@ SimResult run_simulation(const SimConfig& c, const ForceFieldFn& field, const Di
       T_B_EEd.translation() = c.teleop.mapping.position_B(device.state().p_D_m);
     } else {
       T_B_EEd.linear() = c.reach.R_B_EE;
-      T_B_EEd.translation() = c.reach.start_B_m + minimum_jerk(t, c.reach.move_s) * (c.reach.goal_B_m - c.reach.start_B_m);
+      T_B_EEd.translation() =
+          c.reach.start_B_m + minimum_jerk(t, c.reach.move_s) * (c.reach.goal_B_m - c.reach.start_B_m);
     }
 
     // Force pass (zero-order hold between queries), wrench about the TCP frame R = EE.
@@ -189,8 +195,9 @@ SimResult run_simulation(const SimConfig& c, const ForceFieldFn& field, const Di
       force_ms_total += wall_ms() - t0;
       ++s.force_queries;
       F_B_inv_m = T_B_EE.linear() * sample.wrench_R.force_R;
-      wrench_ext_B = c.robot_forces ? external_wrench_B(sample.wrench_R, T_B_EE, T_B_EE.translation(), c.robot_force_gain_Nm)
-                                    : Vector6d::Zero();
+      wrench_ext_B = c.robot_forces
+                         ? external_wrench_B(sample.wrench_R, T_B_EE, T_B_EE.translation(), c.robot_force_gain_Nm)
+                         : Vector6d::Zero();
     }
 
     // Controller (eq. 19–21) and plant.
@@ -199,7 +206,8 @@ SimResult run_simulation(const SimConfig& c, const ForceFieldFn& field, const Di
     in.dq_radps = dq;
     in.T_B_EE_desired = T_B_EEd;
     in.wrench_ext_B = wrench_ext_B;
-    in.tau_nullspace_Nm = nullspace_torque(robot.jacobian(T_B, PandaFrame::kEndEffector), q, dq, c.q_start_rad, k_null, d_null);
+    in.tau_nullspace_Nm =
+        nullspace_torque(robot.jacobian(T_B, PandaFrame::kEndEffector), q, dq, c.q_start_rad, k_null, d_null);
     const ControllerOutput out = controller.step(in);
     plant.step(out.tau_Nm, c.dt_s);
 
@@ -302,10 +310,10 @@ void write_samples_csv(const std::string& path, const SimResult& result) {
   for (const SimSample& r : result.samples) {
     std::snprintf(line, sizeof line,
                   "%.4f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%u,%.6f,%.6f,%.6f,%d,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f\n",
-                  r.t_s, r.clearance_m, r.tcp_W_m.x(), r.tcp_W_m.y(), r.tcp_W_m.z(), r.desired_W_m.x(), r.desired_W_m.y(),
-                  r.desired_W_m.z(), r.wrench_force_inv_m, r.n_cp, r.ext_force_N, r.ext_torque_Nm, r.max_abs_tau_Nm,
-                  r.limits_bound, r.haptic_force_N, r.approach_speed_mps, r.hand_force_N, r.device_D_m.x(),
-                  r.device_D_m.y(), r.device_D_m.z());
+                  r.t_s, r.clearance_m, r.tcp_W_m.x(), r.tcp_W_m.y(), r.tcp_W_m.z(), r.desired_W_m.x(),
+                  r.desired_W_m.y(), r.desired_W_m.z(), r.wrench_force_inv_m, r.n_cp, r.ext_force_N, r.ext_torque_Nm,
+                  r.max_abs_tau_Nm, r.limits_bound, r.haptic_force_N, r.approach_speed_mps, r.hand_force_N,
+                  r.device_D_m.x(), r.device_D_m.y(), r.device_D_m.z());
     f << line;
   }
   if (!f) throw Error(ErrorCode::kIo, "error writing " + path);

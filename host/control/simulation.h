@@ -37,12 +37,13 @@ struct FieldSample {
   Wrench wrench_R;
 };
 /// The force pass: control points in world coordinates and the pose of R in the world.
-using ForceFieldFn = std::function<FieldSample(std::span<const Eigen::Vector3d> p_cp_W, const Eigen::Isometry3d& T_W_R)>;
+using ForceFieldFn =
+    std::function<FieldSample(std::span<const Eigen::Vector3d> p_cp_W, const Eigen::Isometry3d& T_W_R)>;
 /// The analytic signed distance of the scene (metres, world frame): the ground truth.
 using DistanceFn = std::function<double(const Eigen::Vector3d& p_W)>;
 
 struct ArmPlantParams {
-  JointVector inertia_kgm2;       // diagonal joint-space inertia
+  JointVector inertia_kgm2;  // diagonal joint-space inertia
   JointVector viscous_Nms_per_rad;
   static ArmPlantParams panda_like();
 };
@@ -83,7 +84,7 @@ struct OperatorParams {
   double hand_stiffness_N_per_m = 300.0;       // in device metres
   double hand_damping_Ns_per_m = 20.0;
   double hand_force_max_N = 10.0;
-  double wait_lag_m = 0.02;                    // robot metres
+  double wait_lag_m = 0.02;  // robot metres
 };
 
 /// The scripted hand: the current target point on the path and the force it applies.
@@ -110,49 +111,49 @@ class ScriptedOperator {
 
 struct TeleopTask {
   OperatorParams op;
-  DeviceMapping mapping;          // device ↔ robot axes, scale and origins (set by the caller)
+  DeviceMapping mapping;  // device ↔ robot axes, scale and origins (set by the caller)
   SimulatedDeviceParams device;
   TtiParams tti;
-  bool haptics = true;            // the TTI force is sent to the device
+  bool haptics = true;                                   // the TTI force is sent to the device
   Eigen::Matrix3d R_B_EE = Eigen::Matrix3d::Identity();  // orientation control off: held fixed
 };
 
 struct SimConfig {
   std::string name;
   Eigen::Isometry3d T_W_B = Eigen::Isometry3d::Identity();
-  JointVector q_start_rad = panda_ready_q();   // also the nullspace rest posture
-  std::vector<ControlPoint> control_points;    // force pass
-  std::vector<ControlPoint> probe_points;      // clearance (the control points are added)
+  JointVector q_start_rad = panda_ready_q();  // also the nullspace rest posture
+  std::vector<ControlPoint> control_points;   // force pass
+  std::vector<ControlPoint> probe_points;     // clearance (the control points are added)
   ImpedanceGains gains = ImpedanceGains::diagonal();
   double nullspace_stiffness_Nm_per_rad = 10.0;
-  double dt_s = 0.001;                         // control and plant step
-  double force_period_s = 0.01;                // force pass every this (zero-order hold between)
+  double dt_s = 0.001;           // control and plant step
+  double force_period_s = 0.01;  // force pass every this (zero-order hold between)
   double log_period_s = 0.01;
   double duration_s = 6.0;
-  bool robot_forces = true;                    // 𝓕_ext on the robot (eq. 21)
-  double robot_force_gain_Nm = 0.4;            // N per (1/m): 𝓕_ext = gain · wrench
-  bool teleoperation = false;                  // false: ReachTask; true: TeleopTask
+  bool robot_forces = true;          // 𝓕_ext on the robot (eq. 21)
+  double robot_force_gain_Nm = 0.4;  // N per (1/m): 𝓕_ext = gain · wrench
+  bool teleoperation = false;        // false: ReachTask; true: TeleopTask
   ReachTask reach;
   TeleopTask teleop;
-  Eigen::Vector3d goal_W_m = Eigen::Vector3d::Zero();      // where the TCP should end
+  Eigen::Vector3d goal_W_m = Eigen::Vector3d::Zero();                  // where the TCP should end
   Eigen::Vector3d goal_tolerance_m = Eigen::Vector3d::Constant(0.01);  // per axis, world
-  double penetration_hysteresis_m = 0.001;     // a new penetration needs clearance above this first
+  double penetration_hysteresis_m = 0.001;  // a new penetration needs clearance above this first
   ArmPlantParams plant = ArmPlantParams::panda_like();
 };
 
 /// One logged sample (every log_period_s).
 struct SimSample {
   double t_s = 0;
-  double clearance_m = 0;          // min analytic signed distance over probe + control points
+  double clearance_m = 0;  // min analytic signed distance over probe + control points
   Eigen::Vector3d tcp_W_m = Eigen::Vector3d::Zero();
   Eigen::Vector3d desired_W_m = Eigen::Vector3d::Zero();
-  double wrench_force_inv_m = 0;   // ‖F‖ of eq. 16 (1/m)
+  double wrench_force_inv_m = 0;  // ‖F‖ of eq. 16 (1/m)
   uint32_t n_cp = 0;
-  double ext_force_N = 0;          // ‖F_ext‖ applied (0 when robot forces are off)
-  double ext_torque_Nm = 0;        // ‖M_ext‖ about the TCP
+  double ext_force_N = 0;    // ‖F_ext‖ applied (0 when robot forces are off)
+  double ext_torque_Nm = 0;  // ‖M_ext‖ about the TCP
   double max_abs_tau_Nm = 0;
-  int limits_bound = 0;            // (joint, limit) pairs that bound this step
-  double haptic_force_N = 0;       // ‖F_Ω‖ commanded (0 without haptics)
+  int limits_bound = 0;       // (joint, limit) pairs that bound this step
+  double haptic_force_N = 0;  // ‖F_Ω‖ commanded (0 without haptics)
   double approach_speed_mps = 0;
   double hand_force_N = 0;
   Eigen::Vector3d device_D_m = Eigen::Vector3d::Zero();
@@ -163,11 +164,11 @@ struct SimSummary {
   bool robot_forces = false, haptics = false;
   double min_clearance_m = 0;
   double min_clearance_t_s = 0;
-  int penetrations = 0;                 // entries into penetration (with hysteresis)
-  double max_penetration_depth_m = 0;   // max(0, −clearance)
+  int penetrations = 0;                // entries into penetration (with hysteresis)
+  double max_penetration_depth_m = 0;  // max(0, −clearance)
   double penetration_time_s = 0;
   bool goal_reached = false;
-  double final_goal_error_m = 0;        // ‖TCP − goal‖ at the end
+  double final_goal_error_m = 0;  // ‖TCP − goal‖ at the end
   Eigen::Vector3d final_tcp_W_m = Eigen::Vector3d::Zero();
   double peak_ext_force_N = 0, peak_ext_torque_Nm = 0;
   double peak_wrench_force_inv_m = 0;
@@ -176,9 +177,9 @@ struct SimSummary {
   int joint_position_limit_hits = 0, joint_velocity_limit_steps = 0;
   double peak_haptic_force_N = 0;
   int haptic_rate_limited_steps = 0;
-  double force_pass_ms_mean = 0;        // wall time of one force-field callback
+  double force_pass_ms_mean = 0;  // wall time of one force-field callback
   int force_queries = 0;
-  bool operator_finished = true;        // teleoperation: the script reached its last waypoint
+  bool operator_finished = true;  // teleoperation: the script reached its last waypoint
 };
 
 struct SimResult {

@@ -31,8 +31,7 @@ struct TableRow {
 std::vector<TableRow> read_table(const std::filesystem::path& file);
 
 /// Parses a whole field as a finite double; Error{kDataset} naming file, line and `what` otherwise.
-double parse_double(const std::string& field, const std::filesystem::path& file, size_t line,
-                    const char* what);
+double parse_double(const std::string& field, const std::filesystem::path& file, size_t line, const char* what);
 
 /// Reads and parses a JSON file whose top level must be an object; Error{kDataset} otherwise
 /// (a missing file, a syntax error with nlohmann's line/column, a non-object).

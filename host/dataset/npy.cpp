@@ -155,12 +155,12 @@ std::string npy_header_f32(std::span<const int64_t> shape) {
 void write_npy_f32(const fs::path& file, std::span<const float> data, std::span<const int64_t> shape) {
   const std::optional<int64_t> n = element_count(shape);
   if (!n || static_cast<uint64_t>(*n) != data.size()) {
-    throw Error(ErrorCode::kInvalidArgument, file.string() + ": npy shape does not match the " +
-                                                 std::to_string(data.size()) + " values given");
+    throw Error(ErrorCode::kInvalidArgument,
+                file.string() + ": npy shape does not match the " + std::to_string(data.size()) + " values given");
   }
   const std::string header = npy_header_f32(shape);
-  io_detail::write_file(file, {header, std::string_view(reinterpret_cast<const char*>(data.data()),
-                                                        data.size() * sizeof(float))});
+  io_detail::write_file(
+      file, {header, std::string_view(reinterpret_cast<const char*>(data.data()), data.size() * sizeof(float))});
 }
 
 NpyArray read_npy_f32(const fs::path& file) {

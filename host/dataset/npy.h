@@ -23,8 +23,7 @@ std::string npy_header_f32(std::span<const int64_t> shape);
 
 /// Writes `data` (C order) as a .npy file of the given shape. Throws Error{kInvalidArgument} if
 /// product(shape) != data.size(), Error{kIo} naming the file if it cannot be written.
-void write_npy_f32(const std::filesystem::path& file, std::span<const float> data,
-                   std::span<const int64_t> shape);
+void write_npy_f32(const std::filesystem::path& file, std::span<const float> data, std::span<const int64_t> shape);
 
 /// Reads a .npy file of float32 ('<f4', fortran_order False; versions 1.0–3.0 accepted). Checks
 /// magic, version, the header dict (exactly descr, fortran_order, shape), a header of at most

@@ -25,9 +25,8 @@ using io_detail::fail_line;
 
 namespace {
 
-const std::vector<std::string_view> kCameraKeys = {"width", "height", "fx",          "fy",
-                                                   "cx",    "cy",     "depth_scale", "min_depth_m",
-                                                   "max_depth_m"};
+const std::vector<std::string_view> kCameraKeys = {"width", "height",      "fx",          "fy",         "cx",
+                                                   "cy",    "depth_scale", "min_depth_m", "max_depth_m"};
 
 __attribute__((format(printf, 1, 2))) std::string strprintf(const char* format, ...) {
   va_list args, copy;
@@ -51,8 +50,8 @@ CameraOverrides read_camera_json(const fs::path& file) {
     if (!j.contains(key)) return;
     const int64_t v = io_detail::json_integer(j, key, file);
     if (v <= 0 || v > std::numeric_limits<int>::max()) {
-      fail(ErrorCode::kDataset, file, std::string("key '") + key + "' must be a positive int, got " +
-                                          std::to_string(v));
+      fail(ErrorCode::kDataset, file,
+           std::string("key '") + key + "' must be a positive int, got " + std::to_string(v));
     }
     out = static_cast<int>(v);
   };
@@ -106,8 +105,7 @@ CameraInfo load_camera_info(const fs::path& camera_json, const CameraOverrides& 
          have_file ? "missing key(s) " + missing + " (and no override given)"
                    : "file not found, and the camera overrides do not supply " + missing);
   }
-  const std::string source =
-      have_file ? camera_json.string() : "camera overrides (no " + camera_json.string() + ")";
+  const std::string source = have_file ? camera_json.string() : "camera overrides (no " + camera_json.string() + ")";
   CameraInfo info;
   info.K = Intrinsics{*v.fx, *v.fy, *v.cx, *v.cy, *v.width, *v.height};
   info.depth_scale = *v.depth_scale;
@@ -131,12 +129,10 @@ CameraInfo load_camera_info(const fs::path& camera_json, const CameraOverrides& 
 }
 
 std::vector<std::pair<size_t, size_t>> associate_timestamps(std::span<const double> first_s,
-                                                            std::span<const double> second_s,
-                                                            double max_difference_s) {
+                                                            std::span<const double> second_s, double max_difference_s) {
   std::vector<size_t> second_order(second_s.size());
   std::iota(second_order.begin(), second_order.end(), size_t{0});
-  std::sort(second_order.begin(), second_order.end(),
-            [&](size_t a, size_t b) { return second_s[a] < second_s[b]; });
+  std::sort(second_order.begin(), second_order.end(), [&](size_t a, size_t b) { return second_s[a] < second_s[b]; });
 
   struct Candidate {
     double diff;
@@ -179,9 +175,8 @@ void reject_duplicate_stamps(const fs::path& file, const std::vector<double>& st
                              const std::vector<size_t>& lines) {
   std::vector<size_t> order(stamps.size());
   std::iota(order.begin(), order.end(), size_t{0});
-  std::sort(order.begin(), order.end(), [&](size_t a, size_t b) {
-    return stamps[a] != stamps[b] ? stamps[a] < stamps[b] : a < b;
-  });
+  std::sort(order.begin(), order.end(),
+            [&](size_t a, size_t b) { return stamps[a] != stamps[b] ? stamps[a] < stamps[b] : a < b; });
   for (size_t k = 1; k < order.size(); ++k) {
     if (stamps[order[k]] == stamps[order[k - 1]]) {
       fail_line(file, lines[order[k]],
@@ -203,8 +198,7 @@ TumDataset load_tum_dataset(const fs::path& dir, const CameraOverrides& override
   std::vector<fs::path> depth_paths;
   for (const io_detail::TableRow& row : io_detail::read_table(depth_txt)) {
     if (row.fields.size() != 2) {
-      fail_line(depth_txt, row.line,
-                "expected 'timestamp path', got " + std::to_string(row.fields.size()) + " fields");
+      fail_line(depth_txt, row.line, "expected 'timestamp path', got " + std::to_string(row.fields.size()) + " fields");
     }
     depth_stamps.push_back(io_detail::parse_double(row.fields[0], depth_txt, row.line, "timestamp"));
     depth_lines.push_back(row.line);
@@ -224,8 +218,8 @@ TumDataset load_tum_dataset(const fs::path& dir, const CameraOverrides& override
   std::vector<Eigen::Matrix4d> gt_poses;
   for (const io_detail::TableRow& row : io_detail::read_table(gt_txt)) {
     if (row.fields.size() != 8) {
-      fail_line(gt_txt, row.line, "expected 'timestamp tx ty tz qx qy qz qw', got " +
-                                      std::to_string(row.fields.size()) + " fields");
+      fail_line(gt_txt, row.line,
+                "expected 'timestamp tx ty tz qx qy qz qw', got " + std::to_string(row.fields.size()) + " fields");
     }
     static constexpr const char* kNames[8] = {"timestamp", "tx", "ty", "tz", "qx", "qy", "qz", "qw"};
     double v[8];
@@ -278,8 +272,7 @@ DepthImage load_depth_png(const fs::path& file, double depth_scale, const Intrin
   if (!image.isContinuous()) image = image.clone();
   const size_t n = image.total();
   if (image.type() == CV_16UC1) {
-    return depth_from_u16(std::span<const uint16_t>(image.ptr<uint16_t>(), n), image.cols, image.rows,
-                          depth_scale);
+    return depth_from_u16(std::span<const uint16_t>(image.ptr<uint16_t>(), n), image.cols, image.rows, depth_scale);
   }
   DepthImage out;
   out.width = image.cols;
@@ -301,8 +294,8 @@ void write_tum_dataset(const fs::path& dir, const CameraInfo& camera,
     invalid("write_tum_dataset: need 0 <= min_depth_m < max_depth_m, both finite");
   }
   if (poses.size() != depth_m.size()) {
-    invalid("write_tum_dataset: " + std::to_string(poses.size()) + " poses but " +
-            std::to_string(depth_m.size()) + " depth images");
+    invalid("write_tum_dataset: " + std::to_string(poses.size()) + " poses but " + std::to_string(depth_m.size()) +
+            " depth images");
   }
   const size_t pixels = static_cast<size_t>(camera.K.width) * static_cast<size_t>(camera.K.height);
   std::vector<std::string> stamps;
@@ -315,11 +308,11 @@ void write_tum_dataset(const fs::path& dir, const CameraInfo& camera,
     validate_pose(poses[f].second);
     const DepthImage& d = depth_m[f];
     if (d.width != camera.K.width || d.height != camera.K.height || d.depth_m.size() != pixels) {
-      throw Error(ErrorCode::kImageSizeMismatch,
-                  "write_tum_dataset: depth image " + std::to_string(f) + " is " + std::to_string(d.width) +
-                      "x" + std::to_string(d.height) + " with " + std::to_string(d.depth_m.size()) +
-                      " values, the camera is " + std::to_string(camera.K.width) + "x" +
-                      std::to_string(camera.K.height));
+      throw Error(ErrorCode::kImageSizeMismatch, "write_tum_dataset: depth image " + std::to_string(f) + " is " +
+                                                     std::to_string(d.width) + "x" + std::to_string(d.height) +
+                                                     " with " + std::to_string(d.depth_m.size()) +
+                                                     " values, the camera is " + std::to_string(camera.K.width) + "x" +
+                                                     std::to_string(camera.K.height));
     }
     stamps.push_back(strprintf("%.6f", t));
     if (!seen.insert(stamps.back()).second) invalid("write_tum_dataset: duplicate timestamp " + stamps.back());
@@ -351,8 +344,8 @@ void write_tum_dataset(const fs::path& dir, const CameraInfo& camera,
     Eigen::Quaterniond q(Eigen::Matrix3d(T.topLeftCorner<3, 3>()));
     q.normalize();
     if (q.w() < 0) q.coeffs() *= -1.0;
-    gt_txt += stamps[f] + strprintf(" %.9f %.9f %.9f %.9f %.9f %.9f %.9f\n", T(0, 3), T(1, 3), T(2, 3), q.x(),
-                                    q.y(), q.z(), q.w());
+    gt_txt += stamps[f] +
+              strprintf(" %.9f %.9f %.9f %.9f %.9f %.9f %.9f\n", T(0, 3), T(1, 3), T(2, 3), q.x(), q.y(), q.z(), q.w());
   }
   io_detail::write_file(dir / "depth.txt", {depth_txt});
   io_detail::write_file(dir / "groundtruth.txt", {gt_txt});

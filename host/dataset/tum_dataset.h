@@ -33,8 +33,8 @@ inline constexpr double kTumMaxTimeDifference_s = 0.02;
 /// The depth camera of a dataset.
 struct CameraInfo {
   Intrinsics K;
-  double depth_scale = 0;              // raw depth units per metre (1000 = mm, 5000 = TUM)
-  std::optional<double> min_depth_m;   // optional valid range of the sensor, metres
+  double depth_scale = 0;             // raw depth units per metre (1000 = mm, 5000 = TUM)
+  std::optional<double> min_depth_m;  // optional valid range of the sensor, metres
   std::optional<double> max_depth_m;
 };
 
@@ -49,23 +49,22 @@ struct CameraOverrides {
 
 /// One depth frame with its associated groundtruth pose.
 struct DatasetFrame {
-  double timestamp_s = 0;               // the depth frame's timestamp
-  std::filesystem::path depth_path;     // dataset dir / the path of depth.txt
+  double timestamp_s = 0;                               // the depth frame's timestamp
+  std::filesystem::path depth_path;                     // dataset dir / the path of depth.txt
   Eigen::Matrix4d T_W_C = Eigen::Matrix4d::Identity();  // pose at the associated groundtruth stamp
 };
 
 struct TumDataset {
   std::filesystem::path dir;
   CameraInfo camera;
-  std::vector<DatasetFrame> frames;     // sorted by timestamp_s
-  size_t dropped_unassociated = 0;      // depth frames with no pose within kTumMaxTimeDifference_s
+  std::vector<DatasetFrame> frames;  // sorted by timestamp_s
+  size_t dropped_unassociated = 0;   // depth frames with no pose within kTumMaxTimeDifference_s
 };
 
 /// Reads camera.json (if it exists) and applies `overrides`. Validates the intrinsics,
 /// depth_scale > 0 and 0 ≤ min_depth_m < max_depth_m. Error{kDataset} names the file and the
 /// offending key (unknown, missing, wrong type) or, without the file, the missing values.
-CameraInfo load_camera_info(const std::filesystem::path& camera_json,
-                            const CameraOverrides& overrides = {});
+CameraInfo load_camera_info(const std::filesystem::path& camera_json, const CameraOverrides& overrides = {});
 
 /// Loads camera.json, depth.txt and groundtruth.txt of `dir` and associates each depth frame with
 /// a pose (see associate_timestamps). Checks that every listed depth image exists, but does not
@@ -84,8 +83,7 @@ std::vector<std::pair<size_t, size_t>> associate_timestamps(std::span<const doub
 /// single-channel 32-bit float TIFF already in metres (depth_scale unused). Error{kDataset}
 /// naming the file if it is missing, undecodable or of another type; Error{kImageSizeMismatch}
 /// naming the file and both sizes if `expect` is given and its width × height differ.
-DepthImage load_depth_png(const std::filesystem::path& file, double depth_scale,
-                          const Intrinsics* expect = nullptr);
+DepthImage load_depth_png(const std::filesystem::path& file, double depth_scale, const Intrinsics* expect = nullptr);
 
 /// Writes a dataset that load_tum_dataset (and the TUM tools) read back: depth/<t>.png (16-bit,
 /// raw = round(depth_m · depth_scale); NaN, ±inf, ≤ 0 or beyond 65535 raw → 0), depth.txt and

@@ -41,8 +41,7 @@ std::vector<float> read_grid(const fs::path& file, const std::array<int64_t, 3>&
 
 }  // namespace
 
-void write_volume_dir(const fs::path& dir, const VolumeConfig& config, const VolumeData& data,
-                      int64_t frames) {
+void write_volume_dir(const fs::path& dir, const VolumeConfig& config, const VolumeData& data, int64_t frames) {
   validate(config);
   auto invalid = [&](const std::string& what) {
     throw Error(ErrorCode::kInvalidArgument, "write_volume_dir " + dir.string() + ": " + what);
@@ -53,8 +52,8 @@ void write_volume_dir(const fs::path& dir, const VolumeConfig& config, const Vol
   }
   const auto n = static_cast<size_t>(config.voxel_count());
   if (data.tsdf_m.size() != n || data.weight.size() != n) {
-    invalid("expected " + std::to_string(n) + " tsdf and weight values, got " +
-            std::to_string(data.tsdf_m.size()) + " and " + std::to_string(data.weight.size()));
+    invalid("expected " + std::to_string(n) + " tsdf and weight values, got " + std::to_string(data.tsdf_m.size()) +
+            " and " + std::to_string(data.weight.size()));
   }
   if (frames < 0) invalid("frames must be >= 0");
 
@@ -77,10 +76,9 @@ void write_volume_dir(const fs::path& dir, const VolumeConfig& config, const Vol
 VolumeFile read_volume_dir(const fs::path& dir) {
   const fs::path json_path = dir / "volume.json";
   const nlohmann::json j = io_detail::read_json_object(json_path);
-  io_detail::json_reject_unknown_keys(j,
-                                      {"dims", "voxel_size_m", "min_corner_m", "truncation_m", "merge",
-                                       "exp_n", "max_weight", "frames", "storage"},
-                                      json_path);
+  io_detail::json_reject_unknown_keys(
+      j, {"dims", "voxel_size_m", "min_corner_m", "truncation_m", "merge", "exp_n", "max_weight", "frames", "storage"},
+      json_path);
   VolumeFile v;
   VolumeConfig& cfg = v.config;
   const nlohmann::json& dims = array_member(j, "dims", json_path);

@@ -17,16 +17,16 @@ namespace forcefield {
 
 struct VolumeFile {
   VolumeConfig config;
-  VolumeData data;      // the whole volume: origin 0, dims == config.dims
-  int64_t frames = 0;   // number of depth frames integrated
+  VolumeData data;     // the whole volume: origin 0, dims == config.dims
+  int64_t frames = 0;  // number of depth frames integrated
 };
 
 /// Writes tsdf.npy, weight.npy and volume.json into `dir` (created if needed). `data` must cover
 /// the whole volume (origin 0, dims == config.dims, voxel_count values in each array) and
 /// `config` must pass validate(), frames >= 0: Error{kInvalidArgument} otherwise (or the code
 /// validate() throws). Error{kIo} naming the file if writing fails.
-void write_volume_dir(const std::filesystem::path& dir, const VolumeConfig& config,
-                      const VolumeData& data, int64_t frames);
+void write_volume_dir(const std::filesystem::path& dir, const VolumeConfig& config, const VolumeData& data,
+                      int64_t frames);
 
 /// Reads a directory written by write_volume_dir. Error{kDataset} naming the file for a missing
 /// file, an unknown / missing / mistyped volume.json key, a config that fails validate(), an npy

@@ -42,7 +42,8 @@ std::vector<size_t> pick_frames(size_t available, size_t frames) {
   }
   std::vector<size_t> out;
   for (size_t i = 0; i < frames; ++i) {
-    out.push_back(frames == 1 ? 0 : static_cast<size_t>(std::lround(double(i) * double(available - 1) / double(frames - 1))));
+    out.push_back(
+        frames == 1 ? 0 : static_cast<size_t>(std::lround(double(i) * double(available - 1) / double(frames - 1))));
   }
   return out;
 }
@@ -53,9 +54,9 @@ constexpr uint8_t kSurfaceShell = 2;  // |sdf_true| < kSurfaceShell_m
 /// The voxels of the truncation band |sdf_true| < μ of a volume (or a box of one), with their true
 /// distance: what the mean absolute errors are taken over.
 struct Band {
-  std::vector<uint32_t> index;   // linear index in the volume / box, C order
-  std::vector<float> truth_m;    // analytic signed distance at the voxel centre
-  std::vector<uint8_t> flags;    // kNearObject | kSurfaceShell
+  std::vector<uint32_t> index;  // linear index in the volume / box, C order
+  std::vector<float> truth_m;   // analytic signed distance at the voxel centre
+  std::vector<uint8_t> flags;   // kNearObject | kSurfaceShell
 };
 
 /// Computes the band of the box [origin, origin + dims) of `config`, over up to 8 threads.
@@ -201,19 +202,21 @@ std::vector<std::string> describe_scene(const SceneSpec& spec, const std::vector
     }
   }
   std::snprintf(text, sizeof text, "camera: %dx%d px, fx %.1f, fy %.1f, cx %.1f, cy %.1f px, depth %.2f ... %.2f m",
-                spec.K.width, spec.K.height, spec.K.fx, spec.K.fy, spec.K.cx, spec.K.cy, spec.min_depth_m, spec.max_depth_m);
+                spec.K.width, spec.K.height, spec.K.fx, spec.K.fy, spec.K.cx, spec.K.cy, spec.min_depth_m,
+                spec.max_depth_m);
   out.push_back(text);
   const Eigen::Vector3d first = spec.T_W_C[poses.front()].topRightCorner<3, 1>();
   const Eigen::Vector3d last = spec.T_W_C[poses.back()].topRightCorner<3, 1>();
-  std::snprintf(text, sizeof text, "trajectory: %zu of the scene's %zu poses (evenly spaced), first camera at %s m, last at %s m",
+  std::snprintf(text, sizeof text,
+                "trajectory: %zu of the scene's %zu poses (evenly spaced), first camera at %s m, last at %s m",
                 poses.size(), spec.T_W_C.size(), v3(first).c_str(), v3(last).c_str());
   out.push_back(text);
   if (spec.noise == NoiseModel::kD435) {
     std::snprintf(text, sizeof text,
                   "noise: D435 model, subpixel %.3g px, baseline %.3g m, seed %llu, quantisation %.3g m, left band %s, "
                   "shadows %s",
-                  spec.d435.subpixel, spec.d435.baseline_m, (unsigned long long)spec.d435.seed, spec.d435.quantisation_m,
-                  spec.d435.left_band ? "on" : "off", spec.d435.shadows ? "on" : "off");
+                  spec.d435.subpixel, spec.d435.baseline_m, (unsigned long long)spec.d435.seed,
+                  spec.d435.quantisation_m, spec.d435.left_band ? "on" : "off", spec.d435.shadows ? "on" : "off");
   } else {
     std::snprintf(text, sizeof text, "noise: none");
   }
@@ -310,9 +313,9 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
   if (resolution < 16 || resolution > 1600) {
     invalid("--resolution must be 16 … 1600 (band indices are 32-bit), got " + std::to_string(resolution));
   }
-  const size_t frame_count = options.frames ? static_cast<size_t>(std::max(0, *options.frames))
-                                            : (options.quick ? std::min<size_t>(kQuickFrames, spec.T_W_C.size())
-                                                             : spec.T_W_C.size());
+  const size_t frame_count =
+      options.frames ? static_cast<size_t>(std::max(0, *options.frames))
+                     : (options.quick ? std::min<size_t>(kQuickFrames, spec.T_W_C.size()) : spec.T_W_C.size());
   validate(options.force);
   Frames frames;
   frames.pose_index = pick_frames(spec.T_W_C.size(), frame_count);
@@ -327,7 +330,8 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
   result.force = options.force;
   result.scene_lines = describe_scene(spec, frames.pose_index);
   const DeviceInfo& device = engine.device();
-  result.device = device.name + " (" + to_string(device.type) + ", " + device.driver_name + " " + device.driver_info + ")";
+  result.device =
+      device.name + " (" + to_string(device.type) + ", " + device.driver_name + " " + device.driver_info + ")";
   std::filesystem::create_directories(options.out_dir);
   {
     char text[512];
@@ -369,14 +373,17 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
   // The detail box: the same voxel grid as the full volume, a cube around the cylinder.
   std::array<int64_t, 3> box_origin{}, box_dims{};
   for (size_t a = 0; a < 3; ++a) {
-    const double lo = (kDetailBoxCenter_W[long(a)] - kDetailBoxHalfEdge_m - base.min_corner_m[long(a)]) / base.voxel_size_m;
+    const double lo =
+        (kDetailBoxCenter_W[long(a)] - kDetailBoxHalfEdge_m - base.min_corner_m[long(a)]) / base.voxel_size_m;
     box_origin[a] = std::clamp<int64_t>(std::llround(lo), 0, base.dims[a] - 1);
-    box_dims[a] = std::clamp<int64_t>(std::llround(2 * kDetailBoxHalfEdge_m / base.voxel_size_m), 1, base.dims[a] - box_origin[a]);
+    box_dims[a] = std::clamp<int64_t>(std::llround(2 * kDetailBoxHalfEdge_m / base.voxel_size_m), 1,
+                                      base.dims[a] - box_origin[a]);
   }
   VolumeConfig box_config = base;
   box_config.dims = box_dims;
   box_config.min_corner_m =
-      base.min_corner_m + base.voxel_size_m * Eigen::Vector3d(double(box_origin[0]), double(box_origin[1]), double(box_origin[2]));
+      base.min_corner_m +
+      base.voxel_size_m * Eigen::Vector3d(double(box_origin[0]), double(box_origin[1]), double(box_origin[2]));
   const Band box_band = compute_band(box_config, {0, 0, 0}, box_dims, spec.scene);
   result.band_s = now_s() - t_band;
 
@@ -392,8 +399,9 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
     int within = 0, observing = 0;
     for (size_t f = 0; f < frame_count; ++f) {
       const Eigen::Matrix4d T_C_W = spec.T_W_C[frames.pose_index[f]].inverse();
-      const Observation o = observe_voxel(cp.p_W, T_C_W, frames.clean[f], spec.K,
-                                          IntegrationParams{spec.min_depth_m, spec.max_depth_m}, base.truncation_distance_m);
+      const Observation o =
+          observe_voxel(cp.p_W, T_C_W, frames.clean[f], spec.K, IntegrationParams{spec.min_depth_m, spec.max_depth_m},
+                        base.truncation_distance_m);
       observing += o.valid;
       within += o.valid && o.sdf_m < base.truncation_distance_m;
     }
@@ -405,9 +413,10 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
   result.volume = base;
   const SliceSpec slice_spec = slice_at_position(base, SliceAxis::kX, 0.0);
   const SliceWindow window{-0.15, 0.15, -0.08, 0.20};  // y and z, metres
-  result.slices.push_back({"analytic", analytic_slice(base, slice_spec, [&](const Eigen::Vector3d& p) {
-                             return spec.scene.signed_distance(p);
-                           }, window)});
+  result.slices.push_back(
+      {"analytic",
+       analytic_slice(
+           base, slice_spec, [&](const Eigen::Vector3d& p) { return spec.scene.signed_distance(p); }, window)});
 
   // --- Fuse each volume ------------------------------------------------------------------------
   const std::vector<SchemeSpec> paper_order = paper_schemes();
@@ -455,7 +464,8 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
       for (size_t p = 0; p < gpu.size(); ++p) {
         ++result.cpu_check_points;
         if (gpu[p].status != cpu[p].status) ++result.cpu_check_status_mismatches;
-        result.cpu_check_max_force_diff = std::max(result.cpu_check_max_force_diff, (gpu[p].force_W - cpu[p].force_W).norm());
+        result.cpu_check_max_force_diff =
+            std::max(result.cpu_check_max_force_diff, (gpu[p].force_W - cpu[p].force_W).norm());
         result.cpu_check_max_distance_diff_m =
             std::max(result.cpu_check_max_distance_diff_m, std::abs(gpu[p].distance_m - cpu[p].distance_m));
       }
@@ -476,9 +486,8 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
     out.band_voxels_observed = errors.observed;
     out.mae_shell_m = errors.mae_shell_m;
     out.mae_vs_twin_m = scheme.noise_free ? 0.0 : mean_difference(band, data, twin_band);
-    out.mae_vs_minimum_m = scheme.merge == MergeScheme::kMinimum || scheme.noise_free
-                               ? kNaN
-                               : mean_difference(band, data, minimum_band);
+    out.mae_vs_minimum_m =
+        scheme.merge == MergeScheme::kMinimum || scheme.noise_free ? kNaN : mean_difference(band, data, minimum_band);
     if (scheme.noise_free) twin_band = band_values(band, data);
     if (scheme.merge == MergeScheme::kMinimum && !scheme.noise_free) minimum_band = band_values(band, data);
     if (std::find(std::begin(kFig2Panels), std::end(kFig2Panels), scheme.name) != std::end(kFig2Panels)) {
@@ -503,7 +512,8 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
       ForceQuery query(engine, clean_volume, ForceQueryOptions{ForceBackend::kDevice});
       out.noise_free_forces = query.compute(points_W, options.force);
       for (size_t p = 0; p < out.noise_free_forces.size(); ++p) {
-        out.noise_free_vs_analytic.push_back(compare_forces(out.noise_free_forces[p].force_W, result.analytic_force_W[p]));
+        out.noise_free_vs_analytic.push_back(
+            compare_forces(out.noise_free_forces[p].force_W, result.analytic_force_W[p]));
       }
       const VolumeData clean = clean_volume.read_all();
       double sum = 0;
@@ -512,7 +522,8 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
         const size_t v = box_band.index[b];
         const int64_t k = int64_t(v) % box_dims[2], j = (int64_t(v) / box_dims[2]) % box_dims[1],
                       i = int64_t(v) / (box_dims[1] * box_dims[2]);
-        const auto w = static_cast<size_t>(config.linear_index(i + box_origin[0], j + box_origin[1], k + box_origin[2]));
+        const auto w =
+            static_cast<size_t>(config.linear_index(i + box_origin[0], j + box_origin[1], k + box_origin[2]));
         if (!(clean.weight[v] > 0) || !(data.weight[w] > 0)) continue;
         sum += std::abs(double(data.tsdf_m[w]) - double(clean.tsdf_m[v]));
         ++n;

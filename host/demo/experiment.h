@@ -27,10 +27,10 @@
 
 #include <Eigen/Core>
 
+#include "figures/slices.h"
 #include "forcefield/engine.h"
 #include "forcefield/force.h"
 #include "forcefield/volume_config.h"
-#include "figures/slices.h"
 #include "scene/scene_json.h"
 
 namespace forcefield::demo {
@@ -69,9 +69,9 @@ SceneSpec paper_scene_spec();
 
 /// A control point of Fig. 3b: where it is and what the analytic scene says there.
 struct ControlPoint {
-  int number = 0;              // 1 … 4, as in the paper
-  std::string label;           // short, e.g. "1 table"
-  std::string description;     // e.g. "5 cm above the open table, 0.19 m from the cylinder"
+  int number = 0;           // 1 … 4, as in the paper
+  std::string label;        // short, e.g. "1 table"
+  std::string description;  // e.g. "5 cm above the open table, 0.19 m from the cylinder"
   Eigen::Vector3d p_W = Eigen::Vector3d::Zero();
 };
 
@@ -103,78 +103,78 @@ std::vector<SchemeSpec> paper_schemes();
 
 struct DemoOptions {
   std::filesystem::path out_dir = "out/demo";
-  bool quick = false;                              // 128³ and 10 frames instead of 512³ and 30
-  std::optional<std::filesystem::path> scene_file; // default: paper_scene_spec()
-  std::optional<int64_t> resolution;               // overrides the voxels per edge
-  std::optional<int> frames;                       // overrides the frame count (evenly spaced poses)
-  bool noise = true;            // false: the schemes also fuse noise-free depth
-  bool write_volumes = true;    // write each volume (always with quick)
-  bool write_datasets = true;   // write the rendered datasets (dataset/, dataset_twin/)
-  bool show_progress = true;    // progress lines on stderr
-  VoxelStorage storage = VoxelStorage::kFloat32;  // every volume's device layout (--storage)
-  ForceParams force;            // the force query (defaults: n = 3, s = 2, the paper's)
+  bool quick = false;                               // 128³ and 10 frames instead of 512³ and 30
+  std::optional<std::filesystem::path> scene_file;  // default: paper_scene_spec()
+  std::optional<int64_t> resolution;                // overrides the voxels per edge
+  std::optional<int> frames;                        // overrides the frame count (evenly spaced poses)
+  bool noise = true;                                // false: the schemes also fuse noise-free depth
+  bool write_volumes = true;                        // write each volume (always with quick)
+  bool write_datasets = true;                       // write the rendered datasets (dataset/, dataset_twin/)
+  bool show_progress = true;                        // progress lines on stderr
+  VoxelStorage storage = VoxelStorage::kFloat32;    // every volume's device layout (--storage)
+  ForceParams force;                                // the force query (defaults: n = 3, s = 2, the paper's)
 };
 
 /// A force compared with a reference force at the same point.
 struct ForceComparison {
-  double cosine = 0;        // cos ∠(F, F_ref); NaN when either force is zero (no direction)
-  double norm_diff = 0;     // ‖F‖ − ‖F_ref‖ in 1/m: < 0 means the obstacle seems farther
+  double cosine = 0;     // cos ∠(F, F_ref); NaN when either force is zero (no direction)
+  double norm_diff = 0;  // ‖F‖ − ‖F_ref‖ in 1/m: < 0 means the obstacle seems farther
 };
 
 /// What one scheme gives at one control point.
 struct PointOutcome {
-  ForceResult force;                 // from the GPU (ForceQuery)
-  double distance_error_m = 0;       // d − d_true
+  ForceResult force;            // from the GPU (ForceQuery)
+  double distance_error_m = 0;  // d − d_true
   ForceComparison vs_analytic, vs_twin;
 };
 
 struct SchemeOutcome {
   SchemeSpec spec;
-  double fuse_s = 0;                   // wall time of integrating every frame
-  double total_s = 0;                  // wall time of the whole volume (allocation, fusion, readback,
-                                       // measures, forces, writing, the noise-free box)
-  double observed_band_fraction = 0;   // band voxels (|sdf_true| < μ) that are observed
-  double mae_band_m = 0;               // mean |tsdf − sdf_true| over observed band voxels
-  double mae_near_m = 0;               // the same over band voxels near the object
-  double mae_shell_m = 0;              // the same over the surface shell |sdf_true| < kSurfaceShell_m
-  double mae_vs_twin_m = 0;            // mean |tsdf − tsdf_twin| over band voxels observed in both
-  double mae_vs_minimum_m = 0;         // mean |tsdf − tsdf_minimum| likewise (NaN for minimum, twin)
+  double fuse_s = 0;                  // wall time of integrating every frame
+  double total_s = 0;                 // wall time of the whole volume (allocation, fusion, readback,
+                                      // measures, forces, writing, the noise-free box)
+  double observed_band_fraction = 0;  // band voxels (|sdf_true| < μ) that are observed
+  double mae_band_m = 0;              // mean |tsdf − sdf_true| over observed band voxels
+  double mae_near_m = 0;              // the same over band voxels near the object
+  double mae_shell_m = 0;             // the same over the surface shell |sdf_true| < kSurfaceShell_m
+  double mae_vs_twin_m = 0;           // mean |tsdf − tsdf_twin| over band voxels observed in both
+  double mae_vs_minimum_m = 0;        // mean |tsdf − tsdf_minimum| likewise (NaN for minimum, twin)
   int64_t band_voxels_observed = 0;
   // Noise sensitivity: mean |tsdf_noisy − tsdf_noise-free| of the same scheme over band voxels of
   // the detail box observed in both; NaN for the twin and when there is no noise.
   double noise_sensitivity_m = 0;
-  std::vector<PointOutcome> points;        // one per control point
-  std::vector<ForceResult> noise_free_forces;  // the same scheme on noise-free depth (detail box)
+  std::vector<PointOutcome> points;                     // one per control point
+  std::vector<ForceResult> noise_free_forces;           // the same scheme on noise-free depth (detail box)
   std::vector<ForceComparison> noise_free_vs_analytic;  // noise_free_forces against the analytic force
 };
 
 struct DemoResult {
-  std::string device;            // name, type, driver
+  std::string device;  // name, type, driver
   int64_t resolution = 0;
   double voxel_size_m = 0;
   int frames = 0;
-  bool noisy = true;             // the schemes fused noisy depth
-  std::string scene_source;      // "built-in (= host/scenes/paper_cylinder.json)" or the file
+  bool noisy = true;                     // the schemes fused noisy depth
+  std::string scene_source;              // "built-in (= host/scenes/paper_cylinder.json)" or the file
   std::vector<std::string> scene_lines;  // the solids, camera, trajectory and noise in words
-  ForceParams force;             // the parameters of the force query
+  ForceParams force;                     // the parameters of the force query
   std::vector<ControlPoint> points;
-  std::vector<double> true_distance_m;           // per point
-  std::vector<Eigen::Vector3d> true_gradient_W;  // per point
-  std::vector<Eigen::Vector3d> analytic_force_W; // Ψ(1/d_true)·∇sdf per point
+  std::vector<double> true_distance_m;            // per point
+  std::vector<Eigen::Vector3d> true_gradient_W;   // per point
+  std::vector<Eigen::Vector3d> analytic_force_W;  // Ψ(1/d_true)·∇sdf per point
   // Per point, over the fused frames (noise-free): frames whose ray through the point hits a
   // surface within μ behind it (a distance below μ observed), and frames that observe it at all.
   std::vector<int> frames_within_mu, frames_observing;
-  std::vector<SchemeOutcome> schemes;            // paper_schemes() order; the twin last
-  VolumeConfig volume;                           // the voxel grid every scheme shares (average merging)
-  std::vector<TitledSlice> slices;               // Fig. 2's panels: analytic, then the fused volumes
+  std::vector<SchemeOutcome> schemes;  // paper_schemes() order; the twin last
+  VolumeConfig volume;                 // the voxel grid every scheme shares (average merging)
+  std::vector<TitledSlice> slices;     // Fig. 2's panels: analytic, then the fused volumes
   // GPU vs CPU (compute_forces_cpu on the read-back volume), over every volume and point.
   double cpu_check_max_force_diff = 0;       // max ‖F_gpu − F_cpu‖, 1/m
   double cpu_check_max_distance_diff_m = 0;  // max |d_gpu − d_cpu|
   int cpu_check_status_mismatches = 0;
   int cpu_check_points = 0;
-  double render_s = 0;           // rendering and writing the datasets
-  double band_s = 0;             // the analytic distance of every voxel
-  double wall_s = 0;              // everything up to the report (demo::write_outputs adds the figures, CSV)
+  double render_s = 0;                       // rendering and writing the datasets
+  double band_s = 0;                         // the analytic distance of every voxel
+  double wall_s = 0;                         // everything up to the report (demo::write_outputs adds the figures, CSV)
   std::vector<std::filesystem::path> files;  // everything written
 };
 

@@ -45,7 +45,8 @@ std::vector<const SchemeOutcome*> noisy_schemes(const DemoResult& r) {
 
 /// Schemes sorted by key, best first (higher_is_better picks the order); NaN keys last.
 std::vector<const SchemeOutcome*> ranked(std::vector<const SchemeOutcome*> schemes,
-                                         const std::function<double(const SchemeOutcome&)>& key, bool higher_is_better) {
+                                         const std::function<double(const SchemeOutcome&)>& key,
+                                         bool higher_is_better) {
   std::stable_sort(schemes.begin(), schemes.end(), [&](const SchemeOutcome* a, const SchemeOutcome* b) {
     const double ka = key(*a), kb = key(*b);
     if (!std::isfinite(ka)) return false;
@@ -135,10 +136,11 @@ std::vector<Finding> compare_with_paper(const DemoResult& r) {
       const auto by_norm = ranked(schemes, norm_key, false);
       const int rc = rank_of(by_cos, "exp n=3"), rn = rank_of(by_norm, "exp n=3");
       verdicts[k] = rc == 1 ? "agrees" : (rn == 1 ? "partly agrees" : "disagrees");
-      f.evidence += format("Against %s (over the %d positions where it has a force), mean cosine: exp n=3 ranks %d of %zu (",
-                           references[k].second, means(r, *exp3, ref).positions, rc, schemes.size()) +
-                    ranking_text(by_cos, cos_key, 4) + "); mean |norm difference| [1/m]: exp n=3 ranks " +
-                    std::to_string(rn) + " (" + ranking_text(by_norm, norm_key, 2) + "). ";
+      f.evidence +=
+          format("Against %s (over the %d positions where it has a force), mean cosine: exp n=3 ranks %d of %zu (",
+                 references[k].second, means(r, *exp3, ref).positions, rc, schemes.size()) +
+          ranking_text(by_cos, cos_key, 4) + "); mean |norm difference| [1/m]: exp n=3 ranks " + std::to_string(rn) +
+          " (" + ranking_text(by_norm, norm_key, 2) + "). ";
     }
     f.verdict = combine_verdicts(verdicts[0], verdicts[1]);
     out.push_back(f);
@@ -171,15 +173,18 @@ std::vector<Finding> compare_with_paper(const DemoResult& r) {
       auto own_key = [&](const SchemeOutcome& s) { return means(r, s, Reference::kOwnNoiseFree).cosine; };
       const auto by_own = ranked(schemes, own_key, true);
       f.verdict = most && lowest_at_1 ? "agrees" : (most || lowest_at_1 ? "partly agrees" : "disagrees");
-      f.evidence = "TSDF noise sensitivity (mean |TSDF with noise - TSDF without noise| of the same scheme over the "
-                   "band voxels of the box around the cylinder) [mm], least first: " +
-                   ranking_text(by_ns, ns_key, 3, 1e3) + (most ? " - minimum is the largest. " : " - minimum is not the largest. ") +
-                   "Force at position 1 (the table) with noise against the same scheme without noise, cosine, best first: " +
-                   ranking_text(by_own1, own1_key, 4) + (lowest_at_1 ? " - minimum is the lowest. " : " - minimum is not the lowest. ") +
-                   "The paper's measure, the cosine against the twin at position 1: " + ranking_text(by_twin1, twin1_key, 4) +
-                   " (this mixes the scheme's own bias with noise: the twin averages). Not part of the verdict: the mean "
-                   "over all four positions of the cosine between each scheme's forces with and without noise, best first: " +
-                   ranking_text(by_own, own_key, 4) + ".";
+      f.evidence =
+          "TSDF noise sensitivity (mean |TSDF with noise - TSDF without noise| of the same scheme over the "
+          "band voxels of the box around the cylinder) [mm], least first: " +
+          ranking_text(by_ns, ns_key, 3, 1e3) +
+          (most ? " - minimum is the largest. " : " - minimum is not the largest. ") +
+          "Force at position 1 (the table) with noise against the same scheme without noise, cosine, best first: " +
+          ranking_text(by_own1, own1_key, 4) +
+          (lowest_at_1 ? " - minimum is the lowest. " : " - minimum is not the lowest. ") +
+          "The paper's measure, the cosine against the twin at position 1: " + ranking_text(by_twin1, twin1_key, 4) +
+          " (this mixes the scheme's own bias with noise: the twin averages). Not part of the verdict: the mean "
+          "over all four positions of the cosine between each scheme's forces with and without noise, best first: " +
+          ranking_text(by_own, own_key, 4) + ".";
     }
     out.push_back(f);
   }
@@ -196,15 +201,17 @@ std::vector<Finding> compare_with_paper(const DemoResult& r) {
     Finding f;
     f.claim = "minimum merging wrongly places position 4 (near the top rim) inside the object";
     f.verdict = inside ? "agrees" : "disagrees";
-    f.evidence = format("Minimum at position 4: status %s, d = %.1f mm (true %.1f mm), cosine %s against the analytic "
-                        "force and %s against the twin's. ",
-                        status_text(m4).c_str(), 1e3 * m4.distance_m, 1e3 * r.true_distance_m[3],
-                        num(minimum->points[3].vs_analytic.cosine, 3).c_str(),
-                        num(minimum->points[3].vs_twin.cosine, 3).c_str()) +
-                 (others.empty() ? "No other scheme is inside there." : "Also inside there: " + others + ".");
+    f.evidence =
+        format(
+            "Minimum at position 4: status %s, d = %.1f mm (true %.1f mm), cosine %s against the analytic "
+            "force and %s against the twin's. ",
+            status_text(m4).c_str(), 1e3 * m4.distance_m, 1e3 * r.true_distance_m[3],
+            num(minimum->points[3].vs_analytic.cosine, 3).c_str(), num(minimum->points[3].vs_twin.cosine, 3).c_str()) +
+        (others.empty() ? "No other scheme is inside there." : "Also inside there: " + others + ".");
     if (minimum->noise_free_forces.size() > 3) {
       const ForceResult& c4 = minimum->noise_free_forces[3];
-      f.evidence += format(" Minimum on noise-free depth: status %s, d = %.1f mm.", status_text(c4).c_str(), 1e3 * c4.distance_m);
+      f.evidence +=
+          format(" Minimum on noise-free depth: status %s, d = %.1f mm.", status_text(c4).c_str(), 1e3 * c4.distance_m);
     }
     out.push_back(f);
   }
@@ -224,8 +231,8 @@ std::vector<Finding> compare_with_paper(const DemoResult& r) {
         }
       }
       verdicts[k] = total > 0 && weaker == total ? "agrees" : (2 * weaker > total ? "partly agrees" : "disagrees");
-      f.evidence += format("Against %s: %d of %d (scheme, position) pairs have the weaker force. ", references[k].second,
-                           weaker, total);
+      f.evidence += format("Against %s: %d of %d (scheme, position) pairs have the weaker force. ",
+                           references[k].second, weaker, total);
     }
     f.verdict = combine_verdicts(verdicts[0], verdicts[1]);
     out.push_back(f);
@@ -240,8 +247,8 @@ std::vector<Finding> compare_with_paper(const DemoResult& r) {
       auto norm_key = [&](const SchemeOutcome& s) { return means(r, s, ref).abs_norm_diff; };
       const auto by_norm = ranked(schemes, norm_key, false);
       verdicts[k] = by_norm.front()->spec.name == "minimum" ? "agrees" : "disagrees";
-      f.evidence += std::string("Mean |norm difference| against ") + references[k].second + " [1/m], smallest first: " +
-                    ranking_text(by_norm, norm_key, 2) + ". ";
+      f.evidence += std::string("Mean |norm difference| against ") + references[k].second +
+                    " [1/m], smallest first: " + ranking_text(by_norm, norm_key, 2) + ". ";
     }
     f.verdict = combine_verdicts(verdicts[0], verdicts[1]);
     out.push_back(f);
@@ -257,8 +264,8 @@ std::vector<Finding> compare_with_paper(const DemoResult& r) {
     f.verdict = combine_verdicts(by_mae.front()->spec.name == "minimum" ? "agrees" : "disagrees",
                                  by_twin.front()->spec.name == "minimum" ? "agrees" : "disagrees");
     f.evidence = "MAE against the analytic distance over the band [mm], smallest first: " +
-                 ranking_text(by_mae, mae_key, 2, 1e3) + ". Mean |tsdf - twin| [mm]: " + ranking_text(by_twin, twin_key, 2, 1e3) +
-                 ".";
+                 ranking_text(by_mae, mae_key, 2, 1e3) +
+                 ". Mean |tsdf - twin| [mm]: " + ranking_text(by_twin, twin_key, 2, 1e3) + ".";
     out.push_back(f);
   }
   // 7. Fig. 2: higher n brings exp merging closer to minimum merging.
@@ -276,8 +283,9 @@ std::vector<Finding> compare_with_paper(const DemoResult& r) {
     bool decreasing = d.size() >= 2;
     for (size_t i = 1; i < d.size(); ++i) decreasing = decreasing && d[i] < d[i - 1];
     f.verdict = decreasing ? "agrees" : "disagrees";
-    f.evidence = "Mean |tsdf - tsdf_minimum| over band voxels observed in both [mm] (average is exp with n -> 0): " + text +
-                 (decreasing ? " - falling with n." : " - not falling with n throughout.");
+    f.evidence =
+        "Mean |tsdf - tsdf_minimum| over band voxels observed in both [mm] (average is exp with n -> 0): " + text +
+        (decreasing ? " - falling with n." : " - not falling with n throughout.");
     out.push_back(f);
   }
   return out;

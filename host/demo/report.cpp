@@ -55,9 +55,10 @@ void write_slice_figure(const std::filesystem::path& png_file, const DemoResult&
   options.scale_m = config.truncation_distance_m;
   options.columns = 4;
   const double x_m = panels.front().slice.position_m;
-  options.title = format("Fig. 2 (simulation): TSDF slice x = %.4f m through the cylinder, %lld voxels/edge, %d frames, %s; "
-                         "dots = control points",
-                         x_m, (long long)result.resolution, result.frames, result.noisy ? "D435 noise" : "no noise");
+  options.title = format(
+      "Fig. 2 (simulation): TSDF slice x = %.4f m through the cylinder, %lld voxels/edge, %d frames, %s; "
+      "dots = control points",
+      x_m, (long long)result.resolution, result.frames, result.noisy ? "D435 noise" : "no noise");
   SliceFigure figure = render_slice_figure(panels, options);
   const int s = figure.pixels_per_voxel;
   const double beta = config.voxel_size_m;
@@ -65,7 +66,8 @@ void write_slice_figure(const std::filesystem::path& png_file, const DemoResult&
     const VolumeSlice& sl = panels[p].slice;
     const cv::Rect& rect = figure.panels_px[p];
     for (const ControlPoint& cp : result.points) {
-      if (std::abs(cp.p_W[sl.axis == SliceAxis::kX ? 0 : sl.axis == SliceAxis::kY ? 1 : 2] - sl.position_m) > beta) continue;
+      if (std::abs(cp.p_W[sl.axis == SliceAxis::kX ? 0 : sl.axis == SliceAxis::kY ? 1 : 2] - sl.position_m) > beta)
+        continue;
       const double u = cp.p_W[sl.u_axis], v = cp.p_W[sl.v_axis];
       const cv::Point at(rect.x + static_cast<int>(std::lround((u - sl.u_edge_min_m) / beta * s)),
                          rect.y + rect.height - static_cast<int>(std::lround((v - sl.v_edge_min_m) / beta * s)));
@@ -112,11 +114,12 @@ void write_force_figure(const std::filesystem::path& png_file, const DemoResult&
   const int header = 50;
   cv::Mat image(all.rows + header, all.cols, CV_8UC3, cv::Scalar(255, 255, 255));
   all.copyTo(image(cv::Rect(0, header, all.cols, all.rows)));
-  const std::string title =
-      format("Fig. 3 (simulation): forces at the control points, %lld voxels/edge, mu = 0.15 m, n = %d, s = %d, %d frames, %s. "
-             "No bar: no force",
-             (long long)result.resolution, result.force.n, result.force.step, result.frames,
-             result.noisy ? "D435 noise" : "no noise");
+  const std::string title = format(
+      "Fig. 3 (simulation): forces at the control points, %lld voxels/edge, mu = 0.15 m, n = %d, s = %d, %d frames, "
+      "%s. "
+      "No bar: no force",
+      (long long)result.resolution, result.force.n, result.force.step, result.frames,
+      result.noisy ? "D435 noise" : "no noise");
   put_text(image, title, cv::Point(20, 32), 0.7, 2, cv::Scalar(0, 0, 0));
   write_image(png_file, image);
 }
@@ -132,9 +135,10 @@ void write_results_csv(const std::filesystem::path& csv_file, const DemoResult& 
   for (size_t p = 0; p < r.points.size(); ++p) {
     const auto& cp = r.points[p];
     const Eigen::Vector3d& F = r.analytic_force_W[p];
-    out << "analytic,,," << "exact," << cp.number << ',' << csv_num(cp.p_W.x()) << ',' << csv_num(cp.p_W.y()) << ','
-        << csv_num(cp.p_W.z()) << ',' << csv_num(r.true_distance_m[p]) << ',' << csv_num(r.true_distance_m[p]) << ",0,ok,1,"
-        << csv_num(F.x()) << ',' << csv_num(F.y()) << ',' << csv_num(F.z()) << ',' << csv_num(F.norm())
+    out << "analytic,,,"
+        << "exact," << cp.number << ',' << csv_num(cp.p_W.x()) << ',' << csv_num(cp.p_W.y()) << ','
+        << csv_num(cp.p_W.z()) << ',' << csv_num(r.true_distance_m[p]) << ',' << csv_num(r.true_distance_m[p])
+        << ",0,ok,1," << csv_num(F.x()) << ',' << csv_num(F.y()) << ',' << csv_num(F.z()) << ',' << csv_num(F.norm())
         << ",1,0,nan,nan,,nan,0,0,1,0,0\n";
   }
   for (const auto& s : r.schemes) {
@@ -152,9 +156,9 @@ void write_results_csv(const std::filesystem::path& csv_file, const DemoResult& 
           << csv_num(f.force_W.z()) << ',' << csv_num(f.force_W.norm()) << ',' << csv_num(o.vs_analytic.cosine) << ','
           << csv_num(o.vs_analytic.norm_diff) << ',' << csv_num(o.vs_twin.cosine) << ',' << csv_num(o.vs_twin.norm_diff)
           << ',' << (has_clean ? status_text(s.noise_free_forces[p]) : "") << ','
-          << (has_clean ? csv_num(s.noise_free_vs_analytic[p].cosine) : "nan")
-          << ',' << csv_num(s.mae_band_m) << ',' << csv_num(s.mae_near_m) << ',' << csv_num(s.observed_band_fraction)
-          << ',' << csv_num(s.noise_sensitivity_m) << ',' << csv_num(s.fuse_s) << '\n';
+          << (has_clean ? csv_num(s.noise_free_vs_analytic[p].cosine) : "nan") << ',' << csv_num(s.mae_band_m) << ','
+          << csv_num(s.mae_near_m) << ',' << csv_num(s.observed_band_fraction) << ',' << csv_num(s.noise_sensitivity_m)
+          << ',' << csv_num(s.fuse_s) << '\n';
     }
   }
   out.flush();
@@ -167,40 +171,48 @@ void write_report_md(const std::filesystem::path& md_file, const DemoResult& r, 
   const ForceParams& fp = r.force;
   line("# forcefield demo: the merging-scheme experiment of Bien et al. 2024 (IV-A) in simulation");
   line();
-  line(format("Run: `forcefield demo%s%s` — %lld³ voxels (%s storage), %d frames, %s. Device: %s. Wall time "
-              "%.1f s (rendering and writing the datasets %.1f s).",
-              options.quick ? " --quick" : "",
-              options.storage == VoxelStorage::kCompact16 ? " --storage compact16" : "", (long long)r.resolution,
-              to_string(options.storage), r.frames, r.noisy ? "D435 noise" : "noise-free depth", r.device.c_str(),
-              r.wall_s, r.render_s));
+  line(
+      format("Run: `forcefield demo%s%s` — %lld³ voxels (%s storage), %d frames, %s. Device: %s. Wall time "
+             "%.1f s (rendering and writing the datasets %.1f s).",
+             options.quick ? " --quick" : "", options.storage == VoxelStorage::kCompact16 ? " --storage compact16" : "",
+             (long long)r.resolution, to_string(options.storage), r.frames, r.noisy ? "D435 noise" : "noise-free depth",
+             r.device.c_str(), r.wall_s, r.render_s));
   line();
   line("## Settings");
   line();
   const Eigen::Vector3d corner_W = volume_min_corner_W(r.resolution);
-  line(format("* Volume: %lld³ voxels of %.4f mm over a %.1f m cube, min corner (%.9g, %.9g, %.9g) m (half a voxel "
-              "off -0.6 in x and y, so that x = 0 and y = 0 run through voxel centres), μ = %.2f m "
-              "(the paper's 512 voxels, 1.2 m, μ = 0.15 m).",
-              (long long)r.resolution, 1e3 * r.voxel_size_m, kVolumeSize_m, corner_W.x(), corner_W.y(), corner_W.z(),
-              kTruncation_m));
-  line("* Merge schemes (docs/merging.md): average, minimum, exp with n = 1 … 5 (eq. 5 read as w = exp(−n·|f|/μ)); "
-       "no weight cap.");
-  line("* Twin (the paper's Gazebo digital twin): the same pipeline, average merging, on the noise-free rendering of "
-       "the same trajectory.");
-  line(format("* Force query (docs/forces.md), on the device (ForceQuery, backend kDevice: shaders/force.comp): n = %d, step s = %d (the paper's), σ = %.3g samples, "
-              "v = %.2f, Ψ = F_max·tanh((1/d)/F_max) with F_max = %.0f 1/m, d trilinear, missing cells by the "
-              "plane fit.",
-              fp.n, fp.step, fp.sigma_samples, fp.min_observed_fraction, fp.f_max));
+  line(
+      format("* Volume: %lld³ voxels of %.4f mm over a %.1f m cube, min corner (%.9g, %.9g, %.9g) m (half a voxel "
+             "off -0.6 in x and y, so that x = 0 and y = 0 run through voxel centres), μ = %.2f m "
+             "(the paper's 512 voxels, 1.2 m, μ = 0.15 m).",
+             (long long)r.resolution, 1e3 * r.voxel_size_m, kVolumeSize_m, corner_W.x(), corner_W.y(), corner_W.z(),
+             kTruncation_m));
+  line(
+      "* Merge schemes (docs/merging.md): average, minimum, exp with n = 1 … 5 (eq. 5 read as w = exp(−n·|f|/μ)); "
+      "no weight cap.");
+  line(
+      "* Twin (the paper's Gazebo digital twin): the same pipeline, average merging, on the noise-free rendering of "
+      "the same trajectory.");
+  line(
+      format("* Force query (docs/forces.md), on the device (ForceQuery, backend kDevice: shaders/force.comp): n = %d, "
+             "step s = %d (the paper's), σ = %.3g samples, "
+             "v = %.2f, Ψ = F_max·tanh((1/d)/F_max) with F_max = %.0f 1/m, d trilinear, missing cells by the "
+             "plane fit.",
+             fp.n, fp.step, fp.sigma_samples, fp.min_observed_fraction, fp.f_max));
   line("* Scene: " + r.scene_source + ".");
   for (const auto& s : r.scene_lines) line("  * " + s);
-  line(format("* Noise sensitivity: each noisy scheme is also fused from the noise-free frames in a %.2f m box around "
-              "(%.2f, %.2f, %.2f) m on the same voxel grid; the mean |difference| over band voxels observed in both.",
-              2 * kDetailBoxHalfEdge_m, kDetailBoxCenter_W.x(), kDetailBoxCenter_W.y(), kDetailBoxCenter_W.z()));
+  line(
+      format("* Noise sensitivity: each noisy scheme is also fused from the noise-free frames in a %.2f m box around "
+             "(%.2f, %.2f, %.2f) m on the same voxel grid; the mean |difference| over band voxels observed in both.",
+             2 * kDetailBoxHalfEdge_m, kDetailBoxCenter_W.x(), kDetailBoxCenter_W.y(), kDetailBoxCenter_W.z()));
   line(format("* Band: voxels with |sdf_true| < μ; \"near the cylinder\": band voxels within %.0f cm of the cylinder.",
               1e2 * kNearObjectDistance_m));
   line();
   line("## Control points (in the spirit of Fig. 3b)");
   line();
-  line("| # | where | position (x, y, z) [m] | true distance [cm] | true direction ∇sdf | analytic ‖F‖ [1/m] | frames seeing it within μ |");
+  line(
+      "| # | where | position (x, y, z) [m] | true distance [cm] | true direction ∇sdf | analytic ‖F‖ [1/m] | frames "
+      "seeing it within μ |");
   line("|---|---|---|---|---|---|---|");
   for (size_t p = 0; p < r.points.size(); ++p) {
     const auto& cp = r.points[p];
@@ -210,38 +222,44 @@ void write_report_md(const std::filesystem::path& md_file, const DemoResult& r, 
   }
   line();
   const double half_reach_m = 0.5 * (fp.n - 1) * fp.step * r.voxel_size_m;
-  line(format("The neighbourhood reaches ±%.1f mm (%d cells, %d voxels apart), so every cell of a point at 1.5 … 5 cm "
-              "lies on the free side of the surface and within μ − %.1f mm: the usable band of n = %d, s = %d. "
-              "\"Frames seeing it within μ\": frames whose ray through the point meets a surface less than μ behind it "
-              "(noise-free); the other observing frames see free space beyond μ and store μ there.",
-              1e3 * half_reach_m, fp.n, fp.step, 1e3 * half_reach_m, fp.n, fp.step));
+  line(
+      format("The neighbourhood reaches ±%.1f mm (%d cells, %d voxels apart), so every cell of a point at 1.5 … 5 cm "
+             "lies on the free side of the surface and within μ − %.1f mm: the usable band of n = %d, s = %d. "
+             "\"Frames seeing it within μ\": frames whose ray through the point meets a surface less than μ behind it "
+             "(noise-free); the other observing frames see free space beyond μ and store μ there.",
+             1e3 * half_reach_m, fp.n, fp.step, 1e3 * half_reach_m, fp.n, fp.step));
   line();
 
   line("## TSDF accuracy per scheme");
   line();
-  line("| scheme | MAE in the band [mm] | MAE in the shell [mm] | MAE near the cylinder [mm] | mean \\|tsdf − twin\\| [mm] | "
-       "mean \\|tsdf − minimum\\| [mm] | band voxels observed [%] | noise sensitivity [mm] |");
+  line(
+      "| scheme | MAE in the band [mm] | MAE in the shell [mm] | MAE near the cylinder [mm] | mean \\|tsdf − twin\\| "
+      "[mm] | "
+      "mean \\|tsdf − minimum\\| [mm] | band voxels observed [%] | noise sensitivity [mm] |");
   line("|---|---|---|---|---|---|---|---|");
   for (const auto& s : r.schemes) {
     line(format("| %s | %s | %s | %s | %s | %s | %.1f | %s |", s.spec.name.c_str(), num(1e3 * s.mae_band_m, 2).c_str(),
                 num(1e3 * s.mae_shell_m, 2).c_str(), num(1e3 * s.mae_near_m, 2).c_str(),
-                s.spec.noise_free ? "" : num(1e3 * s.mae_vs_twin_m, 2).c_str(), num(1e3 * s.mae_vs_minimum_m, 2).c_str(),
-                1e2 * s.observed_band_fraction, num(1e3 * s.noise_sensitivity_m, 3).c_str()));
+                s.spec.noise_free ? "" : num(1e3 * s.mae_vs_twin_m, 2).c_str(),
+                num(1e3 * s.mae_vs_minimum_m, 2).c_str(), 1e2 * s.observed_band_fraction,
+                num(1e3 * s.noise_sensitivity_m, 3).c_str()));
   }
   line();
-  line(format("MAE: mean |tsdf − sdf_true| over observed voxels of the band |sdf_true| < μ; the shell is |sdf_true| < %.0f cm, "
-              "\"near the cylinder\" within %.0f cm of it. The projective TSDF stores the distance along the camera ray, "
-              "which exceeds the Euclidean distance off the surface normal (and is cut at μ), so no scheme reaches 0 far "
-              "from the surface. The differences to the twin and to minimum merging are over band voxels observed in both. "
-              "Noise sensitivity: the same scheme fused from the noise-free frames in the box around the cylinder, mean "
-              "|difference| over its band voxels observed in both.",
-              1e2 * kSurfaceShell_m, 1e2 * kNearObjectDistance_m));
+  line(format(
+      "MAE: mean |tsdf − sdf_true| over observed voxels of the band |sdf_true| < μ; the shell is |sdf_true| < %.0f cm, "
+      "\"near the cylinder\" within %.0f cm of it. The projective TSDF stores the distance along the camera ray, "
+      "which exceeds the Euclidean distance off the surface normal (and is cut at μ), so no scheme reaches 0 far "
+      "from the surface. The differences to the twin and to minimum merging are over band voxels observed in both. "
+      "Noise sensitivity: the same scheme fused from the noise-free frames in the box around the cylinder, mean "
+      "|difference| over its band voxels observed in both.",
+      1e2 * kSurfaceShell_m, 1e2 * kNearObjectDistance_m));
   line();
   line("## Time");
   line();
-  line(format("Wall time %.1f s in all: rendering and writing the datasets %.1f s, the analytic distance of every voxel "
-              "%.1f s, then per volume:",
-              r.wall_s, r.render_s, r.band_s));
+  line(
+      format("Wall time %.1f s in all: rendering and writing the datasets %.1f s, the analytic distance of every voxel "
+             "%.1f s, then per volume:",
+             r.wall_s, r.render_s, r.band_s));
   line();
   line("| volume | fusion of all frames [s] | per frame [ms] | whole volume [s] |");
   line("|---|---|---|---|");
@@ -250,21 +268,26 @@ void write_report_md(const std::filesystem::path& md_file, const DemoResult& r, 
                 s.total_s));
   }
   line();
-  line("\"Whole volume\": allocation, fusion, force query, readback, the measures above, the CPU cross-check, writing "
-       "(if asked) and the noise-free box.");
+  line(
+      "\"Whole volume\": allocation, fusion, force query, readback, the measures above, the CPU cross-check, writing "
+      "(if asked) and the noise-free box.");
   line();
 
   line("## Forces per control point");
   line();
-  line("F is Ψ(1/d) along ∇C (1/m). Cosine: cos ∠(F, F_ref), n/a when a force is zero. Δ‖F‖ = ‖F‖ − ‖F_ref‖: "
-       "negative means the obstacle seems farther than it is. Status: ok, inside (d ≤ 0: F_max along ∇C), "
-       "flat (zero gradient: no force), unobserved (too few observed cells: no force), filled (missing cells completed).");
+  line(
+      "F is Ψ(1/d) along ∇C (1/m). Cosine: cos ∠(F, F_ref), n/a when a force is zero. Δ‖F‖ = ‖F‖ − ‖F_ref‖: "
+      "negative means the obstacle seems farther than it is. Status: ok, inside (d ≤ 0: F_max along ∇C), "
+      "flat (zero gradient: no force), unobserved (too few observed cells: no force), filled (missing cells "
+      "completed).");
   line();
   for (size_t p = 0; p < r.points.size(); ++p) {
     const auto& cp = r.points[p];
     line(format("### Position %d: %s, %s m", cp.number, cp.description.c_str(), vec(cp.p_W, 4).c_str()));
     line();
-    line("| scheme | status | d [cm] | d − d_true [mm] | F direction | ‖F‖ [1/m] | cos vs analytic | Δ‖F‖ vs analytic | cos vs twin | Δ‖F‖ vs twin |");
+    line(
+        "| scheme | status | d [cm] | d − d_true [mm] | F direction | ‖F‖ [1/m] | cos vs analytic | Δ‖F‖ vs analytic | "
+        "cos vs twin | Δ‖F‖ vs twin |");
     line("|---|---|---|---|---|---|---|---|---|---|");
     line(format("| analytic | exact | %.2f | 0 | %s | %.2f | 1 | 0 | | |", 1e2 * r.true_distance_m[p],
                 vec(r.true_gradient_W[p], 3).c_str(), r.analytic_force_W[p].norm()));
@@ -286,8 +309,10 @@ void write_report_md(const std::filesystem::path& md_file, const DemoResult& r, 
   line();
   line("Over the positions where the reference has a force (a scheme without a force there scores cosine 0).");
   line();
-  line("| scheme | mean cos vs analytic | mean \\|Δ‖F‖\\| vs analytic [1/m] | mean cos vs twin | mean \\|Δ‖F‖\\| vs twin [1/m] | "
-       "mean cos vs itself without noise |");
+  line(
+      "| scheme | mean cos vs analytic | mean \\|Δ‖F‖\\| vs analytic [1/m] | mean cos vs twin | mean \\|Δ‖F‖\\| vs "
+      "twin [1/m] | "
+      "mean cos vs itself without noise |");
   line("|---|---|---|---|---|---|");
   for (const auto& s : r.schemes) {
     const Means t = means(r, s, Reference::kTwin), a = means(r, s, Reference::kAnalytic),
@@ -322,22 +347,25 @@ void write_report_md(const std::filesystem::path& md_file, const DemoResult& r, 
   }
   line("## GPU against the CPU reference");
   line();
-  line(format("compute_forces_cpu (double precision) on each read-back volume at the same %d points (all volumes): "
-              "max ‖F_gpu − F_cpu‖ = %.3g 1/m, max |d_gpu − d_cpu| = %.3g mm, %d status mismatches.",
-              r.cpu_check_points, r.cpu_check_max_force_diff, 1e3 * r.cpu_check_max_distance_diff_m,
-              r.cpu_check_status_mismatches));
+  line(
+      format("compute_forces_cpu (double precision) on each read-back volume at the same %d points (all volumes): "
+             "max ‖F_gpu − F_cpu‖ = %.3g 1/m, max |d_gpu − d_cpu| = %.3g mm, %d status mismatches.",
+             r.cpu_check_points, r.cpu_check_max_force_diff, 1e3 * r.cpu_check_max_distance_diff_m,
+             r.cpu_check_status_mismatches));
   line();
   line("## Do we agree with the paper?");
   line();
-  line("Each finding is judged against both references where it compares forces (the paper had one, its simulated "
-       "twin); the rules are in docs/validation.md. The numbers decide: the scene and the positions were not tuned.");
+  line(
+      "Each finding is judged against both references where it compares forces (the paper had one, its simulated "
+      "twin); the rules are in docs/validation.md. The numbers decide: the scene and the positions were not tuned.");
   line();
   for (const Finding& f : compare_with_paper(r)) {
     line("* **" + f.claim + "**: " + f.verdict + ". " + f.evidence);
   }
   line();
-  line("Note: the twin uses average merging, so comparisons against it favour schemes that behave like average "
-       "merging without noise; the analytic columns have no such bias.");
+  line(
+      "Note: the twin uses average merging, so comparisons against it favour schemes that behave like average "
+      "merging without noise; the analytic columns have no such bias.");
   line();
   line("## Figures");
   line();
@@ -347,28 +375,34 @@ void write_report_md(const std::filesystem::path& md_file, const DemoResult& r, 
   line();
   line("## What differs from the paper's experiment");
   line();
-  line("* Simulation, not a robot: depth is ray-cast from an analytic scene and degraded by a D435 model (axial noise "
-       "σ_z = z²·subpixel/(f·B), 1 mm steps, the left invalid band, occlusion shadows); poses are exact. A real D435 "
-       "also has multipath, flying pixels at edges, speckle of the projector, temporal correlation and pose errors "
-       "from the arm's kinematics and hand-eye calibration, none of which is modelled.");
-  line("* The trajectory is an orbit arc (150°, 0.45 m out, 0.30 m up), not the arm's path; the control point is a "
-       "fixed point, not the gripper's tip moved by the robot, and the positions' coordinates are ours.");
+  line(
+      "* Simulation, not a robot: depth is ray-cast from an analytic scene and degraded by a D435 model (axial noise "
+      "σ_z = z²·subpixel/(f·B), 1 mm steps, the left invalid band, occlusion shadows); poses are exact. A real D435 "
+      "also has multipath, flying pixels at edges, speckle of the projector, temporal correlation and pose errors "
+      "from the arm's kinematics and hand-eye calibration, none of which is modelled.");
+  line(
+      "* The trajectory is an orbit arc (150°, 0.45 m out, 0.30 m up), not the arm's path; the control point is a "
+      "fixed point, not the gripper's tip moved by the robot, and the positions' coordinates are ours.");
   line("* The twin is our own pipeline on noise-free depth with average merging, not Gazebo + KinectFusion.");
-  line("* Forces use this project's defaults where the paper is silent (σ = n/6, v = 0.5, tanh clamp, trilinear d, "
-       "plane-fit completion; docs/forces.md).");
+  line(
+      "* Forces use this project's defaults where the paper is silent (σ = n/6, v = 0.5, tanh clamp, trilinear d, "
+      "plane-fit completion; docs/forces.md).");
   line();
   line("## Files");
   line();
   line("* `results.csv`: one row per (scheme, position) plus the analytic rows; distances in metres, forces in 1/m.");
   line("* `fig_slices.png`, `fig_forces.png`, this report.");
   if (options.write_datasets) {
-    line("* `dataset/` (noisy) and `dataset_twin/` (noise-free): the rendered frames in the layout `forcefield fuse` reads.");
+    line(
+        "* `dataset/` (noisy) and `dataset_twin/` (noise-free): the rendered frames in the layout `forcefield fuse` "
+        "reads.");
   }
   if (options.quick || options.write_volumes) {
     line("* `volumes/<scheme>/`: each volume as `forcefield fuse` writes it (tsdf.npy, weight.npy, volume.json).");
   } else {
-    line("* Volumes: not written (`--no-volumes`); run `forcefield fuse` on `dataset/` to rebuild any of them. "
-         "`--quick` always writes them.");
+    line(
+        "* Volumes: not written (`--no-volumes`); run `forcefield fuse` on `dataset/` to rebuild any of them. "
+        "`--quick` always writes them.");
   }
   if (md_file.has_parent_path()) std::filesystem::create_directories(md_file.parent_path());
   std::ofstream out(md_file);

@@ -20,8 +20,7 @@ cv::Size text_size(const std::string& text, const TextStyle& style) {
   return cv::getTextSize(text, kFont, style.scale, style.thickness, &baseline);
 }
 
-void draw_text(cv::Mat& image, const std::string& text, cv::Point anchor, HAlign h, VAlign v,
-               const TextStyle& style) {
+void draw_text(cv::Mat& image, const std::string& text, cv::Point anchor, HAlign h, VAlign v, const TextStyle& style) {
   if (text.empty()) return;
   const cv::Size size = text_size(text, style);
   int x = anchor.x;
@@ -30,12 +29,10 @@ void draw_text(cv::Mat& image, const std::string& text, cv::Point anchor, HAlign
   int y = anchor.y;  // baseline
   if (v == VAlign::kTop) y += size.height;
   if (v == VAlign::kCenter) y += size.height / 2;
-  cv::putText(image, text, {x, y}, kFont, style.scale, style.colour_bgr, style.thickness,
-              cv::LINE_AA);
+  cv::putText(image, text, {x, y}, kFont, style.scale, style.colour_bgr, style.thickness, cv::LINE_AA);
 }
 
-void draw_text_vertical(cv::Mat& image, const std::string& text, cv::Point centre,
-                        const TextStyle& style) {
+void draw_text_vertical(cv::Mat& image, const std::string& text, cv::Point centre, const TextStyle& style) {
   if (text.empty()) return;
   const cv::Size size = text_size(text, style);
   const int pad = 4;
@@ -43,13 +40,11 @@ void draw_text_vertical(cv::Mat& image, const std::string& text, cv::Point centr
   draw_text(strip, text, {pad, pad}, HAlign::kLeft, VAlign::kTop, style);
   cv::Mat rotated;
   cv::rotate(strip, rotated, cv::ROTATE_90_COUNTERCLOCKWISE);
-  const cv::Rect target(centre.x - rotated.cols / 2, centre.y - rotated.rows / 2, rotated.cols,
-                        rotated.rows);
+  const cv::Rect target(centre.x - rotated.cols / 2, centre.y - rotated.rows / 2, rotated.cols, rotated.rows);
   const cv::Rect clipped = target & cv::Rect(0, 0, image.cols, image.rows);
   if (clipped.empty()) return;
   cv::Mat roi = image(clipped);
-  const cv::Mat src = rotated(cv::Rect(clipped.x - target.x, clipped.y - target.y, clipped.width,
-                                       clipped.height));
+  const cv::Mat src = rotated(cv::Rect(clipped.x - target.x, clipped.y - target.y, clipped.width, clipped.height));
   cv::min(roi, src, roi);
 }
 
@@ -105,8 +100,7 @@ void write_png(const std::filesystem::path& file, const cv::Mat& image) {
   std::error_code ec;
   if (file.has_parent_path()) std::filesystem::create_directories(file.parent_path(), ec);
   if (ec) {
-    throw Error(ErrorCode::kIo, file.parent_path().string() + ": cannot create directory: " +
-                                    ec.message());
+    throw Error(ErrorCode::kIo, file.parent_path().string() + ": cannot create directory: " + ec.message());
   }
   bool ok = false;
   try {

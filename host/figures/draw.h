@@ -28,13 +28,11 @@ inline const cv::Scalar kGridGrey{225, 225, 225};
 cv::Size text_size(const std::string& text, const TextStyle& style);
 
 /// Draws `text` horizontally with its box aligned to `anchor` as asked.
-void draw_text(cv::Mat& image, const std::string& text, cv::Point anchor, HAlign h, VAlign v,
-               const TextStyle& style);
+void draw_text(cv::Mat& image, const std::string& text, cv::Point anchor, HAlign h, VAlign v, const TextStyle& style);
 
 /// Draws `text` rotated 90° counter-clockwise (read bottom to top), its box centred on `centre`.
 /// Dark text on a light background: the text is combined with the image by a per-channel min.
-void draw_text_vertical(cv::Mat& image, const std::string& text, cv::Point centre,
-                        const TextStyle& style);
+void draw_text_vertical(cv::Mat& image, const std::string& text, cv::Point centre, const TextStyle& style);
 
 /// A step of 1, 2 or 5 × 10^k giving about `target_intervals` intervals over `range` (> 0).
 double nice_step(double range, int target_intervals);

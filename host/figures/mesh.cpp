@@ -25,9 +25,7 @@ constexpr int kAxisBit[3] = {1, 2, 4};
 struct Tet {
   int corner[4];
 };
-constexpr Tet make_tet(int a, int b) {
-  return {{0, kAxisBit[a], kAxisBit[a] | kAxisBit[b], 7}};
-}
+constexpr Tet make_tet(int a, int b) { return {{0, kAxisBit[a], kAxisBit[a] | kAxisBit[b], 7}}; }
 constexpr Tet kTets[6] = {make_tet(0, 1), make_tet(0, 2), make_tet(1, 0),
                           make_tet(1, 2), make_tet(2, 0), make_tet(2, 1)};
 

@@ -54,7 +54,7 @@ TriangleMesh extract_mesh(const VolumeConfig& config, const VolumeData& data, co
 void write_ply(const std::filesystem::path& ply_file, const TriangleMesh& mesh);
 
 /// extract_mesh then write_ply; returns the mesh written.
-TriangleMesh write_mesh_ply(const std::filesystem::path& ply_file, const VolumeConfig& config,
-                            const VolumeData& data, const MeshOptions& options = {});
+TriangleMesh write_mesh_ply(const std::filesystem::path& ply_file, const VolumeConfig& config, const VolumeData& data,
+                            const MeshOptions& options = {});
 
 }  // namespace forcefield

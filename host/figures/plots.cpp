@@ -22,14 +22,14 @@ namespace {
 
 // Okabe & Ito (2008), "Color Universal Design", in BGR order.
 const std::array<cv::Scalar, 8> kPalette{
-    cv::Scalar(0, 159, 230),   // orange
-    cv::Scalar(233, 180, 86),  // sky blue
-    cv::Scalar(115, 158, 0),   // bluish green
-    cv::Scalar(178, 114, 0),   // blue
-    cv::Scalar(0, 94, 213),    // vermillion
-    cv::Scalar(167, 121, 204), // reddish purple
-    cv::Scalar(0, 0, 0),       // black
-    cv::Scalar(66, 228, 240),  // yellow
+    cv::Scalar(0, 159, 230),    // orange
+    cv::Scalar(233, 180, 86),   // sky blue
+    cv::Scalar(115, 158, 0),    // bluish green
+    cv::Scalar(178, 114, 0),    // blue
+    cv::Scalar(0, 94, 213),     // vermillion
+    cv::Scalar(167, 121, 204),  // reddish purple
+    cv::Scalar(0, 0, 0),        // black
+    cv::Scalar(66, 228, 240),   // yellow
 };
 cv::Scalar series_colour(size_t i) { return kPalette[i % kPalette.size()]; }
 
@@ -49,7 +49,8 @@ struct Axis {
 Axis make_axis(double data_lo, double data_hi, std::optional<double> lo, std::optional<double> hi, bool include_zero,
                int target_intervals, const char* name) {
   if (lo && hi && !(*lo < *hi)) fail(std::string("chart: ") + name + "_min must be < " + name + "_max");
-  if ((lo && !std::isfinite(*lo)) || (hi && !std::isfinite(*hi))) fail(std::string("chart: ") + name + " limits must be finite");
+  if ((lo && !std::isfinite(*lo)) || (hi && !std::isfinite(*hi)))
+    fail(std::string("chart: ") + name + " limits must be finite");
   Axis axis;
   axis.used = data_lo <= data_hi;
   if (!axis.used) {
@@ -80,7 +81,8 @@ Axis make_axis(double data_lo, double data_hi, std::optional<double> lo, std::op
 
 int max_tick_width(const Axis& axis) {
   int w = 0;
-  for (double t : axis.ticks) w = std::max(w, figures_detail::text_size(figures_detail::format_tick(t, axis.step), kTickStyle).width);
+  for (double t : axis.ticks)
+    w = std::max(w, figures_detail::text_size(figures_detail::format_tick(t, axis.step), kTickStyle).width);
   return w;
 }
 
@@ -120,13 +122,15 @@ Frame draw_frame(int width, int height, const std::string& title, const std::str
     return p.y + p.height - static_cast<int>(std::lround((v - a.lo) / (a.hi - a.lo) * double(p.height)));
   };
   // Grid at the left axis' ticks, then the zero line.
-  for (double t : y.ticks) cv::line(image, {p.x, y_px(y, t)}, {p.x + p.width, y_px(y, t)}, figures_detail::kGridGrey, 1);
-  if (y.lo < 0 && y.hi > 0) cv::line(image, {p.x, y_px(y, 0)}, {p.x + p.width, y_px(y, 0)}, cv::Scalar(120, 120, 120), 1);
+  for (double t : y.ticks)
+    cv::line(image, {p.x, y_px(y, t)}, {p.x + p.width, y_px(y, t)}, figures_detail::kGridGrey, 1);
+  if (y.lo < 0 && y.hi > 0)
+    cv::line(image, {p.x, y_px(y, 0)}, {p.x + p.width, y_px(y, 0)}, cv::Scalar(120, 120, 120), 1);
   for (double t : y.ticks) {
     const int yy = y_px(y, t);
     cv::line(image, {p.x - kTickLen, yy}, {p.x, yy}, figures_detail::kBlack, 1);
-    figures_detail::draw_text(image, figures_detail::format_tick(t, y.step), {p.x - kTickLen - kGap, yy}, HAlign::kRight,
-                              VAlign::kCenter, kTickStyle);
+    figures_detail::draw_text(image, figures_detail::format_tick(t, y.step), {p.x - kTickLen - kGap, yy},
+                              HAlign::kRight, VAlign::kCenter, kTickStyle);
   }
   figures_detail::draw_text_vertical(image, y_label, {kMargin + label_h / 2, p.y + p.height / 2}, kLabelStyle);
   int x_after_axes = p.x + p.width + kGap;
@@ -159,7 +163,8 @@ Frame draw_frame(int width, int height, const std::string& title, const std::str
 void finish_frame(Frame& f, const std::string& x_label, int x_tick_h) {
   const cv::Rect& p = f.plot;
   cv::rectangle(f.image, {p.x, p.y}, {p.x + p.width, p.y + p.height}, figures_detail::kBlack, 1);
-  figures_detail::draw_text(f.image, x_label, {p.x + p.width / 2, p.y + p.height + kTickLen + kGap + x_tick_h + 2 * kGap},
+  figures_detail::draw_text(f.image, x_label,
+                            {p.x + p.width / 2, p.y + p.height + kTickLen + kGap + x_tick_h + 2 * kGap},
                             HAlign::kCenter, VAlign::kTop, kLabelStyle);
 }
 

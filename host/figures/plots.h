@@ -38,10 +38,10 @@ struct LineSeries {
 
 struct LineChart {
   std::string title, x_label, y_label;
-  std::string y2_label;                 // right axis label; used when a series has right_axis
+  std::string y2_label;  // right axis label; used when a series has right_axis
   std::vector<LineSeries> series;
   std::optional<double> x_min, x_max, y_min, y_max, y2_min, y2_max;  // default: from the data
-  bool markers = true;                  // a dot at every point
+  bool markers = true;                                               // a dot at every point
   int width_px = 960, height_px = 540;
 };
 

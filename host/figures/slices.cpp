@@ -93,8 +93,16 @@ std::array<int64_t, 3> voxel_of(const VolumeSlice& s, int64_t c, int64_t r) {
 
 // ColorBrewer RdBu, 11 classes, from −1 (dark blue) to +1 (dark red); RGB.
 constexpr std::array<std::array<int, 3>, 11> kRdBuFromNegative{{
-    {5, 48, 97},     {33, 102, 172},  {67, 147, 195},  {146, 197, 222}, {209, 229, 240},
-    {247, 247, 247}, {253, 219, 199}, {244, 165, 130}, {214, 96, 77},   {178, 24, 43},
+    {5, 48, 97},
+    {33, 102, 172},
+    {67, 147, 195},
+    {146, 197, 222},
+    {209, 229, 240},
+    {247, 247, 247},
+    {253, 219, 199},
+    {244, 165, 130},
+    {214, 96, 77},
+    {178, 24, 43},
     {103, 0, 31},
 }};
 
@@ -193,8 +201,8 @@ VolumeSlice extract_slice(const VolumeConfig& config, const VolumeData& data, co
   for (int64_t r = 0; r < s.nv; ++r) {
     for (int64_t c = 0; c < s.nu; ++c) {
       const auto ijk = voxel_of(s, c, r);
-      const auto v = static_cast<size_t>(
-          data.index(ijk[0] - data.origin[0], ijk[1] - data.origin[1], ijk[2] - data.origin[2]));
+      const auto v =
+          static_cast<size_t>(data.index(ijk[0] - data.origin[0], ijk[1] - data.origin[1], ijk[2] - data.origin[2]));
       s.tsdf_m[s.cell(c, r)] = data.tsdf_m[v];
       s.weight[s.cell(c, r)] = data.weight[v];
     }
@@ -290,14 +298,16 @@ SliceFigure render_slice_figure(const std::vector<TitledSlice>& panels, const Sl
     ticks[p].u = figures_detail::nice_ticks(s.u_edge_min_m, s.u_edge_min_m + u_len, std::clamp(u_px / 90, 1, 6));
     ticks[p].v = figures_detail::nice_ticks(s.v_edge_min_m, s.v_edge_min_m + v_len, std::clamp(v_px / 60, 1, 8));
     for (double t : ticks[p].v) {
-      left_w = std::max(left_w, figures_detail::text_size(figures_detail::format_tick(t, ticks[p].v_step), tick_style).width);
+      left_w = std::max(left_w,
+                        figures_detail::text_size(figures_detail::format_tick(t, ticks[p].v_step), tick_style).width);
     }
     panel_w = std::max(panel_w, u_px);
     panel_h = std::max(panel_h, v_px);
     panel_title_w = std::max(panel_title_w, figures_detail::text_size(panels[p].title, panel_title_style).width);
   }
   left_w += tick_len + gap + label_h + 4 * gap;  // tick labels, then the vertical axis label (and its descent)
-  const int panel_title_h = panel_title_style.scale > 0 ? figures_detail::text_size("Xy", panel_title_style).height + 12 : 0;
+  const int panel_title_h =
+      panel_title_style.scale > 0 ? figures_detail::text_size("Xy", panel_title_style).height + 12 : 0;
   const int bottom_h = tick_len + gap + tick_h + 2 * gap + label_h + gap;
   const int cell_w = left_w + std::max(panel_w, panel_title_w);
   const int cell_h = panel_title_h + panel_h + bottom_h;
@@ -313,7 +323,8 @@ SliceFigure render_slice_figure(const std::vector<TitledSlice>& panels, const Sl
   const std::vector<double> bar_ticks = figures_detail::nice_ticks(-options.scale_m, options.scale_m, 6);
   int bar_label_w = 0;
   for (double t : bar_ticks) {
-    bar_label_w = std::max(bar_label_w, figures_detail::text_size(figures_detail::format_tick(t, bar_step), tick_style).width);
+    bar_label_w =
+        std::max(bar_label_w, figures_detail::text_size(figures_detail::format_tick(t, bar_step), tick_style).width);
   }
   const std::string key_text = "unobserved";
   const int key_h = 14;
@@ -346,14 +357,14 @@ SliceFigure render_slice_figure(const std::vector<TitledSlice>& panels, const Sl
     for (int64_t r = 0; r < s.nv; ++r) {
       for (int64_t c = 0; c < s.nu; ++c) {
         const size_t idx = s.cell(c, r);
-        const cv::Vec3b colour =
-            s.weight[idx] > 0 ? slice_colour_bgr(s.tsdf_m[idx], options.scale_m) : kUnobservedBgr;
-        const cv::Rect cell(rect.x + static_cast<int>(c) * scale_px,
-                            rect.y + static_cast<int>(s.nv - 1 - r) * scale_px, scale_px, scale_px);
+        const cv::Vec3b colour = s.weight[idx] > 0 ? slice_colour_bgr(s.tsdf_m[idx], options.scale_m) : kUnobservedBgr;
+        const cv::Rect cell(rect.x + static_cast<int>(c) * scale_px, rect.y + static_cast<int>(s.nv - 1 - r) * scale_px,
+                            scale_px, scale_px);
         image(cell).setTo(cv::Scalar(colour[0], colour[1], colour[2]));
       }
     }
-    cv::rectangle(image, {rect.x - 1, rect.y - 1}, {rect.x + rect.width, rect.y + rect.height}, figures_detail::kBlack, 1);
+    cv::rectangle(image, {rect.x - 1, rect.y - 1}, {rect.x + rect.width, rect.y + rect.height}, figures_detail::kBlack,
+                  1);
     figures_detail::draw_text(image, panels[p].title, {rect.x + rect.width / 2, cell_y + 4}, HAlign::kCenter,
                               VAlign::kTop, panel_title_style);
     // Ticks along u (bottom) and v (left), world metres.
@@ -370,8 +381,8 @@ SliceFigure render_slice_figure(const std::vector<TitledSlice>& panels, const Sl
     for (double t : ticks[p].v) {
       const int y = bottom - static_cast<int>(std::lround((t - s.v_edge_min_m) / s.voxel_size_m * scale_px));
       cv::line(image, {rect.x - 1 - tick_len, y}, {rect.x - 1, y}, figures_detail::kBlack, 1);
-      figures_detail::draw_text(image, figures_detail::format_tick(t, ticks[p].v_step), {rect.x - 1 - tick_len - gap, y},
-                                HAlign::kRight, VAlign::kCenter, tick_style);
+      figures_detail::draw_text(image, figures_detail::format_tick(t, ticks[p].v_step),
+                                {rect.x - 1 - tick_len - gap, y}, HAlign::kRight, VAlign::kCenter, tick_style);
     }
     figures_detail::draw_text_vertical(image, std::string(kAxisNames[static_cast<size_t>(s.v_axis)]) + " [m]",
                                        {cell_x + label_h / 2 + gap, rect.y + rect.height / 2}, label_style);
@@ -393,14 +404,13 @@ SliceFigure render_slice_figure(const std::vector<TitledSlice>& panels, const Sl
     figures_detail::draw_text(image, figures_detail::format_tick(t, bar_step), {bar_x + bar_w + tick_len + gap, y},
                               HAlign::kLeft, VAlign::kCenter, tick_style);
   }
-  figures_detail::draw_text_vertical(image, "signed distance [m]",
-                                     {bar_x + bar_w + tick_len + gap + bar_label_w + 2 * gap + label_h / 2,
-                                      bar_y + bar_h / 2},
-                                     label_style);
+  figures_detail::draw_text_vertical(
+      image, "signed distance [m]",
+      {bar_x + bar_w + tick_len + gap + bar_label_w + 2 * gap + label_h / 2, bar_y + bar_h / 2}, label_style);
   figure.unobserved_key_px = cv::Rect(bar_x, bar_y + bar_h + 3 * gap, bar_w, key_h);
   image(figure.unobserved_key_px).setTo(cv::Scalar(kUnobservedBgr[0], kUnobservedBgr[1], kUnobservedBgr[2]));
-  cv::rectangle(image, {bar_x - 1, figure.unobserved_key_px.y - 1},
-                {bar_x + bar_w, figure.unobserved_key_px.y + key_h}, figures_detail::kBlack, 1);
+  cv::rectangle(image, {bar_x - 1, figure.unobserved_key_px.y - 1}, {bar_x + bar_w, figure.unobserved_key_px.y + key_h},
+                figures_detail::kBlack, 1);
   figures_detail::draw_text(image, key_text, {bar_x + bar_w + gap, figure.unobserved_key_px.y + key_h / 2},
                             HAlign::kLeft, VAlign::kCenter, tick_style);
   return figure;

@@ -77,11 +77,11 @@ struct VolumeSlice {
   int64_t u0 = 0, v0 = 0;      // volume voxel indices of the first column / row
   int64_t nu = 0, nv = 0;      // columns, rows
   double voxel_size_m = 0;
-  double u_edge_min_m = 0;     // world coordinate of the low edge of column 0 along u_axis
-  double v_edge_min_m = 0;     // world coordinate of the low edge of row 0 along v_axis
-  double truncation_m = 0;     // μ of the volume it came from
-  std::vector<float> tsdf_m;   // nu·nv values, metres
-  std::vector<float> weight;   // nu·nv values, 0 = unobserved
+  double u_edge_min_m = 0;    // world coordinate of the low edge of column 0 along u_axis
+  double v_edge_min_m = 0;    // world coordinate of the low edge of row 0 along v_axis
+  double truncation_m = 0;    // μ of the volume it came from
+  std::vector<float> tsdf_m;  // nu·nv values, metres
+  std::vector<float> weight;  // nu·nv values, 0 = unobserved
 
   size_t cell(int64_t c, int64_t r) const { return static_cast<size_t>(r * nu + c); }
 };
@@ -121,7 +121,7 @@ struct TitledSlice {
 
 /// A rendered figure and where things are in it (pixels, x right, y down).
 struct SliceFigure {
-  cv::Mat image_bgr;                // CV_8UC3, white background
+  cv::Mat image_bgr;  // CV_8UC3, white background
   int pixels_per_voxel = 1;
   std::vector<cv::Rect> panels_px;  // the voxel area of each panel (nu·s × nv·s pixels)
   cv::Rect colour_bar_px;           // the one colour bar: top row = +scale_m, bottom = −scale_m
@@ -135,24 +135,21 @@ struct SliceFigure {
 /// colour bar (tick labels in metres) and an "unobserved" key, each panel titled and with world
 /// tick labels (metres) along its bottom and left edges. Error{kInvalidArgument} for no panels,
 /// scale_m ≤ 0 / non-finite, pixels_per_voxel < 0, columns < 0, or an empty slice.
-SliceFigure render_slice_figure(const std::vector<TitledSlice>& panels,
-                                const SliceFigureOptions& options);
+SliceFigure render_slice_figure(const std::vector<TitledSlice>& panels, const SliceFigureOptions& options);
 
 /// One slice of one volume as a PNG at `png_file` (parent directories created). With
 /// options.write_csv also writes the slice as CSV to png_file with the extension ".csv"
 /// (write_slice_csv). An empty options.title becomes "TSDF slice <axis> = <position> m
 /// (<i|j|k> = <index>), colour scale +/-<scale> m". Returns the figure (as written).
 /// Errors: as extract_slice and render_slice_figure; Error{kIo} if a file cannot be written.
-SliceFigure write_slice_png(const std::filesystem::path& png_file, const VolumeConfig& config,
-                            const VolumeData& data, const SliceSpec& spec,
-                            const SliceFigureOptions& options,
+SliceFigure write_slice_png(const std::filesystem::path& png_file, const VolumeConfig& config, const VolumeData& data,
+                            const SliceSpec& spec, const SliceFigureOptions& options,
                             const std::optional<SliceWindow>& window = std::nullopt);
 
 /// Several slices (e.g. "analytic", "average", "minimum", "exp n=1" …) in one PNG on one
 /// colour scale — the paper's Fig. 2. With options.write_csv panel p is also written to
 /// <png stem>_<p>.csv next to the PNG. An empty title names the first panel's slice.
-SliceFigure write_slice_panels_png(const std::filesystem::path& png_file,
-                                   const std::vector<TitledSlice>& panels,
+SliceFigure write_slice_panels_png(const std::filesystem::path& png_file, const std::vector<TitledSlice>& panels,
                                    const SliceFigureOptions& options);
 
 /// CSV with the header "i,j,tsdf_m,weight" and one row per cell, rows r = 0 … nv − 1 outer,

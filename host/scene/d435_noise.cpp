@@ -27,7 +27,7 @@ class NormalStream {
       has_spare_ = false;
       return spare_;
     }
-    constexpr double kScale = 1.0 / 9007199254740992.0;  // 2^-53
+    constexpr double kScale = 1.0 / 9007199254740992.0;          // 2^-53
     const double u1 = (double(engine_() >> 11) + 1.0) * kScale;  // (0, 1]
     const double u2 = double(engine_() >> 11) * kScale;          // [0, 1)
     const double r = std::sqrt(-2.0 * std::log(u1));
@@ -51,8 +51,7 @@ double d435_depth_sigma_m(double z_m, double f_px, const D435NoiseParams& params
   return z_m * z_m * params.subpixel / (f_px * params.baseline_m);
 }
 
-DepthImage apply_d435_noise(const DepthImage& clean, double f_px, const D435NoiseParams& params,
-                            uint64_t frame_index) {
+DepthImage apply_d435_noise(const DepthImage& clean, double f_px, const D435NoiseParams& params, uint64_t frame_index) {
   auto fail = [](const char* what) { throw Error(ErrorCode::kInvalidArgument, what); };
   if (!std::isfinite(f_px) || f_px <= 0) fail("apply_d435_noise: f_px must be finite and > 0");
   if (!std::isfinite(params.baseline_m) || params.baseline_m <= 0) {

@@ -13,10 +13,10 @@
 //    (the ordering constraint). Shadows therefore fall on the background immediately to the
 //    LEFT of nearer objects, floor(Δd) pixels wide for a disparity jump Δd, as in real D435
 //    left-referenced depth. Surfaces not grazing the right
-//    imager's rays keep x_R strictly increasing along a row and get no shadow. Simplification: the rule treats everything
-//    right of x_R(u') as hidden, so an occluder narrower (in pixels) than its disparity jump
-//    over the background casts a shadow up to the jump wide, adjacent to it, where the true
-//    shadow would be only as wide as the occluder and detached from it.
+//    imager's rays keep x_R strictly increasing along a row and get no shadow. Simplification: the rule treats
+//    everything right of x_R(u') as hidden, so an occluder narrower (in pixels) than its disparity jump over the
+//    background casts a shadow up to the jump wide, adjacent to it, where the true shadow would be only as wide as the
+//    occluder and detached from it.
 // Then every surviving pixel gets z + σ_z·N(0, 1) with σ_z = z²·subpixel/(f·B) (Intel's
 // stereo depth RMS error; a standard deviation), is rounded to a multiple of quantisation_m, and
 // becomes 0 (invalid) if the result is ≤ 0. Clean pixels that are 0, negative or non-finite stay
@@ -29,10 +29,10 @@
 namespace forcefield {
 
 struct D435NoiseParams {
-  double subpixel = 0.08;        // stereo matching subpixel accuracy (pixels, RMS)
-  double baseline_m = 0.05;      // left–right imager distance
+  double subpixel = 0.08;    // stereo matching subpixel accuracy (pixels, RMS)
+  double baseline_m = 0.05;  // left–right imager distance
   uint64_t seed = 1;
-  double quantisation_m = 0.001; // depth step after noise; 0 = no quantisation
+  double quantisation_m = 0.001;  // depth step after noise; 0 = no quantisation
   bool left_band = true;
   bool shadows = true;
 };
@@ -47,7 +47,6 @@ double d435_depth_sigma_m(double z_m, double f_px, const D435NoiseParams& params
 /// depend on the validity of others. Throws Error{kInvalidArgument} for f_px ≤ 0,
 /// baseline_m ≤ 0, subpixel < 0, quantisation_m < 0 (or any non-finite) or a depth buffer whose
 /// size is not width·height.
-DepthImage apply_d435_noise(const DepthImage& clean, double f_px, const D435NoiseParams& params,
-                            uint64_t frame_index);
+DepthImage apply_d435_noise(const DepthImage& clean, double f_px, const D435NoiseParams& params, uint64_t frame_index);
 
 }  // namespace forcefield

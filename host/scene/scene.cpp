@@ -14,9 +14,7 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-[[noreturn]] void fail(const std::string& message) {
-  throw Error(ErrorCode::kInvalidArgument, message);
-}
+[[noreturn]] void fail(const std::string& message) { throw Error(ErrorCode::kInvalidArgument, message); }
 
 void require_finite(const Eigen::Vector3d& v, const char* field) {
   if (!v.allFinite()) fail(std::string(field) + ": must be finite");
@@ -97,8 +95,7 @@ Box normalized(const Box& box) {
   for (int i = 0; i < 3; ++i) require_positive(box.size_m[i], "size");
   const Eigen::Matrix3d& R = box.R_W_B;
   if (!R.allFinite() ||
-      (R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() >
-          kRotationOrthonormalityTolerance ||
+      (R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() > kRotationOrthonormalityTolerance ||
       std::abs(R.determinant() - 1.0) > kRotationOrthonormalityTolerance) {
     fail("rotation: must be orthonormal with det +1");
   }
@@ -158,8 +155,7 @@ Eigen::Vector3d sdf_gradient(const Box& box, const Eigen::Vector3d& p_W) {
   return box.R_W_B * g_B;
 }
 
-std::optional<double> intersect_ray(const Box& box, const Eigen::Vector3d& origin_W,
-                                    const Eigen::Vector3d& dir_W) {
+std::optional<double> intersect_ray(const Box& box, const Eigen::Vector3d& origin_W, const Eigen::Vector3d& dir_W) {
   const Eigen::Vector3d o_B = box.R_W_B.transpose() * (origin_W - box.center_W);
   const Eigen::Vector3d d_B = box.R_W_B.transpose() * dir_W;
   Interval iv;
@@ -186,8 +182,7 @@ std::optional<double> intersect_ray(const Sphere& sphere, const Eigen::Vector3d&
                                     const Eigen::Vector3d& dir_W) {
   const Eigen::Vector3d oc = origin_W - sphere.center_W;
   Interval iv;
-  clip_quadratic(iv, dir_W.squaredNorm(), dir_W.dot(oc),
-                 oc.squaredNorm() - sphere.radius_m * sphere.radius_m);
+  clip_quadratic(iv, dir_W.squaredNorm(), dir_W.dot(oc), oc.squaredNorm() - sphere.radius_m * sphere.radius_m);
   return entry(iv);
 }
 
@@ -225,8 +220,7 @@ std::optional<double> intersect_ray(const Cylinder& cylinder, const Eigen::Vecto
   const Eigen::Vector3d o_r = v - o_a * a, d_r = dir_W - d_a * a;
   Interval iv;
   clip_slab(iv, o_a, d_a, 0.0, cylinder.height_m);
-  clip_quadratic(iv, d_r.squaredNorm(), d_r.dot(o_r),
-                 o_r.squaredNorm() - cylinder.radius_m * cylinder.radius_m);
+  clip_quadratic(iv, d_r.squaredNorm(), d_r.dot(o_r), o_r.squaredNorm() - cylinder.radius_m * cylinder.radius_m);
   return entry(iv);
 }
 
@@ -238,8 +232,7 @@ double signed_distance(const Plane& plane, const Eigen::Vector3d& p_W) {
 
 Eigen::Vector3d sdf_gradient(const Plane& plane, const Eigen::Vector3d&) { return plane.normal_W; }
 
-std::optional<double> intersect_ray(const Plane& plane, const Eigen::Vector3d& origin_W,
-                                    const Eigen::Vector3d& dir_W) {
+std::optional<double> intersect_ray(const Plane& plane, const Eigen::Vector3d& origin_W, const Eigen::Vector3d& dir_W) {
   Interval iv;
   // s(t) = s0 + t·ds ≤ 0 is a slab with only an upper bound.
   clip_slab(iv, signed_distance(plane, origin_W), dir_W.dot(plane.normal_W), -kInf, 0.0);
@@ -254,8 +247,7 @@ double signed_distance(const Solid& solid, const Eigen::Vector3d& p_W) {
 Eigen::Vector3d sdf_gradient(const Solid& solid, const Eigen::Vector3d& p_W) {
   return std::visit([&](const auto& s) { return sdf_gradient(s, p_W); }, solid);
 }
-std::optional<double> intersect_ray(const Solid& solid, const Eigen::Vector3d& origin_W,
-                                    const Eigen::Vector3d& dir_W) {
+std::optional<double> intersect_ray(const Solid& solid, const Eigen::Vector3d& origin_W, const Eigen::Vector3d& dir_W) {
   return std::visit([&](const auto& s) { return intersect_ray(s, origin_W, dir_W); }, solid);
 }
 
@@ -282,8 +274,7 @@ Eigen::Vector3d Scene::sdf_gradient(const Eigen::Vector3d& p_W) const {
   return forcefield::sdf_gradient(solids_[best], p_W);
 }
 
-std::optional<double> Scene::intersect_ray(const Eigen::Vector3d& origin_W,
-                                           const Eigen::Vector3d& dir_W) const {
+std::optional<double> Scene::intersect_ray(const Eigen::Vector3d& origin_W, const Eigen::Vector3d& dir_W) const {
   std::optional<double> best;
   for (const Solid& s : solids_) {
     const std::optional<double> t = forcefield::intersect_ray(s, origin_W, dir_W);
@@ -295,12 +286,11 @@ std::optional<double> Scene::intersect_ray(const Eigen::Vector3d& origin_W,
 // ------------------------------------------------------------------------------------------
 // Rendering. The ray through pixel (u, v) has camera direction ((u − cx)/fx, (v − cy)/fy, 1);
 // with that (non-unit) direction the ray parameter t *is* the z-depth.
-DepthImage render_depth(const Scene& scene, const Intrinsics& K, const Eigen::Matrix4d& T_W_C,
-                        double min_depth_m, double max_depth_m) {
+DepthImage render_depth(const Scene& scene, const Intrinsics& K, const Eigen::Matrix4d& T_W_C, double min_depth_m,
+                        double max_depth_m) {
   validate(K);
   validate_pose(T_W_C);
-  if (!std::isfinite(min_depth_m) || !std::isfinite(max_depth_m) || min_depth_m < 0 ||
-      min_depth_m >= max_depth_m) {
+  if (!std::isfinite(min_depth_m) || !std::isfinite(max_depth_m) || min_depth_m < 0 || min_depth_m >= max_depth_m) {
     fail("render_depth: need finite 0 <= min_depth_m < max_depth_m");
   }
   DepthImage image;
@@ -354,12 +344,10 @@ Eigen::Matrix4d look_at_T_W_C(const Eigen::Vector3d& eye_W, const Eigen::Vector3
   return T;
 }
 
-std::vector<Eigen::Matrix4d> orbit_trajectory(const Eigen::Vector3d& center_W, double radius_m,
-                                              double height_m, double start_deg, double end_deg,
-                                              int frames) {
+std::vector<Eigen::Matrix4d> orbit_trajectory(const Eigen::Vector3d& center_W, double radius_m, double height_m,
+                                              double start_deg, double end_deg, int frames) {
   if (frames < 1) fail("orbit_trajectory: frames must be >= 1");
-  if (!center_W.allFinite() || !std::isfinite(height_m) || !std::isfinite(start_deg) ||
-      !std::isfinite(end_deg)) {
+  if (!center_W.allFinite() || !std::isfinite(height_m) || !std::isfinite(start_deg) || !std::isfinite(end_deg)) {
     fail("orbit_trajectory: centre, height and angles must be finite");
   }
   require_positive(radius_m, "orbit_trajectory: radius_m");

@@ -82,16 +82,13 @@ Eigen::Vector3d sdf_gradient(const Solid& solid, const Eigen::Vector3d& p_W);
 // |dir_W| (metres for a unit direction). An origin inside the solid gives t = 0. Because every
 // solid is convex this is the entry point of the ray, and for a union the minimum over solids
 // is exact.
-std::optional<double> intersect_ray(const Box& box, const Eigen::Vector3d& origin_W,
-                                    const Eigen::Vector3d& dir_W);
+std::optional<double> intersect_ray(const Box& box, const Eigen::Vector3d& origin_W, const Eigen::Vector3d& dir_W);
 std::optional<double> intersect_ray(const Sphere& sphere, const Eigen::Vector3d& origin_W,
                                     const Eigen::Vector3d& dir_W);
 std::optional<double> intersect_ray(const Cylinder& cylinder, const Eigen::Vector3d& origin_W,
                                     const Eigen::Vector3d& dir_W);
-std::optional<double> intersect_ray(const Plane& plane, const Eigen::Vector3d& origin_W,
-                                    const Eigen::Vector3d& dir_W);
-std::optional<double> intersect_ray(const Solid& solid, const Eigen::Vector3d& origin_W,
-                                    const Eigen::Vector3d& dir_W);
+std::optional<double> intersect_ray(const Plane& plane, const Eigen::Vector3d& origin_W, const Eigen::Vector3d& dir_W);
+std::optional<double> intersect_ray(const Solid& solid, const Eigen::Vector3d& origin_W, const Eigen::Vector3d& dir_W);
 
 /// Union of solids. The scene distance is the min over the solids' exact SDFs: that is exact
 /// outside the union (the nearest surface point belongs to some solid's boundary and is not
@@ -113,8 +110,7 @@ class Scene {
   /// Error{kInvalidArgument} for an empty scene.
   Eigen::Vector3d sdf_gradient(const Eigen::Vector3d& p_W) const;
   /// Smallest t ≥ 0 over all solids (exact for the union, see intersect_ray above).
-  std::optional<double> intersect_ray(const Eigen::Vector3d& origin_W,
-                                      const Eigen::Vector3d& dir_W) const;
+  std::optional<double> intersect_ray(const Eigen::Vector3d& origin_W, const Eigen::Vector3d& dir_W) const;
 
  private:
   std::vector<Solid> solids_;
@@ -127,8 +123,8 @@ class Scene {
 /// Error{kInvalidArgument} unless 0 ≤ min_depth_m < max_depth_m, both finite. Runs on up to
 /// std::thread::hardware_concurrency() threads (at most 8) over row blocks; the result does not
 /// depend on the thread count.
-DepthImage render_depth(const Scene& scene, const Intrinsics& K, const Eigen::Matrix4d& T_W_C,
-                        double min_depth_m, double max_depth_m);
+DepthImage render_depth(const Scene& scene, const Intrinsics& K, const Eigen::Matrix4d& T_W_C, double min_depth_m,
+                        double max_depth_m);
 
 /// Camera pose at eye_W looking at target_W: camera z points at the target, camera x =
 /// normalise(z × up_W) (to the right in the image), camera y = z × x (≈ −up_W, image down).
@@ -142,8 +138,7 @@ Eigen::Matrix4d look_at_T_W_C(const Eigen::Vector3d& eye_W, const Eigen::Vector3
 /// (angle 0 = +x, counter-clockwise about +z seen from above), each looking at center_W with
 /// up = +z. frames == 1 gives the start pose. Throws Error{kInvalidArgument} for frames < 1,
 /// radius_m ≤ 0 or non-finite input.
-std::vector<Eigen::Matrix4d> orbit_trajectory(const Eigen::Vector3d& center_W, double radius_m,
-                                              double height_m, double start_deg, double end_deg,
-                                              int frames);
+std::vector<Eigen::Matrix4d> orbit_trajectory(const Eigen::Vector3d& center_W, double radius_m, double height_m,
+                                              double start_deg, double end_deg, int frames);
 
 }  // namespace forcefield

@@ -26,12 +26,9 @@ using json = nlohmann::json;
 std::string child(const std::string& path, std::string_view key) {
   return path.empty() ? std::string(key) : path + "." + std::string(key);
 }
-std::string element(const std::string& path, size_t i) {
-  return path + "[" + std::to_string(i) + "]";
-}
+std::string element(const std::string& path, size_t i) { return path + "[" + std::to_string(i) + "]"; }
 
-void check_object(const json& j, const std::string& path,
-                  std::initializer_list<std::string_view> allowed) {
+void check_object(const json& j, const std::string& path, std::initializer_list<std::string_view> allowed) {
   if (!j.is_object()) fail(path.empty() ? "(top level)" : path, "must be an object");
   for (auto it = j.begin(); it != j.end(); ++it) {
     if (std::find(allowed.begin(), allowed.end(), it.key()) == allowed.end()) {
@@ -90,8 +87,7 @@ Eigen::Vector3d vec3(const json& obj, const std::string& path, std::string_view 
 
 Eigen::Matrix3d rotation_from_rpy_deg(const Eigen::Vector3d& rpy_deg) {
   const Eigen::Vector3d r = rpy_deg * (std::numbers::pi / 180.0);
-  return (Eigen::AngleAxisd(r.z(), Eigen::Vector3d::UnitZ()) *
-          Eigen::AngleAxisd(r.y(), Eigen::Vector3d::UnitY()) *
+  return (Eigen::AngleAxisd(r.z(), Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(r.y(), Eigen::Vector3d::UnitY()) *
           Eigen::AngleAxisd(r.x(), Eigen::Vector3d::UnitX()))
       .toRotationMatrix();
 }
@@ -112,8 +108,8 @@ Solid parse_solid(const json& j, const std::string& path) {
     solid = Sphere{vec3(j, path, "center"), number(j, path, "radius")};
   } else if (type == "cylinder") {
     check_object(j, path, {"type", "base_center", "axis", "radius", "height"});
-    solid = Cylinder{vec3(j, path, "base_center"), vec3(j, path, "axis"),
-                     number(j, path, "radius"), number(j, path, "height")};
+    solid = Cylinder{vec3(j, path, "base_center"), vec3(j, path, "axis"), number(j, path, "radius"),
+                     number(j, path, "height")};
   } else if (type == "plane") {
     check_object(j, path, {"type", "point", "normal"});
     solid = Plane{vec3(j, path, "point"), vec3(j, path, "normal")};
@@ -161,8 +157,7 @@ void read_tum_poses(const std::filesystem::path& file, SceneSpec& spec) {
     try {
       spec.T_W_C.push_back(pose_from_tum({v[1], v[2], v[3]}, v[4], v[5], v[6], v[7]));
     } catch (const Error& e) {
-      throw Error(ErrorCode::kDataset,
-                  "poses file " + file.string() + ":" + std::to_string(line_no) + ": " + e.what());
+      throw Error(ErrorCode::kDataset, "poses file " + file.string() + ":" + std::to_string(line_no) + ": " + e.what());
     }
     spec.timestamps_s.push_back(v[0]);
   }
@@ -174,8 +169,7 @@ void parse_trajectory(const json& j, const std::filesystem::path& base_dir, Scen
   if (!j.is_object()) fail(path, "must be an object");
   const std::string type = string_at(j, path, "type");
   if (type == "orbit") {
-    check_object(j, path,
-                 {"type", "center", "radius_m", "height_m", "start_deg", "end_deg", "frames"});
+    check_object(j, path, {"type", "center", "radius_m", "height_m", "start_deg", "end_deg", "frames"});
     const Eigen::Vector3d center = vec3(j, path, "center");
     const double radius = positive(j, path, "radius_m");
     const double height = number(j, path, "height_m");
@@ -202,8 +196,7 @@ void parse_noise(const json& j, SceneSpec& spec) {
     return;
   }
   if (model != "d435") fail("noise.model", "must be none|d435, got '" + model + "'");
-  check_object(j, path,
-               {"model", "subpixel", "baseline_m", "seed", "quantisation_m", "left_band", "shadows"});
+  check_object(j, path, {"model", "subpixel", "baseline_m", "seed", "quantisation_m", "left_band", "shadows"});
   spec.noise = NoiseModel::kD435;
   D435NoiseParams& p = spec.d435;
   if (j.contains("subpixel")) {

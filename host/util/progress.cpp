@@ -6,13 +6,10 @@
 
 namespace forcefield {
 
-double now_s() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
-}
+double now_s() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 
 Progress::Progress(std::string what, size_t total, bool enabled, double period_s)
-    : what_(std::move(what)), total_(total), enabled_(enabled), period_s_(period_s), start_s_(now_s()),
-      last_s_(-1e9) {}
+    : what_(std::move(what)), total_(total), enabled_(enabled), period_s_(period_s), start_s_(now_s()), last_s_(-1e9) {}
 
 void Progress::update(size_t done) {
   if (!enabled_) return;

@@ -26,7 +26,7 @@ TtiParams hard(double limit_N = 1e9) {
 TEST(TimeToImpact, ZeroWhenMovingAwayOrAlongTheSurface) {
   const TtiParams p;
   for (const Eigen::Vector3d& v : {Eigen::Vector3d(0, 0, 0.2), Eigen::Vector3d(0.3, -0.1, 0.05),
-                                  Eigen::Vector3d(0.2, 0.1, 0.0), Eigen::Vector3d(0, 0, 0)}) {
+                                   Eigen::Vector3d(0.2, 0.1, 0.0), Eigen::Vector3d(0, 0, 0)}) {
     const TtiResult r = tti_force(v, kF_inv_m, p);
     EXPECT_EQ(r.force_R_N.norm(), 0.0) << v.transpose();
     EXPECT_EQ(r.v_d_mps, 0.0);

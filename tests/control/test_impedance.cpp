@@ -96,8 +96,8 @@ TEST(ImpedanceController, DampingExternalNullspaceAndFeedForwardAddUp) {
   in.tau_nullspace_Nm << 0.1, 0.2, 0.3, 0.4, 0.05, 0.06, 0.07;
   in.tau_feedforward_Nm << 0.01, 0.02, 0.03, 0.04, 0.05, 0.06, 0.07;
   const Jacobian J = robot.jacobian(in.q_rad, PandaFrame::kEndEffector);
-  const JointVector expected = J.transpose() * (-g.K_d * (J * in.dq_radps)) + in.tau_nullspace_Nm + in.tau_feedforward_Nm +
-                               J.transpose() * in.wrench_ext_B;
+  const JointVector expected = J.transpose() * (-g.K_d * (J * in.dq_radps)) + in.tau_nullspace_Nm +
+                               in.tau_feedforward_Nm + J.transpose() * in.wrench_ext_B;
   c.reset(expected);
   const ControllerOutput out = c.step(in);
   EXPECT_LT((out.tau_unlimited_Nm - expected).cwiseAbs().maxCoeff(), 1e-12);
@@ -154,14 +154,17 @@ TEST(ExternalWrench, MapsTheForcePassWrenchToNewtonsAboutTheTcp) {
   Wrench w;
   w.force_R = Eigen::Vector3d(1, 0, 0);
   w.torque_R = Eigen::Vector3d(0, 0, 0.5);
-  const Eigen::Isometry3d T_B_R = pose(Eigen::AngleAxisd(kPi / 2, Eigen::Vector3d::UnitZ()).toRotationMatrix(), {0.4, 0, 0.3});
+  const Eigen::Isometry3d T_B_R =
+      pose(Eigen::AngleAxisd(kPi / 2, Eigen::Vector3d::UnitZ()).toRotationMatrix(), {0.4, 0, 0.3});
   // About R's own origin: rotated only, times the gain.
   Vector6d W = external_wrench_B(w, T_B_R, T_B_R.translation(), 2.0);
   EXPECT_LT((W.head<3>() - Eigen::Vector3d(0, 2, 0)).norm(), 1e-12);
   EXPECT_LT((W.tail<3>() - Eigen::Vector3d(0, 0, 1)).norm(), 1e-12);
   // About a point 0.1 m below R's origin: M = M_o + (o − p) × F = (0,0,1) + (0,0,0.1) × (0,2,0).
   W = external_wrench_B(w, T_B_R, T_B_R.translation() - Eigen::Vector3d(0, 0, 0.1), 2.0);
-  EXPECT_LT((W.tail<3>() - (Eigen::Vector3d(0, 0, 1) + Eigen::Vector3d(0, 0, 0.1).cross(Eigen::Vector3d(0, 2, 0)))).norm(), 1e-12);
+  EXPECT_LT(
+      (W.tail<3>() - (Eigen::Vector3d(0, 0, 1) + Eigen::Vector3d(0, 0, 0.1).cross(Eigen::Vector3d(0, 2, 0)))).norm(),
+      1e-12);
 }
 
 TEST(Nullspace, TheTorqueDoesNotActOnTheEndEffector) {

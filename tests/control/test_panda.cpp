@@ -53,10 +53,14 @@ TEST(PandaKinematics, ForwardKinematicsAtZeroMatchesTheHandWorking) {
   const PandaKinematics robot;
   const PandaPoses T = robot.forward_kinematics(JointVector::Zero());
   const std::vector<std::pair<PandaFrame, Eigen::Vector3d>> expected = {
-      {PandaFrame::kLink1, {0, 0, 0.333}},      {PandaFrame::kLink2, {0, 0, 0.333}},
-      {PandaFrame::kLink3, {0, 0, 0.649}},      {PandaFrame::kLink4, {0.0825, 0, 0.649}},
-      {PandaFrame::kLink5, {0, 0, 1.033}},      {PandaFrame::kLink6, {0, 0, 1.033}},
-      {PandaFrame::kLink7, {0.088, 0, 1.033}},  {PandaFrame::kFlange, {0.088, 0, 0.926}},
+      {PandaFrame::kLink1, {0, 0, 0.333}},
+      {PandaFrame::kLink2, {0, 0, 0.333}},
+      {PandaFrame::kLink3, {0, 0, 0.649}},
+      {PandaFrame::kLink4, {0.0825, 0, 0.649}},
+      {PandaFrame::kLink5, {0, 0, 1.033}},
+      {PandaFrame::kLink6, {0, 0, 1.033}},
+      {PandaFrame::kLink7, {0.088, 0, 1.033}},
+      {PandaFrame::kFlange, {0.088, 0, 0.926}},
       {PandaFrame::kEndEffector, {0.088, 0, 0.8226}},
   };
   for (const auto& [frame, p] : expected) {
@@ -96,8 +100,9 @@ TEST(PandaKinematics, ForwardKinematicsAtReadyMatchesTheHandWorking) {
   const Eigen::Vector3d flange = o7 - Eigen::Vector3d(0, 0, 0.107);
   const Eigen::Vector3d tcp = flange - Eigen::Vector3d(0, 0, 0.1034);
   const std::vector<std::pair<PandaFrame, Eigen::Vector3d>> expected = {
-      {PandaFrame::kLink3, o3}, {PandaFrame::kLink4, o4}, {PandaFrame::kLink5, o5}, {PandaFrame::kLink6, o5},
-      {PandaFrame::kLink7, o7}, {PandaFrame::kFlange, flange}, {PandaFrame::kEndEffector, tcp},
+      {PandaFrame::kLink3, o3},        {PandaFrame::kLink4, o4}, {PandaFrame::kLink5, o5},
+      {PandaFrame::kLink6, o5},        {PandaFrame::kLink7, o7}, {PandaFrame::kFlange, flange},
+      {PandaFrame::kEndEffector, tcp},
   };
   for (const auto& [frame, p] : expected) {
     const Eigen::Vector3d got = T[static_cast<size_t>(frame)].translation();
@@ -139,7 +144,8 @@ TEST(PandaKinematics, JacobianMatchesFiniteDifferencesAtRandomConfigurations) {
       }
     }
   }
-  std::printf("  Jacobian vs central differences: worst entry error %.2e over 50 configs x 9 frames x 2 points\n", worst);
+  std::printf("  Jacobian vs central differences: worst entry error %.2e over 50 configs x 9 frames x 2 points\n",
+              worst);
 }
 
 TEST(PandaKinematics, JacobianColumnsBeyondTheFrameAreZero) {

@@ -20,7 +20,7 @@ DepthImage wall_with_holes(const Intrinsics& K, float depth_m) {
   for (int v = 0; v < K.height; ++v) {
     for (int u = 0; u < K.width; ++u) {
       float& p = d.depth_m[static_cast<size_t>(v) * K.width + u];
-      if (u >= 40) continue;  // holes on the left only, so that free blocks exist on the right
+      if (u >= 40) continue;                           // holes on the left only, so that free blocks exist on the right
       if (((u / 8) + 3 * (v / 8)) % 7 == 0) p = 0.0f;  // invalid tiles
       if ((u * 31 + v * 17) % 53 == 0) p = NAN;        // scattered invalid pixels
     }
@@ -59,8 +59,8 @@ TEST(CpuBlockCuller, SkippedAndFreeBlocksAreWhatTheirVoxelsSay) {
       for (int64_t i = bx * kBlockEdgeVoxels; i < std::min(config.dims[0], (bx + 1) * kBlockEdgeVoxels); ++i)
         for (int64_t j = by * kBlockEdgeVoxels; j < std::min(config.dims[1], (by + 1) * kBlockEdgeVoxels); ++j)
           for (int64_t k = bz * kBlockEdgeVoxels; k < std::min(config.dims[2], (bz + 1) * kBlockEdgeVoxels); ++k) {
-            const Observation o = observe_voxel(config.voxel_center_m(i, j, k), T_C_W, depth, K, params,
-                                                config.truncation_distance_m);
+            const Observation o =
+                observe_voxel(config.voxel_center_m(i, j, k), T_C_W, depth, K, params, config.truncation_distance_m);
             if (c == BlockClass::kSkip) {
               ASSERT_FALSE(o.valid) << "skipped block " << b << " has voxel " << i << "," << j << "," << k;
             } else {

@@ -12,8 +12,8 @@
 namespace forcefield {
 namespace {
 
-constexpr float kMu = 0.15f;                               // m
-constexpr double kHalfUlp16 = 1.0 / 2048.0;                // relative rounding error of binary16
+constexpr float kMu = 0.15f;                 // m
+constexpr double kHalfUlp16 = 1.0 / 2048.0;  // relative rounding error of binary16
 // m: half the snorm16 step at μ, plus float rounding of tsdf/μ and of the decode (a few ulps of μ)
 constexpr double kTsdfHalfQuantumM = 0.15 / 32767.0 / 2.0 + 4 * 1.2e-7 * 0.15;
 

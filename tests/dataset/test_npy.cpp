@@ -112,7 +112,8 @@ TEST(Npy, RejectsMalformedFilesNamingThem) {
                 "'x'");
   expect_reject("negative.npy", npy_with_dict("{'descr': '<f4', 'fortran_order': False, 'shape': (-2,), }", 0),
                 "non-negative");
-  expect_reject("huge.npy", npy_with_dict("{'descr': '<f4', 'fortran_order': False, 'shape': (99999999999, 99999999999), }", 0),
+  expect_reject("huge.npy",
+                npy_with_dict("{'descr': '<f4', 'fortran_order': False, 'shape': (99999999999, 99999999999), }", 0),
                 "needs too many");
   expect_reject("no_newline.npy", good.substr(0, 127) + " " + good.substr(128), "newline");
   // v2.0 header length field of 70000 bytes: over the 64 KiB limit, refused before reading it.
@@ -123,13 +124,14 @@ TEST(Npy, RejectsMalformedFilesNamingThem) {
 
 TEST(Npy, WriterRejectsShapeMismatchAndUnwritablePath) {
   TempDir dir;
-  error_message([&] { write_npy_f32(dir / "a.npy", ramp(5), std::vector<int64_t>{2, 3}); },
-                ErrorCode::kInvalidArgument);
-  error_message([&] { write_npy_f32(dir / "a.npy", ramp(0), std::vector<int64_t>{-1}); },
-                ErrorCode::kInvalidArgument);
+  error_message(
+      [&] {
+        write_npy_f32(dir / "a.npy", ramp(5), std::vector<int64_t>{2, 3});
+      },
+      ErrorCode::kInvalidArgument);
+  error_message([&] { write_npy_f32(dir / "a.npy", ramp(0), std::vector<int64_t>{-1}); }, ErrorCode::kInvalidArgument);
   const std::string msg =
-      error_message([&] { write_npy_f32(dir / "no_dir" / "a.npy", ramp(6), std::vector<int64_t>{6}); },
-                    ErrorCode::kIo);
+      error_message([&] { write_npy_f32(dir / "no_dir" / "a.npy", ramp(6), std::vector<int64_t>{6}); }, ErrorCode::kIo);
   EXPECT_HAS_SUBSTR(msg, "a.npy");
 }
 

@@ -114,8 +114,7 @@ TEST(TumDataset, AssociatesNearestWithinWindowAndDropsTheRest) {
       "0.070 3 0 0 0 0 0 1\n"
       "0.098 4 0 0 0 0 0 2\n"  // not unit: normalised
       "0.300 5 0 0 0 0 0 1\n";
-  make_dataset(dir, depth_txt, gt_txt,
-               {"depth/a.png", "depth/b.png", "depth/c.png", "depth/d.png", "depth/e.png"});
+  make_dataset(dir, depth_txt, gt_txt, {"depth/a.png", "depth/b.png", "depth/c.png", "depth/d.png", "depth/e.png"});
   const TumDataset ds = load_tum_dataset(dir.path());
   ASSERT_EQ(ds.frames.size(), 4u);
   EXPECT_EQ(ds.dropped_unassociated, 1u);
@@ -233,7 +232,8 @@ TEST(TumDatasetErrors, EmptyListsAndNoAssociationAreErrors) {
   write_text(dir / "groundtruth.txt", "\n");
   EXPECT_HAS_SUBSTR(error_message([&] { load_tum_dataset(dir.path()); }, ErrorCode::kDataset), "no poses");
   write_text(dir / "groundtruth.txt", "1.5 0 0 0 0 0 0 1\n");
-  EXPECT_HAS_SUBSTR(error_message([&] { load_tum_dataset(dir.path()); }, ErrorCode::kDataset), "none of the 1 depth frames");
+  EXPECT_HAS_SUBSTR(error_message([&] { load_tum_dataset(dir.path()); }, ErrorCode::kDataset),
+                    "none of the 1 depth frames");
 }
 
 TEST(TumDatasetErrors, CameraJsonProblemsNameTheKey) {
@@ -246,16 +246,21 @@ TEST(TumDatasetErrors, CameraJsonProblemsNameTheKey) {
     return msg;
   };
   EXPECT_HAS_SUBSTR(camera_error(R"({"width": 4, "height": 3, "fx": 5, "fy": 6, "cx": 1, "cy": 1,
-                               "depth_scale": 5000, "focal": 5})"), "unknown key 'focal'");
+                               "depth_scale": 5000, "focal": 5})"),
+                    "unknown key 'focal'");
   EXPECT_HAS_SUBSTR(camera_error(R"({"width": "4", "height": 3, "fx": 5, "fy": 6, "cx": 1, "cy": 1,
-                               "depth_scale": 5000})"), "'width' must be an integer");
+                               "depth_scale": 5000})"),
+                    "'width' must be an integer");
   EXPECT_HAS_SUBSTR(camera_error(R"({"width": 4, "height": 3, "fx": 5, "fy": 6, "cx": 1, "cy": 1})"), "'depth_scale'");
   EXPECT_HAS_SUBSTR(camera_error(R"({"width": 4, "height": 3, "fx": -5, "fy": 6, "cx": 1, "cy": 1,
-                               "depth_scale": 5000})"), "fx");
+                               "depth_scale": 5000})"),
+                    "fx");
   EXPECT_HAS_SUBSTR(camera_error(R"({"width": 4, "height": 3, "fx": 5, "fy": 6, "cx": 1, "cy": 1,
-                               "depth_scale": 0})"), "depth_scale");
+                               "depth_scale": 0})"),
+                    "depth_scale");
   EXPECT_HAS_SUBSTR(camera_error(R"({"width": 4, "height": 3, "fx": 5, "fy": 6, "cx": 1, "cy": 1,
-                               "depth_scale": 5000, "min_depth_m": 2, "max_depth_m": 1})"), "max_depth_m");
+                               "depth_scale": 5000, "min_depth_m": 2, "max_depth_m": 1})"),
+                    "max_depth_m");
   EXPECT_HAS_SUBSTR(camera_error(R"({"width": 4, "height": 3,)"), "invalid JSON");
   EXPECT_HAS_SUBSTR(camera_error("[1, 2]"), "object");
 }
@@ -287,7 +292,8 @@ TEST(DepthPng, RejectsWrongBitDepthAndSize) {
   EXPECT_FLOAT_EQ(d.at(2, 1), 1.234f);
   EXPECT_EQ(d.at(0, 0), 0.0f);
 
-  EXPECT_HAS_SUBSTR(error_message([&] { load_depth_png(dir / "absent.png", 1000); }, ErrorCode::kDataset), "absent.png");
+  EXPECT_HAS_SUBSTR(error_message([&] { load_depth_png(dir / "absent.png", 1000); }, ErrorCode::kDataset),
+                    "absent.png");
   const auto junk = dir / "junk.png";
   write_text(junk, "not a png");
   EXPECT_HAS_SUBSTR(error_message([&] { load_depth_png(junk, 1000); }, ErrorCode::kDataset), "junk.png");
@@ -314,8 +320,11 @@ TEST(TumDatasetWrite, RejectsBadInputAndReportsIoFailures) {
   const Eigen::Matrix4d I = Eigen::Matrix4d::Identity();
   error_message([&] { write_tum_dataset(dir / "a", cam, {{1.0, I}}, {ok, ok}); }, ErrorCode::kInvalidArgument);
   error_message([&] { write_tum_dataset(dir / "a", cam, {{1.0, I}}, {small}); }, ErrorCode::kImageSizeMismatch);
-  error_message([&] { write_tum_dataset(dir / "a", cam, {{1.0, I}, {1.0000001, I}}, {ok, ok}); },
-                ErrorCode::kInvalidArgument);
+  error_message(
+      [&] {
+        write_tum_dataset(dir / "a", cam, {{1.0, I}, {1.0000001, I}}, {ok, ok});
+      },
+      ErrorCode::kInvalidArgument);
   Eigen::Matrix4d sheared = I;
   sheared(0, 1) = 0.5;
   error_message([&] { write_tum_dataset(dir / "a", cam, {{1.0, sheared}}, {ok}); }, ErrorCode::kInvalidPose);
@@ -324,8 +333,11 @@ TEST(TumDatasetWrite, RejectsBadInputAndReportsIoFailures) {
   error_message([&] { write_tum_dataset(dir / "a", bad_scale, {{1.0, I}}, {ok}); }, ErrorCode::kInvalidArgument);
 
   write_text(dir / "file", "x");  // a regular file where the dataset directory should go
-  const std::string msg =
-      error_message([&] { write_tum_dataset(dir / "file", cam, {{1.0, I}}, {ok}); }, ErrorCode::kIo);
+  const std::string msg = error_message(
+      [&] {
+        write_tum_dataset(dir / "file", cam, {{1.0, I}}, {ok});
+      },
+      ErrorCode::kIo);
   EXPECT_HAS_SUBSTR(msg, (dir / "file").string());
 }
 

@@ -106,7 +106,8 @@ TEST(DemoScene, ControlPointsHaveTheStatedDistancesInsideTheUsableBand) {
 
 TEST(DemoScene, TheCylinderAxisRunsThroughVoxelCentres) {
   for (const int64_t n : {64, 96, 128, 512}) {
-    const VolumeConfig c = VolumeConfig::cube(n, demo::kVolumeSize_m, demo::kTruncation_m, demo::volume_min_corner_W(n));
+    const VolumeConfig c =
+        VolumeConfig::cube(n, demo::kVolumeSize_m, demo::kTruncation_m, demo::volume_min_corner_W(n));
     for (int a = 0; a < 2; ++a) {
       const double cells = (0.0 - c.min_corner_m[a]) / c.voxel_size_m;  // voxel index of x = 0 (y = 0)
       EXPECT_NEAR(cells - std::floor(cells), 0.5, 1e-6) << n;
@@ -156,13 +157,15 @@ TEST_F(DemoPipeline, RecoversTheTableNormalAtPositionOneForEverySchemeWithoutNoi
   const TumDataset dataset = load_tum_dataset(dir);
   ASSERT_EQ(dataset.frames.size(), poses.size());
   std::vector<DepthImage> loaded;
-  for (const auto& f : dataset.frames) loaded.push_back(load_depth_png(f.depth_path, dataset.camera.depth_scale, &dataset.camera.K));
+  for (const auto& f : dataset.frames)
+    loaded.push_back(load_depth_png(f.depth_path, dataset.camera.depth_scale, &dataset.camera.K));
 
   const Eigen::Vector3d p1_W = demo::paper_control_points()[0].p_W;
   const IntegrationParams params{*dataset.camera.min_depth_m, *dataset.camera.max_depth_m};
   for (const demo::SchemeSpec& scheme : demo::paper_schemes()) {
     if (scheme.noise_free) continue;  // the twin is average merging, covered above
-    VolumeConfig config = VolumeConfig::cube(96, demo::kVolumeSize_m, demo::kTruncation_m, demo::volume_min_corner_W(96));
+    VolumeConfig config =
+        VolumeConfig::cube(96, demo::kVolumeSize_m, demo::kTruncation_m, demo::volume_min_corner_W(96));
     config.merge = scheme.merge;
     config.exp_n = scheme.exp_n;
     TsdfVolume volume(*engine, config);
@@ -204,7 +207,8 @@ TEST_F(DemoPipeline, QuickDemoWritesEveryOutput) {
   }
   for (const auto& s : result.schemes) {
     for (const char* file : {"tsdf.npy", "weight.npy", "volume.json"}) {
-      EXPECT_TRUE(std::filesystem::is_regular_file(options.out_dir / "volumes" / s.spec.slug / file)) << s.spec.slug << "/" << file;
+      EXPECT_TRUE(std::filesystem::is_regular_file(options.out_dir / "volumes" / s.spec.slug / file))
+          << s.spec.slug << "/" << file;
     }
   }
   for (const char* png : {"fig_slices.png", "fig_forces.png"}) {
@@ -224,9 +228,9 @@ TEST_F(DemoPipeline, QuickDemoWritesEveryOutput) {
   // report.md: the tables and the verdicts.
   std::ifstream md_file(options.out_dir / "report.md");
   const std::string md((std::istreambuf_iterator<char>(md_file)), std::istreambuf_iterator<char>());
-  for (const char* heading : {"## Settings", "## TSDF accuracy per scheme", "### Position 4", "## Do we agree with the paper?",
-                              "exp merging with n = 3 performs best on average", "minimum merging is the most sensitive",
-                              "wrongly places position 4"}) {
+  for (const char* heading : {"## Settings", "## TSDF accuracy per scheme", "### Position 4",
+                              "## Do we agree with the paper?", "exp merging with n = 3 performs best on average",
+                              "minimum merging is the most sensitive", "wrongly places position 4"}) {
     EXPECT_NE(md.find(heading), std::string::npos) << heading;
   }
   EXPECT_EQ(demo::compare_with_paper(result).size(), 7u);

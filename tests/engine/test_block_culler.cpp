@@ -111,7 +111,8 @@ TEST_F(BlockCullerParity, GpuBlockClassesEqualTheCpuTwinOnAnalyticScenes) {
           }
         }
         EXPECT_EQ(t.mismatched, 0) << ts.name << " " << view.name;
-        EXPECT_EQ(t.outside_candidates, 0) << ts.name << " " << view.name << ": GPU class outside the twin's candidates";
+        EXPECT_EQ(t.outside_candidates, 0)
+            << ts.name << " " << view.name << ": GPU class outside the twin's candidates";
         Tally& sum = view.name.rfind("inside", 0) == 0 ? inside : total;
         sum.compared += t.compared;
         sum.ambiguous += t.ambiguous;

@@ -64,7 +64,8 @@ TEST_F(ErrorTest, ImageSizeDisagreeingWithIntrinsics) {
   EXPECT_EQ(error_code_of([&] { integrator->integrate(*volume, depth, wrong, T_W_C); }), ErrorCode::kImageSizeMismatch);
   DepthImage short_image = depth;
   short_image.depth_m.pop_back();
-  EXPECT_EQ(error_code_of([&] { integrator->integrate(*volume, short_image, K, T_W_C); }), ErrorCode::kImageSizeMismatch);
+  EXPECT_EQ(error_code_of([&] { integrator->integrate(*volume, short_image, K, T_W_C); }),
+            ErrorCode::kImageSizeMismatch);
   expect_unchanged();
 }
 
@@ -72,10 +73,12 @@ TEST_F(ErrorTest, NonPositiveOrNonFiniteFocalLength) {
   for (double f : {0.0, -100.0, std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity()}) {
     Intrinsics bad = K;
     bad.fx = f;
-    EXPECT_EQ(error_code_of([&] { integrator->integrate(*volume, depth, bad, T_W_C); }), ErrorCode::kInvalidIntrinsics) << f;
+    EXPECT_EQ(error_code_of([&] { integrator->integrate(*volume, depth, bad, T_W_C); }), ErrorCode::kInvalidIntrinsics)
+        << f;
     bad = K;
     bad.fy = f;
-    EXPECT_EQ(error_code_of([&] { integrator->integrate(*volume, depth, bad, T_W_C); }), ErrorCode::kInvalidIntrinsics) << f;
+    EXPECT_EQ(error_code_of([&] { integrator->integrate(*volume, depth, bad, T_W_C); }), ErrorCode::kInvalidIntrinsics)
+        << f;
   }
   expect_unchanged();
 }
@@ -193,7 +196,8 @@ TEST_F(VolumeConfigErrors, VolumeOverTheDeviceLimitsFailsBeforeAllocatingAndName
   lavapipe_like.max_memory_allocation_size = 2ull << 30;
   lavapipe_like.max_buffer_size = 4ull << 30;
   lavapipe_like.device_local_heap_bytes = 16ull << 30;
-  const VolumeLayout layout = plan_volume_layout(VolumeConfig::cube(512, 1.2, 0.15, Eigen::Vector3d::Zero()), lavapipe_like);
+  const VolumeLayout layout =
+      plan_volume_layout(VolumeConfig::cube(512, 1.2, 0.15, Eigen::Vector3d::Zero()), lavapipe_like);
   EXPECT_EQ(layout.slab_count, 8);
   EXPECT_EQ(layout.planes_per_slab, 64);
   EXPECT_EQ(layout.total_bytes, 1ull << 30);

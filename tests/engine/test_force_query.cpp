@@ -28,10 +28,10 @@ using testing::small_volume;
 using testing::three_views;
 
 // Float on the GPU vs the literal reference in double, same volume data.
-constexpr double kDistanceToleranceM = 2e-5;         // 0.02 mm: trilinear d in float
-constexpr double kGradientRelTolerance = 2e-3;       // ‖Δ∇C‖ / max(‖∇C‖, 1): float sums over n³ cells
-constexpr double kForceCosineTolerance = 1e-4;       // 1 − cos between GPU and CPU force directions
-constexpr double kForceMagnitudeRelTolerance = 1e-3; // |ΔF| / F
+constexpr double kDistanceToleranceM = 2e-5;          // 0.02 mm: trilinear d in float
+constexpr double kGradientRelTolerance = 2e-3;        // ‖Δ∇C‖ / max(‖∇C‖, 1): float sums over n³ cells
+constexpr double kForceCosineTolerance = 1e-4;        // 1 − cos between GPU and CPU force directions
+constexpr double kForceMagnitudeRelTolerance = 1e-3;  // |ΔF| / F
 // Points whose gradient norm or observed count sits within float rounding of a threshold may flip
 // status; none are expected on these scenes, a handful would be tolerated.
 constexpr double kAllowedStatusMismatchFraction = 0.01;
@@ -40,8 +40,10 @@ std::vector<Eigen::Vector3d> random_points(const VolumeConfig& c, int count, uin
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> u(-0.05, 1.05);  // a few land outside the volume
   std::vector<Eigen::Vector3d> p;
-  const Eigen::Vector3d extent = c.voxel_size_m * Eigen::Vector3d(double(c.dims[0]), double(c.dims[1]), double(c.dims[2]));
-  for (int i = 0; i < count; ++i) p.push_back(c.min_corner_m + Eigen::Vector3d(u(rng), u(rng), u(rng)).cwiseProduct(extent));
+  const Eigen::Vector3d extent =
+      c.voxel_size_m * Eigen::Vector3d(double(c.dims[0]), double(c.dims[1]), double(c.dims[2]));
+  for (int i = 0; i < count; ++i)
+    p.push_back(c.min_corner_m + Eigen::Vector3d(u(rng), u(rng), u(rng)).cwiseProduct(extent));
   return p;
 }
 
@@ -57,9 +59,11 @@ Agreement compare(const std::vector<ForceResult>& gpu, const std::vector<ForceRe
         gpu[i].observed_count != cpu[i].observed_count) {
       ++a.status_mismatch;
       if (a.status_mismatch <= 3) {
-        std::printf("  status mismatch point %zu: status %u vs %u, filled %u vs %u, observed %u vs %u, d %.6g vs %.6g, |g| %.6g vs %.6g\n", i,
-                    gpu[i].status, cpu[i].status, gpu[i].filled, cpu[i].filled, gpu[i].observed_count,
-                    cpu[i].observed_count, gpu[i].distance_m, cpu[i].distance_m, gpu[i].gradient_W.norm(), cpu[i].gradient_W.norm());
+        std::printf(
+            "  status mismatch point %zu: status %u vs %u, filled %u vs %u, observed %u vs %u, d %.6g vs %.6g, |g| "
+            "%.6g vs %.6g\n",
+            i, gpu[i].status, cpu[i].status, gpu[i].filled, cpu[i].filled, gpu[i].observed_count, cpu[i].observed_count,
+            gpu[i].distance_m, cpu[i].distance_m, gpu[i].gradient_W.norm(), cpu[i].gradient_W.norm());
       }
       continue;
     }
@@ -106,12 +110,18 @@ std::vector<ParamCase> param_cases() {
     p.min_observed_fraction = v;
     return p;
   };
-  cases.push_back({"n3_s2_plane_tri_tanh", with(3, 2, FillRule::kPlaneFit, DistanceSampling::kTrilinear, ForceClamp::kTanh, 0.5)});
-  cases.push_back({"n7_s1_nearest_near_hard", with(7, 1, FillRule::kNearestSource, DistanceSampling::kNearest, ForceClamp::kHard, 0.4)});
-  cases.push_back({"n7_s2_arrival_tri_tanh", with(7, 2, FillRule::kMinArrival, DistanceSampling::kTrilinear, ForceClamp::kTanh, 0.5)});
-  cases.push_back({"n15_s2_plane_tri_hard", with(15, 2, FillRule::kPlaneFit, DistanceSampling::kTrilinear, ForceClamp::kHard, 0.3)});
-  cases.push_back({"n13_s1_arrival_near_hard", with(13, 1, FillRule::kMinArrival, DistanceSampling::kNearest, ForceClamp::kHard, 0.5)});
-  cases.push_back({"n15_s1_nearest_tri_tanh", with(15, 1, FillRule::kNearestSource, DistanceSampling::kTrilinear, ForceClamp::kTanh, 0.6)});
+  cases.push_back(
+      {"n3_s2_plane_tri_tanh", with(3, 2, FillRule::kPlaneFit, DistanceSampling::kTrilinear, ForceClamp::kTanh, 0.5)});
+  cases.push_back({"n7_s1_nearest_near_hard",
+                   with(7, 1, FillRule::kNearestSource, DistanceSampling::kNearest, ForceClamp::kHard, 0.4)});
+  cases.push_back({"n7_s2_arrival_tri_tanh",
+                   with(7, 2, FillRule::kMinArrival, DistanceSampling::kTrilinear, ForceClamp::kTanh, 0.5)});
+  cases.push_back({"n15_s2_plane_tri_hard",
+                   with(15, 2, FillRule::kPlaneFit, DistanceSampling::kTrilinear, ForceClamp::kHard, 0.3)});
+  cases.push_back({"n13_s1_arrival_near_hard",
+                   with(13, 1, FillRule::kMinArrival, DistanceSampling::kNearest, ForceClamp::kHard, 0.5)});
+  cases.push_back({"n15_s1_nearest_tri_tanh",
+                   with(15, 1, FillRule::kNearestSource, DistanceSampling::kTrilinear, ForceClamp::kTanh, 0.6)});
   ForceParams trunc = with(5, 2, FillRule::kPlaneFit, DistanceSampling::kNearest, ForceClamp::kTanh, 0.3);
   trunc.truncated_as_unobserved = true;
   cases.push_back({"n5_s2_truncated_unobserved", trunc});
@@ -139,10 +149,10 @@ TEST_F(ForceQueryTest, GpuMatchesCpuReferenceOnFusedVolumes) {
       const Agreement a = compare(gpu, cpu);
       int filled = 0;
       for (const auto& r : cpu) filled += r.filled;
-      std::printf("[force parity] %-20s %-28s %d points, %d with a force, %d filled, %d status / %d value mismatches, "
-                  "%.3f ms GPU\n",
-                  ts.name.c_str(), pc.name, a.points, a.ok, filled, a.status_mismatch, a.value_mismatch,
-                  query.last_gpu_ms());
+      std::printf(
+          "[force parity] %-20s %-28s %d points, %d with a force, %d filled, %d status / %d value mismatches, "
+          "%.3f ms GPU\n",
+          ts.name.c_str(), pc.name, a.points, a.ok, filled, a.status_mismatch, a.value_mismatch, query.last_gpu_ms());
       EXPECT_GT(a.ok, 10) << pc.name;
       EXPECT_LE(a.status_mismatch, int(kAllowedStatusMismatchFraction * a.points)) << ts.name << " " << pc.name;
       EXPECT_EQ(a.value_mismatch, 0) << ts.name << " " << pc.name;

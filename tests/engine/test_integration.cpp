@@ -105,10 +105,8 @@ TEST_P(IntegrationParity, GpuMatchesCpuReferenceOnAnalyticScenes) {
 
 INSTANTIATE_TEST_SUITE_P(Schemes, IntegrationParity,
                          ::testing::Values(ParityCase{MergeScheme::kAverage, 0.0},
-                                           ParityCase{MergeScheme::kMinimum, 0.0},
-                                           ParityCase{MergeScheme::kExp, 0.0},
-                                           ParityCase{MergeScheme::kAverage, 2.0},
-                                           ParityCase{MergeScheme::kExp, 1.5}),
+                                           ParityCase{MergeScheme::kMinimum, 0.0}, ParityCase{MergeScheme::kExp, 0.0},
+                                           ParityCase{MergeScheme::kAverage, 2.0}, ParityCase{MergeScheme::kExp, 1.5}),
                          [](const ::testing::TestParamInfo<ParityCase>& param_info) {
                            return std::string(to_string(param_info.param.merge)) +
                                   (param_info.param.max_weight > 0 ? "_capped" : "");
@@ -192,10 +190,11 @@ TEST_F(OddShapeParity, UnalignedRowsAndStraddlingSlabsMatchTheReference) {
       EXPECT_EQ(count_differing(result, indirect.read_all()), 0) << what << ": indirect launch";
       EXPECT_EQ(count_differing(result, persistent.read_all()), 0) << what << ": persistent launch";
       EXPECT_EQ(count_differing(result, unculled.read_all()), 0) << what << ": culling off";
-      const Comparison c = compare(result, cpu.read_all(),
-                                   storage == VoxelStorage::kCompact16 ? 0x1p-10 : kGpuVsCpuWeightRelTolerance);
+      const Comparison c =
+          compare(result, cpu.read_all(), storage == VoxelStorage::kCompact16 ? 0x1p-10 : kGpuVsCpuWeightRelTolerance);
       std::printf("[odd shape] %-9s %-8s: %lld observed of %lld, %lld disagree, max |Δ| %.2e m\n", to_string(storage),
-                  to_string(merge), (long long)c.observed, (long long)c.voxels, (long long)c.disagreements, c.max_diff_m);
+                  to_string(merge), (long long)c.observed, (long long)c.voxels, (long long)c.disagreements,
+                  c.max_diff_m);
       EXPECT_GT(c.observed, c.voxels / 10) << what;
       EXPECT_LE(double(c.disagreements), kAllowedDisagreementFraction * double(c.voxels)) << what;
     }
@@ -290,10 +289,11 @@ TEST_F(IntegrationTest, SingleViewMatchesTrueProjectiveDistanceWithinHalfAVoxel)
           max_err = std::max(max_err, err);
           sum_err += err;
         }
-    std::printf("[accuracy] %s: %lld voxels in band (+%lld at grazing incidence, not counted), %lld within half a "
-                "voxel, mean |err| %.2f mm, max %.2f mm\n",
-                name, (long long)in_band, (long long)grazing, (long long)within, 1e3 * sum_err / double(in_band),
-                1e3 * max_err);
+    std::printf(
+        "[accuracy] %s: %lld voxels in band (+%lld at grazing incidence, not counted), %lld within half a "
+        "voxel, mean |err| %.2f mm, max %.2f mm\n",
+        name, (long long)in_band, (long long)grazing, (long long)within, 1e3 * sum_err / double(in_band),
+        1e3 * max_err);
     EXPECT_GT(in_band, 1000);
     EXPECT_EQ(within, in_band) << name << ": max error " << max_err << " m";
   }
@@ -349,8 +349,12 @@ TEST_F(IntegrationTest, InvalidDepthPixelsAreSkipped) {
   DepthImage depth;
   depth.width = K.width;
   depth.height = K.height;
-  const float bad[] = {0.0f, std::numeric_limits<float>::quiet_NaN(), std::numeric_limits<float>::infinity(),
-                       -std::numeric_limits<float>::infinity(), -0.5f, 2.5f};
+  const float bad[] = {0.0f,
+                       std::numeric_limits<float>::quiet_NaN(),
+                       std::numeric_limits<float>::infinity(),
+                       -std::numeric_limits<float>::infinity(),
+                       -0.5f,
+                       2.5f};
   for (int p = 0; p < K.width * K.height; ++p) depth.depth_m.push_back(bad[p % 6]);
   ProjectiveIntegrator(*engine, gpu).integrate(gpu, depth, K, T_W_C, params);
   const VolumeData data = gpu.read_all();
@@ -363,8 +367,8 @@ TEST_F(IntegrationTest, ResetMakesEveryVoxelUnobserved) {
   const Intrinsics K = small_camera();
   const auto ts = analytic_scenes()[0];
   TsdfVolume gpu(*engine, small_volume(MergeScheme::kMinimum));
-  ProjectiveIntegrator(*engine, gpu).integrate(gpu, render_depth(ts.scene, K, three_views()[0], 0.1, 3.0), K,
-                                               three_views()[0]);
+  ProjectiveIntegrator(*engine, gpu)
+      .integrate(gpu, render_depth(ts.scene, K, three_views()[0], 0.1, 3.0), K, three_views()[0]);
   gpu.reset();
   for (float w : gpu.read_all().weight) ASSERT_EQ(w, 0.0f);
   EXPECT_EQ(gpu.frames_integrated(), 0);
@@ -384,9 +388,9 @@ DepthImage with_holes(DepthImage depth) {
   for (int v = 0; v < depth.height; ++v) {
     for (int u = 0; u < depth.width; ++u) {
       float& d = depth.depth_m[static_cast<size_t>(v) * depth.width + u];
-      if (((u / 8) + 3 * (v / 8)) % 7 == 0) d = 0.0f;           // invalid tiles
-      if ((u * 31 + v * 17) % 53 == 0) d = NAN;                  // scattered invalid pixels
-      if ((u * 13 + v * 7) % 97 == 0) d = 50.0f;                 // beyond max_depth_m
+      if (((u / 8) + 3 * (v / 8)) % 7 == 0) d = 0.0f;  // invalid tiles
+      if ((u * 31 + v * 17) % 53 == 0) d = NAN;        // scattered invalid pixels
+      if ((u * 13 + v * 7) % 97 == 0) d = 50.0f;       // beyond max_depth_m
     }
   }
   return depth;
@@ -424,7 +428,8 @@ TEST_F(IntegrationTest, BlockCullingExercisesEveryClassAndChangesNoVoxel) {
       }
       // Culling decides only which path a voxel takes, never its value: bit-identical volumes.
       const VolumeData culled = gpu.read_all(), all = unculled.read_all();
-      EXPECT_EQ(count_differing(culled, all), 0) << ts.name << " " << to_string(merge) << ": voxels that culling changed";
+      EXPECT_EQ(count_differing(culled, all), 0)
+          << ts.name << " " << to_string(merge) << ": voxels that culling changed";
       const Comparison c = compare(culled, cpu.read_all());
       EXPECT_LE(double(c.disagreements), kAllowedDisagreementFraction * double(c.voxels))
           << ts.name << " " << to_string(merge);

@@ -15,8 +15,8 @@
 namespace forcefield {
 namespace {
 
-constexpr double kGpuVsCpuToleranceM = 2e-4;            // 0.2 mm (float over a 1.2 m volume)
-constexpr double kAllowedDisagreementFraction = 2e-3;   // pixel-boundary rounding, see test_integration
+constexpr double kGpuVsCpuToleranceM = 2e-4;           // 0.2 mm (float over a 1.2 m volume)
+constexpr double kAllowedDisagreementFraction = 2e-3;  // pixel-boundary rounding, see test_integration
 constexpr int kSampledVoxels = 200000;
 
 class PaperScale : public testing::VulkanTest {};
@@ -64,8 +64,8 @@ TEST_F(PaperScale, Fuses512CubedAndMatchesTheCpuReferenceOnSampledVoxels) {
     const int64_t k = (s % 2 == 0) ? 100 + pick(rng) % 100 : pick(rng);  // z ∈ [−0.07, 0.17] m
     double tsdf = config.truncation_distance_m, weight = 0;
     for (size_t f = 0; f < poses.size(); ++f) {
-      const Observation obs = observe_voxel(config.voxel_center_m(i, j, k), T_C_W[f], frames[f], K,
-                                            IntegrationParams{}, config.truncation_distance_m);
+      const Observation obs = observe_voxel(config.voxel_center_m(i, j, k), T_C_W[f], frames[f], K, IntegrationParams{},
+                                            config.truncation_distance_m);
       if (obs.valid) merge_observation(config, obs.sdf_m, tsdf, weight);
     }
     const auto v = static_cast<size_t>(config.linear_index(i, j, k));

@@ -38,8 +38,7 @@ class ScratchDir {
 
 /// A whole-volume VolumeData with every voxel observed (weight 1) and tsdf = sdf(voxel centre)
 /// truncated to [−μ, μ].
-inline VolumeData fill_volume(const VolumeConfig& config,
-                              const std::function<double(const Eigen::Vector3d&)>& sdf_W) {
+inline VolumeData fill_volume(const VolumeConfig& config, const std::function<double(const Eigen::Vector3d&)>& sdf_W) {
   VolumeData data;
   data.dims = config.dims;
   data.tsdf_m.resize(static_cast<size_t>(config.voxel_count()));
@@ -49,8 +48,7 @@ inline VolumeData fill_volume(const VolumeConfig& config,
     for (int64_t j = 0; j < config.dims[1]; ++j)
       for (int64_t k = 0; k < config.dims[2]; ++k) {
         const double d = sdf_W(config.voxel_center_m(i, j, k));
-        data.tsdf_m[static_cast<size_t>(config.linear_index(i, j, k))] =
-            static_cast<float>(std::clamp(d, -mu, mu));
+        data.tsdf_m[static_cast<size_t>(config.linear_index(i, j, k))] = static_cast<float>(std::clamp(d, -mu, mu));
       }
   return data;
 }

@@ -40,7 +40,8 @@ TEST(Mesh, SphereIsClosedOrientedAndOnTheSurface) {
   ASSERT_GT(mesh.faces.size(), 1000u);
   // Every vertex within half a voxel of the sphere (in fact far closer).
   double worst = 0;
-  for (const auto& v : mesh.vertices_W) worst = std::max(worst, std::abs((v.cast<double>() - s.centre).norm() - s.radius));
+  for (const auto& v : mesh.vertices_W)
+    worst = std::max(worst, std::abs((v.cast<double>() - s.centre).norm() - s.radius));
   EXPECT_LT(worst, 0.5 * s.config.voxel_size_m);
   EXPECT_LT(worst, 0.002);
   // Closed 2-manifold: every undirected edge in exactly two faces, every directed edge once

@@ -45,7 +45,8 @@ TEST(PaperScene, ParsesWithThirtyPosesLookingAtTheCylinder) {
     EXPECT_NEAR(eye.z() - target.z(), 0.30, 1e-9);
     EXPECT_GT(z_W.dot((target - eye).normalized()), 1.0 - 1e-9);
   }
-  const Eigen::Vector3d first = spec.T_W_C.front().topRightCorner<3, 1>(), last = spec.T_W_C.back().topRightCorner<3, 1>();
+  const Eigen::Vector3d first = spec.T_W_C.front().topRightCorner<3, 1>(),
+                        last = spec.T_W_C.back().topRightCorner<3, 1>();
   const double arc_deg = std::acos(first.head<2>().normalized().dot(last.head<2>().normalized())) * 180.0 / M_PI;
   EXPECT_NEAR(arc_deg, 150.0, 1e-6);
   // The image centre sees the cylinder (nearer than its axis at 0.54 m).

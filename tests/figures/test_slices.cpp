@@ -52,8 +52,8 @@ TEST(Slices, PngHasExpectedSizeAndColours) {
   EXPECT_EQ(figure.pixels_per_voxel, 25);
   ASSERT_EQ(figure.panels_px.size(), 1u);
   const cv::Rect panel = figure.panels_px[0];
-  EXPECT_EQ(panel.width, 16 * 25);  // u = x: 16 columns
-  EXPECT_EQ(panel.height, 12 * 25); // v = y: 12 rows
+  EXPECT_EQ(panel.width, 16 * 25);   // u = x: 16 columns
+  EXPECT_EQ(panel.height, 12 * 25);  // v = y: 12 rows
   EXPECT_TRUE(cv::Rect(0, 0, image.cols, image.rows).contains(panel.br() - cv::Point(1, 1)));
 
   // Cell (c, r) is column c from the left, row r from the BOTTOM.

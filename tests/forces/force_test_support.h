@@ -16,16 +16,15 @@
 
 namespace forcefield::test {
 
-inline constexpr int64_t kTestDims = 64;         // voxels per axis
-inline constexpr double kTestVoxelM = 0.01;      // β, metres
-inline constexpr double kTestMuM = 0.15;         // μ, metres
+inline constexpr int64_t kTestDims = 64;     // voxels per axis
+inline constexpr double kTestVoxelM = 0.01;  // β, metres
+inline constexpr double kTestMuM = 0.15;     // μ, metres
 
 using Sdf = std::function<double(const Eigen::Vector3d&)>;
 
 /// 64³ voxels of 1 cm from the origin (the cube [0, 0.64] m), μ = 0.15 m.
 inline VolumeConfig test_config() {
-  return VolumeConfig::cube(kTestDims, double(kTestDims) * kTestVoxelM, kTestMuM,
-                            Eigen::Vector3d::Zero());
+  return VolumeConfig::cube(kTestDims, double(kTestDims) * kTestVoxelM, kTestMuM, Eigen::Vector3d::Zero());
 }
 
 /// Every voxel observed (weight 1) with the signed distance truncated to ±μ.
@@ -78,9 +77,7 @@ inline Eigen::Vector3d sdf_gradient(const Sdf& sdf, const Eigen::Vector3d& p) {
   return g;
 }
 
-inline double cosine(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
-  return a.dot(b) / (a.norm() * b.norm());
-}
+inline double cosine(const Eigen::Vector3d& a, const Eigen::Vector3d& b) { return a.dot(b) / (a.norm() * b.norm()); }
 
 /// Centre of the voxel holding p.
 inline Eigen::Vector3d snap_to_voxel_centre(const VolumeConfig& c, const Eigen::Vector3d& p) {
@@ -98,8 +95,8 @@ namespace forcefield::test {
 class ScopedRemoval {
  public:
   template <typename Pred>
-  ScopedRemoval(const VolumeConfig& config, VolumeData& data, const Eigen::Vector3d& p,
-                const ForceParams& params, Pred remove)
+  ScopedRemoval(const VolumeConfig& config, VolumeData& data, const Eigen::Vector3d& p, const ForceParams& params,
+                Pred remove)
       : data_(data) {
     const Eigen::Vector3d u = ((p - config.min_corner_m) / config.voxel_size_m).array().floor();
     const int n = params.n, h = (n - 1) / 2;
@@ -109,8 +106,8 @@ class ScopedRemoval {
         for (int c = -h; c <= h; ++c, ++cell) {
           const int64_t i = int64_t(u.x()) + params.step * a, j = int64_t(u.y()) + params.step * b,
                         k = int64_t(u.z()) + params.step * c;
-          if (i < 0 || j < 0 || k < 0 || i >= config.dims[0] || j >= config.dims[1] ||
-              k >= config.dims[2] || !remove(a, b, c, cell)) {
+          if (i < 0 || j < 0 || k < 0 || i >= config.dims[0] || j >= config.dims[1] || k >= config.dims[2] ||
+              !remove(a, b, c, cell)) {
             continue;
           }
           const auto index = size_t(config.linear_index(i, j, k));

@@ -20,7 +20,7 @@ namespace {
 using test::cosine;
 using test::kTestVoxelM;
 
-constexpr double kRandomHolesCosine = 0.99;  // 30 % of the cells missing vs intact, dimensionless
+constexpr double kRandomHolesCosine = 0.99;   // 30 % of the cells missing vs intact, dimensionless
 constexpr double kOccludedSideCosine = 0.95;  // a half-space of the cells missing vs intact
 constexpr double kFillTolerance = 1e-12;      // metres
 constexpr double kRemovedFraction = 0.30;
@@ -84,8 +84,8 @@ TEST(ForceFill, RejectsBadArguments) {
 
 TEST(ForceFill, NeverRunsBelowTheThreshold) {
   const VolumeConfig config = test::test_config();
-  VolumeData data = test::tsdf_volume(
-      config, test::plane_sdf(Eigen::Vector3d(0.1, 0, 0), Eigen::Vector3d(1, 0.2, 0.1)));
+  VolumeData data =
+      test::tsdf_volume(config, test::plane_sdf(Eigen::Vector3d(0.1, 0, 0), Eigen::Vector3d(1, 0.2, 0.1)));
   const Eigen::Vector3d pt(0.155, 0.305, 0.305);
   std::vector<uint32_t> rank(27);  // cells are kept in a fixed shuffled order
   std::iota(rank.begin(), rank.end(), 0u);
@@ -119,8 +119,7 @@ TEST(ForceFill, PlaneFitThroughCoplanarCellsHasNoDirection) {
   // Only one layer of cells observed (possible for v ≤ 1/3): the plane fit is singular; the
   // result is "zero gradient", no NaN, while the wavefront rules still extrapolate.
   const VolumeConfig config = test::test_config();
-  VolumeData data = test::tsdf_volume(
-      config, test::plane_sdf(Eigen::Vector3d(0.1, 0, 0), Eigen::Vector3d::UnitX()));
+  VolumeData data = test::tsdf_volume(config, test::plane_sdf(Eigen::Vector3d(0.1, 0, 0), Eigen::Vector3d::UnitX()));
   const Eigen::Vector3d pt(0.155, 0.305, 0.305);
   ForceParams p;
   p.min_observed_fraction = 1.0 / 3.0;
@@ -137,8 +136,7 @@ TEST(ForceFill, PlaneFitThroughCoplanarCellsHasNoDirection) {
 
 TEST(ForceFill, CellsOutsideTheVolumeCountAsUnobserved) {
   const VolumeConfig config = test::test_config();
-  VolumeData data = test::tsdf_volume(
-      config, test::plane_sdf(Eigen::Vector3d(0, 0, 0.1), Eigen::Vector3d::UnitZ()));
+  VolumeData data = test::tsdf_volume(config, test::plane_sdf(Eigen::Vector3d(0, 0, 0.1), Eigen::Vector3d::UnitZ()));
   const ForceParams p;  // n = 3, s = 2
   // Voxel (0, 32, 16): the a = −1 layer lies outside, 18 of 27 cells remain.
   const ForceResult edge = compute_force_cpu(config, data, config.voxel_center_m(0, 32, 16), p);
@@ -221,9 +219,9 @@ auto half_space(Side side) {
     return [m](int a, int b, int c, int) { return Eigen::Vector3d(a, b, c).dot(m) > 1e-9; };
   };
 }
-const auto kFarSide = [](const Eigen::Vector3d& n) { return n; };    // away from the surface
+const auto kFarSide = [](const Eigen::Vector3d& n) { return n; };                     // away from the surface
 const auto kNearSide = [](const Eigen::Vector3d& n) { return Eigen::Vector3d(-n); };  // towards it
-const auto kLateralSide = [](const Eigen::Vector3d& n) {             // beside the point
+const auto kLateralSide = [](const Eigen::Vector3d& n) {                              // beside the point
   return Eigen::Vector3d(n.cross(Eigen::Vector3d(0.3, 0.5, 0.7)).normalized());
 };
 
@@ -256,9 +254,8 @@ TEST(ForceFill, RandomHolesWithThePapersNearestSourceRule) {
 TEST(ForceFill, OccludedFarSideKeepsTheDirection) {
   // The side away from the surface (e.g. cells beyond μ, or outside the camera's view): every
   // rule extrapolates it upwards correctly.
-  for (const ForceParams& p :
-       {params_ns(3, 2, FillRule::kPlaneFit), params_ns(3, 2, FillRule::kMinArrival),
-        params_ns(5, 1, FillRule::kNearestSource), params_ns(5, 1, FillRule::kPlaneFit)}) {
+  for (const ForceParams& p : {params_ns(3, 2, FillRule::kPlaneFit), params_ns(3, 2, FillRule::kMinArrival),
+                               params_ns(5, 1, FillRule::kNearestSource), params_ns(5, 1, FillRule::kPlaneFit)}) {
     for (const Scene& scene : scenes()) {
       const auto cosines = removal_cosines(scene, p, kTrials, half_space(kFarSide));
       EXPECT_GE(*std::min_element(cosines.begin(), cosines.end()), kOccludedSideCosine)

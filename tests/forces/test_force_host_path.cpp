@@ -105,9 +105,9 @@ TestVolume noisy_scene(VoxelStorage storage, uint32_t seed) {
         const auto index = size_t(v.config.linear_index(i, j, k));
         float tsdf = float(std::clamp(sdf + noise(rng), -mu, mu));
         float weight = float(0.5 + 20.0 * unit(rng));
-        if (unit(rng) < 0.15) weight = 0.0f;                                // random holes
+        if (unit(rng) < 0.15) weight = 0.0f;                                 // random holes
         if (i >= 20 && i < 28 && j >= 5 && j < 14 && k >= 9) weight = 0.0f;  // an occluded block
-        if (unit(rng) < 0.02) tsdf = float(unit(rng) < 0.5 ? mu : -mu);     // truncated voxels
+        if (unit(rng) < 0.02) tsdf = float(unit(rng) < 0.5 ? mu : -mu);      // truncated voxels
         if (storage == VoxelStorage::kFloat32 && unit(rng) < 0.003) {
           tsdf = unit(rng) < 0.5 ? std::numeric_limits<float>::quiet_NaN() : std::numeric_limits<float>::infinity();
         }
@@ -163,9 +163,11 @@ Slabs to_slabs(const VolumeConfig& config, const VolumeData& data, int64_t plane
 std::vector<Eigen::Vector3d> random_points(const VolumeConfig& c, int count, uint32_t seed) {
   std::mt19937 rng(seed);
   std::uniform_real_distribution<double> u(-0.04, 1.04);  // a few land outside the volume
-  const Eigen::Vector3d extent = c.voxel_size_m * Eigen::Vector3d(double(c.dims[0]), double(c.dims[1]), double(c.dims[2]));
+  const Eigen::Vector3d extent =
+      c.voxel_size_m * Eigen::Vector3d(double(c.dims[0]), double(c.dims[1]), double(c.dims[2]));
   std::vector<Eigen::Vector3d> p;
-  for (int i = 0; i < count; ++i) p.push_back(c.min_corner_m + Eigen::Vector3d(u(rng), u(rng), u(rng)).cwiseProduct(extent));
+  for (int i = 0; i < count; ++i)
+    p.push_back(c.min_corner_m + Eigen::Vector3d(u(rng), u(rng), u(rng)).cwiseProduct(extent));
   return p;
 }
 
@@ -192,8 +194,8 @@ std::vector<ParamCase> param_cases() {
     p.min_observed_fraction = combo & 4 ? 0.3 : 0.5;
     const bool wavefront = fill != FillRule::kPlaneFit;
     const int points = n <= 7 ? 120 : (wavefront && n >= 11 ? 12 : 40);
-    return ParamCase{"n=" + std::to_string(n) + " s=" + std::to_string(s) + " fill=" +
-                         std::to_string(int(fill)) + " combo=" + std::to_string(combo),
+    return ParamCase{"n=" + std::to_string(n) + " s=" + std::to_string(s) + " fill=" + std::to_string(int(fill)) +
+                         " combo=" + std::to_string(combo),
                      p, points};
   };
   int combo = 0;
@@ -364,8 +366,7 @@ TEST(HostPath, SlabsMustCoverTheVolumeAndResultsMatchThePoints) {
                Error);
   VolumeConfig bad_storage = v.config;
   bad_storage.storage = static_cast<VoxelStorage>(7);
-  EXPECT_THROW(compute_forces_from_slabs(bad_storage, slabs.pointers, 5, points, ForceParams{}, out, workspace),
-               Error);
+  EXPECT_THROW(compute_forces_from_slabs(bad_storage, slabs.pointers, 5, points, ForceParams{}, out, workspace), Error);
 }
 
 // One workspace reused across changing (n, σ, rule) gives what a fresh workspace gives, run after

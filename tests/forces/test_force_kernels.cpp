@@ -48,8 +48,7 @@ TEST(ForceKernels, DerivativeOfRampConstantAndQuadratic) {
     EXPECT_NEAR(apply_1d(dk, [](double t) { return -3.0 * t + 7.0; }), -3.0, kKernelTolerance);
     EXPECT_NEAR(apply_1d(dk, [](double) { return 4.2; }), 0.0, kKernelTolerance);  // constant
     // f = 2t² − 0.5t + 1: the symmetric part drops out, f'(0) = −0.5 remains.
-    EXPECT_NEAR(apply_1d(dk, [](double t) { return 2 * t * t - 0.5 * t + 1; }), -0.5,
-                kKernelTolerance);
+    EXPECT_NEAR(apply_1d(dk, [](double t) { return 2 * t * t - 0.5 * t + 1; }), -0.5, kKernelTolerance);
   }
 }
 
@@ -59,8 +58,7 @@ TEST(ForceKernels, DerivativeKernelIsTheFlippedSampledGaussianDerivative) {
   const double sigma = 1.3;
   const auto dk = derivative_kernel_1d(n, sigma);
   const auto dG = [sigma](double t) {
-    return -t / (std::sqrt(2 * std::numbers::pi) * sigma * sigma * sigma) *
-           std::exp(-t * t / (2 * sigma * sigma));
+    return -t / (std::sqrt(2 * std::numbers::pi) * sigma * sigma * sigma) * std::exp(-t * t / (2 * sigma * sigma));
   };
   const double eta = dk[size_t(n - 1)] / dG(-3.0);  // one common normalisation η > 0
   EXPECT_GT(eta, 0.0);
@@ -87,7 +85,7 @@ TEST(ForceKernels, ThreeDKernelsAreSeparableKroneckerProducts) {
   for (size_t a = 0; a < size_t(n); ++a) {
     for (size_t b = 0; b < size_t(n); ++b) {
       for (size_t c = 0; c < size_t(n); ++c) {
-        const size_t i = (a * n + b) * n + c;  // documented order: z offset fastest
+        const size_t i = (a * n + b) * n + c;           // documented order: z offset fastest
         EXPECT_DOUBLE_EQ(K.x[i], dk[a] * k[b] * k[c]);  // eq. 13
         EXPECT_DOUBLE_EQ(K.y[i], k[a] * dk[b] * k[c]);  // eq. 14
         EXPECT_DOUBLE_EQ(K.z[i], k[a] * k[b] * dk[c]);  // eq. 15

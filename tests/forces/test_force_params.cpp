@@ -86,8 +86,8 @@ TEST(ForceParams, EachInvalidFieldIsNamed) {
 
 TEST(ForceParams, MinObservedCellsRoundsUp) {
   ForceParams p;
-  for (const auto& [v, expected] : {std::pair{0.5, 14u}, std::pair{1.0, 27u}, std::pair{1.0 / 3.0, 9u},
-                                    std::pair{0.01, 1u}, std::pair{0.3, 9u}}) {
+  for (const auto& [v, expected] :
+       {std::pair{0.5, 14u}, std::pair{1.0, 27u}, std::pair{1.0 / 3.0, 9u}, std::pair{0.01, 1u}, std::pair{0.3, 9u}}) {
     p.min_observed_fraction = v;
     EXPECT_EQ(min_observed_cells(p), expected) << v;
   }
@@ -104,8 +104,7 @@ class ForceInputs : public ::testing::Test {
 };
 
 TEST_F(ForceInputs, NonFiniteControlPointIsAnErrorNamingItsIndex) {
-  const std::vector<Eigen::Vector3d> pts = {Eigen::Vector3d::Constant(0.3),
-                                            Eigen::Vector3d(0.3, std::nan(""), 0.3)};
+  const std::vector<Eigen::Vector3d> pts = {Eigen::Vector3d::Constant(0.3), Eigen::Vector3d(0.3, std::nan(""), 0.3)};
   try {
     compute_forces_cpu(config, data, pts, ForceParams{});
     ADD_FAILURE() << "accepted";
@@ -198,7 +197,7 @@ TEST(ForceStatus, TrilinearFallsBackToNearestNextToAnUnobservedVoxel) {
   const Eigen::Vector3d pt(0.1 + 0.052, 0.303, 0.307);  // voxel (15, 30, 30), off its centre
   const ForceResult trilinear = compute_force_cpu(config, data, pt, ForceParams{});
   EXPECT_EQ(trilinear.status, force_status::kOk);
-  EXPECT_NEAR(trilinear.distance_m, 0.052, 1e-6);  // exact for a plane
+  EXPECT_NEAR(trilinear.distance_m, 0.052, 1e-6);               // exact for a plane
   data.weight[size_t(config.linear_index(14, 30, 30))] = 0.0f;  // a trilinear corner, not a cell
   const ForceResult fallback = compute_force_cpu(config, data, pt, ForceParams{});
   EXPECT_EQ(fallback.status, force_status::kOk | force_status::kDistanceFallback);

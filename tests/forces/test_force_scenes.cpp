@@ -19,8 +19,8 @@ using test::cosine;
 using test::kTestMuM;
 using test::kTestVoxelM;
 
-constexpr double kPlaneCosine = 0.9999;      // direction vs the plane normal, dimensionless
-constexpr double kCurvedCosine = 0.999;      // direction vs the analytic gradient (sphere, cylinder)
+constexpr double kPlaneCosine = 0.9999;          // direction vs the plane normal, dimensionless
+constexpr double kCurvedCosine = 0.999;          // direction vs the analytic gradient (sphere, cylinder)
 constexpr double kMagnitudeRelTolerance = 0.01;  // |F| vs Ψ(1/d_true), relative
 constexpr double kUnitGradientTolerance = 1e-6;  // ‖∇C‖ of an untruncated plane vs 1, m/m
 
@@ -35,9 +35,7 @@ ForceParams params_ns(int n, int step) {
 /// μ − β·n·s/2: the paper's (§III-A.3) usable distance, metres, with the step s included.
 double usable_band_m(const ForceParams& p) { return kTestMuM - kTestVoxelM * p.n * p.step / 2.0; }
 
-std::string describe(const ForceParams& p) {
-  return "n=" + std::to_string(p.n) + " s=" + std::to_string(p.step);
-}
+std::string describe(const ForceParams& p) { return "n=" + std::to_string(p.n) + " s=" + std::to_string(p.step); }
 
 const std::vector<ForceParams> kNeighbourhoods = {params_ns(3, 2), params_ns(3, 1), params_ns(5, 1)};
 
@@ -124,8 +122,8 @@ TEST(ForceScenes, CylinderSideDirectionInsideTheUsableBand) {
       const Eigen::Vector3d radial(std::cos(angle), std::sin(angle), 0);
       for (double z : {-0.04, 0.0, 0.05}) {
         for (double d = kTestVoxelM; d < usable_band_m(p); d += 0.011) {
-          const Eigen::Vector3d pt = test::snap_to_voxel_centre(
-              config, centre + (radius + d) * radial + Eigen::Vector3d(0, 0, z));
+          const Eigen::Vector3d pt =
+              test::snap_to_voxel_centre(config, centre + (radius + d) * radial + Eigen::Vector3d(0, 0, z));
           if (sdf(pt) <= 0 || sdf(pt) >= usable_band_m(p)) continue;
           const ForceResult r = compute_force_cpu(config, data, pt, p);
           SCOPED_TRACE(describe(p) + " d=" + std::to_string(sdf(pt)));
@@ -189,15 +187,12 @@ TEST(ForceScenes, StepTradesAccuracyBandForReach) {
   // Accuracy band: d + h·s·β < μ keeps every cell untruncated. At d = μ − 1.5β that holds for
   // s = 1 (‖∇C‖ = 1) but not for s = 2, whose far layer reads μ (‖∇C‖ = 0.875).
   const double near_d = kTestMuM - 1.5 * kTestVoxelM;
-  EXPECT_NEAR(compute_force_cpu(config, data, at(near_d), s1).gradient_W.norm(), 1.0,
-              kUnitGradientTolerance);
-  EXPECT_NEAR(compute_force_cpu(config, data, at(near_d), s2).gradient_W.norm(), 0.875,
-              kUnitGradientTolerance);
+  EXPECT_NEAR(compute_force_cpu(config, data, at(near_d), s1).gradient_W.norm(), 1.0, kUnitGradientTolerance);
+  EXPECT_NEAR(compute_force_cpu(config, data, at(near_d), s2).gradient_W.norm(), 0.875, kUnitGradientTolerance);
   // Inside the paper's band μ − β·n·s/2 both are exact.
   for (const ForceParams& p : {s1, s2}) {
     const double d = usable_band_m(p) - 0.5 * kTestVoxelM;
-    EXPECT_NEAR(compute_force_cpu(config, data, at(d), p).gradient_W.norm(), 1.0,
-                kUnitGradientTolerance);
+    EXPECT_NEAR(compute_force_cpu(config, data, at(d), p).gradient_W.norm(), 1.0, kUnitGradientTolerance);
   }
 }
 

@@ -4,8 +4,8 @@
 
 #include <cmath>
 #include <limits>
-#include <string>
 #include <numbers>
+#include <string>
 #include <vector>
 
 #include <Eigen/Geometry>
@@ -47,8 +47,7 @@ TEST(ForceWrench, SymmetricPointsWithEqualForcesGiveNoTorque) {
 }
 
 TEST(ForceWrench, SinglePointGivesPCrossF) {
-  const Eigen::Matrix3d R_W_R =
-      Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 2, -1).normalized()).toRotationMatrix();
+  const Eigen::Matrix3d R_W_R = Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 2, -1).normalized()).toRotationMatrix();
   const Eigen::Vector3d t_W_R(0.1, 0.2, 0.3), p_W(0.5, -0.1, 0.6), F_W(1.0, 4.0, -2.0);
   const std::vector<ForceResult> results = {ok_force(F_W)};
   const std::vector<Eigen::Vector3d> pts = {p_W};
@@ -70,8 +69,10 @@ TEST(ForceWrench, RotatingTheReferenceFrameRotatesTheForce) {
   EXPECT_LT((w.force_R - Eigen::Vector3d(0, -3, 0)).norm(), kWrenchTolerance);
   // A negative component keeps its sign (a literal abs() of eq. 17 would flip it).
   const std::vector<ForceResult> neg = {ok_force(Eigen::Vector3d(-3, 0, 0))};
-  EXPECT_LT((combine_wrench(neg, pts, pose(R_W_R, Eigen::Vector3d::Zero()), kBigFMax).force_R -
-             Eigen::Vector3d(0, 3, 0)).norm(), kWrenchTolerance);
+  EXPECT_LT(
+      (combine_wrench(neg, pts, pose(R_W_R, Eigen::Vector3d::Zero()), kBigFMax).force_R - Eigen::Vector3d(0, 3, 0))
+          .norm(),
+      kWrenchTolerance);
 }
 
 TEST(ForceWrench, OnlyPointsThatProducedAForceCount) {
@@ -112,8 +113,7 @@ TEST(ForceWrench, ClampingScalesTheWholeWrench) {
 
 TEST(ForceWrench, PureCoupleIsClampedAtTheLongestLeverArm) {
   const double f_max = 10.0;
-  const std::vector<ForceResult> results = {ok_force(Eigen::Vector3d(0, 30, 0)),
-                                            ok_force(Eigen::Vector3d(0, -30, 0))};
+  const std::vector<ForceResult> results = {ok_force(Eigen::Vector3d(0, 30, 0)), ok_force(Eigen::Vector3d(0, -30, 0))};
   const std::vector<Eigen::Vector3d> pts = {Eigen::Vector3d(0.2, 0, 0), Eigen::Vector3d(-0.2, 0, 0)};
   const Wrench w = combine_wrench(results, pts, Eigen::Matrix4d::Identity(), f_max);
   EXPECT_LT(w.force_R.norm(), kWrenchTolerance);

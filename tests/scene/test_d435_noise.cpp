@@ -54,8 +54,8 @@ TEST(D435Noise, StandardDeviationMatchesTheStereoFormula) {
     const double q = params.quantisation_m;
     const double expected = std::sqrt(sigma * sigma + q * q / 12.0);
     const Stats s = difference_stats(apply_d435_noise(clean, kF, params, 0), clean);
-    std::printf("z = %.1f m: sigma formula %.3f mm, with quantisation %.3f mm, measured %.3f mm\n",
-                double(z), sigma * 1e3, expected * 1e3, s.stddev * 1e3);
+    std::printf("z = %.1f m: sigma formula %.3f mm, with quantisation %.3f mm, measured %.3f mm\n", double(z),
+                sigma * 1e3, expected * 1e3, s.stddev * 1e3);
     EXPECT_GT(s.n, 250000);
     EXPECT_NEAR(s.stddev, expected, 0.10 * expected) << "z = " << z;
     EXPECT_NEAR(s.stddev, expected, 0.02 * expected) << "z = " << z;  // the model is tighter

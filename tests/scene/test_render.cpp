@@ -146,8 +146,8 @@ TEST(SceneTrajectory, LookAtIsRigidAndCentresTheTarget) {
   const Intrinsics K = small_camera();
   EXPECT_LT((project(K, T, target) - Eigen::Vector2d(K.cx, K.cy)).norm(), 1e-9);
   const Vector3d p_C = T.topLeftCorner<3, 3>().transpose() * (target - eye);
-  EXPECT_GT(p_C.z(), 0);                                  // in front of the camera
-  EXPECT_LT(T.col(1).head<3>().dot(up), 0);           // camera y points down
+  EXPECT_GT(p_C.z(), 0);                                // in front of the camera
+  EXPECT_LT(T.col(1).head<3>().dot(up), 0);             // camera y points down
   EXPECT_NEAR(T.col(0).head<3>().dot(up), 0.0, 1e-12);  // no roll: x is horizontal
   // A point above the target appears above the principal point (smaller v).
   EXPECT_LT(project(K, T, target + 0.1 * up).y(), K.cy);

@@ -39,17 +39,15 @@ SceneSpec parse(const json& j) { return parse_scene_spec(j.dump(), "."); }
 // A per-test scratch directory (process id in the name: ctest may run tests in parallel).
 std::filesystem::path scratch_dir() {
   const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-  const std::filesystem::path dir = std::filesystem::temp_directory_path() /
-                                    ("forcefield_test_scene_" + std::string(info->name()) + "_" +
-                                     std::to_string(::getpid()));
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() /
+      ("forcefield_test_scene_" + std::string(info->name()) + "_" + std::to_string(::getpid()));
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
   return dir;
 }
 
-void write(const std::filesystem::path& file, const std::string& text) {
-  std::ofstream(file) << text;
-}
+void write(const std::filesystem::path& file, const std::string& text) { std::ofstream(file) << text; }
 
 TEST(SceneJson, ParsesAValidScene) {
   const SceneSpec spec = parse(valid_scene());
@@ -133,14 +131,26 @@ TEST(SceneJson, ErrorsNameTheKeyPath) {
   };
   const std::vector<Case> cases{
       {"solids[2].radius", [](json& j) { j["solids"][2]["radius"] = -0.1; }},
-      {"solids[3].axis", [](json& j) { j["solids"][3]["axis"] = {0, 0, 0}; }},
+      {"solids[3].axis",
+       [](json& j) {
+         j["solids"][3]["axis"] = {0, 0, 0};
+       }},
       {"solids[3].height", [](json& j) { j["solids"][3].erase("height"); }},
-      {"solids[1].size", [](json& j) { j["solids"][1]["size"] = {1, 0, 1}; }},
-      {"solids[1].center", [](json& j) { j["solids"][1]["center"] = {1, 2}; }},
+      {"solids[1].size",
+       [](json& j) {
+         j["solids"][1]["size"] = {1, 0, 1};
+       }},
+      {"solids[1].center",
+       [](json& j) {
+         j["solids"][1]["center"] = {1, 2};
+       }},
       {"solids[1].center[2]", [](json& j) { j["solids"][1]["center"][2] = "z"; }},
       {"solids[0].colour", [](json& j) { j["solids"][0]["colour"] = "red"; }},
       {"solids[0].type", [](json& j) { j["solids"][0]["type"] = "torus"; }},
-      {"solids[0].normal", [](json& j) { j["solids"][0]["normal"] = {0, 0, 0}; }},
+      {"solids[0].normal",
+       [](json& j) {
+         j["solids"][0]["normal"] = {0, 0, 0};
+       }},
       {"solids[2]", [](json& j) { j["solids"][2] = 5; }},
       {"solids", [](json& j) { j["solids"] = json::object(); }},
       {"lights", [](json& j) { j["lights"] = json::array(); }},
@@ -158,7 +168,10 @@ TEST(SceneJson, ErrorsNameTheKeyPath) {
       {"noise.baseline_m", [](json& j) { j["noise"]["baseline_m"] = 0; }},
       {"noise.left_band", [](json& j) { j["noise"]["left_band"] = 1; }},
       {"noise.model", [](json& j) { j["noise"]["model"] = "kinect"; }},
-      {"noise.seed", [](json& j) { j["noise"] = {{"model", "none"}, {"seed", 1}}; }},
+      {"noise.seed",
+       [](json& j) {
+         j["noise"] = {{"model", "none"}, {"seed", 1}};
+       }},
   };
   for (const Case& c : cases) {
     json j = valid_scene();

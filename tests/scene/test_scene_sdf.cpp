@@ -72,13 +72,13 @@ double reference_cylinder_distance(const Cylinder& c, const Vector3d& p_W) {
 }
 
 TEST(SceneSdf, BoxFacesEdgesCornersAndInside) {
-  const Box b{{0, 0, 0}, {2, 4, 6}, Eigen::Matrix3d::Identity()};  // half extents 1, 2, 3
-  EXPECT_DOUBLE_EQ(signed_distance(b, {3, 0, 0}), 2.0);                // face
-  EXPECT_DOUBLE_EQ(signed_distance(b, {2, 3, 0}), std::sqrt(2.0));     // edge
-  EXPECT_DOUBLE_EQ(signed_distance(b, {-2, 3, -5}), std::sqrt(6.0));   // corner
-  EXPECT_DOUBLE_EQ(signed_distance(b, {1, 2, 3}), 0.0);                // on the corner
-  EXPECT_DOUBLE_EQ(signed_distance(b, {0.5, 0, 0}), -0.5);             // inside, nearest x face
-  EXPECT_DOUBLE_EQ(signed_distance(b, {0, 0, 0}), -1.0);               // centre
+  const Box b{{0, 0, 0}, {2, 4, 6}, Eigen::Matrix3d::Identity()};     // half extents 1, 2, 3
+  EXPECT_DOUBLE_EQ(signed_distance(b, {3, 0, 0}), 2.0);               // face
+  EXPECT_DOUBLE_EQ(signed_distance(b, {2, 3, 0}), std::sqrt(2.0));    // edge
+  EXPECT_DOUBLE_EQ(signed_distance(b, {-2, 3, -5}), std::sqrt(6.0));  // corner
+  EXPECT_DOUBLE_EQ(signed_distance(b, {1, 2, 3}), 0.0);               // on the corner
+  EXPECT_DOUBLE_EQ(signed_distance(b, {0.5, 0, 0}), -0.5);            // inside, nearest x face
+  EXPECT_DOUBLE_EQ(signed_distance(b, {0, 0, 0}), -1.0);              // centre
   EXPECT_NEAR(signed_distance(b, {0, 1.9, -2.5}), -0.1, 1e-15);
   EXPECT_TRUE(sdf_gradient(b, {2, 3, 0}).isApprox(Vector3d(1, 1, 0).normalized()));
   EXPECT_TRUE(sdf_gradient(b, {-2, 3, -5}).isApprox(Vector3d(-1, 1, -2).normalized()));
@@ -92,9 +92,9 @@ TEST(SceneSdf, CylinderMantleCapsRimAndInside) {
   EXPECT_DOUBLE_EQ(signed_distance(c, {0.3, 0, -0.25}), 0.25);        // below the bottom cap
   EXPECT_NEAR(signed_distance(c, {0, 2, 3}), std::sqrt(2.0), 1e-15);  // beyond the rim
   EXPECT_NEAR(signed_distance(c, {0, -1.5, -2}), std::hypot(0.5, 2.0), 1e-15);
-  EXPECT_DOUBLE_EQ(signed_distance(c, {1, 0, 2}), 0.0);               // on the rim
-  EXPECT_DOUBLE_EQ(signed_distance(c, {0.5, 0, 1}), -0.5);            // inside, mantle nearest
-  EXPECT_NEAR(signed_distance(c, {0, 0, 1.9}), -0.1, 1e-15);          // inside, cap nearest
+  EXPECT_DOUBLE_EQ(signed_distance(c, {1, 0, 2}), 0.0);       // on the rim
+  EXPECT_DOUBLE_EQ(signed_distance(c, {0.5, 0, 1}), -0.5);    // inside, mantle nearest
+  EXPECT_NEAR(signed_distance(c, {0, 0, 1.9}), -0.1, 1e-15);  // inside, cap nearest
   EXPECT_TRUE(sdf_gradient(c, {0, 2, 3}).isApprox(Vector3d(0, 1, 1).normalized()));
   EXPECT_TRUE(sdf_gradient(c, {0, 0, 1.9}).isApprox(Vector3d::UnitZ()));
   EXPECT_TRUE(sdf_gradient(c, {0, 0.5, 1}).isApprox(Vector3d::UnitY()));
@@ -106,8 +106,8 @@ TEST(SceneSdf, SpherePlaneAndNormalisation) {
   EXPECT_DOUBLE_EQ(signed_distance(s, {1, 2, 3}), -0.5);
   const Plane p = normalized(Plane{{0, 0, 1}, {0, 0, 2}});
   EXPECT_DOUBLE_EQ(p.normal_W.norm(), 1.0);
-  EXPECT_DOUBLE_EQ(signed_distance(p, {5, -3, 3}), 2.0);   // in front: positive
-  EXPECT_DOUBLE_EQ(signed_distance(p, {0, 0, 0.5}), -0.5); // behind: inside the solid
+  EXPECT_DOUBLE_EQ(signed_distance(p, {5, -3, 3}), 2.0);    // in front: positive
+  EXPECT_DOUBLE_EQ(signed_distance(p, {0, 0, 0.5}), -0.5);  // behind: inside the solid
   EXPECT_TRUE(sdf_gradient(p, {1, 1, 1}).isApprox(Vector3d::UnitZ()));
 }
 
@@ -192,16 +192,16 @@ TEST(SceneSdf, InvalidSolidsThrowNamingTheField) {
 TEST(SceneRay, SimpleHitsMissesAndInsideOrigins) {
   const Sphere s{{0, 0, 0}, 1};
   EXPECT_DOUBLE_EQ(*intersect_ray(s, {0, 0, -5}, {0, 0, 1}), 4.0);
-  EXPECT_DOUBLE_EQ(*intersect_ray(s, {0, 0, -5}, {0, 0, 2}), 2.0);  // t in units of |dir|
-  EXPECT_DOUBLE_EQ(*intersect_ray(s, {0, 0, 0.5}, {0, 0, 1}), 0.0); // inside
-  EXPECT_FALSE(intersect_ray(s, {0, 0, 5}, {0, 0, 1}));             // behind the origin
-  EXPECT_FALSE(intersect_ray(s, {0, 1.01, -5}, {0, 0, 1}));         // miss
+  EXPECT_DOUBLE_EQ(*intersect_ray(s, {0, 0, -5}, {0, 0, 2}), 2.0);   // t in units of |dir|
+  EXPECT_DOUBLE_EQ(*intersect_ray(s, {0, 0, 0.5}, {0, 0, 1}), 0.0);  // inside
+  EXPECT_FALSE(intersect_ray(s, {0, 0, 5}, {0, 0, 1}));              // behind the origin
+  EXPECT_FALSE(intersect_ray(s, {0, 1.01, -5}, {0, 0, 1}));          // miss
 
   const Box b{{0, 0, 0}, {2, 2, 2}, Eigen::Matrix3d::Identity()};
   EXPECT_DOUBLE_EQ(*intersect_ray(b, {-5, 0.5, 0.5}, {1, 0, 0}), 4.0);
   EXPECT_DOUBLE_EQ(*intersect_ray(b, {-5, 1, 0}, {1, 0, 0}), 4.0);  // grazes a face, parallel
   EXPECT_FALSE(intersect_ray(b, {-5, 1.001, 0}, {1, 0, 0}));
-  EXPECT_DOUBLE_EQ(*intersect_ray(b, {3, 3, 0}, {-1, -1, 0}), 2.0);   // through the edge
+  EXPECT_DOUBLE_EQ(*intersect_ray(b, {3, 3, 0}, {-1, -1, 0}), 2.0);  // through the edge
 
   const Cylinder c{{0, 0, 0}, {0, 0, 1}, 1, 2};
   EXPECT_DOUBLE_EQ(*intersect_ray(c, {0.5, 0, -1}, {0, 0, 1}), 1.0);  // bottom cap, along axis

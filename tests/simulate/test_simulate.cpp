@@ -29,7 +29,7 @@ class SimulateTest : public testing::VulkanTest {
  protected:
   // Fuses the scenario's views (D435 noise) and runs it with forces off and on.
   std::pair<SimSummary, SimSummary> run_off_on(Scenario (*make)(const control::ScenarioOptions&), int64_t resolution,
-                                              int frames) {
+                                               int frames) {
     control::ScenarioOptions o;
     o.resolution = resolution;
     o.frames = frames;
@@ -54,13 +54,14 @@ class SimulateTest : public testing::VulkanTest {
     const SimSummary s_off = control::run_simulation(off.sim, field, distance).summary;
     const SimSummary s_on = control::run_simulation(on.sim, field, distance).summary;
     for (const SimSummary* s : {&s_off, &s_on}) {
-      std::printf("  %-8s forces %-3s: min clearance %6.1f mm at t = %.2f s, %d penetration(s), deepest %5.1f mm, "
-                  "goal %s (error %.1f mm), peak F_ext %.2f N, M_ext %.2f N*m, |tau| %.2f N*m, rate-limited steps %d, "
-                  "peak haptic %.2f N\n",
-                  on.name.c_str(), s == &s_on ? "on" : "off", 1e3 * s->min_clearance_m, s->min_clearance_t_s,
-                  s->penetrations, 1e3 * s->max_penetration_depth_m, s->goal_reached ? "reached" : "missed",
-                  1e3 * s->final_goal_error_m, s->peak_ext_force_N, s->peak_ext_torque_Nm, s->peak_abs_tau_Nm.maxCoeff(),
-                  s->rate_limit_steps, s->peak_haptic_force_N);
+      std::printf(
+          "  %-8s forces %-3s: min clearance %6.1f mm at t = %.2f s, %d penetration(s), deepest %5.1f mm, "
+          "goal %s (error %.1f mm), peak F_ext %.2f N, M_ext %.2f N*m, |tau| %.2f N*m, rate-limited steps %d, "
+          "peak haptic %.2f N\n",
+          on.name.c_str(), s == &s_on ? "on" : "off", 1e3 * s->min_clearance_m, s->min_clearance_t_s, s->penetrations,
+          1e3 * s->max_penetration_depth_m, s->goal_reached ? "reached" : "missed", 1e3 * s->final_goal_error_m,
+          s->peak_ext_force_N, s->peak_ext_torque_Nm, s->peak_abs_tau_Nm.maxCoeff(), s->rate_limit_steps,
+          s->peak_haptic_force_N);
     }
     return {s_off, s_on};
   }

@@ -43,8 +43,7 @@ inline bool expect_matches_literal(const ForceResult& got, const ForceResult& li
   const double g_tol = through_plane_fit(literal, params) ? kLiteralPlaneFitTolerance : kLiteralGradientTolerance;
   EXPECT_LE((got.gradient_W - literal.gradient_W).norm(), g_tol) << where;
   if (literal.status & force_status::kOk) {
-    EXPECT_GE(got.force_W.normalized().dot(literal.force_W.normalized()), 1.0 - kLiteralForceCosineTolerance)
-        << where;
+    EXPECT_GE(got.force_W.normalized().dot(literal.force_W.normalized()), 1.0 - kLiteralForceCosineTolerance) << where;
     EXPECT_LE(std::abs(got.force_W.norm() - literal.force_W.norm()), kLiteralForceRelTolerance * literal.force_W.norm())
         << where;
   } else {

@@ -24,8 +24,7 @@ void validate(const Intrinsics& K);
 
 /// The one way to make intrinsics: focal lengths and principal point in pixels, image size in
 /// pixels. Does not validate (validate() does; a frame is validated where it is integrated).
-constexpr Intrinsics pinhole(double fx_px, double fy_px, double cx_px, double cy_px, int width_px,
-                             int height_px) {
+constexpr Intrinsics pinhole(double fx_px, double fy_px, double cx_px, double cy_px, int width_px, int height_px) {
   return Intrinsics{fx_px, fy_px, cx_px, cy_px, width_px, height_px};
 }
 
@@ -65,8 +64,7 @@ void validate_pose(const Eigen::Matrix4d& T_W_C);
 
 /// Builds T_W_C from a translation (metres) and a unit quaternion (TUM order qx qy qz qw).
 /// The quaternion is normalised; a zero or non-finite one throws Error{kInvalidPose}.
-Eigen::Matrix4d pose_from_tum(const Eigen::Vector3d& t_W_C_m, double qx, double qy, double qz,
-                              double qw);
+Eigen::Matrix4d pose_from_tum(const Eigen::Vector3d& t_W_C_m, double qx, double qy, double qz, double qw);
 
 /// A depth image in metres, row-major, width × height. Invalid pixels (0, NaN, ±inf, negative,
 /// beyond the range limit) are allowed and are skipped by integration.

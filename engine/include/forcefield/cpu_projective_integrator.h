@@ -17,8 +17,8 @@ namespace forcefield {
 
 /// What a single observation contributes to a voxel, before merging.
 struct Observation {
-  bool valid = false;   // false: the voxel is left unchanged by this frame
-  double sdf_m = 0;     // projective signed distance along the ray, truncated to ≤ μ (≥ −μ)
+  bool valid = false;  // false: the voxel is left unchanged by this frame
+  double sdf_m = 0;    // projective signed distance along the ray, truncated to ≤ μ (≥ −μ)
 };
 
 /// Projective signed distance of the voxel centre p_W (world, metres) seen from a camera with
@@ -27,9 +27,8 @@ struct Observation {
 /// (pixel centres at integer coordinates); outside the image → invalid; depth invalid (0, NaN,
 /// ±inf, ≤ min_depth, > max_depth) → invalid; sdf = (depth − z)·‖p_C‖/z (distance along the
 /// ray through the voxel); sdf < −μ → invalid (more than μ behind the surface); sdf > μ → μ.
-Observation observe_voxel(const Eigen::Vector3d& p_W, const Eigen::Matrix4d& T_C_W,
-                          const DepthImage& depth, const Intrinsics& K,
-                          const IntegrationParams& params, double truncation_m);
+Observation observe_voxel(const Eigen::Vector3d& p_W, const Eigen::Matrix4d& T_C_W, const DepthImage& depth,
+                          const Intrinsics& K, const IntegrationParams& params, double truncation_m);
 
 /// Observation weight of one truncated observation f (metres) under a merge scheme:
 /// average and minimum → 1; exp → eq. 5 with the |f| reading, exp(−n·|f|/μ) (docs/merging.md).

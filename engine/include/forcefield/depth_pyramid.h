@@ -14,8 +14,8 @@
 
 namespace forcefield {
 
-inline constexpr uint32_t kDepthTileBasePx = 8;        // level 0: 8 × 8 pixel tiles
-inline constexpr uint32_t kDepthTileBaseShift = 3;     // log2(kDepthTileBasePx)
+inline constexpr uint32_t kDepthTileBasePx = 8;     // level 0: 8 × 8 pixel tiles
+inline constexpr uint32_t kDepthTileBaseShift = 3;  // log2(kDepthTileBasePx)
 static_assert(kDepthTileBasePx == 1u << kDepthTileBaseShift);
 inline constexpr uint32_t kDepthPyramidMaxLevels = 12;
 

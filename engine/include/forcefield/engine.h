@@ -16,18 +16,18 @@ namespace forcefield {
 
 /// The device limits that size forcefield's resources, read once at device selection.
 struct DeviceLimits {
-  uint64_t max_storage_buffer_range = 0;      // bytes one storage-buffer binding may cover
-  uint64_t max_memory_allocation_size = 0;    // bytes one allocation may have
-  uint64_t max_buffer_size = 0;               // bytes one VkBuffer may have
-  uint64_t device_local_heap_bytes = 0;       // largest device-local heap
-  uint32_t max_push_constants_size = 0;       // bytes
+  uint64_t max_storage_buffer_range = 0;    // bytes one storage-buffer binding may cover
+  uint64_t max_memory_allocation_size = 0;  // bytes one allocation may have
+  uint64_t max_buffer_size = 0;             // bytes one VkBuffer may have
+  uint64_t device_local_heap_bytes = 0;     // largest device-local heap
+  uint32_t max_push_constants_size = 0;     // bytes
   uint32_t max_compute_workgroup_invocations = 0;
   uint32_t max_per_stage_storage_buffers = 0;
   uint32_t subgroup_size = 0;
   uint64_t min_storage_buffer_offset_alignment = 0;
-  uint64_t max_texel_buffer_elements = 0;     // integration reads depth as a texel buffer
-  bool timestamps = false;                    // compute queue supports timestamps
-  double timestamp_period_ns = 0;             // ns per timestamp tick
+  uint64_t max_texel_buffer_elements = 0;  // integration reads depth as a texel buffer
+  bool timestamps = false;                 // compute queue supports timestamps
+  double timestamp_period_ns = 0;          // ns per timestamp tick
 };
 
 /// Kind of Vulkan physical device, in the order device selection prefers them.
@@ -36,17 +36,17 @@ enum class DeviceType { kDiscreteGpu, kIntegratedGpu, kVirtualGpu, kCpu, kOther 
 const char* to_string(DeviceType type) noexcept;
 
 struct DeviceInfo {
-  uint32_t index = 0;          // index in vkEnumeratePhysicalDevices order
+  uint32_t index = 0;  // index in vkEnumeratePhysicalDevices order
   std::string name;
   DeviceType type = DeviceType::kOther;
-  std::string driver_name;     // e.g. "llvmpipe" (VK_KHR_driver_properties / Vulkan 1.2)
-  std::string driver_info;     // e.g. "Mesa 22.3.6 (LLVM 15.0.6)"
-  std::string api_version;     // "1.3.230"
+  std::string driver_name;  // e.g. "llvmpipe" (VK_KHR_driver_properties / Vulkan 1.2)
+  std::string driver_info;  // e.g. "Mesa 22.3.6 (LLVM 15.0.6)"
+  std::string api_version;  // "1.3.230"
   DeviceLimits limits;
   /// shaderInt64: integration then moves a float32 voxel quad (32 bytes) in one access.
   bool shader_int64 = false;
   bool suitable = false;
-  std::string rejection;       // why not suitable (empty when suitable)
+  std::string rejection;  // why not suitable (empty when suitable)
 };
 
 struct EngineOptions {

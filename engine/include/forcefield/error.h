@@ -9,17 +9,17 @@
 namespace forcefield {
 
 enum class ErrorCode {
-  kInvalidArgument,    // a parameter out of its domain (dims, voxel size, μ, merge parameter …)
-  kInvalidIntrinsics,  // pinhole intrinsics that cannot describe a camera
-  kInvalidPose,        // a pose with non-finite entries or a non-orthonormal rotation
-  kImageSizeMismatch,  // a depth image whose size disagrees with the intrinsics
-  kUnknownMergeScheme, // a merge scheme name that is not average|minimum|exp
-  kDeviceLimit,        // a resource larger than the device allows (checked before allocating)
-  kNoSuitableDevice,   // no Vulkan device passes the requirements
-  kVulkan,             // a Vulkan call failed (vk_result holds the VkResult)
-  kTimeout,            // a fence wait ran past its timeout
-  kDataset,            // a dataset file is missing or malformed (message names file and line)
-  kIo,                 // a file could not be read or written
+  kInvalidArgument,     // a parameter out of its domain (dims, voxel size, μ, merge parameter …)
+  kInvalidIntrinsics,   // pinhole intrinsics that cannot describe a camera
+  kInvalidPose,         // a pose with non-finite entries or a non-orthonormal rotation
+  kImageSizeMismatch,   // a depth image whose size disagrees with the intrinsics
+  kUnknownMergeScheme,  // a merge scheme name that is not average|minimum|exp
+  kDeviceLimit,         // a resource larger than the device allows (checked before allocating)
+  kNoSuitableDevice,    // no Vulkan device passes the requirements
+  kVulkan,              // a Vulkan call failed (vk_result holds the VkResult)
+  kTimeout,             // a fence wait ran past its timeout
+  kDataset,             // a dataset file is missing or malformed (message names file and line)
+  kIo,                  // a file could not be read or written
 };
 
 const char* to_string(ErrorCode code) noexcept;

@@ -30,8 +30,7 @@ namespace forcefield {
 /// Largest neighbourhood size n (odd): 15³ = 3375 cells fit one workgroup's shared memory on the GPU
 /// (13.5 KiB of values), and n = 15 is the largest size the benchmarks use.
 inline constexpr int kMaxNeighbourhoodSize = 15;
-inline constexpr int kMaxNeighbourhoodCells =
-    kMaxNeighbourhoodSize * kMaxNeighbourhoodSize * kMaxNeighbourhoodSize;
+inline constexpr int kMaxNeighbourhoodCells = kMaxNeighbourhoodSize * kMaxNeighbourhoodSize * kMaxNeighbourhoodSize;
 /// Most control points one call accepts (the size of the GPU's fixed result buffer).
 inline constexpr std::size_t kMaxControlPoints = 1024;
 /// ‖∇C‖ below this (m/m, dimensionless) is a flat neighbourhood: no direction, zero force.
@@ -74,11 +73,11 @@ enum class FillRule : uint32_t {
 
 /// Parameters of the force computation; validate() names the offending field.
 struct ForceParams {
-  int32_t n = 3;                     // neighbourhood and kernel size (odd, 3 … kMaxNeighbourhoodSize)
-  int32_t step = 2;                  // s: read every s-th voxel (≥ 1); the paper uses 2
-  double sigma_samples = 0.5;        // σ of eq. 9–10 in samples (> 0); default_sigma_samples(3)
+  int32_t n = 3;                       // neighbourhood and kernel size (odd, 3 … kMaxNeighbourhoodSize)
+  int32_t step = 2;                    // s: read every s-th voxel (≥ 1); the paper uses 2
+  double sigma_samples = 0.5;          // σ of eq. 9–10 in samples (> 0); default_sigma_samples(3)
   double min_observed_fraction = 0.5;  // v: observed cells / n³ needed to compute (0, 1]
-  double f_max = 100.0;              // F_max of Ψ in 1/m (> 0): 1/d saturates near d = 1 cm
+  double f_max = 100.0;                // F_max of Ψ in 1/m (> 0): 1/d saturates near d = 1 cm
   ForceClamp clamp = ForceClamp::kTanh;
   DistanceSampling distance = DistanceSampling::kTrilinear;
   FillRule fill = FillRule::kPlaneFit;
@@ -97,21 +96,21 @@ uint32_t min_observed_cells(const ForceParams& params);
 
 /// Status bits of ForceResult::status.
 namespace force_status {
-inline constexpr uint32_t kOk = 1u << 0;                  // a force was produced (counts in eq. 16)
-inline constexpr uint32_t kOutsideVolume = 1u << 1;       // p is outside the volume: zero force
+inline constexpr uint32_t kOk = 1u << 0;                      // a force was produced (counts in eq. 16)
+inline constexpr uint32_t kOutsideVolume = 1u << 1;           // p is outside the volume: zero force
 inline constexpr uint32_t kInsufficientlyObserved = 1u << 2;  // observed < ceil(v·n³): zero force
-inline constexpr uint32_t kInsideObject = 1u << 3;        // d ≤ 0: force F_max along ĝ (with kOk)
-inline constexpr uint32_t kZeroGradient = 1u << 4;        // ‖∇C‖ < kMinGradientNorm (or a
-                                                          // degenerate plane fit): zero force
-inline constexpr uint32_t kDistanceFallback = 1u << 5;    // trilinear asked, nearest used
+inline constexpr uint32_t kInsideObject = 1u << 3;            // d ≤ 0: force F_max along ĝ (with kOk)
+inline constexpr uint32_t kZeroGradient = 1u << 4;            // ‖∇C‖ < kMinGradientNorm (or a
+                                                              // degenerate plane fit): zero force
+inline constexpr uint32_t kDistanceFallback = 1u << 5;        // trilinear asked, nearest used
 /// The set bits as names joined by '|', e.g. "ok|inside_object" ("none" for 0).
 std::string names(uint32_t status);
 }  // namespace force_status
 
 /// Parsers for the enum options (command line, config files); throw Error{kInvalidArgument}.
-ForceClamp parse_force_clamp(std::string_view name);        // "hard" | "tanh"
+ForceClamp parse_force_clamp(std::string_view name);              // "hard" | "tanh"
 DistanceSampling parse_distance_sampling(std::string_view name);  // "trilinear" | "nearest"
-FillRule parse_fill_rule(std::string_view name);            // "nearest" | "arrival" | "plane"
+FillRule parse_fill_rule(std::string_view name);                  // "nearest" | "arrival" | "plane"
 
 /// Result for one control point.
 struct ForceResult {
@@ -156,8 +155,8 @@ void wavefront_fill(int n, double spacing_m, FillRule rule, std::span<double> va
 
 /// Force at one control point p_cp_W (world, metres) by the optimised evaluator. See
 /// compute_forces_cpu.
-ForceResult compute_force_cpu(const VolumeConfig& config, const VolumeData& data,
-                              const Eigen::Vector3d& p_cp_W, const ForceParams& params);
+ForceResult compute_force_cpu(const VolumeConfig& config, const VolumeData& data, const Eigen::Vector3d& p_cp_W,
+                              const ForceParams& params);
 
 /// The optimised evaluator: forces at up to kMaxControlPoints control points, reading a VolumeData
 /// (the same code as compute_forces_from_slabs, bit for bit; agrees with CpuForceQuery, the literal
@@ -166,8 +165,7 @@ ForceResult compute_force_cpu(const VolumeConfig& config, const VolumeData& data
 /// for bad params, config or data, a non-finite control point (naming its index) or too many
 /// points; a point outside the volume is a status, not an error.
 std::vector<ForceResult> compute_forces_cpu(const VolumeConfig& config, const VolumeData& data,
-                                            std::span<const Eigen::Vector3d> p_cp_W,
-                                            const ForceParams& params);
+                                            std::span<const Eigen::Vector3d> p_cp_W, const ForceParams& params);
 
 /// Reusable state of the force computation: the 1-D kernels of the last (n, σ) and the scratch
 /// of one neighbourhood. Holding one across calls makes the computation allocation-free in steady
@@ -196,10 +194,9 @@ class ForceWorkspace {
 /// host can read. It gives exactly what compute_forces_cpu gives on the decoded voxels
 /// (read_all()): both run the same double-precision evaluator. Writes out[i] for every point
 /// (out.size() must equal p_cp_W.size()); validates like compute_forces_cpu.
-void compute_forces_from_slabs(const VolumeConfig& config, std::span<const void* const> slabs,
-                               int64_t planes_per_slab, std::span<const Eigen::Vector3d> p_cp_W,
-                               const ForceParams& params, std::span<ForceResult> out,
-                               ForceWorkspace& workspace);
+void compute_forces_from_slabs(const VolumeConfig& config, std::span<const void* const> slabs, int64_t planes_per_slab,
+                               std::span<const Eigen::Vector3d> p_cp_W, const ForceParams& params,
+                               std::span<ForceResult> out, ForceWorkspace& workspace);
 /// Convenience overload with its own workspace and result vector (allocates).
 std::vector<ForceResult> compute_forces_from_slabs(const VolumeConfig& config, std::span<const void* const> slabs,
                                                    int64_t planes_per_slab, std::span<const Eigen::Vector3d> p_cp_W,

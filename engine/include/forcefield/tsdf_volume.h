@@ -23,10 +23,10 @@ namespace forcefield {
 /// How a volume is laid out in device memory; derived from the config and the device limits.
 struct VolumeLayout {
   uint64_t bytes_per_voxel = 0;
-  uint64_t plane_bytes = 0;       // one x-plane: ny·nz voxels
-  int64_t planes_per_slab = 0;    // x-planes per slab (the last slab may hold fewer)
+  uint64_t plane_bytes = 0;     // one x-plane: ny·nz voxels
+  int64_t planes_per_slab = 0;  // x-planes per slab (the last slab may hold fewer)
   int64_t slab_count = 0;
-  uint64_t slab_bytes = 0;        // bytes of a full slab
+  uint64_t slab_bytes = 0;  // bytes of a full slab
   uint64_t total_bytes = 0;
 };
 

@@ -20,7 +20,6 @@ void validate_frame(const DepthImage& depth, const Intrinsics& K, const Eigen::M
 
 /// Validates a box [origin, origin + dims) of voxel indices against the volume dims
 /// (Error{kInvalidArgument}).
-void validate_box(const VolumeConfig& config, const std::array<int64_t, 3>& origin,
-                  const std::array<int64_t, 3>& dims);
+void validate_box(const VolumeConfig& config, const std::array<int64_t, 3>& origin, const std::array<int64_t, 3>& dims);
 
 }  // namespace forcefield

@@ -34,27 +34,23 @@ MergeScheme parse_merge_scheme(std::string_view name);
 const char* to_string(MergeScheme scheme) noexcept;
 
 struct VolumeConfig {
-  std::array<int64_t, 3> dims{0, 0, 0};           // voxels along x, y, z (world axes)
-  double voxel_size_m = 0;                         // edge of a cubic voxel
+  std::array<int64_t, 3> dims{0, 0, 0};                    // voxels along x, y, z (world axes)
+  double voxel_size_m = 0;                                 // edge of a cubic voxel
   Eigen::Vector3d min_corner_m = Eigen::Vector3d::Zero();  // world-frame corner of voxel [0,0,0]
-  double truncation_distance_m = 0;                // μ
+  double truncation_distance_m = 0;                        // μ
   MergeScheme merge = MergeScheme::kAverage;
-  double exp_n = 3.0;                              // n of eq. 5 (used by kExp), paper's best
-  double max_weight = 0.0;                         // cap on the accumulated weight; 0 = no cap
-  VoxelStorage storage = VoxelStorage::kFloat32;   // device storage of each voxel
+  double exp_n = 3.0;                             // n of eq. 5 (used by kExp), paper's best
+  double max_weight = 0.0;                        // cap on the accumulated weight; 0 = no cap
+  VoxelStorage storage = VoxelStorage::kFloat32;  // device storage of each voxel
 
   int64_t voxel_count() const { return dims[0] * dims[1] * dims[2]; }
   Eigen::Vector3d voxel_center_m(int64_t i, int64_t j, int64_t k) const {
-    return min_corner_m + voxel_size_m * Eigen::Vector3d(double(i) + 0.5, double(j) + 0.5,
-                                                         double(k) + 0.5);
+    return min_corner_m + voxel_size_m * Eigen::Vector3d(double(i) + 0.5, double(j) + 0.5, double(k) + 0.5);
   }
-  int64_t linear_index(int64_t i, int64_t j, int64_t k) const {
-    return (i * dims[1] + j) * dims[2] + k;
-  }
+  int64_t linear_index(int64_t i, int64_t j, int64_t k) const { return (i * dims[1] + j) * dims[2] + k; }
 
   /// The paper's setting: 512³ voxels over a 1.2 m cube, μ = 0.15 m, min corner given.
-  static VolumeConfig cube(int64_t resolution, double size_m, double truncation_m,
-                           const Eigen::Vector3d& min_corner_m);
+  static VolumeConfig cube(int64_t resolution, double size_m, double truncation_m, const Eigen::Vector3d& min_corner_m);
 };
 
 /// Throws Error{kInvalidArgument} for dims ≤ 0, voxel size ≤ 0 or non-finite, a non-finite

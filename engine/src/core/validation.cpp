@@ -12,8 +12,8 @@ void validate_frame(const DepthImage& depth, const Intrinsics& K, const Eigen::M
   if (depth.width != K.width || depth.height != K.height ||
       depth.depth_m.size() != static_cast<size_t>(depth.width) * static_cast<size_t>(depth.height)) {
     throw Error(ErrorCode::kImageSizeMismatch,
-                "depth image is " + std::to_string(depth.width) + "x" + std::to_string(depth.height) +
-                    " (" + std::to_string(depth.depth_m.size()) + " pixels) but the intrinsics say " +
+                "depth image is " + std::to_string(depth.width) + "x" + std::to_string(depth.height) + " (" +
+                    std::to_string(depth.depth_m.size()) + " pixels) but the intrinsics say " +
                     std::to_string(K.width) + "x" + std::to_string(K.height));
   }
   validate_pose(T_W_C);

@@ -53,8 +53,8 @@ void validate(const VolumeConfig& c) {
   auto fail = [](const std::string& what) { throw Error(ErrorCode::kInvalidArgument, what); };
   for (int a = 0; a < 3; ++a) {
     if (c.dims[a] <= 0) {
-      fail("volume dims must be positive, got " + std::to_string(c.dims[0]) + "," +
-           std::to_string(c.dims[1]) + "," + std::to_string(c.dims[2]));
+      fail("volume dims must be positive, got " + std::to_string(c.dims[0]) + "," + std::to_string(c.dims[1]) + "," +
+           std::to_string(c.dims[2]));
     }
   }
   if (!std::isfinite(c.voxel_size_m) || c.voxel_size_m <= 0) {
@@ -66,14 +66,13 @@ void validate(const VolumeConfig& c) {
   }
   if (c.truncation_distance_m < c.voxel_size_m) {
     std::ostringstream os;
-    os << "truncation distance " << c.truncation_distance_m << " m is smaller than one voxel ("
-       << c.voxel_size_m << " m)";
+    os << "truncation distance " << c.truncation_distance_m << " m is smaller than one voxel (" << c.voxel_size_m
+       << " m)";
     fail(os.str());
   }
   switch (c.merge) {
     case MergeScheme::kAverage:
-    case MergeScheme::kMinimum:
-      break;
+    case MergeScheme::kMinimum: break;
     case MergeScheme::kExp:
       if (!std::isfinite(c.exp_n) || c.exp_n <= 0) {
         fail("exp merge parameter n must be finite and > 0, got " + std::to_string(c.exp_n));
@@ -94,8 +93,7 @@ void validate(const VolumeConfig& c) {
 void validate(const IntegrationParams& p) {
   if (!std::isfinite(p.min_depth_m) || p.min_depth_m < 0 || std::isnan(p.max_depth_m) ||
       p.max_depth_m <= p.min_depth_m) {
-    throw Error(ErrorCode::kInvalidArgument,
-                "integration depth range must satisfy 0 <= min_depth_m < max_depth_m");
+    throw Error(ErrorCode::kInvalidArgument, "integration depth range must satisfy 0 <= min_depth_m < max_depth_m");
   }
 }
 

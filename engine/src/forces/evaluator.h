@@ -66,7 +66,7 @@ class Evaluator {
     }
     const double spacing_m = double(params_.step) * beta;
     const size_t centre_cell = size_t(kCells / 2);  // offsets (0, 0, 0)
-    double centre_value = ws_.value[centre_cell];  // after completion, below
+    double centre_value = ws_.value[centre_cell];   // after completion, below
     Eigen::Vector3d g = Eigen::Vector3d::Zero();
     if (observed_count == uint32_t(kCells)) {
       // eq. 7–8: ∇C at the centre cell, per sample → per metre.
@@ -127,7 +127,6 @@ class Evaluator {
     return r;
   }
 
-
  private:
   // Trilinear d over the 8 voxel centres around p (u in voxel coordinates). Corners with weight 0
   // are skipped; false when a weighted corner is outside the volume or not usable.
@@ -163,7 +162,6 @@ class Evaluator {
     d_m = sum;
     return true;
   }
-
 
   // §III-A.3: N³ cells at offsets (a − h, b − h, c − h)·s around the centre voxel, C order with
   // c fastest. Cells outside the volume are unobserved. Every cell is written (value 0 and mask 0
@@ -217,8 +215,8 @@ class Evaluator {
           std::fill_n(row_observed, N, 0u);
           ws_.row_k[row] = ws_.row_dk[row] = 0.0;
         } else if (full_rows) {
-          count = gather_row(src, plane, row_start[b], s, limit, row_value, row_observed, ws_.row_k[row],
-                             ws_.row_dk[row]);
+          count =
+              gather_row(src, plane, row_start[b], s, limit, row_value, row_observed, ws_.row_k[row], ws_.row_dk[row]);
         } else {
           for (int c = 0; c < lo[2]; ++c) row_value[c] = 0.0f, row_observed[c] = 0;
           for (int c = hi[2] + 1; c < N; ++c) row_value[c] = 0.0f, row_observed[c] = 0;
@@ -280,7 +278,6 @@ class Evaluator {
     sum_dk = lane_sum(acc_dk);
     return uint32_t(count[0] + count[1] + count[2] + count[3]);
   }
-
 
   const VolumeConfig& config_;
   const ForceParams& params_;

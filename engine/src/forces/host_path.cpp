@@ -22,14 +22,13 @@ using forces_detail::SlabSource;
 using forces_detail::str;
 using forces_detail::VolumeDataSource;
 
-ForceResult compute_force_cpu(const VolumeConfig& config, const VolumeData& data,
-                              const Eigen::Vector3d& p_cp_W, const ForceParams& params) {
+ForceResult compute_force_cpu(const VolumeConfig& config, const VolumeData& data, const Eigen::Vector3d& p_cp_W,
+                              const ForceParams& params) {
   return compute_forces_cpu(config, data, std::span<const Eigen::Vector3d>(&p_cp_W, 1), params)[0];
 }
 
 std::vector<ForceResult> compute_forces_cpu(const VolumeConfig& config, const VolumeData& data,
-                                            std::span<const Eigen::Vector3d> p_cp_W,
-                                            const ForceParams& params) {
+                                            std::span<const Eigen::Vector3d> p_cp_W, const ForceParams& params) {
   validate(params);
   forces_detail::validate_volume(config, data);
   forces_detail::check_points(p_cp_W);
@@ -40,10 +39,9 @@ std::vector<ForceResult> compute_forces_cpu(const VolumeConfig& config, const Vo
   return results;
 }
 
-void compute_forces_from_slabs(const VolumeConfig& config, std::span<const void* const> slabs,
-                               int64_t planes_per_slab, std::span<const Eigen::Vector3d> p_cp_W,
-                               const ForceParams& params, std::span<ForceResult> out,
-                               ForceWorkspace& workspace) {
+void compute_forces_from_slabs(const VolumeConfig& config, std::span<const void* const> slabs, int64_t planes_per_slab,
+                               std::span<const Eigen::Vector3d> p_cp_W, const ForceParams& params,
+                               std::span<ForceResult> out, ForceWorkspace& workspace) {
   validate(params);
   validate(config);
   if (planes_per_slab <= 0 || static_cast<int64_t>(slabs.size()) * planes_per_slab < config.dims[0]) {

@@ -12,8 +12,7 @@ namespace {
 void check_kernel_args(int n, double sigma_samples) {
   if (n < 3 || n % 2 == 0 || n > kMaxNeighbourhoodSize) {
     throw Error(ErrorCode::kInvalidArgument, "kernel size n must be odd and in [3, " +
-                                                 std::to_string(kMaxNeighbourhoodSize) +
-                                                 "], got " + std::to_string(n));
+                                                 std::to_string(kMaxNeighbourhoodSize) + "], got " + std::to_string(n));
   }
   if (!std::isfinite(sigma_samples) || sigma_samples <= 0) {
     throw Error(ErrorCode::kInvalidArgument,

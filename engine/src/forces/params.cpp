@@ -40,17 +40,14 @@ using forces_detail::str;
 
 void validate(const ForceParams& p) {
   if (p.n < 3 || p.n % 2 == 0 || p.n > kMaxNeighbourhoodSize) {
-    invalid("ForceParams.n must be odd and in [3, " + str(kMaxNeighbourhoodSize) + "], got " +
-            str(p.n));
+    invalid("ForceParams.n must be odd and in [3, " + str(kMaxNeighbourhoodSize) + "], got " + str(p.n));
   }
   if (p.step < 1) invalid("ForceParams.step must be >= 1, got " + str(p.step));
   if (!std::isfinite(p.sigma_samples) || p.sigma_samples <= 0) {
     invalid("ForceParams.sigma_samples must be finite and > 0, got " + str(p.sigma_samples));
   }
-  if (!std::isfinite(p.min_observed_fraction) || p.min_observed_fraction <= 0 ||
-      p.min_observed_fraction > 1) {
-    invalid("ForceParams.min_observed_fraction must be in (0, 1], got " +
-            str(p.min_observed_fraction));
+  if (!std::isfinite(p.min_observed_fraction) || p.min_observed_fraction <= 0 || p.min_observed_fraction > 1) {
+    invalid("ForceParams.min_observed_fraction must be in (0, 1], got " + str(p.min_observed_fraction));
   }
   if (!std::isfinite(p.f_max) || p.f_max <= 0) {
     invalid("ForceParams.f_max must be finite and > 0, got " + str(p.f_max));
@@ -61,8 +58,7 @@ void validate(const ForceParams& p) {
   if (p.distance != DistanceSampling::kTrilinear && p.distance != DistanceSampling::kNearest) {
     invalid("ForceParams.distance: unknown value " + str(static_cast<uint32_t>(p.distance)));
   }
-  if (p.fill != FillRule::kNearestSource && p.fill != FillRule::kMinArrival &&
-      p.fill != FillRule::kPlaneFit) {
+  if (p.fill != FillRule::kNearestSource && p.fill != FillRule::kMinArrival && p.fill != FillRule::kPlaneFit) {
     invalid("ForceParams.fill: unknown value " + str(static_cast<uint32_t>(p.fill)));
   }
 }
@@ -79,8 +75,7 @@ double clamp_force(double d_m, ForceClamp shape, double f_max) {
   // Both shapes return F_max for d ≤ 0 (at or inside a surface) and never divide by a d that
   // could overflow 1/d.
   switch (shape) {
-    case ForceClamp::kHard:
-      return d_m <= 1.0 / f_max ? f_max : 1.0 / d_m;
+    case ForceClamp::kHard: return d_m <= 1.0 / f_max ? f_max : 1.0 / d_m;
     case ForceClamp::kTanh:
       if (d_m <= 0.0) return f_max;
       // tanh(x) = 1 in double for x ≥ 20; the cap keeps x finite for tiny d.

@@ -35,7 +35,7 @@ bool plane_fit(const ForceWorkspace::Impl& ws, Eigen::Vector3d& g_per_sample, do
       const uint32_t count = ws.row_count[row];
       if (count == 0) continue;
       const double x2 = double(b - kH);
-      const double v0 = ws.row_k[row];    // Σ_c k_c·C
+      const double v0 = ws.row_k[row];      // Σ_c k_c·C
       const double v1 = row_sum<N>(v, k1);  // Σ_c k_c·c·C
       double m0 = ws.full_m0, m1 = ws.full_m1, m2 = ws.full_m2;
       if (count != uint32_t(N)) mask_moments<N>(m, k, k1, k2, m0, m1, m2);

@@ -64,8 +64,8 @@ inline double row_sum(const T* v, const double* w) {
 
 // The moments Σ_c k_c·m_c·{1, c, c²} of a row's observed mask m (0/1; past N the kernels are 0).
 template <int N>
-inline void mask_moments(const uint32_t* m, const double* k, const double* k1, const double* k2, double& m0,
-                         double& m1, double& m2) {
+inline void mask_moments(const uint32_t* m, const double* k, const double* k1, const double* k2, double& m0, double& m1,
+                         double& m2) {
   v4d a0 = {0.0, 0.0, 0.0, 0.0}, a1 = a0, a2 = a0;
   for (int c = 0; c < N; c += 4) {
     v4u mu;

@@ -23,8 +23,8 @@ namespace forcefield::forces_detail {
 
 // The generic four-cell load: one read() per cell.
 template <int N, typename Source>
-inline void load4_by_read(const Source& src, const typename Source::Plane& plane, int64_t v, int64_t s, int c0,
-                          v4f& t, v4f& w) {
+inline void load4_by_read(const Source& src, const typename Source::Plane& plane, int64_t v, int64_t s, int c0, v4f& t,
+                          v4f& w) {
   for (int l = 0; l < 4; ++l) {
     float tsdf_m, weight;
     src.read(plane, v + std::min(c0 + l, N - 1) * s, tsdf_m, weight);
@@ -117,7 +117,9 @@ struct SlabSource {
     const auto* base = static_cast<const std::byte*>(slabs[static_cast<size_t>(slab)]);
     return {base + (i - slab * planes_per_slab) * plane_voxels * Voxels::kBytes};
   }
-  void read(const Plane& p, int64_t v, float& tsdf, float& w) const { voxels.load(p.base + v * Voxels::kBytes, tsdf, w); }
+  void read(const Plane& p, int64_t v, float& tsdf, float& w) const {
+    voxels.load(p.base + v * Voxels::kBytes, tsdf, w);
+  }
   template <int N>
   void load4(const Plane& p, int64_t v, int64_t s, int c0, v4f& t, v4f& w) const {
     voxels.template load4<N>(p.base, v, s, c0, t, w);

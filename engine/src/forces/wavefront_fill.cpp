@@ -36,7 +36,7 @@ struct OffsetShells {
   struct Offset {
     int8_t a, b, c;
   };
-  std::vector<Offset> offsets;     // ordered by d²
+  std::vector<Offset> offsets;        // ordered by d²
   std::vector<uint32_t> shell_begin;  // shell i: offsets [shell_begin[i], shell_begin[i + 1])
   std::vector<int32_t> shell_d2;
 };
@@ -66,7 +66,6 @@ const OffsetShells& offset_shells(int n) {
   });
   return tables[size_t(n)];
 }
-
 
 }  // namespace
 

@@ -19,9 +19,8 @@ Wrench combine_wrench(std::span<const ForceResult> results, std::span<const Eige
     throw Error(ErrorCode::kInvalidArgument, os.str());
   }
   if (results.size() != p_cp_W.size()) {
-    throw Error(ErrorCode::kInvalidArgument,
-                "combine_wrench: " + std::to_string(results.size()) + " results but " +
-                    std::to_string(p_cp_W.size()) + " control points");
+    throw Error(ErrorCode::kInvalidArgument, "combine_wrench: " + std::to_string(results.size()) + " results but " +
+                                                 std::to_string(p_cp_W.size()) + " control points");
   }
   validate_pose(T_W_R);
   const Eigen::Matrix3d R_R_W = T_W_R.topLeftCorner<3, 3>().transpose();
@@ -32,8 +31,7 @@ Wrench combine_wrench(std::span<const ForceResult> results, std::span<const Eige
   for (size_t i = 0; i < results.size(); ++i) {
     if (!(results[i].status & force_status::kOk)) continue;  // only points that made a force
     if (!p_cp_W[i].allFinite() || !results[i].force_W.allFinite()) {
-      throw Error(ErrorCode::kInvalidArgument,
-                  "combine_wrench: control point " + std::to_string(i) + " is not finite");
+      throw Error(ErrorCode::kInvalidArgument, "combine_wrench: control point " + std::to_string(i) + " is not finite");
     }
     const Eigen::Vector3d p_R = R_R_W * (p_cp_W[i] - t_W_R);
     // eq. 17: "abs(F̂) F" = the direction cosines of F along R's axes times |F| = R_R_W · ^W F.

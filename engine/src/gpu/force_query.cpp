@@ -11,11 +11,11 @@
 #include "forcefield/error.h"
 #include "gpu/force_contract.h"
 #include "gpu/tsdf_volume_impl.h"
-#include "vk/gpu_timer.h"
-#include "vk/pipeline.h"
 #include "shaders/force.spv.h"
 #include "shaders/force_compact.spv.h"
 #include "shared_types.h"
+#include "vk/gpu_timer.h"
+#include "vk/pipeline.h"
 
 namespace forcefield {
 namespace {
@@ -39,7 +39,8 @@ std::vector<vk::DescriptorPoolSize> force_pool_sizes() {
 }
 
 // ForceParams and the volume's geometry → the push constants of force.comp (floats for the GPU).
-gpu::ForcePush pack_push(const VolumeConfig& config, int64_t planes_per_slab, size_t points, const ForceParams& params) {
+gpu::ForcePush pack_push(const VolumeConfig& config, int64_t planes_per_slab, size_t points,
+                         const ForceParams& params) {
   gpu::ForcePush push{};
   push.min_corner_voxel = {float(config.min_corner_m.x()), float(config.min_corner_m.y()),
                            float(config.min_corner_m.z()), float(config.voxel_size_m)};
@@ -112,14 +113,14 @@ struct ForceQuery::Impl {
         slabs.emplace_back(*buffer, 0, VK_WHOLE_SIZE);
       }
       using gpu::force_binding_type;
-      const std::array writes{
-          vk::WriteDescriptorSet(*set, gpu::kForceBindingPoints, 0, force_binding_type(gpu::kForceBindingPoints), {}, p),
-          vk::WriteDescriptorSet(*set, gpu::kForceBindingResults, 0, force_binding_type(gpu::kForceBindingResults), {},
-                                 r),
-          vk::WriteDescriptorSet(*set, gpu::kForceBindingKernels, 0, force_binding_type(gpu::kForceBindingKernels), {},
-                                 k),
-          vk::WriteDescriptorSet(*set, gpu::kForceBindingSlabs, 0, force_binding_type(gpu::kForceBindingSlabs), {},
-                                 slabs)};
+      const std::array writes{vk::WriteDescriptorSet(*set, gpu::kForceBindingPoints, 0,
+                                                     force_binding_type(gpu::kForceBindingPoints), {}, p),
+                              vk::WriteDescriptorSet(*set, gpu::kForceBindingResults, 0,
+                                                     force_binding_type(gpu::kForceBindingResults), {}, r),
+                              vk::WriteDescriptorSet(*set, gpu::kForceBindingKernels, 0,
+                                                     force_binding_type(gpu::kForceBindingKernels), {}, k),
+                              vk::WriteDescriptorSet(*set, gpu::kForceBindingSlabs, 0,
+                                                     force_binding_type(gpu::kForceBindingSlabs), {}, slabs)};
       e.device.updateDescriptorSets(writes, {});
     });
   }
@@ -152,7 +153,8 @@ const char* to_string(ForceBackend backend) noexcept {
 ForceQuery::ForceQuery(Engine& engine, const TsdfVolume& volume, const ForceQueryOptions& options)
     : engine_(engine), volume_(volume) {
   const auto& slabs = const_cast<TsdfVolume&>(volume).impl().slabs;
-  const bool host_readable = std::all_of(slabs.begin(), slabs.end(), [](const auto& b) { return b.mapped() != nullptr; });
+  const bool host_readable =
+      std::all_of(slabs.begin(), slabs.end(), [](const auto& b) { return b.mapped() != nullptr; });
   backend_ = options.backend;
   if (backend_ == ForceBackend::kAuto) {
     backend_ = host_readable && engine.device().type == DeviceType::kCpu ? ForceBackend::kHost : ForceBackend::kDevice;
@@ -181,9 +183,9 @@ void ForceQuery::compute(std::span<const Eigen::Vector3d> p_cp_W, const ForcePar
                          std::span<ForceResult> out) {
   validate(params);
   if (p_cp_W.size() > kMaxControlPoints) {
-    throw Error(ErrorCode::kInvalidArgument, std::to_string(p_cp_W.size()) +
-                                                 " control points exceed kMaxControlPoints = " +
-                                                 std::to_string(kMaxControlPoints));
+    throw Error(ErrorCode::kInvalidArgument,
+                std::to_string(p_cp_W.size()) +
+                    " control points exceed kMaxControlPoints = " + std::to_string(kMaxControlPoints));
   }
   for (size_t i = 0; i < p_cp_W.size(); ++i) {
     if (!p_cp_W[i].allFinite()) {
@@ -191,8 +193,8 @@ void ForceQuery::compute(std::span<const Eigen::Vector3d> p_cp_W, const ForcePar
     }
   }
   if (out.size() != p_cp_W.size()) {
-    throw Error(ErrorCode::kInvalidArgument, "ForceQuery::compute: " + std::to_string(out.size()) +
-                                                 " results for " + std::to_string(p_cp_W.size()) + " points");
+    throw Error(ErrorCode::kInvalidArgument, "ForceQuery::compute: " + std::to_string(out.size()) + " results for " +
+                                                 std::to_string(p_cp_W.size()) + " points");
   }
   if (p_cp_W.empty()) return;
   if (backend_ == ForceBackend::kHost) {

@@ -31,8 +31,8 @@ using vk_detail::MemoryUse;
 
 // The merge scheme reaches integrate.comp as a specialisation constant holding the enum's value.
 static_assert(static_cast<uint32_t>(MergeScheme::kAverage) == gpu::kMergeAverage &&
-              static_cast<uint32_t>(MergeScheme::kMinimum) == gpu::kMergeMinimum &&
-              static_cast<uint32_t>(MergeScheme::kExp) == gpu::kMergeExp,
+                  static_cast<uint32_t>(MergeScheme::kMinimum) == gpu::kMergeMinimum &&
+                  static_cast<uint32_t>(MergeScheme::kExp) == gpu::kMergeExp,
               "MergeScheme (volume_config.h) and shared_types.h's kMerge* must agree");
 
 // integrate.comp's descriptor set: the layout, the pool sizes and each write's type come from here.
@@ -49,7 +49,8 @@ uint64_t list_count(const VolumeLayout& layout) {
 
 std::span<const uint32_t> integrate_spirv(const VolumeConfig& config, const DeviceInfo& device) {
   if (config.storage == VoxelStorage::kCompact16) return integrate_compact_spv;
-  return device.shader_int64 ? std::span<const uint32_t>(integrate_int64_spv) : std::span<const uint32_t>(integrate_spv);
+  return device.shader_int64 ? std::span<const uint32_t>(integrate_int64_spv)
+                             : std::span<const uint32_t>(integrate_spv);
 }
 
 /// integrate.comp's specialisation constants (shared_types.h), indexed by constant_id.
@@ -65,7 +66,8 @@ std::array<uint32_t, 3> integrate_specialization(const VolumeConfig& config, uin
 /// slab of planes_per_slab x-planes can overlap, rounded up to kBlockListAlignEntries.
 uint64_t block_list_capacity(const VolumeConfig& config, int64_t planes_per_slab) {
   uint64_t per_plane = 1;
-  for (int a = 1; a < 3; ++a) per_plane *= (static_cast<uint64_t>(config.dims[a]) + gpu::kBlockEdge - 1) / gpu::kBlockEdge;
+  for (int a = 1; a < 3; ++a)
+    per_plane *= (static_cast<uint64_t>(config.dims[a]) + gpu::kBlockEdge - 1) / gpu::kBlockEdge;
   const uint64_t block_planes = static_cast<uint64_t>(planes_per_slab - 1) / gpu::kBlockEdge + 2;
   const uint64_t entries = per_plane * block_planes;
   return (entries + gpu::kBlockListAlignEntries - 1) / gpu::kBlockListAlignEntries * gpu::kBlockListAlignEntries;
@@ -79,9 +81,9 @@ struct ProjectiveIntegrator::Impl {
   vk::raii::BufferView depth_view{nullptr};  // R32_SFLOAT texels over `depth` (uniform texel buffer)
   std::optional<Buffer> tiles;               // host-visible min/max depth pyramid, read by cull.comp
   uint32_t pyramid_levels = 0;
-  uint64_t list_capacity;                    // entries per work list
-  Buffer block_lists;    // per slab a general and a free list (shared_types.h), by cull.comp
-  Buffer dispatch_args;  // per list: (blocks listed, 1, 1), integrate's indirect dispatch
+  uint64_t list_capacity;  // entries per work list
+  Buffer block_lists;      // per slab a general and a free list (shared_types.h), by cull.comp
+  Buffer dispatch_args;    // per list: (blocks listed, 1, 1), integrate's indirect dispatch
   BlockCuller culler;
   vk_detail::ComputePipeline pipeline;       // integrate.comp (or its compact16 variant), general lists
   vk_detail::ComputePipeline free_pipeline;  // the same, specialised for the free lists
@@ -111,7 +113,8 @@ struct ProjectiveIntegrator::Impl {
       const auto set_count = static_cast<uint32_t>(list_count(layout));
       const auto sizes = vk_detail::descriptor_pool_sizes(kIntegrateBindings, set_count);
       descriptor_pool = vk::raii::DescriptorPool(
-          e.device, vk::DescriptorPoolCreateInfo(vk::DescriptorPoolCreateFlagBits::eFreeDescriptorSet, set_count, sizes));
+          e.device,
+          vk::DescriptorPoolCreateInfo(vk::DescriptorPoolCreateFlagBits::eFreeDescriptorSet, set_count, sizes));
       std::vector<vk::DescriptorSetLayout> layouts(set_count, *pipeline.set_layout());
       sets = vk::raii::DescriptorSets(e.device, vk::DescriptorSetAllocateInfo(*descriptor_pool, layouts));
     });
@@ -136,8 +139,8 @@ struct ProjectiveIntegrator::Impl {
     depth.reset();
     tiles.reset();
     depth.emplace(engine, bytes, vk::BufferUsageFlagBits::eUniformTexelBuffer, MemoryUse::kHostVisible);
-    depth_view = vk::raii::BufferView(engine.device,
-                                      vk::BufferViewCreateInfo({}, *depth->buffer(), vk::Format::eR32Sfloat, 0, VK_WHOLE_SIZE));
+    depth_view = vk::raii::BufferView(
+        engine.device, vk::BufferViewCreateInfo({}, *depth->buffer(), vk::Format::eR32Sfloat, 0, VK_WHOLE_SIZE));
     tiles.emplace(engine, tile_bytes, vk::BufferUsageFlagBits::eStorageBuffer, MemoryUse::kHostVisible);
     pyramid_levels = pyramid_level_count(width, height);
     const uint64_t list_bytes = list_capacity * sizeof(uint32_t);
@@ -146,13 +149,12 @@ struct ProjectiveIntegrator::Impl {
       const size_t s = l / gpu::kListsPerSlab;
       const vk::DescriptorBufferInfo slab_info(*volume.slabs[s].buffer(), 0, VK_WHOLE_SIZE);
       const vk::DescriptorBufferInfo list_info(*block_lists.buffer(), l * list_bytes, list_bytes);
-      const std::array writes{
-          vk::WriteDescriptorSet(*sets[l], gpu::kIntegrateBindingDepth, 0, type(gpu::kIntegrateBindingDepth), {}, {},
-                                 *depth_view),
-          vk::WriteDescriptorSet(*sets[l], gpu::kIntegrateBindingVoxels, 0, type(gpu::kIntegrateBindingVoxels), {},
-                                 slab_info),
-          vk::WriteDescriptorSet(*sets[l], gpu::kIntegrateBindingList, 0, type(gpu::kIntegrateBindingList), {},
-                                 list_info)};
+      const std::array writes{vk::WriteDescriptorSet(*sets[l], gpu::kIntegrateBindingDepth, 0,
+                                                     type(gpu::kIntegrateBindingDepth), {}, {}, *depth_view),
+                              vk::WriteDescriptorSet(*sets[l], gpu::kIntegrateBindingVoxels, 0,
+                                                     type(gpu::kIntegrateBindingVoxels), {}, slab_info),
+                              vk::WriteDescriptorSet(*sets[l], gpu::kIntegrateBindingList, 0,
+                                                     type(gpu::kIntegrateBindingList), {}, list_info)};
       engine.device.updateDescriptorSets(writes, {});
     }
     culler.bind(*tiles, block_lists, dispatch_args);
@@ -185,8 +187,9 @@ void ProjectiveIntegrator::integrate(TsdfVolume& volume, const DepthImage& depth
   build_depth_pyramid(dst, width, height, static_cast<float*>(impl.tiles->mapped()));
 
   const Eigen::Matrix4d T_C_W = T_W_C.inverse();
-  const gpu::CullPush cull = impl.culler.push(T_C_W, K, impl.pyramid_levels, static_cast<uint32_t>(layout.planes_per_slab),
-                                              static_cast<uint32_t>(impl.list_capacity), block_culling_);
+  const gpu::CullPush cull =
+      impl.culler.push(T_C_W, K, impl.pyramid_levels, static_cast<uint32_t>(layout.planes_per_slab),
+                       static_cast<uint32_t>(impl.list_capacity), block_culling_);
   gpu::IntegratePush push{};
   push.T_C_W_row0 = cull.T_C_W_row0;
   push.T_C_W_row1 = cull.T_C_W_row1;
@@ -201,11 +204,10 @@ void ProjectiveIntegrator::integrate(TsdfVolume& volume, const DepthImage& depth
 
   impl.commands.run([&](const vk::raii::CommandBuffer& cmd) {
     // Previous integration / clear / readback of the volume → this pass's reads and writes.
-    vk_detail::memory_barrier(cmd, vk::PipelineStageFlagBits::eComputeShader | vk::PipelineStageFlagBits::eTransfer,
-                              vk::AccessFlagBits::eShaderWrite | vk::AccessFlagBits::eTransferWrite |
-                                  vk::AccessFlagBits::eTransferRead,
-                              vk::PipelineStageFlagBits::eComputeShader,
-                              vk::AccessFlagBits::eShaderRead | vk::AccessFlagBits::eShaderWrite);
+    vk_detail::memory_barrier(
+        cmd, vk::PipelineStageFlagBits::eComputeShader | vk::PipelineStageFlagBits::eTransfer,
+        vk::AccessFlagBits::eShaderWrite | vk::AccessFlagBits::eTransferWrite | vk::AccessFlagBits::eTransferRead,
+        vk::PipelineStageFlagBits::eComputeShader, vk::AccessFlagBits::eShaderRead | vk::AccessFlagBits::eShaderWrite);
     impl.timer.begin(cmd);
     // Pass 1: classify the 8³ blocks (cull.comp); it appends the blocks to integrate to each
     // slab's work list and counts them in the slab's dispatch arguments, which start at (0, 1, 1).

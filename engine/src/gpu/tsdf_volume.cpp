@@ -21,7 +21,7 @@ uint64_t bytes_per_voxel(VoxelStorage storage) {
   return storage == VoxelStorage::kCompact16 ? sizeof(uint32_t) : 2 * sizeof(float);
 }
 
-constexpr uint64_t kReadbackChunkBytes = 64ull << 20;   // staging buffer for readback: 64 MiB
+constexpr uint64_t kReadbackChunkBytes = 64ull << 20;  // staging buffer for readback: 64 MiB
 constexpr uint64_t kMaxPlanesPerSlab = 4096;
 
 std::string mib(uint64_t bytes) {
@@ -38,7 +38,8 @@ VolumeLayout plan_volume_layout(const VolumeConfig& config, const DeviceLimits& 
   for (int a = 0; a < 3; ++a) {
     // cull.comp's work-list entries hold each block coordinate in 10 bits (shared_types.h).
     if ((config.dims[a] + gpu::kBlockEdge - 1) / gpu::kBlockEdge > gpu::kMaxBlocksPerAxis) {
-      throw Error(ErrorCode::kDeviceLimit, "volume axis " + std::to_string(a) + " has " + std::to_string(config.dims[a]) +
+      throw Error(ErrorCode::kDeviceLimit, "volume axis " + std::to_string(a) + " has " +
+                                               std::to_string(config.dims[a]) +
                                                " voxels; the GPU engine supports at most " +
                                                std::to_string(gpu::kMaxBlocksPerAxis * gpu::kBlockEdge));
     }
@@ -73,10 +74,10 @@ VolumeLayout plan_volume_layout(const VolumeConfig& config, const DeviceLimits& 
   layout.slab_count = (config.dims[0] + layout.planes_per_slab - 1) / layout.planes_per_slab;
   layout.slab_bytes = static_cast<uint64_t>(layout.planes_per_slab) * layout.plane_bytes;
   if (layout.slab_count > kMaxVolumeSlabs) {
-    throw Error(ErrorCode::kDeviceLimit,
-                "volume of " + mib(layout.total_bytes) + " needs " + std::to_string(layout.slab_count) +
-                    " slabs of at most " + mib(slab_limit) + " (maxStorageBufferRange), more than the " +
-                    std::to_string(kMaxVolumeSlabs) + " a pass can bind");
+    throw Error(ErrorCode::kDeviceLimit, "volume of " + mib(layout.total_bytes) + " needs " +
+                                             std::to_string(layout.slab_count) + " slabs of at most " +
+                                             mib(slab_limit) + " (maxStorageBufferRange), more than the " +
+                                             std::to_string(kMaxVolumeSlabs) + " a pass can bind");
   }
   if (limits.device_local_heap_bytes > 0 && layout.total_bytes > limits.device_local_heap_bytes) {
     throw Error(ErrorCode::kDeviceLimit, "volume needs " + mib(layout.total_bytes) +
@@ -204,8 +205,9 @@ void TsdfVolume::write(const VolumeData& data) {
   const uint64_t voxel_bytes = layout_.bytes_per_voxel;
   const uint64_t row_bytes = static_cast<uint64_t>(data.dims[2]) * voxel_bytes;
   const uint64_t box_plane_bytes = row_bytes * static_cast<uint64_t>(data.dims[1]);
-  Buffer staging(impl.engine, std::min<uint64_t>(std::max(kReadbackChunkBytes, box_plane_bytes),
-                                                 box_plane_bytes * static_cast<uint64_t>(data.dims[0])),
+  Buffer staging(impl.engine,
+                 std::min<uint64_t>(std::max(kReadbackChunkBytes, box_plane_bytes),
+                                    box_plane_bytes * static_cast<uint64_t>(data.dims[0])),
                  vk::BufferUsageFlagBits::eTransferSrc, MemoryUse::kHostVisible);
   const int64_t planes_per_chunk = static_cast<int64_t>(staging.size() / box_plane_bytes);
   for (int64_t i0 = 0; i0 < data.dims[0]; i0 += planes_per_chunk) {

@@ -12,7 +12,7 @@ namespace forcefield {
 struct TsdfVolume::Impl {
   using Buffer = vk_detail::Buffer;
   vk_detail::EngineImpl& engine;
-  std::vector<Buffer> slabs;  // slab s holds x-planes [s·planes_per_slab, …) (VolumeLayout)
+  std::vector<Buffer> slabs;           // slab s holds x-planes [s·planes_per_slab, …) (VolumeLayout)
   vk_detail::CommandContext commands;  // reset, read, write
 
   Impl(vk_detail::EngineImpl& e, const VolumeConfig& config, const VolumeLayout& layout);

@@ -66,8 +66,8 @@ BlockClass classify_block(const Frame& f, const std::array<int64_t, 3>& b, Branc
   double tol_u = 0, tol_v = 0;
   bool any_front = false;
   for (uint32_t c = 0; c < 8; ++c) {
-    const Eigen::Vector3d p_W = f.config.voxel_center_m((c & 1u) ? hi[0] : lo[0], (c & 2u) ? hi[1] : lo[1],
-                                                        (c & 4u) ? hi[2] : lo[2]);
+    const Eigen::Vector3d p_W =
+        f.config.voxel_center_m((c & 1u) ? hi[0] : lo[0], (c & 2u) ? hi[1] : lo[1], (c & 4u) ? hi[2] : lo[2]);
     const Eigen::Vector3d p_C = f.R_C_W * p_W + f.t_C_W;
     z_min = std::min(z_min, p_C.z());
     z_max = std::max(z_max, p_C.z());
@@ -93,7 +93,9 @@ BlockClass classify_block(const Frame& f, const std::array<int64_t, 3>& b, Branc
   }
   // 3. The pixels a voxel can read (nearest pixel of any point of the box, widened by one) and
   // the coarsest pyramid level whose tiles cover them in at most 2 × 2.
-  const auto clamp_px = [](int64_t p, double size) { return std::clamp<int64_t>(p, 0, static_cast<int64_t>(size) - 1); };
+  const auto clamp_px = [](int64_t p, double size) {
+    return std::clamp<int64_t>(p, 0, static_cast<int64_t>(size) - 1);
+  };
   const int64_t px_lo_x = clamp_px(br.floor(uv_min.x() + 0.5, tol_u) - 1, width);
   const int64_t px_lo_y = clamp_px(br.floor(uv_min.y() + 0.5, tol_v) - 1, height);
   const int64_t px_hi_x = clamp_px(br.floor(uv_max.x() + 0.5, tol_u) + 1, width);
@@ -167,7 +169,8 @@ int64_t CpuBlockCuller::block_count() const {
 }
 
 std::vector<BlockVerdict> CpuBlockCuller::classify(const DepthImage& depth, const Intrinsics& K,
-                                                   const Eigen::Matrix4d& T_W_C, const IntegrationParams& params) const {
+                                                   const Eigen::Matrix4d& T_W_C,
+                                                   const IntegrationParams& params) const {
   validate_frame(depth, K, T_W_C, params);
   const DepthPyramid pyramid = DepthPyramid::build(depth, params);
   const Eigen::Matrix4d T_C_W = T_W_C.inverse();

@@ -8,9 +8,8 @@
 
 namespace forcefield {
 
-Observation observe_voxel(const Eigen::Vector3d& p_W, const Eigen::Matrix4d& T_C_W,
-                          const DepthImage& depth, const Intrinsics& K,
-                          const IntegrationParams& params, double truncation_m) {
+Observation observe_voxel(const Eigen::Vector3d& p_W, const Eigen::Matrix4d& T_C_W, const DepthImage& depth,
+                          const Intrinsics& K, const IntegrationParams& params, double truncation_m) {
   Observation obs;
   // 1. world → camera.
   const Eigen::Vector3d p_C = T_C_W.topLeftCorner<3, 3>() * p_W + T_C_W.topRightCorner<3, 1>();
@@ -72,8 +71,8 @@ void CpuProjectiveIntegrator::integrate(CpuTsdfVolume& volume, const DepthImage&
           // The device stores the merged voxel in 4 bytes (voxel_codec.h): keep exactly what it
           // keeps, so the next merge starts from the same stored values on both sides.
           float t = 0, w = 0;
-          codec::decode_voxel16(codec::encode_voxel16(static_cast<float>(tsdf), static_cast<float>(weight), mu_f),
-                                mu_f, t, w);
+          codec::decode_voxel16(codec::encode_voxel16(static_cast<float>(tsdf), static_cast<float>(weight), mu_f), mu_f,
+                                t, w);
           tsdf = t;
           weight = w;
         }

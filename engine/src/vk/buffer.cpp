@@ -2,17 +2,16 @@
 
 namespace forcefield::vk_detail {
 
-Buffer::Buffer(EngineImpl& engine, uint64_t size_bytes, vk::BufferUsageFlags usage, MemoryUse use)
-    : size_(size_bytes) {
+Buffer::Buffer(EngineImpl& engine, uint64_t size_bytes, vk::BufferUsageFlags usage, MemoryUse use) : size_(size_bytes) {
   vk_call("create buffer", [&] {
     buffer_ = vk::raii::Buffer(engine.device, vk::BufferCreateInfo({}, size_bytes, usage, vk::SharingMode::eExclusive));
     const auto req = buffer_.getMemoryRequirements();
-    const uint32_t type =
-        use == MemoryUse::kDeviceLocal
-            ? engine.find_memory_type(req.memoryTypeBits, vk::MemoryPropertyFlagBits::eDeviceLocal)
-            : engine.find_memory_type(req.memoryTypeBits,
-                                      vk::MemoryPropertyFlagBits::eHostVisible | vk::MemoryPropertyFlagBits::eHostCoherent,
-                                      vk::MemoryPropertyFlagBits::eHostCached);
+    const uint32_t type = use == MemoryUse::kDeviceLocal
+                              ? engine.find_memory_type(req.memoryTypeBits, vk::MemoryPropertyFlagBits::eDeviceLocal)
+                              : engine.find_memory_type(req.memoryTypeBits,
+                                                        vk::MemoryPropertyFlagBits::eHostVisible |
+                                                            vk::MemoryPropertyFlagBits::eHostCoherent,
+                                                        vk::MemoryPropertyFlagBits::eHostCached);
     memory_ = vk::raii::DeviceMemory(engine.device, vk::MemoryAllocateInfo(req.size, type));
     buffer_.bindMemory(*memory_, 0);
     // Host-visible memory stays mapped: staging buffers always, device-local ones where the

@@ -7,9 +7,11 @@ namespace forcefield::vk_detail {
 
 CommandContext::CommandContext(EngineImpl& engine) : engine_(&engine) {
   vk_call("create command context", [&] {
-    pool_ = vk::raii::CommandPool(engine.device, vk::CommandPoolCreateInfo(
-                                                     vk::CommandPoolCreateFlagBits::eResetCommandBuffer, engine.queue_family));
-    vk::raii::CommandBuffers buffers(engine.device, vk::CommandBufferAllocateInfo(*pool_, vk::CommandBufferLevel::ePrimary, 1));
+    pool_ = vk::raii::CommandPool(
+        engine.device,
+        vk::CommandPoolCreateInfo(vk::CommandPoolCreateFlagBits::eResetCommandBuffer, engine.queue_family));
+    vk::raii::CommandBuffers buffers(engine.device,
+                                     vk::CommandBufferAllocateInfo(*pool_, vk::CommandBufferLevel::ePrimary, 1));
     cmd_ = std::move(buffers[0]);
     fence_ = vk::raii::Fence(engine.device, vk::FenceCreateInfo());
   });
@@ -28,10 +30,11 @@ void CommandContext::run(const std::function<void(const vk::raii::CommandBuffer&
   });
   const auto timeout_ns = static_cast<uint64_t>(
       std::chrono::duration_cast<std::chrono::nanoseconds>(engine_->options.fence_timeout).count());
-  const vk::Result r = vk_call("wait for fence", [&] { return engine_->device.waitForFences(*fence_, VK_TRUE, timeout_ns); });
+  const vk::Result r =
+      vk_call("wait for fence", [&] { return engine_->device.waitForFences(*fence_, VK_TRUE, timeout_ns); });
   if (r == vk::Result::eTimeout) {
-    throw Error(ErrorCode::kTimeout, "GPU work did not finish within " +
-                                         std::to_string(engine_->options.fence_timeout.count()) + " ms");
+    throw Error(ErrorCode::kTimeout,
+                "GPU work did not finish within " + std::to_string(engine_->options.fence_timeout.count()) + " ms");
   }
 }
 

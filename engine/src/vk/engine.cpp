@@ -58,8 +58,7 @@ DeviceType device_type(vk::PhysicalDeviceType t) {
 
 VKAPI_ATTR VkBool32 VKAPI_CALL on_validation_message(VkDebugUtilsMessageSeverityFlagBitsEXT severity,
                                                      VkDebugUtilsMessageTypeFlagsEXT /*types*/,
-                                                     const VkDebugUtilsMessengerCallbackDataEXT* data,
-                                                     void* user) {
+                                                     const VkDebugUtilsMessengerCallbackDataEXT* data, void* user) {
   auto* log = static_cast<vk_detail::ValidationLog*>(user);
   const std::string text = data && data->pMessage ? data->pMessage : "(no message)";
   const bool is_error = (severity & VK_DEBUG_UTILS_MESSAGE_SEVERITY_ERROR_BIT_EXT) != 0;
@@ -75,8 +74,7 @@ VKAPI_ATTR VkBool32 VKAPI_CALL on_validation_message(VkDebugUtilsMessageSeverity
 
 vk::DebugUtilsMessengerCreateInfoEXT messenger_info(vk_detail::ValidationLog* log) {
   return vk::DebugUtilsMessengerCreateInfoEXT(
-      {},
-      vk::DebugUtilsMessageSeverityFlagBitsEXT::eWarning | vk::DebugUtilsMessageSeverityFlagBitsEXT::eError,
+      {}, vk::DebugUtilsMessageSeverityFlagBitsEXT::eWarning | vk::DebugUtilsMessageSeverityFlagBitsEXT::eError,
       vk::DebugUtilsMessageTypeFlagBitsEXT::eGeneral | vk::DebugUtilsMessageTypeFlagBitsEXT::eValidation |
           vk::DebugUtilsMessageTypeFlagBitsEXT::ePerformance,
       &on_validation_message, log);
@@ -121,7 +119,8 @@ DeviceInfo describe(const vk::raii::PhysicalDevice& pd, uint32_t index) {
   info.shader_int64 = pd.getFeatures().shaderInt64 == VK_TRUE;
   // Vulkan 1.1 core: maxMemoryAllocationSize; maintenance4 (1.3): maxBufferSize.
   const auto chain = pd.getProperties2<vk::PhysicalDeviceProperties2, vk::PhysicalDeviceMaintenance3Properties>();
-  info.limits.max_memory_allocation_size = chain.get<vk::PhysicalDeviceMaintenance3Properties>().maxMemoryAllocationSize;
+  info.limits.max_memory_allocation_size =
+      chain.get<vk::PhysicalDeviceMaintenance3Properties>().maxMemoryAllocationSize;
   info.limits.max_buffer_size = info.limits.max_memory_allocation_size;
   if (props.apiVersion >= VK_API_VERSION_1_3) {
     const auto chain4 = pd.getProperties2<vk::PhysicalDeviceProperties2, vk::PhysicalDeviceMaintenance4Properties>();
@@ -130,7 +129,8 @@ DeviceInfo describe(const vk::raii::PhysicalDevice& pd, uint32_t index) {
   const auto mem = pd.getMemoryProperties();
   for (uint32_t h = 0; h < mem.memoryHeapCount; ++h) {
     if (mem.memoryHeaps[h].flags & vk::MemoryHeapFlagBits::eDeviceLocal) {
-      info.limits.device_local_heap_bytes = std::max<uint64_t>(info.limits.device_local_heap_bytes, mem.memoryHeaps[h].size);
+      info.limits.device_local_heap_bytes =
+          std::max<uint64_t>(info.limits.device_local_heap_bytes, mem.memoryHeaps[h].size);
     }
   }
   if (info.limits.device_local_heap_bytes == 0 && mem.memoryHeapCount > 0) {
@@ -257,7 +257,8 @@ Engine::Engine(const EngineOptions& options) : impl_(std::make_unique<EngineImpl
     std::ostringstream os;
     os << "no suitable Vulkan device";
     if (candidates.empty()) os << ": no Vulkan devices found (is mesa-vulkan-drivers installed?)";
-    for (const auto& c : candidates) os << "\n  [" << c.index << "] " << c.name << " (" << to_string(c.type) << "): " << c.rejection;
+    for (const auto& c : candidates)
+      os << "\n  [" << c.index << "] " << c.name << " (" << to_string(c.type) << "): " << c.rejection;
     throw Error(ErrorCode::kNoSuitableDevice, os.str());
   }
   e.physical_device = devices[*best];
@@ -276,7 +277,8 @@ Engine::Engine(const EngineOptions& options) : impl_(std::make_unique<EngineImpl
   vk::DeviceCreateInfo device_info({}, queue_info, {}, {}, &features);
   e.device = vk_detail::vk_call("vkCreateDevice", [&] { return vk::raii::Device(e.physical_device, device_info); });
   e.queue = vk::raii::Queue(e.device, e.queue_family, 0);
-  spdlog::debug("forcefield: using device [{}] {} ({}, {})", e.info.index, e.info.name, to_string(e.info.type), e.info.driver_info);
+  spdlog::debug("forcefield: using device [{}] {} ({}, {})", e.info.index, e.info.name, to_string(e.info.type),
+                e.info.driver_info);
 }
 
 Engine::~Engine() = default;

@@ -37,8 +37,8 @@ ComputePipeline::ComputePipeline(EngineImpl& engine, std::span<const uint32_t> s
 }
 
 void ComputePipeline::create(EngineImpl& engine, std::span<const uint32_t> spirv,
-                             const std::vector<vk::DescriptorSetLayoutBinding>& bindings,
-                             uint32_t push_constant_bytes, std::span<const uint32_t> specialization) {
+                             const std::vector<vk::DescriptorSetLayoutBinding>& bindings, uint32_t push_constant_bytes,
+                             std::span<const uint32_t> specialization) {
   vk_call("create compute pipeline", [&] {
     set_layout_ = vk::raii::DescriptorSetLayout(engine.device, vk::DescriptorSetLayoutCreateInfo({}, bindings));
     const vk::PushConstantRange range(vk::ShaderStageFlagBits::eCompute, 0, push_constant_bytes);

@@ -28,8 +28,7 @@ constexpr vk::DescriptorType descriptor_type(std::span<const DescriptorBinding> 
 }
 
 /// Pool sizes for `set_count` sets of the layout `table`.
-std::vector<vk::DescriptorPoolSize> descriptor_pool_sizes(std::span<const DescriptorBinding> table,
-                                                          uint32_t set_count);
+std::vector<vk::DescriptorPoolSize> descriptor_pool_sizes(std::span<const DescriptorBinding> table, uint32_t set_count);
 
 class ComputePipeline {
  public:
