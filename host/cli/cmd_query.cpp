@@ -9,6 +9,7 @@
 #include "cli/engine_options.h"
 #include "dataset/volume_io.h"
 #include "forcefield/camera.h"
+#include "forcefield/cpu_force_query.h"
 #include "forcefield/error.h"
 #include "forcefield/force.h"
 #include "forcefield/force_query.h"
@@ -121,11 +122,11 @@ int cmd_query(const std::vector<std::string>& argv) {
   const std::vector<Eigen::Vector3d> points = read_points_csv(args.require("points"));
 
   std::vector<ForceResult> results;
-  std::string device = "CPU reference (double)";
+  std::string device = "CPU reference (CpuForceQuery: eq. 6-15 literally, double)";
   double gpu_ms = -1;
   std::unique_ptr<Engine> engine;
   if (args.has("cpu")) {
-    results = compute_forces_cpu(file.config, file.data, points, params);
+    results = CpuForceQuery(file.config, file.data).compute(points, params);
   } else {
     engine = std::make_unique<Engine>(engine_options_from(args));
     TsdfVolume volume(*engine, file.config);

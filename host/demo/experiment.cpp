@@ -14,6 +14,7 @@
 #include "dataset/tum_dataset.h"
 #include "dataset/volume_io.h"
 #include "figures/slices.h"
+#include "forcefield/cpu_force_query.h"
 #include "forcefield/cpu_projective_integrator.h"
 #include "forcefield/error.h"
 #include "forcefield/force_query.h"
@@ -459,8 +460,9 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
       ForceQuery query(engine, volume, ForceQueryOptions{ForceBackend::kDevice});
       const std::vector<ForceResult> gpu = query.compute(points_W, options.force);
       data = volume.read_all();
-      // Cross-check the GPU forces against the double-precision CPU reference on the same data.
-      const std::vector<ForceResult> cpu = compute_forces_cpu(config, data, points_W, options.force);
+      // Cross-check the GPU forces against the literal eq. 6–15 reference (CpuForceQuery, double
+      // precision, the parity tests' oracle) on the same read-back data.
+      const std::vector<ForceResult> cpu = CpuForceQuery(config, data).compute(points_W, options.force);
       for (size_t p = 0; p < gpu.size(); ++p) {
         ++result.cpu_check_points;
         if (gpu[p].status != cpu[p].status) ++result.cpu_check_status_mismatches;

@@ -167,7 +167,7 @@ struct DemoResult {
   std::vector<SchemeOutcome> schemes;  // paper_schemes() order; the twin last
   VolumeConfig volume;                 // the voxel grid every scheme shares (average merging)
   std::vector<TitledSlice> slices;     // Fig. 2's panels: analytic, then the fused volumes
-  // GPU vs CPU (compute_forces_cpu on the read-back volume), over every volume and point.
+  // GPU vs CPU (CpuForceQuery, the literal reference, on the read-back volume), over every volume and point.
   double cpu_check_max_force_diff = 0;       // max ‖F_gpu − F_cpu‖, 1/m
   double cpu_check_max_distance_diff_m = 0;  // max |d_gpu − d_cpu|
   int cpu_check_status_mismatches = 0;
