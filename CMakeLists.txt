@@ -17,6 +17,10 @@ string(REPLACE "-O2" "-O3" CMAKE_CXX_FLAGS_RELWITHDEBINFO "${CMAKE_CXX_FLAGS_REL
 option(FORCEFIELD_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(FORCEFIELD_BUILD_TESTS "Build the test suite" ON)
 option(FORCEFIELD_BUILD_BENCHMARKS "Build the benchmarks" ON)
+# libFuzzer targets of every decoder a peer can reach (fuzz/); clang only, e.g.
+#   cmake -B build-fuzz -DCMAKE_CXX_COMPILER=clang++ -DFORCEFIELD_BUILD_FUZZERS=ON -DFORCEFIELD_BUILD_TESTS=OFF
+#         -DFORCEFIELD_BUILD_BENCHMARKS=OFF && cmake --build build-fuzz --target forcefield_fuzzers
+option(FORCEFIELD_BUILD_FUZZERS "Build the libFuzzer targets (clang only)" OFF)
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(ForcefieldWarnings)
@@ -38,6 +42,16 @@ find_package(Threads REQUIRED)
 
 find_program(GLSLANG_VALIDATOR glslangValidator REQUIRED)
 
+if(FORCEFIELD_BUILD_FUZZERS)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "FORCEFIELD_BUILD_FUZZERS needs clang (libFuzzer): -DCMAKE_CXX_COMPILER=clang++")
+  endif()
+  # Coverage instrumentation and ASan + UBSan for every library the fuzz targets link.
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
+                      -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 add_subdirectory(shaders)
 add_subdirectory(engine)
 add_subdirectory(host)
@@ -48,4 +62,7 @@ if(FORCEFIELD_BUILD_TESTS)
 endif()
 if(FORCEFIELD_BUILD_BENCHMARKS)
   add_subdirectory(benchmarks)
+endif()
+if(FORCEFIELD_BUILD_FUZZERS)
+  add_subdirectory(fuzz)
 endif()

@@ -22,6 +22,14 @@ forcefield_host_lib(forcefield_demo demo)
 target_link_libraries(forcefield_demo PUBLIC forcefield_engine forcefield_io forcefield_scene forcefield_figures
                       forcefield_util)
 
+# The service's wire formats (ingest frames, control requests; docs/protocol.md): engine-free, shared
+# by the service, its clients and the fuzz targets (fuzz/).
+file(GLOB FORCEFIELD_PROTOCOL_SOURCES CONFIGURE_DEPENDS protocol/*.cpp)
+add_library(forcefield_protocol STATIC ${FORCEFIELD_PROTOCOL_SOURCES})
+target_include_directories(forcefield_protocol PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(forcefield_protocol PUBLIC forcefield_core nlohmann_json::nlohmann_json
+                      PRIVATE forcefield_warnings)
+
 add_library(forcefield_host INTERFACE)
 target_link_libraries(forcefield_host INTERFACE forcefield_io forcefield_scene forcefield_figures forcefield_demo
                       forcefield_control forcefield_util)

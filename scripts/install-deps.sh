@@ -8,6 +8,7 @@ packages=(
   libeigen3-dev libglm-dev libspdlog-dev libfmt-dev nlohmann-json3-dev
   libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev
   libgtest-dev libbenchmark-dev python3-numpy python3-open3d
+  clang libclang-rt-14-dev  # the fuzz targets (libFuzzer): fuzz/run.sh
 )
 # Optional peers for bench_fusion (issue 5); the suite builds without them and says which it
 # skipped. libopencv-contrib-dev: opencv2/rgbd + libopencv_rgbd (the kinfu TSDF volume);

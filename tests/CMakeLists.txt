@@ -30,6 +30,8 @@ forcefield_test_area(control forcefield_control forcefield_core)
 # Closed-loop simulation on a fused scene (Vulkan, like test_engine).
 forcefield_test_area(simulate forcefield_control forcefield_engine forcefield_host forcefield_core)
 forcefield_test_area(demo forcefield_demo forcefield_engine forcefield_host forcefield_core)
+# The service's wire formats (no Vulkan, no engine).
+forcefield_test_area(protocol forcefield_protocol forcefield_core)
 
 # The command line end to end (demo → fuse → NumPy), run by bash with the system python3.
 find_program(FORCEFIELD_SYSTEM_PYTHON python3 PATHS /usr/bin NO_DEFAULT_PATH)

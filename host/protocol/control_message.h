@@ -1,0 +1,46 @@
+#pragma once
+// The control plane's requests (docs/protocol.md, "Control requests"): one UTF-8 JSON object per
+// request message, e.g. {"v": 1, "op": "status"}. decode_control_request() bounds the size
+// (kMaxControlRequestBytes) and the nesting depth before parsing, refuses unknown operations and
+// unknown or mistyped fields, and range-checks every number; it never throws.
+// Threading: a free function on caller-owned bytes; safe from any number of threads.
+#include <cstddef>
+#include <optional>
+#include <span>
+#include <string>
+
+namespace forcefield::protocol {
+
+inline constexpr int kControlVersion = 1;
+inline constexpr size_t kMaxControlRequestBytes = 64 * 1024;
+inline constexpr int kMaxControlNesting = 4;          // {"op":…, "params": {…}} needs 2
+inline constexpr size_t kMaxControlPathBytes = 4096;  // PATH_MAX
+
+enum class ControlOp { kStatus, kReset, kSave, kStop, kSetForceParams };
+const char* to_string(ControlOp op);
+
+/// Force parameters a client may change at run time (each absent = unchanged). The ranges are the
+/// ones validate(ForceParams) enforces; the service still calls it on the merged parameters.
+struct ForceParamsUpdate {
+  std::optional<int> n;                         // neighbourhood size, odd, 3..15
+  std::optional<int> step;                      // sampling step s, 1..64
+  std::optional<double> sigma_samples;          // Gaussian σ in samples, (0, 15]
+  std::optional<double> min_observed_fraction;  // v, (0, 1]
+  std::optional<double> f_max;                  // F_max of Ψ in 1/m, (0, 1e6]
+};
+
+struct ControlRequest {
+  ControlOp op = ControlOp::kStatus;
+  std::string save_dir;      // kSave: the target folder (written atomically)
+  ForceParamsUpdate params;  // kSetForceParams
+};
+
+struct DecodeControlResult {
+  std::optional<ControlRequest> request;  // set when valid
+  std::string error;                      // why not, naming the field (empty when valid)
+  bool ok() const { return request.has_value(); }
+};
+
+DecodeControlResult decode_control_request(std::span<const std::byte> message);
+
+}  // namespace forcefield::protocol
