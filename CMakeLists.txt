@@ -34,6 +34,8 @@ foreach(module core imgproc imgcodecs)
   list(APPEND OpenCV_LIBS ${OpenCV_${module}_LIBRARY})
 endforeach()
 find_package(nlohmann_json 3.10 REQUIRED)
+# CLI11 (Debian libcli11-dev 2.1.2, header-only): the command line's option parser.
+find_package(CLI11 2.1 CONFIG REQUIRED)
 find_package(Threads REQUIRED)
 
 find_program(GLSLANG_VALIDATOR glslangValidator REQUIRED)

@@ -26,7 +26,15 @@ add_library(forcefield_host INTERFACE)
 target_link_libraries(forcefield_host INTERFACE forcefield_io forcefield_scene forcefield_figures forcefield_demo
                       forcefield_control forcefield_util)
 
+# The strict typed option values and their CLI11 options (host/cli/option_types.h), a library of
+# its own so that tests/cli links it without the commands.
+add_library(forcefield_cli_options STATIC cli/option_types.cpp)
+target_include_directories(forcefield_cli_options PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(forcefield_cli_options PUBLIC forcefield_core CLI11::CLI11 forcefield_sanitizers
+                      PRIVATE forcefield_warnings)
+
 file(GLOB FORCEFIELD_CLI_SOURCES CONFIGURE_DEPENDS cli/*.cpp)
+list(REMOVE_ITEM FORCEFIELD_CLI_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/cli/option_types.cpp)
 add_executable(forcefield ${FORCEFIELD_CLI_SOURCES})
-target_link_libraries(forcefield PRIVATE forcefield_engine forcefield_host forcefield_demo forcefield_warnings
-                      spdlog::spdlog Threads::Threads)
+target_link_libraries(forcefield PRIVATE forcefield_cli_options forcefield_engine forcefield_host forcefield_demo
+                      forcefield_warnings spdlog::spdlog Threads::Threads)
