@@ -8,51 +8,67 @@
 
 #include "cli/commands.h"
 #include "cli/engine_options.h"
+#include "cli/option_types.h"
 #include "demo/experiment.h"
 #include "demo/findings.h"
 #include "demo/report.h"
 #include "forcefield/error.h"
 
 namespace forcefield::cli {
+namespace {
+
+// The most poses --frames accepts (the old limit of this option).
+constexpr int64_t kMaxDemoFrames = 100000;
+
+}  // namespace
 
 int cmd_demo(const std::vector<std::string>& argv) {
-  ArgParser args(
+  auto app = make_command_app(
       "demo",
       "The paper's experiment in simulation: render a 5 cm x 10 cm cylinder on a table from a wrist-camera\n"
       "arc with D435 noise, fuse it with average, minimum and exp n = 1..5 merging (512^3 voxels over 1.2 m,\n"
       "mu = 0.15 m) and a noise-free twin, query forces at four control points (n = 3, s = 2) and compare\n"
       "them with the analytic scene and the twin. Writes results.csv, report.md, fig_slices.png (Fig. 2)\n"
       "and fig_forces.png (Fig. 3) to --out.");
-  args.option("out", "DIR", "output directory (default out/demo)");
-  args.flag("quick", "a first look: 128^3 voxels and 10 frames (and each volume written to DIR/volumes/)");
-  args.option("scene", "FILE", "scene file (JSON, host/scenes/) instead of the built-in paper scene");
-  args.option("resolution", "N", "N^3 voxels over 1.2 m (default 512, the paper's; 128 with --quick)");
-  args.option("frames", "N", "fuse N evenly spaced poses of the trajectory (default all 30; 10 with --quick)");
-  args.flag("no-noise", "the schemes fuse noise-free depth too (a check of the pipeline)");
-  args.flag("no-volumes", "do not write each volume to DIR/volumes/<scheme>/ (1 GiB each at 512^3, 8 GiB in all)");
-  args.option("storage", "LAYOUT", "float32 (default) | compact16: the volumes' device layout (4 B/voxel compact)");
-  args.flag("no-datasets", "do not write the rendered datasets DIR/dataset and DIR/dataset_twin");
-  add_engine_options(args);
-  if (!args.parse(argv)) return 0;
-
   demo::DemoOptions options;
-  options.out_dir = args.get("out", "out/demo");
-  options.quick = args.has("quick");
-  if (const auto scene = args.get("scene")) options.scene_file = *scene;
-  if (const auto resolution = args.get_int("resolution")) options.resolution = *resolution;
-  if (const auto frames = args.get_int("frames")) {
-    if (*frames < 1 || *frames > 100000) throw Error(ErrorCode::kInvalidArgument, "--frames must be >= 1");
-    options.frames = static_cast<int>(*frames);
-  }
-  options.noise = !args.has("no-noise");
-  options.write_volumes = !args.has("no-volumes");
-  options.write_datasets = !args.has("no-datasets");
-  options.storage = parse_voxel_storage(args.get("storage", "float32"));
-  if (options.scene_file && !std::filesystem::exists(*options.scene_file)) {
-    throw Error(ErrorCode::kIo, "--scene: " + options.scene_file->string() + " does not exist");
+  add_path(*app, "--out", options.out_dir, "DIR", "output directory");
+  add_flag(*app, "--quick", options.quick,
+           "a first look: 128^3 voxels and 10 frames (and each volume written to DIR/volumes/)");
+  add_path(*app, "--scene", options.scene_file, "FILE",
+           "scene file (JSON, host/scenes/) instead of the built-in paper scene");
+  add_int(*app, "--resolution", options.resolution, IntRange{1, kMaxVoxelsPerAxis}, "N",
+          "N^3 voxels over 1.2 m (default 512, the paper's; 128 with --quick)");
+  std::optional<int64_t> frames;
+  add_int(*app, "--frames", frames, IntRange{1, kMaxDemoFrames}, "N",
+          "fuse N evenly spaced poses of the trajectory (default all 30; 10 with --quick)");
+  bool no_noise = false, no_volumes = false, no_datasets = false;
+  add_flag(*app, "--no-noise", no_noise, "the schemes fuse noise-free depth too (a check of the pipeline)");
+  add_flag(*app, "--no-volumes", no_volumes,
+           "do not write each volume to DIR/volumes/<scheme>/ (1 GiB each at 512^3, 8 GiB in all)");
+  std::string storage = to_string(options.storage);
+  add_choice(*app, "--storage", storage, {"float32", "compact16"}, "voxel storage",
+             "the volumes' device layout (compact16: 4 B/voxel)");
+  add_flag(*app, "--no-datasets", no_datasets, "do not write the rendered datasets DIR/dataset and DIR/dataset_twin");
+  EngineOptionValues engine_options;
+  add_engine_options(*app, engine_options);
+  if (!parse_command_line(*app, argv)) return 0;
+
+  if (frames) options.frames = static_cast<int>(*frames);
+  options.noise = !no_noise;
+  options.write_volumes = !no_volumes;
+  options.write_datasets = !no_datasets;
+  options.storage = parse_voxel_storage(storage);
+  if (options.scene_file) {
+    if (!std::filesystem::exists(*options.scene_file)) {
+      throw Error(ErrorCode::kIo, "--scene: " + options.scene_file->string() + " does not exist");
+    }
+    if (std::filesystem::is_directory(*options.scene_file)) {
+      throw Error(ErrorCode::kInvalidArgument,
+                  "--scene: " + options.scene_file->string() + " is a directory, not a scene file");
+    }
   }
 
-  Engine engine(engine_options_from(args));
+  Engine engine(engine_options_from(engine_options));
   demo::DemoResult result = demo::run_demo(engine, options);
   demo::write_outputs(result, options);
   fail_on_validation_messages(engine);

@@ -1,17 +1,17 @@
 #include <cstdio>
 
-#include "cli/args.h"
 #include "cli/commands.h"
+#include "cli/option_types.h"
 #include "forcefield/engine.h"
 
 namespace forcefield::cli {
 
 int cmd_devices(const std::vector<std::string>& argv) {
-  ArgParser args("devices", "List Vulkan devices and the limits that size forcefield's resources.");
-  args.option("device", "SUBSTRING", "mark only devices whose name contains SUBSTRING as selectable");
-  if (!args.parse(argv)) return 0;
+  auto app = make_command_app("devices", "List Vulkan devices and the limits that size forcefield's resources.");
   EngineOptions options;
-  options.device_substring = args.get("device", "");
+  add_text(*app, "--device", options.device_substring, "SUBSTRING",
+           "mark only devices whose name contains SUBSTRING as selectable");
+  if (!parse_command_line(*app, argv)) return 0;
   const auto devices = enumerate_devices(options);
   if (devices.empty()) {
     std::printf("no Vulkan devices found (install mesa-vulkan-drivers for lavapipe)\n");

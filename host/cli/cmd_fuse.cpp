@@ -7,6 +7,7 @@
 
 #include "cli/commands.h"
 #include "cli/engine_options.h"
+#include "cli/option_types.h"
 #include "cli/volume_options.h"
 #include "dataset/tum_dataset.h"
 #include "dataset/volume_io.h"
@@ -46,64 +47,75 @@ Eigen::Vector3d first_frame_center_W(const DepthImage& depth, const Intrinsics& 
 }  // namespace
 
 int cmd_fuse(const std::vector<std::string>& argv) {
-  ArgParser args("fuse",
-                 "Fuse a depth dataset in the TUM RGB-D layout (depth.txt, depth/*.png, groundtruth.txt,\n"
-                 "camera.json) into a TSDF volume; writes tsdf.npy, weight.npy and volume.json to --out.");
-  args.option("dataset", "DIR", "dataset directory (required)");
-  args.option("out", "DIR", "output directory (required)");
-  add_volume_options(args);
-  add_engine_options(args);
-  args.option("depth-scale", "UNITS", "raw depth units per metre (overrides camera.json; TUM: 5000)");
-  args.option("fx", "PX", "override camera.json fx");
-  args.option("fy", "PX", "override camera.json fy");
-  args.option("cx", "PX", "override camera.json cx");
-  args.option("cy", "PX", "override camera.json cy");
-  args.option("min-depth-m", "METRES", "pixels at or below this depth are invalid (default 0)");
-  args.option("max-depth-m", "METRES", "pixels beyond this depth are invalid (default camera.json or 10)");
-  args.option("max-frames", "N", "fuse at most N frames");
-  args.option("stride", "N", "fuse every N-th frame (default 1)");
-  args.option("slices", "LIST",
-              "also write colour-mapped slice PNGs, comma-separated AXIS:INDEX (voxel index) or AXIS@METRES\n"
-              "(world coordinate), e.g. x:256,z@0.05 -> <out>/slice_x_256.png ... (colour scale +/-mu)");
-  args.flag("slices-csv", "with --slices, also write each slice as CSV (i,j,tsdf_m,weight) next to its PNG");
-  args.flag("mesh",
-            "also write <out>/mesh.ply: binary PLY triangle mesh of the zero crossing (unobserved voxels skipped)");
-  if (!args.parse(argv)) return 0;
-
-  const std::filesystem::path dataset_dir = args.require("dataset");
-  const std::filesystem::path out_dir = args.require("out");
+  auto app = make_command_app("fuse",
+                              "Fuse a depth dataset in the TUM RGB-D layout (depth.txt, depth/*.png, groundtruth.txt,\n"
+                              "camera.json) into a TSDF volume; writes tsdf.npy, weight.npy and volume.json to --out.");
+  std::filesystem::path dataset_dir, out_dir;
+  add_path(*app, "--dataset", dataset_dir, "DIR", "dataset directory")->required();
+  add_path(*app, "--out", out_dir, "DIR", "output directory")->required();
+  VolumeOptionValues volume_options;
+  add_volume_options(*app, volume_options, 256);
+  EngineOptionValues engine_options;
+  add_engine_options(*app, engine_options);
   CameraOverrides overrides;
-  overrides.depth_scale = args.get_double("depth-scale");
-  overrides.fx = args.get_double("fx");
-  overrides.fy = args.get_double("fy");
-  overrides.cx = args.get_double("cx");
-  overrides.cy = args.get_double("cy");
-  overrides.min_depth_m = args.get_double("min-depth-m");
-  overrides.max_depth_m = args.get_double("max-depth-m");
+  add_real(*app, "--depth-scale", overrides.depth_scale, RealRange::positive(), "UNITS",
+           "raw depth units per metre (overrides camera.json; TUM: 5000)");
+  add_real(*app, "--fx", overrides.fx, RealRange::positive(), "PX", "override camera.json fx");
+  add_real(*app, "--fy", overrides.fy, RealRange::positive(), "PX", "override camera.json fy");
+  add_real(*app, "--cx", overrides.cx, RealRange::finite(), "PX", "override camera.json cx");
+  add_real(*app, "--cy", overrides.cy, RealRange::finite(), "PX", "override camera.json cy");
+  add_real(*app, "--min-depth-m", overrides.min_depth_m, RealRange::non_negative(), "METRES",
+           "pixels at or below this depth are invalid (default camera.json or 0)");
+  add_real(*app, "--max-depth-m", overrides.max_depth_m, RealRange::positive(), "METRES",
+           "pixels beyond this depth are invalid (default camera.json or 10)");
+  std::optional<int64_t> max_frames;
+  add_int(*app, "--max-frames", max_frames, IntRange{1, kMaxCount}, "N", "fuse at most N frames");
+  int64_t stride = 1;
+  add_int(*app, "--stride", stride, IntRange{1, kMaxCount}, "N", "fuse every N-th frame");
+  std::optional<std::string> slices_text;
+  CLI::Option* slices_option =
+      add_text(*app, "--slices", slices_text, "LIST",
+               "also write colour-mapped slice PNGs, comma-separated AXIS:INDEX (voxel index) or AXIS@METRES\n"
+               "(world coordinate), e.g. x:256,z@0.05 -> <out>/slice_x_256.png ... (colour scale +/-mu)");
+  bool slices_csv = false, mesh = false;
+  CLI::Option* slices_csv_option =
+      add_flag(*app, "--slices-csv", slices_csv,
+               "with --slices, also write each slice as CSV (i,j,tsdf_m,weight) next to its PNG");
+  add_flag(*app, "--mesh", mesh,
+           "also write <out>/mesh.ply: binary PLY triangle mesh of the zero crossing (unobserved voxels skipped)");
+  if (!parse_command_line(*app, argv)) return 0;
+  if (given(slices_csv_option) && !given(slices_option)) {
+    warn_ignored(*app, "--slices-csv", "does nothing without --slices");
+  }
+  if (overrides.min_depth_m && overrides.max_depth_m && !(*overrides.min_depth_m < *overrides.max_depth_m)) {
+    throw Error(ErrorCode::kInvalidArgument, "--min-depth-m " + format_real(*overrides.min_depth_m) +
+                                                 " must be smaller than --max-depth-m " +
+                                                 format_real(*overrides.max_depth_m));
+  }
+
   const TumDataset dataset = load_tum_dataset(dataset_dir, overrides);
   const Intrinsics& K = dataset.camera.K;
   IntegrationParams params;
   params.min_depth_m = dataset.camera.min_depth_m.value_or(0.0);
   params.max_depth_m = dataset.camera.max_depth_m.value_or(10.0);
   validate(params);
-  const long long stride = args.get_int("stride").value_or(1);
-  if (stride < 1) throw Error(ErrorCode::kInvalidArgument, "--stride must be >= 1");
   std::vector<const DatasetFrame*> frames;
   for (size_t f = 0; f < dataset.frames.size(); f += static_cast<size_t>(stride)) frames.push_back(&dataset.frames[f]);
-  if (const auto max_frames = args.get_int("max-frames")) {
-    if (*max_frames < 1) throw Error(ErrorCode::kInvalidArgument, "--max-frames must be >= 1");
-    if (frames.size() > static_cast<size_t>(*max_frames)) frames.resize(static_cast<size_t>(*max_frames));
-  }
+  if (max_frames && frames.size() > static_cast<size_t>(*max_frames)) frames.resize(static_cast<size_t>(*max_frames));
 
   const DepthImage first = load_depth_png(frames.front()->depth_path, dataset.camera.depth_scale, &K);
-  const VolumeConfig config = volume_config_from(args, first_frame_center_W(first, K, frames.front()->T_W_C), 256);
+  const VolumeConfig config =
+      volume_config_from(*app, volume_options, first_frame_center_W(first, K, frames.front()->T_W_C));
   // The outputs asked for besides the volume, validated against the volume before fusing.
   std::vector<SliceSpec> slices;
-  if (const auto text = args.get("slices")) slices = parse_slice_specs(*text, config);
-  if (args.has("slices-csv") && slices.empty()) {
-    throw Error(ErrorCode::kInvalidArgument, "--slices-csv needs --slices");
+  if (slices_text) {
+    try {
+      slices = parse_slice_specs(*slices_text, config);
+    } catch (const Error& e) {
+      throw Error(e.code(), std::string("--slices: ") + e.what());
+    }
   }
-  Engine engine(engine_options_from(args));
+  Engine engine(engine_options_from(engine_options));
   TsdfVolume volume(engine, config);
   ProjectiveIntegrator integrator(engine, volume);
   std::printf("fuse: %zu frames from %s (%zu without a pose within 20 ms dropped)\n", frames.size(),
@@ -133,13 +145,13 @@ int cmd_fuse(const std::vector<std::string>& argv) {
   for (const SliceSpec& spec : slices) {
     SliceFigureOptions options;
     options.scale_m = config.truncation_distance_m;
-    options.write_csv = args.has("slices-csv");
+    options.write_csv = slices_csv;
     const std::filesystem::path png =
         out_dir / ("slice_" + std::string(to_string(spec.axis)) + "_" + std::to_string(spec.index) + ".png");
     write_slice_png(png, config, data, spec, options);
     std::printf("fuse: wrote %s%s\n", png.string().c_str(), options.write_csv ? " (and .csv)" : "");
   }
-  if (args.has("mesh")) {
+  if (mesh) {
     const std::filesystem::path ply = out_dir / "mesh.ply";
     const TriangleMesh mesh = write_mesh_ply(ply, config, data);
     std::printf("fuse: wrote %s (%zu vertices, %zu triangles)\n", ply.string().c_str(), mesh.vertices_W.size(),

@@ -1,5 +1,6 @@
 // forcefield query: forces at control points from a volume written by `forcefield fuse`.
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <memory>
@@ -7,6 +8,7 @@
 
 #include "cli/commands.h"
 #include "cli/engine_options.h"
+#include "cli/option_types.h"
 #include "dataset/volume_io.h"
 #include "forcefield/camera.h"
 #include "forcefield/error.h"
@@ -62,82 +64,97 @@ std::vector<Eigen::Vector3d> read_points_csv(const std::string& path) {
   return points;
 }
 
-Eigen::Matrix4d parse_pose(const std::string& text) {
-  std::stringstream ss(text);
-  std::string field;
-  std::vector<double> v;
-  while (std::getline(ss, field, ',')) v.push_back(std::stod(field));
-  if (v.size() != 7) {
-    throw Error(ErrorCode::kInvalidArgument, "--ref-pose needs tx,ty,tz,qx,qy,qz,qw (7 numbers), got '" + text + "'");
+// T_W_R from the seven values of --ref-pose (tx,ty,tz,qx,qy,qz,qw, TUM order); a pose that
+// pose_from_tum or validate_pose refuses is an error naming the option.
+Eigen::Matrix4d ref_pose_from(const std::vector<double>& v) {
+  try {
+    const Eigen::Matrix4d T_W_R = pose_from_tum({v[0], v[1], v[2]}, v[3], v[4], v[5], v[6]);
+    validate_pose(T_W_R);
+    return T_W_R;
+  } catch (const Error& e) {
+    throw Error(ErrorCode::kInvalidArgument, std::string("--ref-pose: ") + e.what());
   }
-  return pose_from_tum({v[0], v[1], v[2]}, v[3], v[4], v[5], v[6]);
 }
 
 }  // namespace
 
 int cmd_query(const std::vector<std::string>& argv) {
-  ArgParser args("query",
-                 "Force vectors (eq. 6) at control points from a volume written by `forcefield fuse`, and their\n"
-                 "wrench (eq. 16–18). Writes CSV: x,y,z,fx,fy,fz,d,gx,gy,gz,observed_fraction,filled,status.");
-  args.option("volume", "DIR", "volume directory (tsdf.npy, weight.npy, volume.json) (required)");
-  args.option("points", "FILE.csv", "control points x,y,z in the world frame, metres (required)");
-  args.option("out", "FILE", "write the CSV here instead of standard output");
-  args.option("wrench-out", "FILE", "write the wrench as CSV here instead of a '# wrench' last line");
-  args.option("ref-pose", "TX,TY,TZ,QX,QY,QZ,QW", "pose T_W_R of the wrench's reference frame (default identity)");
-  args.option("wrench-max", "F", "clamp of the wrench magnitude f_max (default 100, force units 1/m)");
-  args.option("n", "N", "neighbourhood size n, odd, 3..15 (default 3)");
-  args.option("step", "S", "step s: sample every s-th voxel (default 2, the paper's)");
-  args.option("sigma", "SAMPLES", "Gaussian sigma in samples (default n/6)");
-  args.option("min-observed", "V", "fraction v of observed cells needed, (0, 1] (default 0.5)");
-  args.option("f-max", "F", "saturation F_max of the clamp Psi, 1/m (default 100)");
-  args.option("clamp", "hard|tanh", "shape of Psi (default tanh)");
-  args.option("distance", "trilinear|nearest", "how d is read at the point (default trilinear)");
-  args.option("fill", "plane|nearest|arrival", "completion of unobserved cells (default plane; nearest = paper)");
-  args.flag("truncated-unobserved", "treat cells at +-mu as unobserved (and fill them)");
-  args.flag("cpu", "use the double-precision CPU reference on a host copy of the volume (no Vulkan)");
-  args.option("backend", "auto|device|host",
-              "force pass on the device or on the host over the volume's memory "
-              "(default auto: host on CPU devices such as lavapipe)");
-  add_engine_options(args);
-  if (!args.parse(argv)) return 0;
-
+  auto app =
+      make_command_app("query",
+                       "Force vectors (eq. 6) at control points from a volume written by `forcefield fuse`, and their\n"
+                       "wrench (eq. 16–18). Writes CSV: x,y,z,fx,fy,fz,d,gx,gy,gz,observed_fraction,filled,status.");
+  std::filesystem::path volume_dir, points_file;
+  std::optional<std::filesystem::path> out_file, wrench_file;
+  add_path(*app, "--volume", volume_dir, "DIR", "volume directory (tsdf.npy, weight.npy, volume.json)")->required();
+  add_path(*app, "--points", points_file, "FILE.csv",
+           "control points x,y,z in the world frame, metres, one per line, at most " +
+               std::to_string(kMaxControlPoints) + " (kMaxControlPoints)")
+      ->required();
+  add_path(*app, "--out", out_file, "FILE", "write the CSV here instead of standard output");
+  add_path(*app, "--wrench-out", wrench_file, "FILE", "write the wrench as CSV here instead of a '# wrench' last line");
+  std::optional<std::vector<double>> ref_pose;
+  add_real_list(*app, "--ref-pose", ref_pose, 7, RealRange::finite(), "TX,TY,TZ,QX,QY,QZ,QW",
+                "pose T_W_R of the wrench's reference frame, metres and a quaternion (default identity)");
+  double wrench_max = 100.0;
+  add_real(*app, "--wrench-max", wrench_max, RealRange::positive(), "F",
+           "clamp of the wrench magnitude f_max, force units 1/m");
   ForceParams params;
-  params.n = static_cast<int32_t>(args.get_int("n").value_or(params.n));
-  params.step = static_cast<int32_t>(args.get_int("step").value_or(params.step));
-  params.sigma_samples = args.get_double("sigma").value_or(default_sigma_samples(params.n));
-  params.min_observed_fraction = args.get_double("min-observed").value_or(params.min_observed_fraction);
-  params.f_max = args.get_double("f-max").value_or(params.f_max);
-  if (const auto v = args.get("clamp")) params.clamp = parse_force_clamp(*v);
-  if (const auto v = args.get("distance")) params.distance = parse_distance_sampling(*v);
-  if (const auto v = args.get("fill")) params.fill = parse_fill_rule(*v);
-  params.truncated_as_unobserved = args.has("truncated-unobserved");
-  validate(params);
-  const Eigen::Matrix4d T_W_R =
-      args.has("ref-pose") ? parse_pose(args.require("ref-pose")) : Eigen::Matrix4d::Identity();
-  validate_pose(T_W_R);
-  const double wrench_max = args.get_double("wrench-max").value_or(100.0);
+  int64_t n = params.n, step = params.step;
+  add_int(*app, "--n", n, IntRange{3, kMaxNeighbourhoodSize, true}, "N", "neighbourhood size n");
+  // The upper bound keeps n·step, the kernel's reach in voxels, inside int32.
+  add_int(*app, "--step", step, IntRange{1, kMaxVoxelsPerAxis}, "S", "step s: sample every s-th voxel (the paper's 2)");
+  std::optional<double> sigma;
+  add_real(*app, "--sigma", sigma, RealRange::positive(), "SAMPLES", "Gaussian sigma in samples (default n/6)");
+  add_real(*app, "--min-observed", params.min_observed_fraction, RealRange::between(0.0, 1.0, true), "V",
+           "fraction v of observed cells needed");
+  add_real(*app, "--f-max", params.f_max, RealRange::positive(), "F", "saturation F_max of the clamp Psi, 1/m");
+  std::string clamp = "tanh", distance = "trilinear", fill = "plane", backend = "auto";
+  add_choice(*app, "--clamp", clamp, {"hard", "tanh"}, "force clamp", "shape of Psi");
+  add_choice(*app, "--distance", distance, {"trilinear", "nearest"}, "distance sampling", "how d is read at the point");
+  add_choice(*app, "--fill", fill, {"plane", "nearest", "arrival"}, "fill rule",
+             "completion of unobserved cells (nearest = paper)");
+  add_flag(*app, "--truncated-unobserved", params.truncated_as_unobserved,
+           "treat cells at +-mu as unobserved (and fill them)");
+  bool cpu = false;
+  add_flag(*app, "--cpu", cpu, "use the double-precision CPU reference on a host copy of the volume (no Vulkan)");
+  CLI::Option* backend_option =
+      add_choice(*app, "--backend", backend, {"auto", "device", "host"}, "force backend",
+                 "force pass on the device or on the host over the volume's memory (auto: host on CPU devices such as "
+                 "lavapipe)");
+  EngineOptionValues engine_options;
+  add_engine_options(*app, engine_options);
+  if (!parse_command_line(*app, argv)) return 0;
+  if (cpu) {
+    for (const CLI::Option* o : {backend_option, engine_options.device_option, engine_options.validate_option}) {
+      if (given(o)) warn_ignored(*app, o->get_name(), "does nothing with --cpu (no Vulkan device is used)");
+    }
+  }
 
-  const VolumeFile file = read_volume_dir(args.require("volume"));
-  const std::vector<Eigen::Vector3d> points = read_points_csv(args.require("points"));
+  params.n = static_cast<int32_t>(n);
+  params.step = static_cast<int32_t>(step);
+  params.sigma_samples = sigma.value_or(default_sigma_samples(params.n));
+  params.clamp = parse_force_clamp(clamp);
+  params.distance = parse_distance_sampling(distance);
+  params.fill = parse_fill_rule(fill);
+  validate(params);
+  const Eigen::Matrix4d T_W_R = ref_pose ? ref_pose_from(*ref_pose) : Eigen::Matrix4d::Identity();
+
+  const VolumeFile file = read_volume_dir(volume_dir);
+  const std::vector<Eigen::Vector3d> points = read_points_csv(points_file.string());
 
   std::vector<ForceResult> results;
   std::string device = "CPU reference (double)";
   double gpu_ms = -1;
   std::unique_ptr<Engine> engine;
-  if (args.has("cpu")) {
+  if (cpu) {
     results = compute_forces_cpu(file.config, file.data, points, params);
   } else {
-    engine = std::make_unique<Engine>(engine_options_from(args));
+    engine = std::make_unique<Engine>(engine_options_from(engine_options));
     TsdfVolume volume(*engine, file.config);
     volume.write(file.data);
     ForceQueryOptions query_options;
-    const std::string backend = args.get("backend", "auto");
-    if (backend == "device")
-      query_options.backend = ForceBackend::kDevice;
-    else if (backend == "host")
-      query_options.backend = ForceBackend::kHost;
-    else if (backend != "auto")
-      throw Error(ErrorCode::kInvalidArgument, "--backend must be auto, device or host");
+    if (backend == "device") query_options.backend = ForceBackend::kDevice;
+    if (backend == "host") query_options.backend = ForceBackend::kHost;
     ForceQuery query(*engine, volume, query_options);
     results = query.compute(points, params);
     gpu_ms = query.last_gpu_ms();
@@ -147,11 +164,11 @@ int cmd_query(const std::vector<std::string>& argv) {
   const Wrench wrench = combine_wrench(results, points, T_W_R, wrench_max);
 
   std::ofstream file_out;
-  if (args.has("out")) {
-    file_out.open(args.require("out"));
-    if (!file_out) throw Error(ErrorCode::kIo, "cannot write " + args.require("out"));
+  if (out_file) {
+    file_out.open(*out_file);
+    if (!file_out) throw Error(ErrorCode::kIo, "--out: cannot write " + out_file->string());
   }
-  std::ostream& out = args.has("out") ? static_cast<std::ostream&>(file_out) : std::cout;
+  std::ostream& out = out_file ? static_cast<std::ostream&>(file_out) : std::cout;
   out.precision(9);
   out << "x,y,z,fx,fy,fz,d,gx,gy,gz,observed_fraction,filled,status\n";
   for (size_t i = 0; i < points.size(); ++i) {
@@ -165,9 +182,9 @@ int cmd_query(const std::vector<std::string>& argv) {
   w.precision(9);
   w << wrench.force_R.x() << ',' << wrench.force_R.y() << ',' << wrench.force_R.z() << ',' << wrench.torque_R.x() << ','
     << wrench.torque_R.y() << ',' << wrench.torque_R.z() << ',' << wrench.n_cp << ',' << wrench.scale;
-  if (args.has("wrench-out")) {
-    std::ofstream wf(args.require("wrench-out"));
-    if (!wf) throw Error(ErrorCode::kIo, "cannot write " + args.require("wrench-out"));
+  if (wrench_file) {
+    std::ofstream wf(*wrench_file);
+    if (!wf) throw Error(ErrorCode::kIo, "--wrench-out: cannot write " + wrench_file->string());
     wf << "fx,fy,fz,tx,ty,tz,n_cp,scale\n" << w.str() << '\n';
   } else {
     out << "# wrench_R fx,fy,fz,tx,ty,tz,n_cp,scale: " << w.str() << '\n';

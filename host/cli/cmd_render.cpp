@@ -7,11 +7,12 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <optional>
 #include <utility>
 #include <vector>
 
-#include "cli/args.h"
 #include "cli/commands.h"
+#include "cli/option_types.h"
 #include "dataset/tum_dataset.h"
 #include "forcefield/error.h"
 #include "scene/d435_noise.h"
@@ -22,24 +23,31 @@
 namespace forcefield::cli {
 
 int cmd_render(const std::vector<std::string>& argv) {
-  ArgParser args("render",
-                 "Ray-cast a scene file's trajectory into a depth dataset in the TUM RGB-D layout\n"
-                 "(depth/*.png in mm, depth.txt, groundtruth.txt, camera.json) that 'forcefield fuse' reads.");
-  args.option("scene", "FILE", "scene file (JSON; see host/scene/scene_json.h and host/scenes/) (required)");
-  args.option("out", "DIR", "output dataset directory (required)");
-  args.flag("no-noise", "write noise-free depth even if the scene asks for a noise model");
-  args.option("max-frames", "N", "render at most the first N poses");
-  if (!args.parse(argv)) return 0;
-  const std::filesystem::path scene_file = args.require("scene");
-  const std::filesystem::path out_dir = args.require("out");
+  auto app = make_command_app("render",
+                              "Ray-cast a scene file's trajectory into a depth dataset in the TUM RGB-D layout\n"
+                              "(depth/*.png in mm, depth.txt, groundtruth.txt, camera.json) that 'forcefield fuse' "
+                              "reads.");
+  std::filesystem::path scene_file, out_dir;
+  add_path(*app, "--scene", scene_file, "FILE", "scene file (JSON; see host/scene/scene_json.h and host/scenes/)")
+      ->required();
+  add_path(*app, "--out", out_dir, "DIR", "output dataset directory")->required();
+  bool no_noise = false;
+  CLI::Option* no_noise_option =
+      add_flag(*app, "--no-noise", no_noise, "write noise-free depth even if the scene asks for a noise model");
+  std::optional<int64_t> max_frames;
+  add_int(*app, "--max-frames", max_frames, IntRange{1, kMaxCount}, "N", "render at most the first N poses");
+  if (!parse_command_line(*app, argv)) return 0;
+  if (std::filesystem::is_directory(scene_file)) {
+    throw Error(ErrorCode::kInvalidArgument, "--scene: " + scene_file.string() + " is a directory, not a scene file");
+  }
   const SceneSpec spec = load_scene_spec(scene_file);
   size_t frames = spec.T_W_C.size();
-  if (const auto max_frames = args.get_int("max-frames")) {
-    if (*max_frames < 1) throw Error(ErrorCode::kInvalidArgument, "--max-frames must be >= 1");
-    frames = std::min(frames, static_cast<size_t>(*max_frames));
-  }
+  if (max_frames) frames = std::min(frames, static_cast<size_t>(*max_frames));
   if (frames == 0) throw Error(ErrorCode::kInvalidArgument, scene_file.string() + ": the trajectory has no poses");
-  const bool noisy = spec.noise == NoiseModel::kD435 && !args.has("no-noise");
+  if (given(no_noise_option) && spec.noise != NoiseModel::kD435) {
+    warn_ignored(*app, "--no-noise", "does nothing: the scene " + scene_file.string() + " has no noise model");
+  }
+  const bool noisy = spec.noise == NoiseModel::kD435 && !no_noise;
   char noise_text[160] = "noise-free";
   if (noisy) {
     std::snprintf(noise_text, sizeof noise_text, "D435 noise (subpixel %g px, baseline %g m, seed %llu)",

@@ -4,14 +4,15 @@
 // force pass at the control points and the analytic scene as ground truth for the clearance.
 // Writes per run a CSV of the time series, per scenario a PNG of clearance and force over time,
 // and summary.csv; prints the table.
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
-#include <sstream>
 
 #include "cli/commands.h"
 #include "cli/engine_options.h"
+#include "cli/option_types.h"
 #include "control/scenarios.h"
 #include "control/simulation.h"
 #include "figures/plots.h"
@@ -30,6 +31,9 @@ namespace {
 using control::Scenario;
 using control::SimResult;
 using control::SimSummary;
+
+// The most depth views --frames accepts: each is rendered and fused, so more only costs time.
+constexpr int64_t kMaxSimulateFrames = 100000;
 
 void fuse(Engine& engine, TsdfVolume& volume, const Scenario& s, bool noise, uint64_t seed) {
   ProjectiveIntegrator integrator(engine, volume);
@@ -115,62 +119,66 @@ void plot(const std::filesystem::path& png, const Scenario& s, const SimResult& 
 }  // namespace
 
 int cmd_simulate(const std::vector<std::string>& argv) {
-  ArgParser args(
+  auto app = make_command_app(
       "simulate",
       "Closed-loop simulation of the Panda under the Cartesian impedance controller of eq. 19-21 in a scene\n"
       "fused from rendered D435-like depth: (a) 'reach', a straight-line move whose path grazes a cylinder;\n"
       "(b) 'packing', a scripted operator on a simulated haptic device (TTI force, eq. 22-23) putting a cube\n"
       "into one of three openings of a box. Each runs with forces off and on. See docs/control.md.");
-  args.option("out", "DIR", "output directory (default out/simulate)");
-  args.option("scenarios", "LIST", "comma-separated: reach, packing (default both)");
-  args.option("resolution", "N", "N^3 voxels over the 0.8 m volume (default 128)");
-  args.option("frames", "N", "depth views on the ring around the scene (default 24)");
-  args.option("robot-gain", "N_M", "gain from the force pass (1/m) to newtons on the robot, N*m (default 0.4)");
-  args.option("tti-gain", "N_S_PER_M", "k_Omega of eq. 23 in N*s/m (default 40)");
-  args.option("tti-reference", "INV_M", "||f|| of eq. 22: 0 = ||F|| (default), else this constant in 1/m");
-  args.option("overlap-m", "M", "reach: how far the straight path's hand body cuts into the cylinder (default 0.015)");
-  args.option("opening", "I", "packing: the target opening 0, 1 or 2 (default 2)");
-  args.option("aim-error-m", "X,Y,Z",
-              "packing: the operator's misjudgement of the opening's place (default 0.02,0.035,0)");
-  args.option("force-rate-hz", "HZ", "how often the force pass runs; the 1 kHz loop holds its result (default 100)");
-  args.option("inertia-scale", "S", "multiply the simulated joint inertias by S (default 1)");
-  args.flag("no-noise", "fuse noise-free depth");
-  args.flag("haptics-only", "packing: forces on turns on only the haptic force, not the robot's F_ext");
-  add_engine_options(args);
-  if (!args.parse(argv)) return 0;
-
-  const std::filesystem::path out_dir = args.get("out", "out/simulate");
+  std::filesystem::path out_dir = "out/simulate";
+  add_path(*app, "--out", out_dir, "DIR", "output directory");
+  std::string scenarios = "reach,packing";
+  add_text(*app, "--scenarios", scenarios, "LIST", "comma-separated, each once: reach, packing");
   control::ScenarioOptions base;
-  base.resolution = args.get_int("resolution").value_or(128);
-  base.frames = static_cast<int>(args.get_int("frames").value_or(24));
-  base.robot_force_gain_Nm = args.get_double("robot-gain").value_or(base.robot_force_gain_Nm);
-  base.tti_gain_Ns_per_m = args.get_double("tti-gain").value_or(base.tti_gain_Ns_per_m);
-  base.tti_reference_inv_m = args.get_double("tti-reference").value_or(base.tti_reference_inv_m);
-  base.overlap_m = args.get_double("overlap-m").value_or(base.overlap_m);
-  base.opening = static_cast<int>(args.get_int("opening").value_or(base.opening));
-  if (const auto a = args.get_triple("aim-error-m")) base.aim_error_W_m = Eigen::Vector3d((*a)[0], (*a)[1], (*a)[2]);
-  base.haptics_with_forces = true;
-  const bool haptics_only = args.has("haptics-only");
-  const double force_rate_hz = args.get_double("force-rate-hz").value_or(100.0);
-  if (!(force_rate_hz > 0) || force_rate_hz > 1000.0) {
-    throw Error(ErrorCode::kInvalidArgument, "--force-rate-hz must be in (0, 1000]");
-  }
-  const double inertia_scale = args.get_double("inertia-scale").value_or(1.0);
-  if (!(inertia_scale > 0) || !std::isfinite(inertia_scale))
-    throw Error(ErrorCode::kInvalidArgument, "--inertia-scale must be > 0");
-  if (base.frames < 1) throw Error(ErrorCode::kInvalidArgument, "--frames must be >= 1");
-  std::vector<std::string> names;
-  {
-    std::stringstream ss(args.get("scenarios", "reach,packing"));
-    std::string item;
-    while (std::getline(ss, item, ',')) {
-      if (item != "reach" && item != "packing")
-        throw Error(ErrorCode::kInvalidArgument, "--scenarios: unknown '" + item + "'");
-      names.push_back(item);
+  add_int(*app, "--resolution", base.resolution, IntRange{1, kMaxVoxelsPerAxis}, "N",
+          "N^3 voxels over the 0.8 m volume");
+  int64_t frames = base.frames;
+  add_int(*app, "--frames", frames, IntRange{1, kMaxSimulateFrames}, "N", "depth views on the ring around the scene");
+  add_real(*app, "--robot-gain", base.robot_force_gain_Nm, RealRange::non_negative(), "N_M",
+           "gain from the force pass (1/m) to newtons on the robot, N*m");
+  CLI::Option* tti_gain = add_real(*app, "--tti-gain", base.tti_gain_Ns_per_m, RealRange::non_negative(), "N_S_PER_M",
+                                   "packing: k_Omega of eq. 23 in N*s/m");
+  CLI::Option* tti_reference = add_real(*app, "--tti-reference", base.tti_reference_inv_m, RealRange::non_negative(),
+                                        "INV_M", "packing: ||f|| of eq. 22: 0 = ||F||, else this constant in 1/m");
+  CLI::Option* overlap = add_real(*app, "--overlap-m", base.overlap_m, RealRange::finite(), "M",
+                                  "reach: how far the straight path's hand body cuts into the cylinder, metres");
+  int64_t opening = base.opening;
+  CLI::Option* opening_option =
+      add_int(*app, "--opening", opening, IntRange{0, 2}, "I", "packing: the target opening 0, 1 or 2");
+  std::vector<double> aim_error_m{base.aim_error_W_m.x(), base.aim_error_W_m.y(), base.aim_error_W_m.z()};
+  CLI::Option* aim_error = add_real_list(*app, "--aim-error-m", aim_error_m, RealRange::finite(), "X,Y,Z",
+                                         "packing: the operator's misjudgement of the opening's place, metres");
+  double force_rate_hz = 100.0;
+  add_real(*app, "--force-rate-hz", force_rate_hz, RealRange::between(0.0, 1000.0, true), "HZ",
+           "how often the force pass runs; the 1 kHz loop holds its result");
+  double inertia_scale = 1.0;
+  add_real(*app, "--inertia-scale", inertia_scale, RealRange::positive(), "S",
+           "multiply the simulated joint inertias by S");
+  bool no_noise = false, haptics_only = false;
+  add_flag(*app, "--no-noise", no_noise, "fuse noise-free depth");
+  CLI::Option* haptics_only_option = add_flag(
+      *app, "--haptics-only", haptics_only, "packing: forces on turns on only the haptic force, not the robot's F_ext");
+  EngineOptionValues engine_options;
+  add_engine_options(*app, engine_options);
+  if (!parse_command_line(*app, argv)) return 0;
+
+  const std::vector<std::string> names =
+      parse_choice_list("--scenarios", scenarios, std::vector<std::string_view>{"reach", "packing"}, "scenario");
+  const auto selected = [&](const std::string& name) {
+    return std::find(names.begin(), names.end(), name) != names.end();
+  };
+  if (!selected("reach") && given(overlap)) warn_ignored(*app, "--overlap-m", "applies only to the reach scenario");
+  if (!selected("packing")) {
+    for (const CLI::Option* o : {tti_gain, tti_reference, opening_option, aim_error, haptics_only_option}) {
+      if (given(o)) warn_ignored(*app, o->get_name(), "applies only to the packing scenario");
     }
   }
+  base.frames = static_cast<int>(frames);
+  base.opening = static_cast<int>(opening);
+  base.aim_error_W_m = Eigen::Vector3d(aim_error_m[0], aim_error_m[1], aim_error_m[2]);
+  base.haptics_with_forces = true;
 
-  Engine engine(engine_options_from(args));
+  Engine engine(engine_options_from(engine_options));
   std::printf("simulate: device %s (%s)\n", engine.device().name.c_str(), to_string(engine.device().type));
   std::filesystem::create_directories(out_dir);
   std::ofstream summary_csv(out_dir / "summary.csv");
@@ -192,10 +200,10 @@ int cmd_simulate(const std::vector<std::string>& argv) {
     std::printf("\nsimulate: %s — %s\n", name.c_str(), on.description.c_str());
     std::printf("simulate: fusing %zu views into %lld^3 voxels of %.2f mm (mu = %.0f mm, %s)\n",
                 on.camera_poses_W.size(), static_cast<long long>(on.volume.dims[0]), 1e3 * on.volume.voxel_size_m,
-                1e3 * on.volume.truncation_distance_m, args.has("no-noise") ? "noise-free" : "D435 noise");
+                1e3 * on.volume.truncation_distance_m, no_noise ? "noise-free" : "D435 noise");
     TsdfVolume volume(engine, on.volume);
     const double t0 = now_s();
-    fuse(engine, volume, on, !args.has("no-noise"), 1);
+    fuse(engine, volume, on, !no_noise, 1);
     std::printf("simulate: fused in %.1f s\n", now_s() - t0);
     ForceQuery query(engine, volume);
     const control::ForceFieldFn field = [&](std::span<const Eigen::Vector3d> p_cp_W, const Eigen::Isometry3d& T_W_R) {

@@ -2,19 +2,22 @@
 
 #include <string>
 
+#include "cli/option_types.h"
 #include "forcefield/error.h"
 
 namespace forcefield::cli {
 
-void add_engine_options(ArgParser& args) {
-  args.option("device", "SUBSTRING", "use the Vulkan device whose name contains SUBSTRING (or FORCEFIELD_DEVICE)");
-  args.flag("validate", "enable the Khronos validation layer (or FORCEFIELD_VALIDATION=1)");
+void add_engine_options(CLI::App& app, EngineOptionValues& values) {
+  values.device_option = add_text(app, "--device", values.device_substring, "SUBSTRING",
+                                  "use the Vulkan device whose name contains SUBSTRING (or FORCEFIELD_DEVICE)");
+  values.validate_option =
+      add_flag(app, "--validate", values.validate, "enable the Khronos validation layer (or FORCEFIELD_VALIDATION=1)");
 }
 
-EngineOptions engine_options_from(const ArgParser& args) {
+EngineOptions engine_options_from(const EngineOptionValues& values) {
   EngineOptions o;
-  o.device_substring = args.get("device", "");
-  o.enable_validation = args.has("validate");
+  o.device_substring = values.device_substring;
+  o.enable_validation = values.validate;
   return o;
 }
 

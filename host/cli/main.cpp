@@ -1,5 +1,7 @@
-// forcefield command-line program: one subcommand per job. Catches forcefield::Error once here.
+// forcefield command-line program: one subcommand per job. Catches forcefield::Error once here;
+// every failure exits with status 1 (below 128, so never mistaken for a signal) and one message.
 #include <cstdio>
+#include <new>
 #include <string>
 #include <vector>
 
@@ -18,6 +20,11 @@ int main(int argc, char** argv) {
     return forcefield::cli::run(command, args);
   } catch (const forcefield::Error& e) {
     std::fprintf(stderr, "forcefield %s: error (%s): %s\n", command.c_str(), forcefield::to_string(e.code()), e.what());
+    return 1;
+  } catch (const std::bad_alloc&) {
+    // The engine and the readers check their sizes first; this is the last line of defence.
+    std::fprintf(stderr, "forcefield %s: error: out of memory (an allocation failed; smaller sizes may fit)\n",
+                 command.c_str());
     return 1;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "forcefield %s: error: %s\n", command.c_str(), e.what());

@@ -1,48 +1,65 @@
 #include "cli/volume_options.h"
 
+#include <sstream>
+
+#include "cli/option_types.h"
 #include "forcefield/error.h"
 
 namespace forcefield::cli {
 
-void add_volume_options(ArgParser& args) {
-  args.option("resolution", "N", "N³ voxels (default: see the command)");
-  args.option("dims", "NX,NY,NZ", "voxels along x, y, z (instead of --resolution)");
-  args.option("size-m", "METRES", "edge of the (cubic-voxel) volume along x in metres (default 1.2, the paper's)");
-  args.option("min-corner-m", "X,Y,Z", "world position of the volume's min corner (default: centred on the scene)");
-  args.option("truncation-m", "METRES", "truncation distance μ in metres (default 0.15, the paper's)");
-  args.option("merge", "SCHEME", "average | minimum | exp (default exp)");
-  args.option("exp-n", "N", "parameter n of the exp weighting, eq. 5 (default 3, the paper's best)");
-  args.option("max-weight", "W", "cap on the accumulated weight (default 0 = no cap)");
-  args.option("storage", "LAYOUT", "float32 (8 B/voxel, default) | compact16 (4 B/voxel: int16 tsdf, binary16 weight)");
+void add_volume_options(CLI::App& app, VolumeOptionValues& values, int64_t default_resolution) {
+  const IntRange voxels{1, kMaxVoxelsPerAxis};
+  values.resolution = default_resolution;
+  values.resolution_option = add_int(app, "--resolution", values.resolution, voxels, "N", "N³ voxels");
+  values.dims_option =
+      add_int3(app, "--dims", values.dims, voxels, "NX,NY,NZ", "voxels along x, y, z (instead of --resolution)");
+  add_real(app, "--size-m", values.size_m, RealRange::positive(), "METRES",
+           "edge of the (cubic-voxel) volume along x in metres (the paper's 1.2)");
+  add_real_list(app, "--min-corner-m", values.min_corner_m, 3, RealRange::finite(), "X,Y,Z",
+                "world position of the volume's min corner in metres (default: centred on the first frame's view)");
+  add_real(app, "--truncation-m", values.truncation_distance_m, RealRange::positive(), "METRES",
+           "truncation distance μ in metres, at least one voxel (the paper's 0.15)");
+  add_choice(app, "--merge", values.merge, {"average", "minimum", "exp"}, "merge scheme",
+             "merge scheme of the observations (docs/merging.md)");
+  values.exp_n_option = add_real(app, "--exp-n", values.exp_n, RealRange::positive(), "N",
+                                 "parameter n of the exp weighting, eq. 5, with --merge exp (the paper's best 3)");
+  add_real(app, "--max-weight", values.max_weight, RealRange::non_negative(), "W",
+           "cap on the accumulated weight (0 = no cap)");
+  add_choice(app, "--storage", values.storage, {"float32", "compact16"}, "voxel storage",
+             "float32 (8 B/voxel) | compact16 (4 B/voxel: int16 tsdf, binary16 weight)");
 }
 
-VolumeConfig volume_config_from(const ArgParser& args, const Eigen::Vector3d& default_center_W,
-                                int64_t default_resolution) {
-  VolumeConfig c;
-  if (args.has("dims") && args.has("resolution")) {
+VolumeConfig volume_config_from(const CLI::App& app, const VolumeOptionValues& values,
+                                const Eigen::Vector3d& default_center_W) {
+  if (given(values.dims_option) && given(values.resolution_option)) {
     throw Error(ErrorCode::kInvalidArgument, "give either --resolution or --dims, not both");
   }
-  if (const auto dims = args.get_triple("dims")) {
-    for (int a = 0; a < 3; ++a) {
-      const double d = (*dims)[static_cast<size_t>(a)];
-      if (d != static_cast<double>(static_cast<int64_t>(d))) {
-        throw Error(ErrorCode::kInvalidArgument, "--dims must be integers");
-      }
-      c.dims[static_cast<size_t>(a)] = static_cast<int64_t>(d);
-    }
+  VolumeConfig c;
+  if (values.dims) {
+    c.dims = *values.dims;
   } else {
-    const long long n = args.get_int("resolution").value_or(default_resolution);
-    c.dims = {n, n, n};
+    c.dims = {values.resolution, values.resolution, values.resolution};
   }
-  const double size_m = args.get_double("size-m").value_or(1.2);
-  c.voxel_size_m = c.dims[0] > 0 ? size_m / static_cast<double>(c.dims[0]) : 0.0;
-  c.truncation_distance_m = args.get_double("truncation-m").value_or(0.15);
-  c.merge = parse_merge_scheme(args.get("merge", "exp"));
-  c.exp_n = args.get_double("exp-n").value_or(3.0);
-  c.max_weight = args.get_double("max-weight").value_or(0.0);
-  c.storage = parse_voxel_storage(args.get("storage", "float32"));
-  if (const auto corner = args.get_triple("min-corner-m")) {
-    c.min_corner_m = Eigen::Vector3d((*corner)[0], (*corner)[1], (*corner)[2]);
+  c.voxel_size_m = values.size_m / static_cast<double>(c.dims[0]);
+  c.truncation_distance_m = values.truncation_distance_m;
+  if (c.truncation_distance_m < c.voxel_size_m) {
+    std::ostringstream os;
+    os << "--truncation-m: truncation distance " << c.truncation_distance_m << " m is smaller than one voxel ("
+       << c.voxel_size_m << " m = --size-m " << values.size_m << " / " << c.dims[0]
+       << " voxels); accepted: at least the voxel size";
+    throw Error(ErrorCode::kInvalidArgument, os.str());
+  }
+  c.merge = parse_merge_scheme(values.merge);
+  if (c.merge == MergeScheme::kExp) {
+    c.exp_n = values.exp_n;
+  } else if (given(values.exp_n_option)) {
+    warn_ignored(app, "--exp-n", "applies only with --merge exp, not --merge " + values.merge);
+  }
+  c.max_weight = values.max_weight;
+  c.storage = parse_voxel_storage(values.storage);
+  if (values.min_corner_m) {
+    const std::vector<double>& corner = *values.min_corner_m;
+    c.min_corner_m = Eigen::Vector3d(corner[0], corner[1], corner[2]);
   } else {
     const Eigen::Vector3d extent_m(double(c.dims[0]), double(c.dims[1]), double(c.dims[2]));
     c.min_corner_m = default_center_W - 0.5 * c.voxel_size_m * extent_m;

@@ -1,21 +1,43 @@
 #pragma once
 // Volume options of the subcommands that build a volume from their options (fuse).
+#include <array>
 #include <optional>
+#include <string>
+#include <vector>
 
+#include <CLI/CLI.hpp>
 #include <Eigen/Core>
 
-#include "cli/args.h"
 #include "forcefield/volume_config.h"
 
 namespace forcefield::cli {
 
-/// Declares --resolution, --dims, --size-m, --min-corner-m, --truncation-m, --merge, --exp-n,
-/// --max-weight, --storage.
-void add_volume_options(ArgParser& args);
+/// What the volume options set (defaults: the paper's settings). Value type of one command line:
+/// owned and read by the thread that parses it.
+struct VolumeOptionValues {
+  int64_t resolution = 256;                         // --resolution N: N³ voxels
+  std::optional<std::array<int64_t, 3>> dims;       // --dims NX,NY,NZ instead
+  double size_m = 1.2;                              // --size-m: edge along x, metres
+  std::optional<std::vector<double>> min_corner_m;  // --min-corner-m X,Y,Z (world frame, metres)
+  double truncation_distance_m = 0.15;              // --truncation-m: μ, metres
+  std::string merge = "exp";                        // --merge
+  double exp_n = 3.0;                               // --exp-n: n of eq. 5 (only with --merge exp)
+  double max_weight = 0.0;                          // --max-weight: 0 = no cap
+  std::string storage = "float32";                  // --storage
+  CLI::Option* resolution_option = nullptr;
+  CLI::Option* dims_option = nullptr;
+  CLI::Option* exp_n_option = nullptr;
+};
 
-/// Builds the config from the options. `default_center_W` places the volume when
-/// --min-corner-m is absent (the volume is centred on it).
-VolumeConfig volume_config_from(const ArgParser& args, const Eigen::Vector3d& default_center_W,
-                                int64_t default_resolution);
+/// Declares --resolution (default `default_resolution`, shown in --help), --dims, --size-m,
+/// --min-corner-m, --truncation-m, --merge, --exp-n, --max-weight, --storage.
+void add_volume_options(CLI::App& app, VolumeOptionValues& values, int64_t default_resolution);
+
+/// Builds and validates the config. `default_center_W` places the volume when --min-corner-m is
+/// absent (the volume is centred on it). --exp-n with a merge other than exp is warned about on
+/// stderr and not carried: the config keeps VolumeConfig's default exp_n then, so volume.json
+/// does not record it as if it had applied. Throws Error{kInvalidArgument} naming the options.
+VolumeConfig volume_config_from(const CLI::App& app, const VolumeOptionValues& values,
+                                const Eigen::Vector3d& default_center_W);
 
 }  // namespace forcefield::cli

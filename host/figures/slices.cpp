@@ -169,14 +169,14 @@ std::vector<SliceSpec> parse_slice_specs(std::string_view text, const VolumeConf
       }
       specs.push_back({axis, index});
     } else {
-      size_t used = 0;
+      // std::from_chars reads the whole value or fails: no hex, no trailing characters; NaN
+      // and infinity are refused (they have no voxel).
       double metres = 0;
-      try {
-        metres = std::stod(value, &used);
-      } catch (const std::exception&) {
-        used = 0;
+      const auto [end, ec] =
+          std::from_chars(value.data(), value.data() + value.size(), metres, std::chars_format::general);
+      if (ec != std::errc() || end != value.data() + value.size() || !std::isfinite(metres)) {
+        fail("slice: '" + item + "': the position must be a finite number of metres");
       }
-      if (used != value.size()) fail("slice: '" + item + "': the position must be a number of metres");
       specs.push_back(slice_at_position(config, axis, metres));
     }
     start = comma + 1;
