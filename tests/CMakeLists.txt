@@ -30,11 +30,18 @@ forcefield_test_area(control forcefield_control forcefield_core)
 # Closed-loop simulation on a fused scene (Vulkan, like test_engine).
 forcefield_test_area(simulate forcefield_control forcefield_engine forcefield_host forcefield_core)
 forcefield_test_area(demo forcefield_demo forcefield_engine forcefield_host forcefield_core)
+# The command line's strict option parsing (host/cli/option_types.h): property tests, no Vulkan.
+forcefield_test_area(cli forcefield_cli_options forcefield_core)
 
 # The command line end to end (demo → fuse → NumPy), run by bash with the system python3.
 find_program(FORCEFIELD_SYSTEM_PYTHON python3 PATHS /usr/bin NO_DEFAULT_PATH)
 add_test(NAME cli.end_to_end COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_cli.sh $<TARGET_FILE:forcefield>)
 set_tests_properties(cli.end_to_end PROPERTIES LABELS cli
+                     ENVIRONMENT "PATH=/usr/bin:$ENV{PATH};FORCEFIELD_VALIDATION=1")
+# Every bad option value is an error naming the option, exit status in [1, 127], and leaves an
+# existing output folder byte-identical.
+add_test(NAME cli.options COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_cli_options.sh $<TARGET_FILE:forcefield>)
+set_tests_properties(cli.options PROPERTIES LABELS cli
                      ENVIRONMENT "PATH=/usr/bin:$ENV{PATH};FORCEFIELD_VALIDATION=1")
 
 # Peer cross-check with Open3D's TSDF volume (Debian python3-open3d), average merging.

@@ -37,17 +37,17 @@ expect_error() {  # expect_error <pattern> <args...>
     echo "expected failure: $*"
     exit 1
   fi
-  grep -q "$pattern" "$work/err.log" || { echo "missing '$pattern' in:"; cat "$work/err.log"; exit 1; }
+  grep -q -- "$pattern" "$work/err.log" || { echo "missing '$pattern' in:"; cat "$work/err.log"; exit 1; }
 }
 expect_error "unknown merge scheme" fuse --dataset "$work/demo/dataset" --out "$work/x" --merge median
 expect_error "truncation distance" fuse --dataset "$work/demo/dataset" --out "$work/x" --truncation-m 0.001
 expect_error "camera.json" fuse --dataset "$work/nonexistent" --out "$work/x"
 expect_error "unknown option --bogus" fuse --bogus 1
-expect_error "exp merge parameter n" fuse --dataset "$work/demo/dataset" --out "$work/x" --merge exp --exp-n -1
+expect_error "--exp-n" fuse --dataset "$work/demo/dataset" --out "$work/x" --merge exp --exp-n -1
 expect_error "device limit" fuse --dataset "$work/demo/dataset" --out "$work/x" --resolution 4096
 expect_error "unknown command" frobnicate
 printf 'x,y,z\n1,2\n' > "$work/bad_points.csv"
 expect_error "bad_points.csv, line 2" query --volume "$work/exp" --points "$work/bad_points.csv"
-expect_error "ForceParams.n" query --volume "$work/exp" --points "$work/points.csv" --n 4
+expect_error "--n: " query --volume "$work/exp" --points "$work/points.csv" --n 4
 expect_error "unknown fill rule" query --volume "$work/exp" --points "$work/points.csv" --fill magic
 echo "cli: all checks passed"
