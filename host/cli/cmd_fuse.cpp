@@ -77,11 +77,11 @@ int cmd_fuse(const std::vector<std::string>& argv) {
       add_text(*app, "--slices", slices_text, "LIST",
                "also write colour-mapped slice PNGs, comma-separated AXIS:INDEX (voxel index) or AXIS@METRES\n"
                "(world coordinate), e.g. x:256,z@0.05 -> <out>/slice_x_256.png ... (colour scale +/-mu)");
-  bool slices_csv = false, mesh = false;
+  bool slices_csv = false, write_mesh = false;
   CLI::Option* slices_csv_option =
       add_flag(*app, "--slices-csv", slices_csv,
                "with --slices, also write each slice as CSV (i,j,tsdf_m,weight) next to its PNG");
-  add_flag(*app, "--mesh", mesh,
+  add_flag(*app, "--mesh", write_mesh,
            "also write <out>/mesh.ply: binary PLY triangle mesh of the zero crossing (unobserved voxels skipped)");
   if (!parse_command_line(*app, argv)) return 0;
   if (given(slices_csv_option) && !given(slices_option)) {
@@ -98,6 +98,11 @@ int cmd_fuse(const std::vector<std::string>& argv) {
   IntegrationParams params;
   params.min_depth_m = dataset.camera.min_depth_m.value_or(0.0);
   params.max_depth_m = dataset.camera.max_depth_m.value_or(10.0);
+  if (!(params.min_depth_m < params.max_depth_m)) {
+    throw Error(ErrorCode::kInvalidArgument, "the depth range is empty: min " + format_real(params.min_depth_m) +
+                                                 " m >= max " + format_real(params.max_depth_m) +
+                                                 " m (from --min-depth-m, --max-depth-m or camera.json)");
+  }
   validate(params);
   std::vector<const DatasetFrame*> frames;
   for (size_t f = 0; f < dataset.frames.size(); f += static_cast<size_t>(stride)) frames.push_back(&dataset.frames[f]);
@@ -151,7 +156,7 @@ int cmd_fuse(const std::vector<std::string>& argv) {
     write_slice_png(png, config, data, spec, options);
     std::printf("fuse: wrote %s%s\n", png.string().c_str(), options.write_csv ? " (and .csv)" : "");
   }
-  if (mesh) {
+  if (write_mesh) {
     const std::filesystem::path ply = out_dir / "mesh.ply";
     const TriangleMesh mesh = write_mesh_ply(ply, config, data);
     std::printf("fuse: wrote %s (%zu vertices, %zu triangles)\n", ply.string().c_str(), mesh.vertices_W.size(),

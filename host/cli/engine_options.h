@@ -1,6 +1,8 @@
 #pragma once
 // The engine options every subcommand that creates an Engine shares (fuse, query, demo, simulate):
 // --device and --validate, and the check that turns validation messages into a failure.
+#include <string>
+
 #include <CLI/CLI.hpp>
 
 #include "forcefield/engine.h"

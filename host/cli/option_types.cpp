@@ -14,7 +14,7 @@ namespace {
   throw Error(ErrorCode::kInvalidArgument, std::string(option) + ": " + what);
 }
 
-std::string quoted(std::string_view text) { return "'" + std::string(text) + "'"; }
+std::string in_quotes(std::string_view text) { return "'" + std::string(text) + "'"; }
 
 bool in_range(const IntRange& r, int64_t v) { return v >= r.min && v <= r.max && (!r.odd_only || v % 2 != 0); }
 
@@ -101,17 +101,17 @@ int64_t parse_int(std::string_view option, std::string_view text, const IntRange
   const std::string_view digits = text.front() == '-' ? text.substr(1) : text;
   bool decimal = !digits.empty();
   for (const char c : digits) decimal = decimal && c >= '0' && c <= '9';
-  if (!decimal) fail(option, quoted(text) + " is not a decimal integer" + accepted);
+  if (!decimal) fail(option, in_quotes(text) + " is not a decimal integer" + accepted);
   if (digits.size() > 1 && digits.front() == '0') {
-    fail(option, quoted(text) + " has a leading zero (octal is not accepted)" + accepted);
+    fail(option, in_quotes(text) + " has a leading zero (octal is not accepted)" + accepted);
   }
   int64_t value = 0;
   const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), value, 10);
-  if (ec == std::errc::result_out_of_range) fail(option, quoted(text) + " is out of range" + accepted);
+  if (ec == std::errc::result_out_of_range) fail(option, in_quotes(text) + " is out of range" + accepted);
   if (ec != std::errc() || end != text.data() + text.size()) {
-    fail(option, quoted(text) + " is not a decimal integer" + accepted);
+    fail(option, in_quotes(text) + " is not a decimal integer" + accepted);
   }
-  if (!in_range(range, value)) fail(option, quoted(text) + " is out of range" + accepted);
+  if (!in_range(range, value)) fail(option, in_quotes(text) + " is out of range" + accepted);
   return value;
 }
 
@@ -121,10 +121,10 @@ double parse_real(std::string_view option, std::string_view text, const RealRang
   double value = 0;
   // chars_format::general: decimal or exponent notation; no hex, no leading '+' or spaces.
   const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), value, std::chars_format::general);
-  if (ec == std::errc::result_out_of_range) fail(option, quoted(text) + " is out of range" + accepted);
-  if (ec != std::errc() || end != text.data() + text.size()) fail(option, quoted(text) + " is not a number" + accepted);
-  if (!std::isfinite(value)) fail(option, quoted(text) + " is not a finite number" + accepted);
-  if (!in_range(range, value)) fail(option, quoted(text) + " is out of range" + accepted);
+  if (ec == std::errc::result_out_of_range) fail(option, in_quotes(text) + " is out of range" + accepted);
+  if (ec != std::errc() || end != text.data() + text.size()) fail(option, in_quotes(text) + " is not a number" + accepted);
+  if (!std::isfinite(value)) fail(option, in_quotes(text) + " is not a finite number" + accepted);
+  if (!in_range(range, value)) fail(option, in_quotes(text) + " is out of range" + accepted);
   return value;
 }
 
@@ -132,7 +132,7 @@ std::vector<int64_t> parse_int_list(std::string_view option, std::string_view te
                                     const IntRange& range) {
   const std::vector<std::string_view> parts = split_commas(text);
   if (parts.size() != count) {
-    fail(option, quoted(text) + " has " + std::to_string(parts.size()) + " comma-separated values, expected exactly " +
+    fail(option, in_quotes(text) + " has " + std::to_string(parts.size()) + " comma-separated values, expected exactly " +
                      std::to_string(count) + " (each " + describe(range) + ")");
   }
   std::vector<int64_t> values;
@@ -146,7 +146,7 @@ std::vector<double> parse_real_list(std::string_view option, std::string_view te
                                     const RealRange& range) {
   const std::vector<std::string_view> parts = split_commas(text);
   if (parts.size() != count) {
-    fail(option, quoted(text) + " has " + std::to_string(parts.size()) + " comma-separated values, expected exactly " +
+    fail(option, in_quotes(text) + " has " + std::to_string(parts.size()) + " comma-separated values, expected exactly " +
                      std::to_string(count) + " (each " + describe(range) + ")");
   }
   std::vector<double> values;
@@ -161,7 +161,7 @@ std::string parse_choice(std::string_view option, std::string_view text, std::sp
   for (const std::string_view c : choices) {
     if (text == c) return std::string(c);
   }
-  fail(option, "unknown " + std::string(what) + " " + quoted(text) + "; accepted: " + join(choices, ", "));
+  fail(option, "unknown " + std::string(what) + " " + in_quotes(text) + "; accepted: " + join(choices, ", "));
 }
 
 std::vector<std::string> parse_choice_list(std::string_view option, std::string_view text,
@@ -169,11 +169,11 @@ std::vector<std::string> parse_choice_list(std::string_view option, std::string_
   std::vector<std::string> names;
   for (const std::string_view part : split_commas(text)) {
     if (part.empty()) {
-      fail(option, quoted(text) + " has an empty element; accepted: a comma-separated list of " + join(choices, ", "));
+      fail(option, in_quotes(text) + " has an empty element; accepted: a comma-separated list of " + join(choices, ", "));
     }
     std::string name = parse_choice(option, part, choices, what);
     for (const std::string& earlier : names) {
-      if (earlier == name) fail(option, quoted(name) + " is given twice");
+      if (earlier == name) fail(option, in_quotes(name) + " is given twice");
     }
     names.push_back(std::move(name));
   }
@@ -282,6 +282,15 @@ std::unique_ptr<CLI::App> make_command_app(const std::string& command, const std
 }
 
 bool parse_command_line(CLI::App& app, const std::vector<std::string>& args) {
+  // A flag given a value (--mesh=1): CLI11's own message names the flag without its dashes.
+  for (const std::string& word : args) {
+    const size_t eq = word.find('=');
+    if (word.rfind("--", 0) != 0 || eq == std::string::npos) continue;
+    const CLI::Option* option = app.get_option_no_throw(word.substr(0, eq));
+    if (option != nullptr && option->get_items_expected_max() == 0) {
+      throw Error(ErrorCode::kInvalidArgument, word.substr(0, eq) + " is a flag and takes no value, got '" + word + "'");
+    }
+  }
   std::vector<std::string> reversed(args.rbegin(), args.rend());  // CLI11 consumes from the back
   try {
     app.parse(reversed);

@@ -7,6 +7,8 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <limits>
 #include <optional>
@@ -111,8 +113,9 @@ TEST(OptionTypes, MutatedIntegersAreRejected) {
       if (v >= 0) rejected("0x" + text);       // hex prefix
       if (v > 0) rejected("0" + text);         // octal-looking leading zero
       rejected(text + "0000000000000000000");  // overflow of int64 (or of the range)
-      rejected("9" + std::string(19 + rng() % 5, '9'));
-      rejected("-9" + std::string(19 + rng() % 5, '9'));
+      const std::string nines(20 + rng() % 5, '9');  // beyond int64 either way
+      rejected(nines);
+      rejected(std::string("-").append(nines));
     }
     if (range.max < std::numeric_limits<int64_t>::max()) {
       expect_rejected("--x", "max+1", [&] { parse_int("--x", std::to_string(range.max + 1), range); });
