@@ -122,7 +122,8 @@ double parse_real(std::string_view option, std::string_view text, const RealRang
   // chars_format::general: decimal or exponent notation; no hex, no leading '+' or spaces.
   const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), value, std::chars_format::general);
   if (ec == std::errc::result_out_of_range) fail(option, in_quotes(text) + " is out of range" + accepted);
-  if (ec != std::errc() || end != text.data() + text.size()) fail(option, in_quotes(text) + " is not a number" + accepted);
+  if (ec != std::errc() || end != text.data() + text.size())
+    fail(option, in_quotes(text) + " is not a number" + accepted);
   if (!std::isfinite(value)) fail(option, in_quotes(text) + " is not a finite number" + accepted);
   if (!in_range(range, value)) fail(option, in_quotes(text) + " is out of range" + accepted);
   return value;
@@ -132,8 +133,9 @@ std::vector<int64_t> parse_int_list(std::string_view option, std::string_view te
                                     const IntRange& range) {
   const std::vector<std::string_view> parts = split_commas(text);
   if (parts.size() != count) {
-    fail(option, in_quotes(text) + " has " + std::to_string(parts.size()) + " comma-separated values, expected exactly " +
-                     std::to_string(count) + " (each " + describe(range) + ")");
+    fail(option, in_quotes(text) + " has " + std::to_string(parts.size()) +
+                     " comma-separated values, expected exactly " + std::to_string(count) + " (each " +
+                     describe(range) + ")");
   }
   std::vector<int64_t> values;
   for (size_t i = 0; i < parts.size(); ++i) {
@@ -146,8 +148,9 @@ std::vector<double> parse_real_list(std::string_view option, std::string_view te
                                     const RealRange& range) {
   const std::vector<std::string_view> parts = split_commas(text);
   if (parts.size() != count) {
-    fail(option, in_quotes(text) + " has " + std::to_string(parts.size()) + " comma-separated values, expected exactly " +
-                     std::to_string(count) + " (each " + describe(range) + ")");
+    fail(option, in_quotes(text) + " has " + std::to_string(parts.size()) +
+                     " comma-separated values, expected exactly " + std::to_string(count) + " (each " +
+                     describe(range) + ")");
   }
   std::vector<double> values;
   for (size_t i = 0; i < parts.size(); ++i) {
@@ -169,7 +172,8 @@ std::vector<std::string> parse_choice_list(std::string_view option, std::string_
   std::vector<std::string> names;
   for (const std::string_view part : split_commas(text)) {
     if (part.empty()) {
-      fail(option, in_quotes(text) + " has an empty element; accepted: a comma-separated list of " + join(choices, ", "));
+      fail(option,
+           in_quotes(text) + " has an empty element; accepted: a comma-separated list of " + join(choices, ", "));
     }
     std::string name = parse_choice(option, part, choices, what);
     for (const std::string& earlier : names) {
@@ -288,18 +292,22 @@ bool parse_command_line(CLI::App& app, const std::vector<std::string>& args) {
     if (word.rfind("--", 0) != 0 || eq == std::string::npos) continue;
     const CLI::Option* option = app.get_option_no_throw(word.substr(0, eq));
     if (option != nullptr && option->get_items_expected_max() == 0) {
-      throw Error(ErrorCode::kInvalidArgument, word.substr(0, eq) + " is a flag and takes no value, got '" + word + "'");
+      throw Error(ErrorCode::kInvalidArgument,
+                  word.substr(0, eq) + " is a flag and takes no value, got '" + word + "'");
     }
   }
   std::vector<std::string> reversed(args.rbegin(), args.rend());  // CLI11 consumes from the back
+  std::optional<std::string> parse_error;
   try {
     app.parse(reversed);
   } catch (const CLI::CallForHelp&) {
     std::fputs(app.help().c_str(), stdout);
     return false;
   } catch (const CLI::ParseError& e) {
-    throw Error(ErrorCode::kInvalidArgument, e.what());
+    parse_error = e.what();
   }
+  // An unknown option is reported before what it may have caused (a required option that looks
+  // missing because its name was mistyped).
   const std::vector<std::string> extras = app.remaining();
   if (!extras.empty()) {
     const std::string& word = extras.front();
@@ -310,6 +318,7 @@ bool parse_command_line(CLI::App& app, const std::vector<std::string>& args) {
     throw Error(ErrorCode::kInvalidArgument,
                 "unexpected argument '" + word + "' (options are --name VALUE; see '" + app.get_name() + " --help')");
   }
+  if (parse_error) throw Error(ErrorCode::kInvalidArgument, *parse_error);
   return true;
 }
 

@@ -91,6 +91,7 @@ expect_bad "--storage" "${fuse[@]}" --storage float16
 expect_bad "--resolution" "${fuse[@]}" --resolution 32 --dims 32,32,32
 expect_bad "--mesh" "${fuse[@]}" --mesh=1
 expect_bad "--bogus" "${fuse[@]}" --bogus 1
+expect_bad "unknown option --bogus" fuse --bogus 1  # reported before the missing --dataset
 expect_bad "stray" "${fuse[@]}" stray
 expect_bad "--resolution" "${fuse[@]}" --resolution 32 --resolution 64
 expect_bad "--slices" "${fuse[@]}" --slices q:3
