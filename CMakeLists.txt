@@ -35,6 +35,7 @@ foreach(module core imgproc imgcodecs)
 endforeach()
 find_package(nlohmann_json 3.10 REQUIRED)
 find_package(Threads REQUIRED)
+find_package(ZLIB REQUIRED)
 
 find_program(GLSLANG_VALIDATOR glslangValidator REQUIRED)
 

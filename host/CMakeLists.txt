@@ -7,11 +7,15 @@ function(forcefield_host_lib name dir)
   target_link_libraries(${name} PUBLIC forcefield_core nlohmann_json::nlohmann_json
                         ${OpenCV_LIBS} PRIVATE forcefield_warnings)
 endfunction()
-# The progress printer and clock of the command line and the demo (standard library only).
-add_library(forcefield_util STATIC util/progress.cpp)
+# What every host program shares: the progress printer and clock, and output directories written
+# atomically (util/output_dir.h).
+add_library(forcefield_util STATIC util/progress.cpp util/output_dir.cpp)
 target_include_directories(forcefield_util PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(forcefield_util PUBLIC forcefield_sanitizers PRIVATE forcefield_warnings)
+target_link_libraries(forcefield_util PUBLIC forcefield_core forcefield_sanitizers
+                      PRIVATE nlohmann_json::nlohmann_json forcefield_warnings)
 forcefield_host_lib(forcefield_io dataset)
+# zlib's crc32: the checksum of each array in volume.json (the one Python's zlib.crc32 computes).
+target_link_libraries(forcefield_io PRIVATE ZLIB::ZLIB)
 forcefield_host_lib(forcefield_scene scene)
 forcefield_host_lib(forcefield_figures figures)
 # Robot and operator side (Panda kinematics, impedance control, TTI haptics, closed-loop simulation).

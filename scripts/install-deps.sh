@@ -5,7 +5,7 @@ set -euo pipefail
 packages=(
   build-essential cmake ninja-build pkg-config git
   libvulkan-dev mesa-vulkan-drivers vulkan-validationlayers vulkan-tools glslang-tools
-  libeigen3-dev libglm-dev libspdlog-dev libfmt-dev nlohmann-json3-dev
+  libeigen3-dev libglm-dev libspdlog-dev libfmt-dev nlohmann-json3-dev zlib1g-dev
   libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev
   libgtest-dev libbenchmark-dev python3-numpy python3-open3d
 )

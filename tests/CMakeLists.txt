@@ -20,7 +20,7 @@ endfunction()
 
 forcefield_test_area(core forcefield_core)
 forcefield_test_area(forces forcefield_forces forcefield_core)
-forcefield_test_area(dataset forcefield_io forcefield_core)
+forcefield_test_area(dataset forcefield_io forcefield_util forcefield_core)
 forcefield_test_area(scene forcefield_scene forcefield_core)
 forcefield_test_area(figures forcefield_figures forcefield_scene forcefield_core)
 forcefield_test_area(engine forcefield_engine forcefield_host forcefield_core)
@@ -35,6 +35,11 @@ forcefield_test_area(demo forcefield_demo forcefield_engine forcefield_host forc
 find_program(FORCEFIELD_SYSTEM_PYTHON python3 PATHS /usr/bin NO_DEFAULT_PATH)
 add_test(NAME cli.end_to_end COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_cli.sh $<TARGET_FILE:forcefield>)
 set_tests_properties(cli.end_to_end PROPERTIES LABELS cli
+                     ENVIRONMENT "PATH=/usr/bin:$ENV{PATH};FORCEFIELD_VALIDATION=1")
+
+# Outputs written atomically and volumes that must belong together (issue 13), through the program.
+add_test(NAME cli.outputs COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_cli_outputs.sh $<TARGET_FILE:forcefield>)
+set_tests_properties(cli.outputs PROPERTIES LABELS cli
                      ENVIRONMENT "PATH=/usr/bin:$ENV{PATH};FORCEFIELD_VALIDATION=1")
 
 # Peer cross-check with Open3D's TSDF volume (Debian python3-open3d), average merging.
