@@ -118,6 +118,12 @@ int cmd_query(const std::vector<std::string>& argv) {
   const double wrench_max = args.get_double("wrench-max").value_or(100.0);
 
   const VolumeFile file = read_volume_dir(args.require("volume"));
+  if (file.format_version < kVolumeFormatVersion) {
+    std::fprintf(stderr,
+                 "forcefield query: warning: %s/volume.json is an older format without array sizes and checksums, "
+                 "so nothing proves its files belong together; re-fuse it to add them\n",
+                 args.require("volume").c_str());
+  }
   const std::vector<Eigen::Vector3d> points = read_points_csv(args.require("points"));
 
   std::vector<ForceResult> results;

@@ -1,7 +1,12 @@
 #include "dataset/io_detail.h"
 
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <cerrno>
 #include <charconv>
 #include <cmath>
+#include <cstring>
 #include <fstream>
 #include <sstream>
 #include <system_error>
@@ -116,13 +121,24 @@ void create_directories(const fs::path& dir) {
 }
 
 void write_file(const fs::path& file, std::initializer_list<std::string_view> parts) {
-  std::ofstream out(file, std::ios::binary | std::ios::trunc);
-  if (!out) fail(ErrorCode::kIo, file, "cannot open file for writing");
+  // POSIX calls rather than an ofstream, so that the message says why a write failed (a full disk,
+  // a file-size limit: "File too large") and a failure of the final flush is not lost.
+  const int fd = ::open(file.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) fail(ErrorCode::kIo, file, std::string("cannot open file for writing: ") + std::strerror(errno));
   for (const std::string_view bytes : parts) {
-    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+    size_t done = 0;
+    while (done < bytes.size()) {
+      const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
+      if (n < 0 && errno == EINTR) continue;
+      if (n <= 0) {
+        const int e = n < 0 ? errno : ENOSPC;
+        ::close(fd);
+        fail(ErrorCode::kIo, file, std::string("write failed: ") + std::strerror(e));
+      }
+      done += static_cast<size_t>(n);
+    }
   }
-  out.close();
-  if (!out) fail(ErrorCode::kIo, file, "write failed");
+  if (::close(fd) != 0) fail(ErrorCode::kIo, file, std::string("write failed: ") + std::strerror(errno));
 }
 
 }  // namespace forcefield::io_detail

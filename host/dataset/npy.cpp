@@ -8,6 +8,8 @@
 #include <optional>
 #include <system_error>
 
+#include <zlib.h>
+
 #include "dataset/io_detail.h"
 #include "forcefield/error.h"
 
@@ -129,6 +131,12 @@ class HeaderParser {
 
 }  // namespace
 
+uint32_t npy_crc32(std::span<const char> bytes, uint32_t crc) {
+  // crc32_z takes a size_t length (zlib >= 1.2.9): a 512³ array is one call.
+  return static_cast<uint32_t>(
+      crc32_z(crc, reinterpret_cast<const Bytef*>(bytes.data()), static_cast<z_size_t>(bytes.size())));
+}
+
 std::string npy_header_f32(std::span<const int64_t> shape) {
   std::string dims;
   for (const int64_t d : shape) {
@@ -152,15 +160,16 @@ std::string npy_header_f32(std::span<const int64_t> shape) {
   return header + dict;
 }
 
-void write_npy_f32(const fs::path& file, std::span<const float> data, std::span<const int64_t> shape) {
+NpyFileInfo write_npy_f32(const fs::path& file, std::span<const float> data, std::span<const int64_t> shape) {
   const std::optional<int64_t> n = element_count(shape);
   if (!n || static_cast<uint64_t>(*n) != data.size()) {
     throw Error(ErrorCode::kInvalidArgument,
                 file.string() + ": npy shape does not match the " + std::to_string(data.size()) + " values given");
   }
   const std::string header = npy_header_f32(shape);
-  io_detail::write_file(
-      file, {header, std::string_view(reinterpret_cast<const char*>(data.data()), data.size() * sizeof(float))});
+  const std::string_view payload(reinterpret_cast<const char*>(data.data()), data.size() * sizeof(float));
+  io_detail::write_file(file, {header, payload});
+  return {header.size() + payload.size(), npy_crc32(payload, npy_crc32(header))};
 }
 
 NpyArray read_npy_f32(const fs::path& file) {
@@ -205,6 +214,10 @@ NpyArray read_npy_f32(const fs::path& file) {
   }
   array.data.resize(static_cast<size_t>(*n));
   read(array.data.data(), data_bytes, "data");
+  array.file_bytes = size;
+  uint32_t crc = npy_crc32({reinterpret_cast<const char*>(prefix), 8 + len_bytes});
+  crc = npy_crc32(header, crc);
+  array.crc32 = npy_crc32({reinterpret_cast<const char*>(array.data.data()), data_bytes}, crc);
   return array;
 }
 
