@@ -15,6 +15,7 @@
 #include "forcefield/error.h"
 #include "forcefield/projective_integrator.h"
 #include "forcefield/tsdf_volume.h"
+#include "util/output_dir.h"
 #include "util/progress.h"
 
 namespace forcefield::cli {
@@ -72,6 +73,9 @@ int cmd_fuse(const std::vector<std::string>& argv) {
 
   const std::filesystem::path dataset_dir = args.require("dataset");
   const std::filesystem::path out_dir = args.require("out");
+  // Checked before the dataset is read: an unusable --out fails at once, not after every frame.
+  OutputDir output(out_dir, "fuse");
+  output.protect_input(dataset_dir, "--dataset");
   CameraOverrides overrides;
   overrides.depth_scale = args.get_double("depth-scale");
   overrides.fx = args.get_double("fx");
@@ -106,6 +110,8 @@ int cmd_fuse(const std::vector<std::string>& argv) {
   Engine engine(engine_options_from(args));
   TsdfVolume volume(engine, config);
   ProjectiveIntegrator integrator(engine, volume);
+  // The arrays dominate what is written (slices and the mesh are a small fraction of them).
+  output.require_free_space(volume_dir_bytes(config), "the volume");
   std::printf("fuse: %zu frames from %s (%zu without a pose within 20 ms dropped)\n", frames.size(),
               dataset_dir.string().c_str(), dataset.dropped_unassociated);
   std::printf(
@@ -128,23 +134,26 @@ int cmd_fuse(const std::vector<std::string>& argv) {
   }
   const double total_s = now_s() - t0;
   const VolumeData data = volume.read_all();
-  write_volume_dir(out_dir, config, data, volume.frames_integrated());
   fail_on_validation_messages(engine);
-  for (const SliceSpec& spec : slices) {
-    SliceFigureOptions options;
-    options.scale_m = config.truncation_distance_m;
-    options.write_csv = args.has("slices-csv");
-    const std::filesystem::path png =
-        out_dir / ("slice_" + std::string(to_string(spec.axis)) + "_" + std::to_string(spec.index) + ".png");
-    write_slice_png(png, config, data, spec, options);
-    std::printf("fuse: wrote %s%s\n", png.string().c_str(), options.write_csv ? " (and .csv)" : "");
-  }
-  if (args.has("mesh")) {
-    const std::filesystem::path ply = out_dir / "mesh.ply";
-    const TriangleMesh mesh = write_mesh_ply(ply, config, data);
-    std::printf("fuse: wrote %s (%zu vertices, %zu triangles)\n", ply.string().c_str(), mesh.vertices_W.size(),
-                mesh.faces.size());
-  }
+  // The volume, the slices and the mesh go into one new folder that replaces --out in one step.
+  std::vector<std::string> written;
+  output.write([&](const std::filesystem::path& dir) {
+    write_volume_dir(dir, config, data, volume.frames_integrated());
+    for (const SliceSpec& spec : slices) {
+      SliceFigureOptions options;
+      options.scale_m = config.truncation_distance_m;
+      options.write_csv = args.has("slices-csv");
+      const std::string png = "slice_" + std::string(to_string(spec.axis)) + "_" + std::to_string(spec.index) + ".png";
+      write_slice_png(dir / png, config, data, spec, options);
+      written.push_back((out_dir / png).string() + (options.write_csv ? " (and .csv)" : ""));
+    }
+    if (args.has("mesh")) {
+      const TriangleMesh mesh = write_mesh_ply(dir / "mesh.ply", config, data);
+      written.push_back((out_dir / "mesh.ply").string() + " (" + std::to_string(mesh.vertices_W.size()) +
+                        " vertices, " + std::to_string(mesh.faces.size()) + " triangles)");
+    }
+  });
+  for (const std::string& line : written) std::printf("fuse: wrote %s\n", line.c_str());
   int64_t observed = 0;
   for (float w : data.weight) observed += w > 0;
   std::printf(

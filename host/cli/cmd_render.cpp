@@ -17,6 +17,7 @@
 #include "scene/d435_noise.h"
 #include "scene/scene.h"
 #include "scene/scene_json.h"
+#include "util/output_dir.h"
 #include "util/progress.h"
 
 namespace forcefield::cli {
@@ -32,6 +33,8 @@ int cmd_render(const std::vector<std::string>& argv) {
   if (!args.parse(argv)) return 0;
   const std::filesystem::path scene_file = args.require("scene");
   const std::filesystem::path out_dir = args.require("out");
+  OutputDir output(out_dir, "render");  // checked before anything is rendered
+  output.protect_input(scene_file, "--scene");
   const SceneSpec spec = load_scene_spec(scene_file);
   size_t frames = spec.T_W_C.size();
   if (const auto max_frames = args.get_int("max-frames")) {
@@ -49,6 +52,10 @@ int cmd_render(const std::vector<std::string>& argv) {
               spec.scene.solids().size(), spec.K.width, spec.K.height, spec.K.fx, spec.min_depth_m, spec.max_depth_m,
               noise_text);
 
+  // 16-bit pixels and a filter byte per row per PNG, plus the text files: an upper estimate.
+  const uint64_t frame_bytes = 2 * uint64_t(spec.K.width) * uint64_t(spec.K.height) + uint64_t(spec.K.height) + 4096;
+  output.require_free_space(frames * frame_bytes + (uint64_t{64} << 10), "the dataset");
+
   std::vector<DepthImage> depth;
   std::vector<std::pair<double, Eigen::Matrix4d>> stamped;
   depth.reserve(frames);
@@ -63,7 +70,7 @@ int cmd_render(const std::vector<std::string>& argv) {
     progress.update(f + 1);
   }
   const CameraInfo camera{spec.K, 1000.0, spec.min_depth_m, spec.max_depth_m};
-  write_tum_dataset(out_dir, camera, stamped, depth);
+  output.write([&](const std::filesystem::path& dir) { write_tum_dataset(dir, camera, stamped, depth); });
   const double total_pixels = double(frames) * double(spec.K.width) * double(spec.K.height);
   std::printf("render: %.1f %% of pixels have depth; wrote %s/{depth/,depth.txt,groundtruth.txt,camera.json}\n",
               100.0 * double(valid_pixels) / total_pixels, out_dir.string().c_str());

@@ -21,6 +21,7 @@
 #include "forcefield/tsdf_volume.h"
 #include "scene/d435_noise.h"
 #include "scene/scene.h"
+#include "util/output_dir.h"
 #include "util/progress.h"
 
 namespace forcefield::cli {
@@ -170,10 +171,12 @@ int cmd_simulate(const std::vector<std::string>& argv) {
     }
   }
 
+  // Every file goes into a new folder (stage) that replaces --out in one step at the end.
+  OutputDir output(out_dir, "simulate");
+  const std::filesystem::path stage = output.staging();
   Engine engine(engine_options_from(args));
   std::printf("simulate: device %s (%s)\n", engine.device().name.c_str(), to_string(engine.device().type));
-  std::filesystem::create_directories(out_dir);
-  std::ofstream summary_csv(out_dir / "summary.csv");
+  std::ofstream summary_csv(stage / "summary.csv");
   if (!summary_csv) throw Error(ErrorCode::kIo, "cannot write " + (out_dir / "summary.csv").string());
   summary_csv << kSummaryHeader << "\n";
   std::vector<SimSummary> all;
@@ -215,16 +218,19 @@ int cmd_simulate(const std::vector<std::string>& argv) {
         if (done > reported) progress.update(reported = done);
       });
       r.summary.name = name;
-      control::write_samples_csv((out_dir / (name + (forces ? "_on.csv" : "_off.csv"))).string(), r);
+      control::write_samples_csv((stage / (name + (forces ? "_on.csv" : "_off.csv"))).string(), r);
       summary_csv << summary_row(r.summary) << "\n";
       std::printf("simulate: %s forces %s: %d force passes, %.2f ms each\n", name.c_str(), forces ? "on" : "off",
                   r.summary.force_queries, r.summary.force_pass_ms_mean);
       all.push_back(r.summary);
       results.push_back(std::move(r));
     }
-    plot(out_dir / (name + ".png"), on, results[0], results[1]);
+    plot(stage / (name + ".png"), on, results[0], results[1]);
   }
   fail_on_validation_messages(engine);
+  summary_csv.close();
+  if (!summary_csv) throw Error(ErrorCode::kIo, "error writing " + (out_dir / "summary.csv").string());
+  output.commit();
 
   std::printf("\n%-8s %-4s %9s %5s %9s %6s %5s %8s %8s %8s %8s %6s %6s %8s\n", "scenario", "F", "clear mm", "pen",
               "depth mm", "pen s", "goal", "err mm", "F_ext N", "M_ext Nm", "tau Nm", "rate", "tauLim", "F_hap N");

@@ -1,4 +1,5 @@
 // forcefield command-line program: one subcommand per job. Catches forcefield::Error once here.
+#include <csignal>
 #include <cstdio>
 #include <string>
 #include <vector>
@@ -7,6 +8,9 @@
 #include "forcefield/error.h"
 
 int main(int argc, char** argv) {
+  // A file-size limit (ulimit -f) then fails the write with EFBIG, reported with the file's name
+  // like a full disk, instead of killing the program half-way through an output.
+  std::signal(SIGXFSZ, SIG_IGN);
   std::vector<std::string> args(argv + 1, argv + argc);
   if (args.empty() || args[0] == "-h" || args[0] == "--help" || args[0] == "help") {
     std::fputs(forcefield::cli::usage().c_str(), stdout);

@@ -316,6 +316,7 @@ void write_samples_csv(const std::string& path, const SimResult& result) {
                   r.device_D_m.x(), r.device_D_m.y(), r.device_D_m.z());
     f << line;
   }
+  f.close();  // the last buffer is written here: a full disk must not go unnoticed
   if (!f) throw Error(ErrorCode::kIo, "error writing " + path);
 }
 
