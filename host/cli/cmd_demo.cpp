@@ -12,6 +12,7 @@
 #include "demo/findings.h"
 #include "demo/report.h"
 #include "forcefield/error.h"
+#include "util/output_dir.h"
 
 namespace forcefield::cli {
 
@@ -24,12 +25,12 @@ int cmd_demo(const std::vector<std::string>& argv) {
       "them with the analytic scene and the twin. Writes results.csv, report.md, fig_slices.png (Fig. 2)\n"
       "and fig_forces.png (Fig. 3) to --out.");
   args.option("out", "DIR", "output directory (default out/demo)");
-  args.flag("quick", "a first look: 128^3 voxels and 10 frames (and each volume written to DIR/volumes/)");
+  args.flag("quick", "a first look: 128^3 voxels and 10 frames");
   args.option("scene", "FILE", "scene file (JSON, host/scenes/) instead of the built-in paper scene");
   args.option("resolution", "N", "N^3 voxels over 1.2 m (default 512, the paper's; 128 with --quick)");
   args.option("frames", "N", "fuse N evenly spaced poses of the trajectory (default all 30; 10 with --quick)");
   args.flag("no-noise", "the schemes fuse noise-free depth too (a check of the pipeline)");
-  args.flag("no-volumes", "do not write each volume to DIR/volumes/<scheme>/ (1 GiB each at 512^3, 8 GiB in all)");
+  args.flag("volumes", "also write each volume to DIR/volumes/<scheme>/ (1 GiB each at 512^3, 8 GiB in all)");
   args.option("storage", "LAYOUT", "float32 (default) | compact16: the volumes' device layout (4 B/voxel compact)");
   args.flag("no-datasets", "do not write the rendered datasets DIR/dataset and DIR/dataset_twin");
   add_engine_options(args);
@@ -45,17 +46,28 @@ int cmd_demo(const std::vector<std::string>& argv) {
     options.frames = static_cast<int>(*frames);
   }
   options.noise = !args.has("no-noise");
-  options.write_volumes = !args.has("no-volumes");
+  options.write_volumes = args.has("volumes");
   options.write_datasets = !args.has("no-datasets");
   options.storage = parse_voxel_storage(args.get("storage", "float32"));
   if (options.scene_file && !std::filesystem::exists(*options.scene_file)) {
     throw Error(ErrorCode::kIo, "--scene: " + options.scene_file->string() + " does not exist");
   }
 
+  // Everything goes into a new folder that replaces --out in one step at the end; --out is
+  // checked, and the free space against what the run will write, before the run starts.
+  OutputDir output(options.out_dir, "demo");
+  if (options.scene_file) output.protect_input(*options.scene_file, "--scene");
+  output.require_free_space(demo::estimate_output_bytes(options),
+                            options.write_volumes ? "the demo with --volumes" : "the demo");
   Engine engine(engine_options_from(args));
-  demo::DemoResult result = demo::run_demo(engine, options);
-  demo::write_outputs(result, options);
-  fail_on_validation_messages(engine);
+  demo::DemoResult result;
+  output.write([&](const std::filesystem::path& dir) {
+    demo::DemoOptions staged = options;
+    staged.out_dir = dir;
+    result = demo::run_demo(engine, staged);
+    demo::write_outputs(result, staged);
+    fail_on_validation_messages(engine);
+  });
 
   std::printf("demo: %lld^3 voxels (%.2f mm), %d frames, %s, on %s\n", (long long)result.resolution,
               1e3 * result.voxel_size_m, result.frames, result.noisy ? "D435 noise" : "no noise",
@@ -82,9 +94,10 @@ int cmd_demo(const std::vector<std::string>& argv) {
   for (const demo::Finding& f : demo::compare_with_paper(result)) {
     std::printf("  - %s: %s\n", f.claim.c_str(), f.verdict.c_str());
   }
-  std::printf("\ndemo: %.1f s in all; wrote %s/{report.md,results.csv,fig_slices.png,fig_forces.png}%s\n",
+  std::printf("\ndemo: %.1f s in all; wrote %s/{report.md,results.csv,fig_slices.png,fig_forces.png}%s%s\n",
               result.wall_s, options.out_dir.string().c_str(),
-              options.write_datasets ? " and the datasets dataset/, dataset_twin/" : "");
+              options.write_datasets ? " and the datasets dataset/, dataset_twin/" : "",
+              options.write_volumes ? " and volumes/<scheme>/" : "");
   return 0;
 }
 

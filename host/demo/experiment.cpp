@@ -300,6 +300,27 @@ ForceComparison compare_forces(const Eigen::Vector3d& f, const Eigen::Vector3d& 
   return c;
 }
 
+uint64_t estimate_output_bytes(const DemoOptions& options) {
+  constexpr uint64_t kFiguresAndReportBytes = uint64_t{16} << 20;  // two PNG figures, results.csv, report.md
+  constexpr uint64_t kPerFileOverheadBytes = 4096;                 // headers, one block per file
+  const SceneSpec spec = options.scene_file ? load_scene_spec(*options.scene_file) : paper_scene_spec();
+  const auto resolution = static_cast<uint64_t>(
+      std::max<int64_t>(0, options.resolution.value_or(options.quick ? kQuickResolution : kPaperResolution)));
+  const uint64_t frames =
+      options.frames ? static_cast<uint64_t>(std::max(0, *options.frames))
+                     : (options.quick ? std::min<uint64_t>(kQuickFrames, spec.T_W_C.size()) : spec.T_W_C.size());
+  uint64_t bytes = kFiguresAndReportBytes;
+  if (options.write_datasets) {
+    const uint64_t frame_bytes = 2 * uint64_t(spec.K.width) * uint64_t(spec.K.height) + uint64_t(spec.K.height) +
+                                 kPerFileOverheadBytes;  // 16-bit pixels, a filter byte per row
+    bytes += 2 * frames * frame_bytes;                   // dataset/ and dataset_twin/
+  }
+  if (options.write_volumes) {
+    bytes += paper_schemes().size() * 2 * (4 * resolution * resolution * resolution + kPerFileOverheadBytes);
+  }
+  return bytes;
+}
+
 DemoResult run_demo(Engine& engine, const DemoOptions& options) {
   const double t_start = now_s();
   const bool talk = options.show_progress;
@@ -436,7 +457,7 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
   std::vector<float> twin_band, minimum_band;  // band values of the twin and of minimum merging
   std::vector<SchemeOutcome> outcomes(paper_order.size());
   std::map<std::string, VolumeSlice> scheme_slices;  // Fig. 2's panels by scheme name
-  const bool write_volumes = options.quick || options.write_volumes;
+  const bool write_volumes = options.write_volumes;
   for (size_t s = 0; s < order.size(); ++s) {
     const SchemeSpec& scheme = paper_order[order[s]];
     const double t_volume = now_s();

@@ -12,7 +12,7 @@
 // TSDF's mean absolute error against the analytic distance is measured, and its sensitivity to
 // noise: the same scheme is also fused from the noise-free frames in a box around the cylinder
 // (cheap: the box has the full volume's voxel grid), and the noisy and noise-free volumes are
-// compared voxel by voxel. Outputs: the datasets and (unless --no-volumes) each volume as
+// compared voxel by voxel. Outputs: the datasets and (with --volumes) each volume as
 // `forcefield fuse` writes it, written by run_demo(); results.csv, report.md, fig_slices.png and
 // fig_forces.png, written from its result by demo/report.h (the findings: demo/findings.h).
 //
@@ -108,7 +108,7 @@ struct DemoOptions {
   std::optional<int64_t> resolution;                // overrides the voxels per edge
   std::optional<int> frames;                        // overrides the frame count (evenly spaced poses)
   bool noise = true;                                // false: the schemes also fuse noise-free depth
-  bool write_volumes = true;                        // write each volume (always with quick)
+  bool write_volumes = false;                       // write each volume (--volumes; 1 GiB each at 512³)
   bool write_datasets = true;                       // write the rendered datasets (dataset/, dataset_twin/)
   bool show_progress = true;                        // progress lines on stderr
   VoxelStorage storage = VoxelStorage::kFloat32;    // every volume's device layout (--storage)
@@ -177,6 +177,11 @@ struct DemoResult {
   double wall_s = 0;                         // everything up to the report (demo::write_outputs adds the figures, CSV)
   std::vector<std::filesystem::path> files;  // everything written
 };
+
+/// An upper estimate of the bytes run_demo() and write_outputs() write with these options (the
+/// datasets as raw 16-bit pixels, each volume's two arrays, a fixed allowance for the figures,
+/// CSV and report), for a free-space check before the run. Reads the scene file if one is given.
+uint64_t estimate_output_bytes(const DemoOptions& options);
 
 /// Runs the experiment on `engine` and writes the datasets and volumes into options.out_dir (the
 /// report, CSV and figures: demo::write_outputs). Throws forcefield::Error (e.g. kInvalidArgument

@@ -397,12 +397,13 @@ void write_report_md(const std::filesystem::path& md_file, const DemoResult& r, 
         "* `dataset/` (noisy) and `dataset_twin/` (noise-free): the rendered frames in the layout `forcefield fuse` "
         "reads.");
   }
-  if (options.quick || options.write_volumes) {
+  if (options.write_volumes) {
     line("* `volumes/<scheme>/`: each volume as `forcefield fuse` writes it (tsdf.npy, weight.npy, volume.json).");
   } else {
     line(
-        "* Volumes: not written (`--no-volumes`); run `forcefield fuse` on `dataset/` to rebuild any of them. "
-        "`--quick` always writes them.");
+        "* Volumes: not written (`--volumes` writes each to `volumes/<scheme>/`, " +
+        format("%.0f MiB", 8.0 * double(r.resolution) * double(r.resolution) * double(r.resolution) / double(1 << 20)) +
+        " each at this resolution); `forcefield fuse` on `dataset/` rebuilds any of them.");
   }
   if (md_file.has_parent_path()) std::filesystem::create_directories(md_file.parent_path());
   std::ofstream out(md_file);

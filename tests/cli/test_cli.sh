@@ -9,6 +9,7 @@ trap 'rm -rf "$work"' EXIT
 "$ff" devices | grep -q "suitable: yes"
 "$ff" demo --frames 4 --resolution 64 --out "$work/demo" > "$work/demo.log"
 grep -q "^exp " "$work/demo.log"
+[ ! -e "$work/demo/volumes" ] || { echo "demo wrote volumes without --volumes"; exit 1; }
 for merge in average minimum exp; do
   "$ff" fuse --dataset "$work/demo/dataset" --out "$work/$merge" --resolution 64 --merge "$merge" \
     --truncation-m 0.1 --exp-n 2 > "$work/fuse.log"

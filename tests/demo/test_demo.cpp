@@ -193,6 +193,7 @@ TEST_F(DemoPipeline, QuickDemoWritesEveryOutput) {
   demo::DemoOptions options;
   options.out_dir = scratch.path() / "demo";
   options.quick = true;
+  options.write_volumes = true;  // opt-in (--volumes), even with --quick
   options.show_progress = false;
   demo::DemoResult result = demo::run_demo(*engine, options);
   demo::write_outputs(result, options);
