@@ -11,6 +11,7 @@ here="$(cd "$(dirname "$0")" && pwd)"
 scene="$here/../../host/scenes/paper_cylinder.json"
 work=$(mktemp -d)
 cleanup() {
+  mountpoint -q "$work/small" 2> /dev/null && umount "$work/small"
   chmod -R u+w "$work" 2> /dev/null || true
   rm -rf "$work"
 }
@@ -125,4 +126,17 @@ cp -a "$vol" "$work/mu"
 sed -i 's/"truncation_m": 0.1\b/"truncation_m": 0.05/' "$work/mu/volume.json"
 grep -q '"truncation_m": 0.05' "$work/mu/volume.json" || fail "could not edit truncation_m"
 expect_refusal "$work/mu/tsdf.npy: |tsdf| reaches" "${query[@]}" --volume "$work/mu"
+
+# Too little free space: refused before the run starts, saying how much is needed. Needs a small
+# filesystem: a 2 MiB tmpfs where this user may mount one (root in CI), else skipped visibly.
+mkdir "$work/small"
+if mount -t tmpfs -o size=2M tmpfs "$work/small" 2> /dev/null; then
+  expect_refusal "not enough free space: the demo with --volumes needs about 8.1 GiB" \
+    "$ff" demo --out "$work/small/demo" --volumes
+  if grep -q "demo: render" "$work/err.log"; then fail "the free space was checked only after rendering"; fi
+  [ -z "$(ls -A "$work/small")" ] || fail "the refused demo left files behind"
+  umount "$work/small"
+else
+  echo "cli outputs: SKIPPED the free-space case (cannot mount a tmpfs here)"
+fi
 echo "cli outputs: all checks passed"
