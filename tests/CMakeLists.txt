@@ -20,7 +20,7 @@ endfunction()
 
 forcefield_test_area(core forcefield_core)
 forcefield_test_area(forces forcefield_forces forcefield_core)
-forcefield_test_area(dataset forcefield_io forcefield_core)
+forcefield_test_area(dataset forcefield_io forcefield_util forcefield_core)
 forcefield_test_area(scene forcefield_scene forcefield_core)
 forcefield_test_area(figures forcefield_figures forcefield_scene forcefield_core)
 forcefield_test_area(engine forcefield_engine forcefield_host forcefield_core)
@@ -44,6 +44,11 @@ set_tests_properties(cli.end_to_end PROPERTIES LABELS cli
 # existing output folder byte-identical.
 add_test(NAME cli.options COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_cli_options.sh $<TARGET_FILE:forcefield>)
 set_tests_properties(cli.options PROPERTIES LABELS cli
+                     ENVIRONMENT "PATH=/usr/bin:$ENV{PATH};FORCEFIELD_VALIDATION=1")
+
+# Outputs written atomically and volumes that must belong together (issue 13), through the program.
+add_test(NAME cli.outputs COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_cli_outputs.sh $<TARGET_FILE:forcefield>)
+set_tests_properties(cli.outputs PROPERTIES LABELS cli
                      ENVIRONMENT "PATH=/usr/bin:$ENV{PATH};FORCEFIELD_VALIDATION=1")
 
 # Peer cross-check with Open3D's TSDF volume (Debian python3-open3d), average merging.

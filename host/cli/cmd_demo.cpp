@@ -13,6 +13,7 @@
 #include "demo/findings.h"
 #include "demo/report.h"
 #include "forcefield/error.h"
+#include "util/output_dir.h"
 
 namespace forcefield::cli {
 namespace {
@@ -32,8 +33,7 @@ int cmd_demo(const std::vector<std::string>& argv) {
       "and fig_forces.png (Fig. 3) to --out.");
   demo::DemoOptions options;
   add_path(*app, "--out", options.out_dir, "DIR", "output directory");
-  add_flag(*app, "--quick", options.quick,
-           "a first look: 128^3 voxels and 10 frames (and each volume written to DIR/volumes/)");
+  add_flag(*app, "--quick", options.quick, "a first look: 128^3 voxels and 10 frames");
   add_path(*app, "--scene", options.scene_file, "FILE",
            "scene file (JSON, host/scenes/) instead of the built-in paper scene");
   add_int(*app, "--resolution", options.resolution, IntRange{1, kMaxVoxelsPerAxis}, "N",
@@ -41,10 +41,10 @@ int cmd_demo(const std::vector<std::string>& argv) {
   std::optional<int64_t> frames;
   add_int(*app, "--frames", frames, IntRange{1, kMaxDemoFrames}, "N",
           "fuse N evenly spaced poses of the trajectory (default all 30; 10 with --quick)");
-  bool no_noise = false, no_volumes = false, no_datasets = false;
+  bool no_noise = false, volumes = false, no_datasets = false;
   add_flag(*app, "--no-noise", no_noise, "the schemes fuse noise-free depth too (a check of the pipeline)");
-  add_flag(*app, "--no-volumes", no_volumes,
-           "do not write each volume to DIR/volumes/<scheme>/ (1 GiB each at 512^3, 8 GiB in all)");
+  add_flag(*app, "--volumes", volumes,
+           "also write each volume to DIR/volumes/<scheme>/ (1 GiB each at 512^3, 8 GiB in all)");
   std::string storage = to_string(options.storage);
   add_choice(*app, "--storage", storage, {"float32", "compact16"}, "voxel storage",
              "the volumes' device layout (compact16: 4 B/voxel)");
@@ -55,7 +55,7 @@ int cmd_demo(const std::vector<std::string>& argv) {
 
   if (frames) options.frames = static_cast<int>(*frames);
   options.noise = !no_noise;
-  options.write_volumes = !no_volumes;
+  options.write_volumes = volumes;
   options.write_datasets = !no_datasets;
   options.storage = parse_voxel_storage(storage);
   if (options.scene_file) {
@@ -68,10 +68,21 @@ int cmd_demo(const std::vector<std::string>& argv) {
     }
   }
 
+  // Everything goes into a new folder that replaces --out in one step at the end; --out is
+  // checked, and the free space against what the run will write, before the run starts.
+  OutputDir output(options.out_dir, "demo");
+  if (options.scene_file) output.protect_input(*options.scene_file, "--scene");
+  output.require_free_space(demo::estimate_output_bytes(options),
+                            options.write_volumes ? "the demo with --volumes" : "the demo");
   Engine engine(engine_options_from(engine_options));
-  demo::DemoResult result = demo::run_demo(engine, options);
-  demo::write_outputs(result, options);
-  fail_on_validation_messages(engine);
+  demo::DemoResult result;
+  output.write([&](const std::filesystem::path& dir) {
+    demo::DemoOptions staged = options;
+    staged.out_dir = dir;
+    result = demo::run_demo(engine, staged);
+    demo::write_outputs(result, staged);
+    fail_on_validation_messages(engine);
+  });
 
   std::printf("demo: %lld^3 voxels (%.2f mm), %d frames, %s, on %s\n", (long long)result.resolution,
               1e3 * result.voxel_size_m, result.frames, result.noisy ? "D435 noise" : "no noise",
@@ -98,9 +109,10 @@ int cmd_demo(const std::vector<std::string>& argv) {
   for (const demo::Finding& f : demo::compare_with_paper(result)) {
     std::printf("  - %s: %s\n", f.claim.c_str(), f.verdict.c_str());
   }
-  std::printf("\ndemo: %.1f s in all; wrote %s/{report.md,results.csv,fig_slices.png,fig_forces.png}%s\n",
+  std::printf("\ndemo: %.1f s in all; wrote %s/{report.md,results.csv,fig_slices.png,fig_forces.png}%s%s\n",
               result.wall_s, options.out_dir.string().c_str(),
-              options.write_datasets ? " and the datasets dataset/, dataset_twin/" : "");
+              options.write_datasets ? " and the datasets dataset/, dataset_twin/" : "",
+              options.write_volumes ? " and volumes/<scheme>/" : "");
   return 0;
 }
 

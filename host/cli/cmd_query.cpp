@@ -143,6 +143,12 @@ int cmd_query(const std::vector<std::string>& argv) {
   const Eigen::Matrix4d T_W_R = ref_pose ? ref_pose_from(*ref_pose) : Eigen::Matrix4d::Identity();
 
   const VolumeFile file = read_volume_dir(volume_dir);
+  if (file.format_version < kVolumeFormatVersion) {
+    std::fprintf(stderr,
+                 "forcefield query: warning: %s/volume.json is an older format without array sizes and checksums, "
+                 "so nothing proves its files belong together; re-fuse it to add them\n",
+                 volume_dir.string().c_str());
+  }
   const std::vector<Eigen::Vector3d> points = read_points_csv(points_file.string());
 
   std::vector<ForceResult> results;

@@ -18,6 +18,7 @@
 #include "scene/d435_noise.h"
 #include "scene/scene.h"
 #include "scene/scene_json.h"
+#include "util/output_dir.h"
 #include "util/progress.h"
 
 namespace forcefield::cli {
@@ -40,6 +41,8 @@ int cmd_render(const std::vector<std::string>& argv) {
   if (std::filesystem::is_directory(scene_file)) {
     throw Error(ErrorCode::kInvalidArgument, "--scene: " + scene_file.string() + " is a directory, not a scene file");
   }
+  OutputDir output(out_dir, "render");  // checked before anything is rendered
+  output.protect_input(scene_file, "--scene");
   const SceneSpec spec = load_scene_spec(scene_file);
   size_t frames = spec.T_W_C.size();
   if (max_frames) frames = std::min(frames, static_cast<size_t>(*max_frames));
@@ -57,6 +60,10 @@ int cmd_render(const std::vector<std::string>& argv) {
               spec.scene.solids().size(), spec.K.width, spec.K.height, spec.K.fx, spec.min_depth_m, spec.max_depth_m,
               noise_text);
 
+  // 16-bit pixels and a filter byte per row per PNG, plus the text files: an upper estimate.
+  const uint64_t frame_bytes = 2 * uint64_t(spec.K.width) * uint64_t(spec.K.height) + uint64_t(spec.K.height) + 4096;
+  output.require_free_space(frames * frame_bytes + (uint64_t{64} << 10), "the dataset");
+
   std::vector<DepthImage> depth;
   std::vector<std::pair<double, Eigen::Matrix4d>> stamped;
   depth.reserve(frames);
@@ -71,7 +78,7 @@ int cmd_render(const std::vector<std::string>& argv) {
     progress.update(f + 1);
   }
   const CameraInfo camera{spec.K, 1000.0, spec.min_depth_m, spec.max_depth_m};
-  write_tum_dataset(out_dir, camera, stamped, depth);
+  output.write([&](const std::filesystem::path& dir) { write_tum_dataset(dir, camera, stamped, depth); });
   const double total_pixels = double(frames) * double(spec.K.width) * double(spec.K.height);
   std::printf("render: %.1f %% of pixels have depth; wrote %s/{depth/,depth.txt,groundtruth.txt,camera.json}\n",
               100.0 * double(valid_pixels) / total_pixels, out_dir.string().c_str());
