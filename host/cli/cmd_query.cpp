@@ -7,6 +7,7 @@
 
 #include "cli/commands.h"
 #include "cli/engine_options.h"
+#include "dataset/points_csv.h"
 #include "dataset/volume_io.h"
 #include "forcefield/camera.h"
 #include "forcefield/error.h"
@@ -16,51 +17,6 @@
 
 namespace forcefield::cli {
 namespace {
-
-// Reads `x,y,z` rows (world frame, metres). An optional header line and '#' comments are
-// skipped; anything else malformed is an error naming the file and line.
-std::vector<Eigen::Vector3d> read_points_csv(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw Error(ErrorCode::kDataset, path + ": cannot open the control-point file");
-  std::vector<Eigen::Vector3d> points;
-  std::string line;
-  int line_no = 0;
-  while (std::getline(in, line)) {
-    ++line_no;
-    if (!line.empty() && line.back() == '\r') line.pop_back();
-    if (line.empty() || line[0] == '#') continue;
-    std::stringstream ss(line);
-    std::string field;
-    std::vector<std::string> fields;
-    while (std::getline(ss, field, ',')) fields.push_back(field);
-    auto fail = [&](const std::string& what) {
-      throw Error(ErrorCode::kDataset, path + ", line " + std::to_string(line_no) + ": " + what);
-    };
-    if (fields.size() != 3) fail("expected 3 comma-separated values x,y,z, got " + std::to_string(fields.size()));
-    Eigen::Vector3d p;
-    bool numeric = true;
-    for (int a = 0; a < 3; ++a) {
-      size_t used = 0;
-      try {
-        p[a] = std::stod(fields[static_cast<size_t>(a)], &used);
-      } catch (const std::exception&) {
-        used = 0;
-      }
-      while (used < fields[static_cast<size_t>(a)].size() && fields[static_cast<size_t>(a)][used] == ' ') ++used;
-      if (used == 0 || used != fields[static_cast<size_t>(a)].size()) numeric = false;
-    }
-    if (!numeric) {
-      if (points.empty() && line_no == 1) continue;  // a header line
-      fail("'" + line + "' is not three numbers");
-    }
-    if (!p.allFinite()) fail("non-finite coordinate");
-    if (points.size() >= kMaxControlPoints) {
-      fail("more than kMaxControlPoints = " + std::to_string(kMaxControlPoints) + " control points");
-    }
-    points.push_back(p);
-  }
-  return points;
-}
 
 Eigen::Matrix4d parse_pose(const std::string& text) {
   std::stringstream ss(text);

@@ -2,6 +2,7 @@
 
 #include <charconv>
 #include <cmath>
+#include <cstdint>
 #include <fstream>
 #include <sstream>
 #include <system_error>
@@ -18,17 +19,82 @@ void fail_line(const fs::path& file, size_t line, const std::string& what) {
   throw Error(ErrorCode::kDataset, file.string() + ", line " + std::to_string(line) + ": " + what);
 }
 
-std::vector<TableRow> read_table(const fs::path& file) {
+void require_regular_file(const fs::path& file) {
   std::error_code ec;
-  if (!fs::is_regular_file(file, ec)) fail(ErrorCode::kDataset, file, "file not found");
-  std::ifstream in(file);
+  const fs::file_status status = fs::status(file, ec);
+  if (!fs::exists(status)) fail(ErrorCode::kDataset, file, "file not found");
+  if (fs::is_directory(status)) fail(ErrorCode::kDataset, file, "is a directory, not a file");
+  if (!fs::is_regular_file(status)) fail(ErrorCode::kDataset, file, "is not a regular file");
+}
+
+std::string read_text_file(const fs::path& file, size_t max_bytes) {
+  require_regular_file(file);
+  std::error_code ec;
+  const uintmax_t size = fs::file_size(file, ec);
+  if (ec) fail(ErrorCode::kDataset, file, "cannot read the file size: " + ec.message());
+  if (size > max_bytes) {
+    fail(ErrorCode::kDataset, file,
+         "is " + std::to_string(size) + " bytes, more than the " + std::to_string(max_bytes) +
+             " bytes accepted for this kind of file");
+  }
+  std::ifstream in(file, std::ios::binary);
   if (!in) fail(ErrorCode::kDataset, file, "cannot open file for reading");
-  std::vector<TableRow> rows;
+  std::string text(static_cast<size_t>(size), '\0');
+  in.read(text.data(), static_cast<std::streamsize>(text.size()));
+  if (in.bad() || static_cast<uintmax_t>(in.gcount()) != size) fail(ErrorCode::kDataset, file, "read error");
+  return text;
+}
+
+std::string printable(std::string_view text) {
+  constexpr size_t kMaxShown = 40;
+  std::string out;
+  for (size_t i = 0; i < text.size() && i < kMaxShown; ++i) {
+    const auto c = static_cast<unsigned char>(text[i]);
+    if (c < 0x20 || c >= 0x7f) {
+      static constexpr char kHex[] = "0123456789abcdef";
+      out += "\\x";
+      out += kHex[c >> 4];
+      out += kHex[c & 15];
+    } else {
+      out += static_cast<char>(c);
+    }
+  }
+  if (text.size() > kMaxShown) out += "...";
+  return out;
+}
+
+std::string json_error_text(const nlohmann::json::exception& e) {
+  std::string text = e.what();
+  if (text.starts_with("[json.exception.")) {
+    const size_t close = text.find("] ");
+    if (close != std::string::npos) text.erase(0, close + 2);
+  }
+  return text;
+}
+
+std::vector<TextLine> read_lines(const fs::path& file) {
+  require_regular_file(file);
+  std::ifstream in(file, std::ios::binary);
+  if (!in) fail(ErrorCode::kDataset, file, "cannot open file for reading");
+  std::vector<TextLine> lines;
   std::string text;
   for (size_t line = 1; std::getline(in, text); ++line) {
-    TableRow row{line, {}};
+    if (line == 1 && text.starts_with("\xEF\xBB\xBF")) text.erase(0, 3);
+    if (text.ends_with('\r')) text.pop_back();
+    const size_t first = text.find_first_not_of(" \t\r");
+    if (first == std::string::npos || text[first] == '#') continue;
+    lines.push_back({line, std::move(text)});
+  }
+  if (in.bad()) fail(ErrorCode::kDataset, file, "read error");
+  return lines;
+}
+
+std::vector<TableRow> read_table(const fs::path& file) {
+  std::vector<TableRow> rows;
+  for (TextLine& line : read_lines(file)) {
+    TableRow row{line.line, {}};
     std::string field;
-    for (const char c : text) {
+    for (const char c : line.text) {
       if (c == ' ' || c == '\t' || c == ',' || c == '\r') {
         if (!field.empty()) row.fields.push_back(std::move(field));
         field.clear();
@@ -37,10 +103,8 @@ std::vector<TableRow> read_table(const fs::path& file) {
       }
     }
     if (!field.empty()) row.fields.push_back(std::move(field));
-    if (row.fields.empty() || row.fields.front().front() == '#') continue;
-    rows.push_back(std::move(row));
+    if (!row.fields.empty()) rows.push_back(std::move(row));  // a line of only separators is blank
   }
-  if (in.bad()) fail(ErrorCode::kDataset, file, "read error");
   return rows;
 }
 
@@ -55,15 +119,14 @@ double parse_double(const std::string& field, const fs::path& file, size_t line,
 }
 
 nlohmann::json read_json_object(const fs::path& file) {
-  std::error_code ec;
-  if (!fs::is_regular_file(file, ec)) fail(ErrorCode::kDataset, file, "file not found");
+  require_regular_file(file);
   std::ifstream in(file);
   if (!in) fail(ErrorCode::kDataset, file, "cannot open file for reading");
   nlohmann::json j;
   try {
     j = nlohmann::json::parse(in);
   } catch (const nlohmann::json::exception& e) {
-    fail(ErrorCode::kDataset, file, std::string("invalid JSON: ") + e.what());
+    fail(ErrorCode::kDataset, file, "invalid JSON: " + json_error_text(e));
   }
   if (!j.is_object()) fail(ErrorCode::kDataset, file, "top level must be a JSON object");
   return j;

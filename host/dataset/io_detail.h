@@ -21,13 +21,36 @@ namespace forcefield::io_detail {
 /// Throws Error{kDataset} with "<file>, line <n>: <what>" (n is 1-based).
 [[noreturn]] void fail_line(const std::filesystem::path& file, size_t line, const std::string& what);
 
+/// Throws Error{kDataset} naming `file` unless it is an existing regular file (or a link to one):
+/// "file not found", "is a directory, not a file" or "is not a regular file".
+void require_regular_file(const std::filesystem::path& file);
+
+/// The whole of a regular file as bytes; Error{kDataset} naming it as require_regular_file does,
+/// when it is larger than `max_bytes` (with both sizes) or cannot be read.
+std::string read_text_file(const std::filesystem::path& file, size_t max_bytes);
+
+/// `text` for a message: at most 40 bytes (then "..."), control bytes and bytes >= 0x7f as \xNN.
+std::string printable(std::string_view text);
+
+/// nlohmann's exception text without its "[json.exception.parse_error.101] " prefix.
+std::string json_error_text(const nlohmann::json::exception& e);
+
+/// One non-blank, non-comment line of a text file, as written (without CR LF).
+struct TextLine {
+  size_t line = 0;   // 1-based line number in the file
+  std::string text;  // the whole line; a UTF-8 byte-order mark on line 1 removed
+};
+/// Reads a TUM-style text file's lines; '#' comment lines (first non-blank character '#') and
+/// blank lines are skipped, CR LF accepted, a UTF-8 byte-order mark skipped. Error{kDataset}
+/// naming the file when it is missing, not a regular file or unreadable.
+std::vector<TextLine> read_lines(const std::filesystem::path& file);
+
 /// One non-blank, non-comment line of a text table, split into fields.
 struct TableRow {
   size_t line = 0;                  // 1-based line number in the file
   std::vector<std::string> fields;  // separated by spaces, tabs or commas
 };
-/// Reads a TUM-style text table; '#' comment lines and blank lines are skipped, CR LF accepted.
-/// Throws Error{kDataset} naming the file when it is missing or unreadable.
+/// Reads a TUM-style text table: read_lines, each line split into fields.
 std::vector<TableRow> read_table(const std::filesystem::path& file);
 
 /// Parses a whole field as a finite double; Error{kDataset} naming file, line and `what` otherwise.
