@@ -66,13 +66,15 @@ int cmd_fuse(const std::vector<std::string>& argv) {
               "also write colour-mapped slice PNGs, comma-separated AXIS:INDEX (voxel index) or AXIS@METRES\n"
               "(world coordinate), e.g. x:256,z@0.05 -> <out>/slice_x_256.png ... (colour scale +/-mu)");
   args.flag("slices-csv", "with --slices, also write each slice as CSV (i,j,tsdf_m,weight) next to its PNG");
+  args.flag("allow-outside-paths", "accept depth.txt paths that are absolute or lead outside --dataset");
   args.flag("mesh",
             "also write <out>/mesh.ply: binary PLY triangle mesh of the zero crossing (unobserved voxels skipped)");
   if (!args.parse(argv)) return 0;
 
   const std::filesystem::path dataset_dir = args.require("dataset");
   const std::filesystem::path out_dir = args.require("out");
-  CameraOverrides overrides;
+  TumReadOptions read_options;
+  CameraOverrides& overrides = read_options.camera;
   overrides.depth_scale = args.get_double("depth-scale");
   overrides.fx = args.get_double("fx");
   overrides.fy = args.get_double("fy");
@@ -80,7 +82,9 @@ int cmd_fuse(const std::vector<std::string>& argv) {
   overrides.cy = args.get_double("cy");
   overrides.min_depth_m = args.get_double("min-depth-m");
   overrides.max_depth_m = args.get_double("max-depth-m");
-  const TumDataset dataset = load_tum_dataset(dataset_dir, overrides);
+  read_options.allow_outside_paths = args.has("allow-outside-paths");
+  const TumDataset dataset = load_tum_dataset(dataset_dir, read_options);
+  for (const std::string& warning : dataset.warnings) std::fprintf(stderr, "fuse: warning: %s\n", warning.c_str());
   const Intrinsics& K = dataset.camera.K;
   IntegrationParams params;
   params.min_depth_m = dataset.camera.min_depth_m.value_or(0.0);

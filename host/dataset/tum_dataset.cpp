@@ -4,7 +4,10 @@
 #include <cmath>
 #include <cstdarg>
 #include <cstdio>
+#include <fstream>
+#include <iterator>
 #include <limits>
+#include <new>
 #include <numeric>
 #include <set>
 #include <string>
@@ -72,26 +75,41 @@ CameraOverrides read_camera_json(const fs::path& file) {
 
 }  // namespace
 
-CameraInfo load_camera_info(const fs::path& camera_json, const CameraOverrides& overrides) {
-  std::error_code ec;
-  const bool have_file = fs::exists(camera_json, ec);
-  CameraOverrides v = have_file ? read_camera_json(camera_json) : CameraOverrides{};
-  auto apply = [](auto& value, const auto& override_value) {
-    if (override_value) value = override_value;
-  };
-  apply(v.width, overrides.width);
-  apply(v.height, overrides.height);
-  apply(v.fx, overrides.fx);
-  apply(v.fy, overrides.fy);
-  apply(v.cx, overrides.cx);
-  apply(v.cy, overrides.cy);
-  apply(v.depth_scale, overrides.depth_scale);
-  apply(v.min_depth_m, overrides.min_depth_m);
-  apply(v.max_depth_m, overrides.max_depth_m);
+std::string camera_override_option(std::string_view key) {
+  if (key == "width" || key == "height") return "";  // the image size comes only from camera.json
+  std::string option = "--" + std::string(key);
+  std::replace(option.begin(), option.end(), '_', '-');
+  return option;
+}
 
+CameraInfo load_camera_info(const fs::path& camera_json, const CameraOverrides& overrides,
+                            std::vector<std::string>* warnings) {
+  std::error_code ec;
+  const bool have_file = fs::exists(camera_json, ec);  // a directory there fails in read_json_object
+  CameraOverrides v = have_file ? read_camera_json(camera_json) : CameraOverrides{};
+  std::set<std::string_view> overridden;
+  auto apply = [&](auto& value, const auto& override_value, std::string_view key) {
+    if (!override_value) return;
+    value = override_value;
+    overridden.insert(key);
+  };
+  apply(v.width, overrides.width, "width");
+  apply(v.height, overrides.height, "height");
+  apply(v.fx, overrides.fx, "fx");
+  apply(v.fy, overrides.fy, "fy");
+  apply(v.cx, overrides.cx, "cx");
+  apply(v.cy, overrides.cy, "cy");
+  apply(v.depth_scale, overrides.depth_scale, "depth_scale");
+  apply(v.min_depth_m, overrides.min_depth_m, "min_depth_m");
+  apply(v.max_depth_m, overrides.max_depth_m, "max_depth_m");
+
+  // Each missing key with what could give it: only camera.json, or also an option of fuse.
   std::string missing;
   auto need = [&](const auto& value, const char* key) {
-    if (!value) missing += (missing.empty() ? "'" : ", '") + std::string(key) + "'";
+    if (value) return;
+    const std::string option = camera_override_option(key);
+    missing += (missing.empty() ? "'" : ", '") + std::string(key) + "'" +
+               (option.empty() ? " (only camera.json gives it)" : " (or " + option + ")");
   };
   need(v.width, "width");
   need(v.height, "height");
@@ -102,28 +120,59 @@ CameraInfo load_camera_info(const fs::path& camera_json, const CameraOverrides& 
   need(v.depth_scale, "depth_scale");
   if (!missing.empty()) {
     fail(ErrorCode::kDataset, camera_json,
-         have_file ? "missing key(s) " + missing + " (and no override given)"
-                   : "file not found, and the camera overrides do not supply " + missing);
+         have_file ? "missing key(s) " + missing : "file not found, and nothing else gives " + missing);
   }
-  const std::string source = have_file ? camera_json.string() : "camera overrides (no " + camera_json.string() + ")";
+
+  // A bad value is named where it came from: the option that overrode it, or camera.json's key.
+  auto bad = [&](std::string_view key, const std::string& what) {
+    if (overridden.count(key)) {
+      const std::string option = camera_override_option(key);
+      throw Error(ErrorCode::kInvalidArgument,
+                  (option.empty() ? "camera override '" + std::string(key) + "'" : option) + " " + what);
+    }
+    fail(ErrorCode::kDataset, camera_json, "'" + std::string(key) + "' " + what);
+  };
   CameraInfo info;
   info.K = Intrinsics{*v.fx, *v.fy, *v.cx, *v.cy, *v.width, *v.height};
   info.depth_scale = *v.depth_scale;
   info.min_depth_m = v.min_depth_m;
   info.max_depth_m = v.max_depth_m;
-  try {
-    validate(info.K);
-  } catch (const Error& e) {
-    throw Error(ErrorCode::kDataset, source + ": invalid intrinsics: " + e.what());
-  }
-  auto bad = [&](const std::string& what) { throw Error(ErrorCode::kDataset, source + ": " + what); };
+  if (info.K.width <= 0) bad("width", "must be > 0 pixels, got " + std::to_string(info.K.width));
+  if (info.K.height <= 0) bad("height", "must be > 0 pixels, got " + std::to_string(info.K.height));
+  if (!std::isfinite(info.K.fx) || info.K.fx <= 0)
+    bad("fx", strprintf("must be finite and > 0 pixels, got %g", info.K.fx));
+  if (!std::isfinite(info.K.fy) || info.K.fy <= 0)
+    bad("fy", strprintf("must be finite and > 0 pixels, got %g", info.K.fy));
+  auto principal_point = [&](const char* key, double c_px, int size_px, const char* size_key) {
+    const double lo = -kMaxPrincipalPointOutside * size_px, hi = (1.0 + kMaxPrincipalPointOutside) * size_px;
+    if (!std::isfinite(c_px) || c_px < lo || c_px > hi) {
+      bad(key, strprintf("= %g px is far outside the image (%s %d px): it must lie in [%g, %g], at most one "
+                         "image size outside (a value in another unit, or for another resolution?)",
+                         c_px, size_key, size_px, lo, hi));
+    }
+    if (warnings && (c_px < -0.5 || c_px > size_px - 0.5)) {
+      const std::string where =
+          overridden.count(key) ? camera_override_option(key) : camera_json.string() + ": '" + std::string(key) + "'";
+      warnings->push_back(
+          strprintf("%s = %g px lies outside the image (0 .. %d px): right for a crop of a larger "
+                    "sensor, wrong otherwise",
+                    where.c_str(), c_px, size_px - 1));
+    }
+  };
+  principal_point("cx", info.K.cx, info.K.width, "width");
+  principal_point("cy", info.K.cy, info.K.height, "height");
+  validate(info.K);  // the engine's own rule; everything it checks was named above
   if (!std::isfinite(info.depth_scale) || info.depth_scale <= 0) {
-    bad("depth_scale must be finite and > 0 (raw units per metre), got " + std::to_string(info.depth_scale));
+    bad("depth_scale", strprintf("must be finite and > 0 (raw units per metre), got %g", info.depth_scale));
   }
   const double lo = info.min_depth_m.value_or(0.0);
-  if (!std::isfinite(lo) || lo < 0) bad("min_depth_m must be finite and >= 0");
+  if (!std::isfinite(lo) || lo < 0) bad("min_depth_m", strprintf("must be finite and >= 0 (metres), got %g", lo));
   if (info.max_depth_m && (!std::isfinite(*info.max_depth_m) || *info.max_depth_m <= lo)) {
-    bad("max_depth_m must be finite and > min_depth_m");
+    // Blame the value the user just gave when only the minimum was overridden.
+    if (overridden.count("min_depth_m") && !overridden.count("max_depth_m") && std::isfinite(*info.max_depth_m)) {
+      bad("min_depth_m", strprintf("must be < the maximum depth (%g m), got %g", *info.max_depth_m, lo));
+    }
+    bad("max_depth_m", strprintf("must be finite and > the minimum depth (%g m), got %g", lo, *info.max_depth_m));
   }
   return info;
 }
@@ -187,25 +236,93 @@ void reject_duplicate_stamps(const fs::path& file, const std::vector<double>& st
 
 }  // namespace
 
+namespace {
+
+/// Whether `path` lies inside `root`, both made absolute with weakly_canonical (so ".." and
+/// symbolic links are resolved); `root` itself counts as inside.
+bool is_inside(const fs::path& root, const fs::path& path) {
+  std::error_code ec;
+  const fs::path r = fs::weakly_canonical(fs::absolute(root, ec), ec);
+  if (ec) return false;
+  const fs::path p = fs::weakly_canonical(fs::absolute(path, ec), ec);
+  if (ec) return false;
+  auto p_it = p.begin();
+  for (auto r_it = r.begin(); r_it != r.end(); ++r_it) {
+    if (r_it->empty()) continue;  // a trailing separator
+    if (p_it == p.end() || *p_it != *r_it) return false;
+    ++p_it;
+  }
+  return true;
+}
+
+/// One line of depth.txt: "timestamp path", where the path is the rest of the line after the
+/// separators that follow the timestamp (so it may contain spaces), trailing blanks dropped.
+struct DepthLine {
+  std::string stamp, path;
+};
+DepthLine split_depth_line(std::string_view text) {
+  constexpr std::string_view kSeparators = " \t,";
+  const size_t begin = text.find_first_not_of(kSeparators);
+  if (begin == std::string_view::npos) return {};
+  const size_t stamp_end = std::min(text.find_first_of(kSeparators, begin), text.size());
+  DepthLine line{std::string(text.substr(begin, stamp_end - begin)), {}};
+  const size_t path_begin = text.find_first_not_of(kSeparators, stamp_end);
+  if (path_begin != std::string_view::npos) {
+    const size_t path_end = text.find_last_not_of(" \t");
+    line.path = std::string(text.substr(path_begin, path_end + 1 - path_begin));
+  }
+  return line;
+}
+
+}  // namespace
+
 TumDataset load_tum_dataset(const fs::path& dir, const CameraOverrides& overrides) {
+  TumReadOptions options;
+  options.camera = overrides;
+  return load_tum_dataset(dir, options);
+}
+
+TumDataset load_tum_dataset(const fs::path& dir, const TumReadOptions& options) {
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) {
+    fail(ErrorCode::kDataset, dir,
+         fs::exists(dir, ec) ? "is not a directory (a dataset is a directory with camera.json, depth.txt, "
+                               "groundtruth.txt and depth/)"
+                             : "dataset directory not found (it should hold camera.json, depth.txt, "
+                               "groundtruth.txt and depth/)");
+  }
   TumDataset ds;
   ds.dir = dir;
-  ds.camera = load_camera_info(dir / "camera.json", overrides);
+  ds.camera = load_camera_info(dir / "camera.json", options.camera, &ds.warnings);
 
   const fs::path depth_txt = dir / "depth.txt";
   std::vector<double> depth_stamps;
   std::vector<size_t> depth_lines;
   std::vector<fs::path> depth_paths;
-  for (const io_detail::TableRow& row : io_detail::read_table(depth_txt)) {
-    if (row.fields.size() != 2) {
-      fail_line(depth_txt, row.line, "expected 'timestamp path', got " + std::to_string(row.fields.size()) + " fields");
+  for (const io_detail::TextLine& row : io_detail::read_lines(depth_txt)) {
+    const DepthLine fields = split_depth_line(row.text);
+    if (fields.path.empty()) {
+      fail_line(
+          depth_txt, row.line,
+          "expected 'timestamp path', got " +
+              (fields.stamp.empty() ? std::string("no fields") : "only '" + io_detail::printable(fields.stamp) + "'"));
     }
-    depth_stamps.push_back(io_detail::parse_double(row.fields[0], depth_txt, row.line, "timestamp"));
+    depth_stamps.push_back(io_detail::parse_double(fields.stamp, depth_txt, row.line, "timestamp"));
     depth_lines.push_back(row.line);
-    fs::path path = dir / row.fields[1];
-    std::error_code ec;
+    const fs::path rel = fields.path;
+    fs::path path = dir / rel;  // an absolute rel replaces dir
+    if (!options.allow_outside_paths && (rel.is_absolute() || !is_inside(dir, path))) {
+      fail_line(depth_txt, row.line,
+                "depth image path '" + fields.path + "' " +
+                    (rel.is_absolute() ? "is absolute" : "leads outside the dataset directory " + dir.string()) +
+                    ": paths must be relative and stay inside it (forcefield fuse --allow-outside-paths accepts "
+                    "it)");
+    }
     if (!fs::is_regular_file(path, ec)) {
-      fail_line(depth_txt, row.line, "depth image '" + path.string() + "' not found");
+      const bool has_blank = fields.path.find_first_of(" \t") != std::string::npos;
+      fail_line(depth_txt, row.line,
+                "depth image '" + path.string() + "' not found" +
+                    (has_blank ? " (the file name is the whole rest of the line, blanks included)" : ""));
     }
     depth_paths.push_back(std::move(path));
   }
@@ -249,16 +366,61 @@ TumDataset load_tum_dataset(const fs::path& dir, const CameraOverrides& override
   return ds;
 }
 
+namespace {
+
+/// Width and height from a PNG's IHDR chunk (bytes 16..23, big-endian), or nothing when `file`
+/// does not start like a PNG; lets a size mismatch be found before decoding allocates the pixels.
+std::optional<std::pair<uint32_t, uint32_t>> png_header_size(const fs::path& file) {
+  std::ifstream in(file, std::ios::binary);
+  unsigned char h[24] = {};
+  if (!in.read(reinterpret_cast<char*>(h), sizeof h)) return std::nullopt;
+  static constexpr unsigned char kSignature[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+  if (!std::equal(std::begin(kSignature), std::end(kSignature), h) ||
+      std::string_view(reinterpret_cast<char*>(h + 12), 4) != "IHDR") {
+    return std::nullopt;
+  }
+  auto be32 = [&](int at) {
+    return (uint32_t{h[at]} << 24) | (uint32_t{h[at + 1]} << 16) | (uint32_t{h[at + 2]} << 8) | uint32_t{h[at + 3]};
+  };
+  return std::pair{be32(16), be32(20)};
+}
+
+}  // namespace
+
 DepthImage load_depth_png(const fs::path& file, double depth_scale, const Intrinsics* expect) {
   std::error_code ec;
-  if (!fs::is_regular_file(file, ec)) fail(ErrorCode::kDataset, file, "depth image not found");
+  if (!fs::is_regular_file(file, ec)) {
+    fail(ErrorCode::kDataset, file,
+         fs::is_directory(file, ec) ? "depth image is a directory" : "depth image not found");
+  }
+  const auto header = png_header_size(file);
+  if (header && expect &&
+      (header->first != static_cast<uint32_t>(expect->width) ||
+       header->second != static_cast<uint32_t>(expect->height))) {
+    throw Error(ErrorCode::kImageSizeMismatch,
+                file.string() + ": image is " + std::to_string(header->first) + "x" + std::to_string(header->second) +
+                    " (PNG header), the camera (camera.json) is " + std::to_string(expect->width) + "x" +
+                    std::to_string(expect->height));
+  }
   cv::Mat image;
   try {
     image = cv::imread(file.string(), cv::IMREAD_UNCHANGED);
   } catch (const cv::Exception& e) {
-    fail(ErrorCode::kDataset, file, std::string("cannot decode image: ") + e.what());
+    fail(ErrorCode::kDataset, file,
+         (header ? strprintf("cannot decode image (its PNG header says %ux%u pixels)", header->first, header->second)
+                 : std::string("cannot decode image")) +
+             ": OpenCV: " + e.err);
+  } catch (const std::bad_alloc&) {
+    if (!header) fail(ErrorCode::kDataset, file, "out of memory decoding the image");
+    fail(ErrorCode::kDataset, file,
+         strprintf("out of memory decoding the image: its PNG header says %ux%u pixels (%.0f MiB at 2 bytes per pixel)",
+                   header->first, header->second, double(header->first) * double(header->second) * 2 / (1 << 20)));
   }
-  if (image.empty()) fail(ErrorCode::kDataset, file, "cannot decode image");
+  if (image.empty()) {
+    fail(ErrorCode::kDataset, file,
+         header ? strprintf("cannot decode image (its PNG header says %ux%u pixels)", header->first, header->second)
+                : std::string("cannot decode image"));
+  }
   if (image.type() != CV_16UC1 && image.type() != CV_32FC1) {
     fail(ErrorCode::kDataset, file,
          "expected a single-channel 16-bit PNG (or 32-bit float TIFF in metres), got " +
@@ -269,16 +431,22 @@ DepthImage load_depth_png(const fs::path& file, double depth_scale, const Intrin
                 file.string() + ": image is " + std::to_string(image.cols) + "x" + std::to_string(image.rows) +
                     ", the camera is " + std::to_string(expect->width) + "x" + std::to_string(expect->height));
   }
-  if (!image.isContinuous()) image = image.clone();
   const size_t n = image.total();
-  if (image.type() == CV_16UC1) {
-    return depth_from_u16(std::span<const uint16_t>(image.ptr<uint16_t>(), n), image.cols, image.rows, depth_scale);
+  try {
+    if (!image.isContinuous()) image = image.clone();
+    if (image.type() == CV_16UC1) {
+      return depth_from_u16(std::span<const uint16_t>(image.ptr<uint16_t>(), n), image.cols, image.rows, depth_scale);
+    }
+    DepthImage out;
+    out.width = image.cols;
+    out.height = image.rows;
+    out.depth_m.assign(image.ptr<float>(), image.ptr<float>() + n);
+    return out;
+  } catch (const std::bad_alloc&) {
+    fail(ErrorCode::kDataset, file,
+         strprintf("out of memory: a %dx%d depth image in metres needs %.0f MiB (4 bytes per pixel)", image.cols,
+                   image.rows, double(n) * 4 / (1 << 20)));
   }
-  DepthImage out;
-  out.width = image.cols;
-  out.height = image.rows;
-  out.depth_m.assign(image.ptr<float>(), image.ptr<float>() + n);
-  return out;
 }
 
 void write_tum_dataset(const fs::path& dir, const CameraInfo& camera,

@@ -42,7 +42,7 @@ Eigen::Matrix4d make_pose(double angle, const Eigen::Vector3d& axis, const Eigen
 TEST(TumDataset, WriteThenLoadRoundTrips) {
   TempDir dir;
   CameraInfo cam;
-  cam.K = Intrinsics{525.0, 524.5, 319.5, 239.25, 8, 6};
+  cam.K = Intrinsics{525.0, 524.5, 3.5, 2.25, 8, 6};  // principal point inside the 8x6 image
   cam.depth_scale = 5000;
   cam.min_depth_m = 0.1;
   cam.max_depth_m = 8.0;
@@ -71,8 +71,8 @@ TEST(TumDataset, WriteThenLoadRoundTrips) {
   EXPECT_EQ(ds.camera.K.height, 6);
   EXPECT_EQ(ds.camera.K.fx, 525.0);
   EXPECT_EQ(ds.camera.K.fy, 524.5);
-  EXPECT_EQ(ds.camera.K.cx, 319.5);
-  EXPECT_EQ(ds.camera.K.cy, 239.25);
+  EXPECT_EQ(ds.camera.K.cx, 3.5);
+  EXPECT_EQ(ds.camera.K.cy, 2.25);
   EXPECT_EQ(ds.camera.depth_scale, 5000);
   EXPECT_EQ(ds.camera.min_depth_m, 0.1);
   EXPECT_EQ(ds.camera.max_depth_m, 8.0);
@@ -112,7 +112,7 @@ TEST(TumDataset, AssociatesNearestWithinWindowAndDropsTheRest) {
       "0.031 2 0 0 0 0 0 1\n"
       "# a comment between poses\n"
       "0.070 3 0 0 0 0 0 1\n"
-      "0.098 4 0 0 0 0 0 2\n"  // not unit: normalised
+      "0.098 4 0 0 0 0 0 1.0004\n"  // rounding within kQuaternionNormTolerance: normalised
       "0.300 5 0 0 0 0 0 1\n";
   make_dataset(dir, depth_txt, gt_txt, {"depth/a.png", "depth/b.png", "depth/c.png", "depth/d.png", "depth/e.png"});
   const TumDataset ds = load_tum_dataset(dir.path());

@@ -62,8 +62,21 @@ inline constexpr double kRotationOrthonormalityTolerance = 1e-4;
 /// rotation is orthonormal with det +1 within kRotationOrthonormalityTolerance.
 void validate_pose(const Eigen::Matrix4d& T_W_C);
 
+/// Largest | |q| − 1 | pose_from_tum accepts. Quaternions in text files carry rounding (TUM's
+/// groundtruth files print 4 decimals: |q| is off by at most 1e-4); a norm off by more is a wrong
+/// value (a mistyped digit, a shifted column), which normalising would silently turn into some
+/// other rotation, so it is an error rather than a warning.
+inline constexpr double kQuaternionNormTolerance = 1e-3;
+
+/// Largest |t| pose_from_tum accepts, metres (1 km). forcefield fuses what a robot's camera sees
+/// within metres; a translation beyond 1 km is a unit mistake (millimetres read as metres) or a
+/// shifted column, and would put the camera nowhere near any volume, fusing nothing.
+inline constexpr double kMaxPoseTranslation_m = 1000.0;
+
 /// Builds T_W_C from a translation (metres) and a unit quaternion (TUM order qx qy qz qw).
-/// The quaternion is normalised; a zero or non-finite one throws Error{kInvalidPose}.
+/// Throws Error{kInvalidPose} for a non-finite entry, a quaternion whose norm differs from 1 by
+/// more than kQuaternionNormTolerance (within it, the quaternion is normalised: that is rounding)
+/// or a translation longer than kMaxPoseTranslation_m; the message gives the values.
 Eigen::Matrix4d pose_from_tum(const Eigen::Vector3d& t_W_C_m, double qx, double qy, double qz, double qw);
 
 /// A depth image in metres, row-major, width × height. Invalid pixels (0, NaN, ±inf, negative,

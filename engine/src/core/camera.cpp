@@ -37,10 +37,24 @@ void validate_pose(const Eigen::Matrix4d& T_W_C) {
 Eigen::Matrix4d pose_from_tum(const Eigen::Vector3d& t_W_C_m, double qx, double qy, double qz, double qw) {
   Eigen::Quaterniond q(qw, qx, qy, qz);
   const double norm = q.norm();
-  if (!std::isfinite(norm) || norm < 1e-12 || !t_W_C_m.allFinite()) {
-    throw Error(ErrorCode::kInvalidPose, "pose: quaternion must be finite and non-zero, translation finite");
+  if (!std::isfinite(norm) || !t_W_C_m.allFinite()) {
+    throw Error(ErrorCode::kInvalidPose, "pose: quaternion and translation must be finite");
   }
-  q.normalize();
+  if (std::abs(norm - 1.0) > kQuaternionNormTolerance) {
+    std::ostringstream os;
+    os << "pose: quaternion (qx qy qz qw) = (" << qx << " " << qy << " " << qz << " " << qw << ") has norm " << norm
+       << ", not 1 within " << kQuaternionNormTolerance << " (not rounding: a wrong value, which normalising would "
+       << "turn into another rotation)";
+    throw Error(ErrorCode::kInvalidPose, os.str());
+  }
+  if (t_W_C_m.norm() > kMaxPoseTranslation_m) {
+    std::ostringstream os;
+    os << "pose: translation (" << t_W_C_m.x() << " " << t_W_C_m.y() << " " << t_W_C_m.z() << ") m is "
+       << t_W_C_m.norm() << " m from the origin, more than kMaxPoseTranslation_m = " << kMaxPoseTranslation_m
+       << " m (millimetres written as metres?)";
+    throw Error(ErrorCode::kInvalidPose, os.str());
+  }
+  q.normalize();  // rounding of the printed digits only
   Eigen::Matrix4d T = Eigen::Matrix4d::Identity();
   T.topLeftCorner<3, 3>() = q.toRotationMatrix();
   T.topRightCorner<3, 1>() = t_W_C_m;
