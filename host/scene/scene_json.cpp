@@ -8,6 +8,7 @@
 #include <numbers>
 #include <sstream>
 #include <string>
+#include <system_error>
 
 #include <Eigen/Geometry>
 #include <nlohmann/json.hpp>
@@ -139,6 +140,10 @@ void parse_camera(const json& j, SceneSpec& spec) {
 }
 
 void read_tum_poses(const std::filesystem::path& file, SceneSpec& spec) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(file, ec)) {
+    throw Error(ErrorCode::kDataset, "poses file " + file.string() + ": is a directory, not a file");
+  }
   std::ifstream in(file);
   if (!in) throw Error(ErrorCode::kDataset, "poses file " + file.string() + ": cannot open");
   std::string line;
@@ -227,7 +232,12 @@ SceneSpec parse_scene_spec(std::string_view json_text, const std::filesystem::pa
   try {
     root = json::parse(json_text);
   } catch (const json::parse_error& e) {
-    throw Error(ErrorCode::kInvalidArgument, std::string("scene: JSON syntax error: ") + e.what());
+    // nlohmann's text without its "[json.exception.parse_error.101] " tag: "parse error at line L, column C: …".
+    std::string what = e.what();
+    if (const size_t tag_end = what.find("] "); what.starts_with("[json.exception.") && tag_end != std::string::npos) {
+      what.erase(0, tag_end + 2);
+    }
+    throw Error(ErrorCode::kInvalidArgument, "scene: JSON syntax error: " + what);
   }
   check_object(root, "", {"solids", "camera", "trajectory", "noise"});
   SceneSpec spec;
@@ -241,12 +251,26 @@ SceneSpec parse_scene_spec(std::string_view json_text, const std::filesystem::pa
 }
 
 SceneSpec load_scene_spec(const std::filesystem::path& scene_file) {
+  const std::string name = "scene file " + scene_file.string();
+  std::error_code ec;
+  if (std::filesystem::is_directory(scene_file, ec)) {
+    throw Error(ErrorCode::kIo, name + ": is a directory, not a scene file (JSON)");
+  }
+  if (!std::filesystem::exists(scene_file, ec)) throw Error(ErrorCode::kIo, name + ": file not found");
   std::ifstream in(scene_file, std::ios::binary);
-  if (!in) throw Error(ErrorCode::kIo, "scene file " + scene_file.string() + ": cannot open");
+  if (!in) throw Error(ErrorCode::kIo, name + ": cannot open");
   std::ostringstream text;
   text << in.rdbuf();
-  if (in.bad()) throw Error(ErrorCode::kIo, "scene file " + scene_file.string() + ": read failed");
-  return parse_scene_spec(text.str(), scene_file.parent_path());
+  if (in.bad()) throw Error(ErrorCode::kIo, name + ": read failed");
+  try {
+    return parse_scene_spec(text.str(), scene_file.parent_path());
+  } catch (const Error& e) {
+    // Name the file in front of the key path ("scene: camera.fx: …" → "scene file F: camera.fx: …");
+    // errors about a poses file already name that file and line.
+    std::string what = e.what();
+    if (e.code() != ErrorCode::kInvalidArgument || !what.starts_with("scene: ")) throw;
+    throw Error(e.code(), name + ": " + what.substr(7));
+  }
 }
 
 }  // namespace forcefield

@@ -32,8 +32,10 @@
 // Errors: unknown keys, missing required keys, wrong types and bad values throw
 // Error{kInvalidArgument} with a message "scene: <key path>: <problem>", e.g.
 // "scene: solids[2].radius: must be finite and > 0" or "scene: camera.fx: must be a number".
-// A JSON syntax error is Error{kInvalidArgument}; an unreadable scene file Error{kIo}; a missing
-// or malformed poses file Error{kDataset} naming the file and line.
+// A JSON syntax error is Error{kInvalidArgument} with nlohmann's line and column; load_scene_spec
+// puts "scene file <path>: " in front of these messages instead of "scene: ". A missing,
+// unreadable or directory scene file is Error{kIo} naming it; a missing or malformed poses file
+// Error{kDataset} naming the file and line.
 
 #include <filesystem>
 #include <string_view>

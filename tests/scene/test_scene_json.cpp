@@ -193,5 +193,50 @@ TEST(SceneJson, ErrorsNameTheKeyPath) {
   }
 }
 
+/// Runs f, expects a forcefield::Error with `code`, returns its message.
+std::string error_text(const std::function<void()>& f, ErrorCode code) {
+  try {
+    f();
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), code) << e.what();
+    return e.what();
+  }
+  ADD_FAILURE() << "no error";
+  return "";
+}
+
+TEST(SceneJson, FileErrorsNameTheFileAndShowNoLibraryInternals) {
+  const std::filesystem::path dir = scratch_dir();
+  // A directory given as the scene file says so.
+  std::filesystem::create_directories(dir / "scenes.json");
+  const std::string folder = error_text([&] { load_scene_spec(dir / "scenes.json"); }, ErrorCode::kIo);
+  EXPECT_NE(folder.find((dir / "scenes.json").string() + ": is a directory"), std::string::npos) << folder;
+  EXPECT_NE(error_text([&] { load_scene_spec(dir / "absent.json"); }, ErrorCode::kIo).find("file not found"),
+            std::string::npos);
+
+  // A bad value names the file and the key path.
+  json j = valid_scene();
+  j["camera"]["fx"] = -1;
+  write(dir / "scene.json", j.dump(2));
+  const std::string value = error_text([&] { load_scene_spec(dir / "scene.json"); }, ErrorCode::kInvalidArgument);
+  EXPECT_EQ(value.rfind("scene file " + (dir / "scene.json").string() + ": camera.fx:", 0), 0u) << value;
+
+  // A syntax error gives nlohmann's line and column, without its "[json.exception…]" tag.
+  write(dir / "scene.json", "{\n  \"solids\": [\n  oops\n}");
+  const std::string syntax = error_text([&] { load_scene_spec(dir / "scene.json"); }, ErrorCode::kInvalidArgument);
+  EXPECT_NE(syntax.find((dir / "scene.json").string()), std::string::npos) << syntax;
+  EXPECT_NE(syntax.find("line 3"), std::string::npos) << syntax;
+  EXPECT_EQ(syntax.find("json.exception"), std::string::npos) << syntax;
+
+  // A poses file that is a directory.
+  j = valid_scene();
+  j["trajectory"] = {{"type", "poses"}, {"file", "traj"}};
+  std::filesystem::create_directories(dir / "traj");
+  write(dir / "scene.json", j.dump(2));
+  EXPECT_NE(error_text([&] { load_scene_spec(dir / "scene.json"); }, ErrorCode::kDataset).find("is a directory"),
+            std::string::npos);
+  std::filesystem::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace forcefield
