@@ -36,6 +36,10 @@ find_program(FORCEFIELD_SYSTEM_PYTHON python3 PATHS /usr/bin NO_DEFAULT_PATH)
 add_test(NAME cli.end_to_end COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_cli.sh $<TARGET_FILE:forcefield>)
 set_tests_properties(cli.end_to_end PROPERTIES LABELS cli
                      ENVIRONMENT "PATH=/usr/bin:$ENV{PATH};FORCEFIELD_VALIDATION=1")
+# Input files through the command line: bad points, dataset paths, poses, camera overrides, scenes.
+add_test(NAME cli.inputs COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_cli_inputs.sh $<TARGET_FILE:forcefield>)
+set_tests_properties(cli.inputs PROPERTIES LABELS cli
+                     ENVIRONMENT "PATH=/usr/bin:$ENV{PATH};FORCEFIELD_VALIDATION=1")
 
 # Peer cross-check with Open3D's TSDF volume (Debian python3-open3d), average merging.
 add_test(NAME peers.open3d_average COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/peers/test_open3d.sh $<TARGET_FILE:forcefield>)
