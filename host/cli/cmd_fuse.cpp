@@ -58,7 +58,8 @@ int cmd_fuse(const std::vector<std::string>& argv) {
   add_volume_options(*app, volume_options, 256);
   EngineOptionValues engine_options;
   add_engine_options(*app, engine_options);
-  CameraOverrides overrides;
+  TumReadOptions read_options;
+  CameraOverrides& overrides = read_options.camera;
   add_real(*app, "--depth-scale", overrides.depth_scale, RealRange::positive(), "UNITS",
            "raw depth units per metre (overrides camera.json; TUM: 5000)");
   add_real(*app, "--fx", overrides.fx, RealRange::positive(), "PX", "override camera.json fx");
@@ -82,6 +83,8 @@ int cmd_fuse(const std::vector<std::string>& argv) {
   CLI::Option* slices_csv_option =
       add_flag(*app, "--slices-csv", slices_csv,
                "with --slices, also write each slice as CSV (i,j,tsdf_m,weight) next to its PNG");
+  add_flag(*app, "--allow-outside-paths", read_options.allow_outside_paths,
+           "accept depth.txt paths that are absolute or lead outside --dataset");
   add_flag(*app, "--mesh", write_mesh,
            "also write <out>/mesh.ply: binary PLY triangle mesh of the zero crossing (unobserved voxels skipped)");
   if (!parse_command_line(*app, argv)) return 0;
@@ -97,7 +100,8 @@ int cmd_fuse(const std::vector<std::string>& argv) {
                                                  format_real(*overrides.max_depth_m));
   }
 
-  const TumDataset dataset = load_tum_dataset(dataset_dir, overrides);
+  const TumDataset dataset = load_tum_dataset(dataset_dir, read_options);
+  for (const std::string& warning : dataset.warnings) std::fprintf(stderr, "fuse: warning: %s\n", warning.c_str());
   const Intrinsics& K = dataset.camera.K;
   IntegrationParams params;
   params.min_depth_m = dataset.camera.min_depth_m.value_or(0.0);
