@@ -119,7 +119,7 @@ fuse_refused "$work/far/groundtruth.txt, line $gt_line: pose: translation" "$wor
 # Overrides name the option, not camera.json.
 for bad in "--fx -5" "--fy 0" "--cx 1000" "--depth-scale 0" "--min-depth-m -1"; do
   option=${bad%% *}
-  expect_error_without "camera.json" "$option " fuse --resolution 32 --dataset "$work/data" --out "$work/vol" $bad
+  expect_error_without "camera.json" "$option" fuse --resolution 32 --dataset "$work/data" --out "$work/vol" $bad
 done
 [ "$(snapshot)" = "$before" ]
 # A principal point outside the image but within one image size: a warning, the volume is written.
@@ -140,5 +140,5 @@ grep -qF "'width' (only camera.json gives it)" "$work/err.log"
 
 # --- scene files --------------------------------------------------------------------------------
 mkdir "$work/scene_dir"
-expect_error "scene file $work/scene_dir: is a directory" render --scene "$work/scene_dir" --out "$work/r"
+expect_error "--scene: $work/scene_dir is a directory" render --scene "$work/scene_dir" --out "$work/r"
 echo "cli inputs: all checks passed"
