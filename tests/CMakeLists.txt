@@ -35,27 +35,22 @@ forcefield_test_area(protocol forcefield_protocol forcefield_core)
 # The command line's strict option parsing (host/cli/option_types.h): property tests, no Vulkan.
 forcefield_test_area(cli forcefield_cli_options forcefield_core)
 
-# The command line end to end (demo → fuse → NumPy), run by bash with the system python3.
+# Tests of the program itself, run by bash with the system python3 (NumPy, Open3D) and the Khronos
+# validation layer on: forcefield_program_test(<label> <name> <script>).
 find_program(FORCEFIELD_SYSTEM_PYTHON python3 PATHS /usr/bin NO_DEFAULT_PATH)
-add_test(NAME cli.end_to_end COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_cli.sh $<TARGET_FILE:forcefield>)
-set_tests_properties(cli.end_to_end PROPERTIES LABELS cli
-                     ENVIRONMENT "PATH=/usr/bin:$ENV{PATH};FORCEFIELD_VALIDATION=1")
+function(forcefield_program_test label name script)
+  add_test(NAME ${label}.${name} COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/${script} $<TARGET_FILE:forcefield>)
+  set_tests_properties(${label}.${name} PROPERTIES LABELS ${label}
+                       ENVIRONMENT "PATH=/usr/bin:$ENV{PATH};FORCEFIELD_VALIDATION=1")
+endfunction()
+# End to end: demo → fuse → query → NumPy.
+forcefield_program_test(cli end_to_end cli/test_cli.sh)
 # Every bad option value is an error naming the option, exit status in [1, 127], and leaves an
 # existing output folder byte-identical.
-add_test(NAME cli.options COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_cli_options.sh $<TARGET_FILE:forcefield>)
-set_tests_properties(cli.options PROPERTIES LABELS cli
-                     ENVIRONMENT "PATH=/usr/bin:$ENV{PATH};FORCEFIELD_VALIDATION=1")
-
-# Outputs written atomically and volumes that must belong together (issue 13), through the program.
-add_test(NAME cli.outputs COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_cli_outputs.sh $<TARGET_FILE:forcefield>)
-set_tests_properties(cli.outputs PROPERTIES LABELS cli
-                     ENVIRONMENT "PATH=/usr/bin:$ENV{PATH};FORCEFIELD_VALIDATION=1")
-# Input files through the command line: bad points, dataset paths, poses, camera overrides, scenes.
-add_test(NAME cli.inputs COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_cli_inputs.sh $<TARGET_FILE:forcefield>)
-set_tests_properties(cli.inputs PROPERTIES LABELS cli
-                     ENVIRONMENT "PATH=/usr/bin:$ENV{PATH};FORCEFIELD_VALIDATION=1")
-
+forcefield_program_test(cli options cli/test_cli_options.sh)
+# Outputs written atomically and volumes that must belong together (issue 13).
+forcefield_program_test(cli outputs cli/test_cli_outputs.sh)
+# Input files: bad points, dataset paths, poses, camera overrides, scenes.
+forcefield_program_test(cli inputs cli/test_cli_inputs.sh)
 # Peer cross-check with Open3D's TSDF volume (Debian python3-open3d), average merging.
-add_test(NAME peers.open3d_average COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/peers/test_open3d.sh $<TARGET_FILE:forcefield>)
-set_tests_properties(peers.open3d_average PROPERTIES LABELS peers
-                     ENVIRONMENT "PATH=/usr/bin:$ENV{PATH};FORCEFIELD_VALIDATION=1")
+forcefield_program_test(peers open3d_average peers/test_open3d.sh)
