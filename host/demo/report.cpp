@@ -348,7 +348,8 @@ void write_report_md(const std::filesystem::path& md_file, const DemoResult& r, 
   line("## GPU against the CPU reference");
   line();
   line(
-      format("CpuForceQuery (the literal eq. 6–15 reference, double precision) on each read-back volume at the same %d points (all volumes): "
+      format("CpuForceQuery (the literal eq. 6–15 reference, double precision) on each read-back volume at the same %d "
+             "points (all volumes): "
              "max ‖F_gpu − F_cpu‖ = %.3g 1/m, max |d_gpu − d_cpu| = %.3g mm, %d status mismatches.",
              r.cpu_check_points, r.cpu_check_max_force_diff, 1e3 * r.cpu_check_max_distance_diff_m,
              r.cpu_check_status_mismatches));

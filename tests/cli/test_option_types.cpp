@@ -110,9 +110,9 @@ TEST(OptionTypes, MutatedIntegersAreRejected) {
       rejected(text + suffixes[rng() % suffixes.size()]);
       rejected(" " + text);
       rejected("+" + text);
-      if (v >= 0) rejected("0x" + text);       // hex prefix
-      if (v > 0) rejected("0" + text);         // octal-looking leading zero
-      rejected(text + "0000000000000000000");  // overflow of int64 (or of the range)
+      if (v >= 0) rejected("0x" + text);             // hex prefix
+      if (v > 0) rejected("0" + text);               // octal-looking leading zero
+      rejected(text + "0000000000000000000");        // overflow of int64 (or of the range)
       const std::string nines(20 + rng() % 5, '9');  // beyond int64 either way
       rejected(nines);
       rejected(std::string("-").append(nines));

@@ -17,9 +17,9 @@ TEST(ControlMessage, EachOperationDecodes) {
   EXPECT_EQ(decode(R"({"v":1,"op":"status"})").request->op, ControlOp::kStatus);
   EXPECT_EQ(decode(R"({"v":1,"op":"reset"})").request->op, ControlOp::kReset);
   EXPECT_EQ(decode(R"({"v":1,"op":"stop"})").request->op, ControlOp::kStop);
-  const auto save = decode(R"({"v":1,"op":"save","dir":"/tmp/a b"})");
+  const auto save = decode(R"({"v":1,"op":"save","dir":"/data/a b"})");
   ASSERT_TRUE(save.ok()) << save.error;
-  EXPECT_EQ(save.request->save_dir, "/tmp/a b");
+  EXPECT_EQ(save.request->save_dir, "/data/a b");
   const auto set = decode(
       R"({"op":"set_force_params","v":1,"params":{"n":7,"step":2,"sigma_samples":1.25,"min_observed_fraction":0.5,"f_max":50}})");
   ASSERT_TRUE(set.ok()) << set.error;
