@@ -5,9 +5,9 @@ set -euo pipefail
 packages=(
   build-essential cmake ninja-build pkg-config git
   libvulkan-dev mesa-vulkan-drivers vulkan-validationlayers vulkan-tools glslang-tools
-  libeigen3-dev libglm-dev libspdlog-dev libfmt-dev nlohmann-json3-dev libcli11-dev zlib1g-dev
+  libeigen3-dev libglm-dev libspdlog-dev libfmt-dev nlohmann-json3-dev libcli11-dev zlib1g-dev libzmq3-dev cppzmq-dev
   libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev
-  libgtest-dev libbenchmark-dev python3-numpy python3-open3d
+  libgtest-dev libbenchmark-dev python3-numpy python3-open3d python3-zmq
   clang libclang-rt-14-dev  # the fuzz targets (libFuzzer): fuzz/run.sh
 )
 # Optional peers for bench_fusion (issue 5); the suite builds without them and says which it
