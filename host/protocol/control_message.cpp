@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <string_view>
 #include <vector>
 
@@ -79,6 +80,103 @@ bool get_number(const nlohmann::json& j, const char* key, double lo, double hi, 
   return true;
 }
 
+// A JSON array of exactly N finite numbers, each |x| ≤ bound.
+template <size_t N>
+bool get_vector(const nlohmann::json& v, const std::string& name, std::array<double, N>& out, std::string& error) {
+  if (!v.is_array() || v.size() != N) {
+    error = name + " must be an array of " + std::to_string(N) + " numbers";
+    return false;
+  }
+  for (size_t i = 0; i < N; ++i) {
+    if (!v[i].is_number()) {
+      error = name + "[" + std::to_string(i) + "] must be a number";
+      return false;
+    }
+    out[i] = v[i].get<double>();
+    if (!std::isfinite(out[i])) {
+      error = name + "[" + std::to_string(i) + "] must be finite";
+      return false;
+    }
+  }
+  return true;
+}
+
+double norm(const std::array<double, 3>& v) { return std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]); }
+
+bool valid_set_name(const std::string& name) {
+  if (name.empty() || name.size() > kMaxSetNameBytes) return false;
+  return std::all_of(name.begin(), name.end(), [](char c) {
+    return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_' || c == '.' ||
+           c == '-';
+  });
+}
+
+// register_set's fields (docs/protocol.md); fills r.registration, names the field on error.
+bool decode_registration(const nlohmann::json& j, ControlRequest& r, std::string& error) {
+  SetRegistration& reg = r.registration;
+  if (!j.contains("name") || !j["name"].is_string()) return (error = "register_set needs a string field name", false);
+  reg.name = j["name"].get<std::string>();
+  if (!valid_set_name(reg.name)) {
+    error = "name must be 1 to " + std::to_string(kMaxSetNameBytes) + " bytes of [A-Za-z0-9_.-]";
+    return false;
+  }
+  if (!j.contains("points_L") || !j["points_L"].is_array()) {
+    return (error = "register_set needs an array field points_L", false);
+  }
+  const auto& pts = j["points_L"];
+  if (pts.empty() || pts.size() > kMaxSetPoints) {
+    error = "points_L must hold 1 to " + std::to_string(kMaxSetPoints) + " points, not " + std::to_string(pts.size());
+    return false;
+  }
+  reg.points_L.resize(pts.size());
+  for (size_t i = 0; i < pts.size(); ++i) {
+    const std::string name = "points_L[" + std::to_string(i) + "]";
+    if (!get_vector(pts[i], name, reg.points_L[i], error)) return false;
+    if (norm(reg.points_L[i]) > kMaxSetExtentM) {
+      error = name + " is farther than " + std::to_string(kMaxSetExtentM) + " m from the link origin";
+      return false;
+    }
+  }
+  if (j.contains("T_L_R")) {
+    const auto& T = j["T_L_R"];
+    if (!T.is_object() || !T.contains("t") || !T.contains("q") || T.size() != 2) {
+      return (error = "T_L_R must be an object with exactly the fields t and q", false);
+    }
+    if (!get_vector(T["t"], "T_L_R.t", reg.t_L_R, error) || !get_vector(T["q"], "T_L_R.q", reg.q_L_R, error)) {
+      return false;
+    }
+    if (norm(reg.t_L_R) > kMaxSetExtentM) {
+      return (error = "T_L_R.t is farther than " + std::to_string(kMaxSetExtentM) + " m from the link origin", false);
+    }
+    const auto& q = reg.q_L_R;
+    const double qn = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+    if (!(std::abs(qn - 1.0) <= 1e-3)) return (error = "T_L_R.q must be a unit quaternion (|q| within 1e-3 of 1)", false);
+    for (double& c : reg.q_L_R) c /= qn;
+  }
+  if (j.contains("pid")) {
+    const auto& v = j["pid"];
+    if (!v.is_number_integer() || v.get<long long>() < 1 || v.get<long long>() > INT32_MAX) {
+      return (error = "pid must be an integer in [1, 2147483647]", false);
+    }
+    reg.pid = static_cast<uint32_t>(v.get<long long>());
+  }
+  return true;
+}
+
+// An integer field in [lo, hi] of the request itself.
+bool get_top_uint(const nlohmann::json& j, const char* key, long long lo, long long hi, uint32_t& out,
+                  std::string& error) {
+  if (!j.contains(key) || !j[key].is_number_integer()) return (error = std::string(key) + " must be an integer", false);
+  const long long x = j[key].get<long long>();
+  if (x < lo || x > hi) {
+    error = std::string(key) + " = " + std::to_string(x) + " is outside [" + std::to_string(lo) + ", " +
+            std::to_string(hi) + "]";
+    return false;
+  }
+  out = static_cast<uint32_t>(x);
+  return true;
+}
+
 }  // namespace
 
 const char* to_string(ControlOp op) {
@@ -88,6 +186,8 @@ const char* to_string(ControlOp op) {
     case ControlOp::kSave: return "save";
     case ControlOp::kStop: return "stop";
     case ControlOp::kSetForceParams: return "set_force_params";
+    case ControlOp::kRegisterSet: return "register_set";
+    case ControlOp::kUnregisterSet: return "unregister_set";
   }
   return "unknown";
 }
@@ -152,8 +252,22 @@ DecodeControlResult decode_control_request(std::span<const std::byte> message) {
       if (!ok) return fail(error);
     }
     if (p.empty()) return fail("params is empty");
+  } else if (op == "register_set") {
+    r.op = ControlOp::kRegisterSet;
+    allowed.insert(allowed.end(), {"name", "points_L", "T_L_R", "pid"});
+    std::string error;
+    if (!decode_registration(j, r, error)) return fail(error);
+  } else if (op == "unregister_set") {
+    r.op = ControlOp::kUnregisterSet;
+    allowed.insert(allowed.end(), {"set", "generation"});
+    std::string error;
+    // The slot bound is the segment's (the service checks it against max_sets); 2^16 bounds it here.
+    if (!get_top_uint(j, "set", 0, 65535, r.set, error) || !get_top_uint(j, "generation", 1, UINT32_MAX, r.generation, error)) {
+      return fail(error);
+    }
   } else {
-    return fail("unknown op '" + op.substr(0, 64) + "' (status, reset, save, stop, set_force_params)");
+    return fail("unknown op '" + op.substr(0, 64) +
+                "' (status, reset, save, stop, set_force_params, register_set, unregister_set)");
   }
   for (const auto& [key, value] : j.items()) {
     bool known = false;

@@ -4,10 +4,13 @@
 // (kMaxControlRequestBytes) and the nesting depth before parsing, refuses unknown operations and
 // unknown or mistyped fields, and range-checks every number; it never throws.
 // Threading: a free function on caller-owned bytes; safe from any number of threads.
+#include <array>
 #include <cstddef>
+#include <cstdint>
 #include <optional>
 #include <span>
 #include <string>
+#include <vector>
 
 namespace forcefield::protocol {
 
@@ -15,8 +18,13 @@ inline constexpr int kControlVersion = 1;
 inline constexpr size_t kMaxControlRequestBytes = 64 * 1024;
 inline constexpr int kMaxControlNesting = 4;          // {"op":…, "params": {…}} needs 2
 inline constexpr size_t kMaxControlPathBytes = 4096;  // PATH_MAX
+/// register_set: points per set and name length (docs/protocol.md, the real-time segment's slots).
+inline constexpr size_t kMaxSetPoints = 64;
+inline constexpr size_t kMaxSetNameBytes = 31;
+/// register_set: |p_L| and |t_L_R| at most this (metres): a control point is on a robot link.
+inline constexpr double kMaxSetExtentM = 10.0;
 
-enum class ControlOp { kStatus, kReset, kSave, kStop, kSetForceParams };
+enum class ControlOp { kStatus, kReset, kSave, kStop, kSetForceParams, kRegisterSet, kUnregisterSet };
 const char* to_string(ControlOp op);
 
 /// Force parameters a client may change at run time (each absent = unchanged). The ranges are the
@@ -29,10 +37,22 @@ struct ForceParamsUpdate {
   std::optional<double> f_max;                  // F_max of Ψ in 1/m, (0, 1e6]
 };
 
+/// A control-point set fixed in a link frame L (register_set).
+struct SetRegistration {
+  std::string name;                               // 1..kMaxSetNameBytes of [A-Za-z0-9_.-]
+  std::vector<std::array<double, 3>> points_L;    // 1..kMaxSetPoints points in L, metres
+  std::array<double, 3> t_L_R{0.0, 0.0, 0.0};     // origin of the wrench frame R in L, metres
+  std::array<double, 4> q_L_R{0.0, 0.0, 0.0, 1.0};  // rotation of R in L (x, y, z, w), normalised
+  uint32_t pid = 0;                               // the client's process id (0 = not given)
+};
+
 struct ControlRequest {
   ControlOp op = ControlOp::kStatus;
-  std::string save_dir;      // kSave: the target folder (written atomically)
-  ForceParamsUpdate params;  // kSetForceParams
+  std::string save_dir;          // kSave: the target folder (written atomically)
+  ForceParamsUpdate params;      // kSetForceParams
+  SetRegistration registration;  // kRegisterSet
+  uint32_t set = 0;              // kUnregisterSet: the slot
+  uint32_t generation = 0;       // kUnregisterSet: the slot's generation
 };
 
 struct DecodeControlResult {

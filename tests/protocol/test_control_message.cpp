@@ -35,6 +35,61 @@ TEST(ControlMessage, EachOperationDecodes) {
   EXPECT_FALSE(some.request->params.step.has_value());
 }
 
+TEST(ControlMessage, RegisterAndUnregisterDecode) {
+  const auto reg = decode(
+      R"({"v":1,"op":"register_set","name":"link7","points_L":[[0,0,0.1],[0,0.05,0.1]],)"
+      R"("T_L_R":{"t":[0,0,0.2],"q":[0,0,0,1.0005]},"pid":4242})");
+  ASSERT_TRUE(reg.ok()) << reg.error;
+  const SetRegistration& r = reg.request->registration;
+  EXPECT_EQ(reg.request->op, ControlOp::kRegisterSet);
+  EXPECT_EQ(r.name, "link7");
+  ASSERT_EQ(r.points_L.size(), 2u);
+  EXPECT_EQ(r.points_L[1][1], 0.05);
+  EXPECT_EQ(r.t_L_R[2], 0.2);
+  EXPECT_DOUBLE_EQ(r.q_L_R[3], 1.0);  // normalised
+  EXPECT_EQ(r.pid, 4242u);
+  const auto bare = decode(R"({"v":1,"op":"register_set","name":"a","points_L":[[1,2,3]]})");
+  ASSERT_TRUE(bare.ok()) << bare.error;
+  EXPECT_EQ(bare.request->registration.q_L_R[3], 1.0);
+  EXPECT_EQ(bare.request->registration.pid, 0u);
+  const auto un = decode(R"({"v":1,"op":"unregister_set","set":3,"generation":7})");
+  ASSERT_TRUE(un.ok()) << un.error;
+  EXPECT_EQ(un.request->op, ControlOp::kUnregisterSet);
+  EXPECT_EQ(un.request->set, 3u);
+  EXPECT_EQ(un.request->generation, 7u);
+}
+
+TEST(ControlMessage, BadRegistrationsAreRefusedNamingTheField) {
+  std::string many = R"({"v":1,"op":"register_set","name":"a","points_L":[)";
+  for (size_t i = 0; i <= kMaxSetPoints; ++i) many += std::string(i ? "," : "") + "[0,0,0]";
+  many += "]}";
+  const std::vector<std::pair<std::string, std::string>> cases{
+      {R"({"v":1,"op":"register_set","points_L":[[0,0,0]]})", "name"},
+      {R"({"v":1,"op":"register_set","name":"","points_L":[[0,0,0]]})", "name must be"},
+      {R"({"v":1,"op":"register_set","name":"a/b","points_L":[[0,0,0]]})", "name must be"},
+      {R"({"v":1,"op":"register_set","name":"aaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaa","points_L":[[0,0,0]]})", "name must be"},
+      {R"({"v":1,"op":"register_set","name":"a"})", "points_L"},
+      {R"({"v":1,"op":"register_set","name":"a","points_L":[]})", "1 to 64 points"},
+      {many, "not 65"},
+      {R"({"v":1,"op":"register_set","name":"a","points_L":[[0,0]]})", "points_L[0] must be an array of 3"},
+      {R"({"v":1,"op":"register_set","name":"a","points_L":[[0,0,0],[0,"x",0]]})", "points_L[1][1] must be a number"},
+      {R"({"v":1,"op":"register_set","name":"a","points_L":[[0,0,11]]})", "points_L[0] is farther"},
+      {R"({"v":1,"op":"register_set","name":"a","points_L":[[0,0,0]],"T_L_R":{"t":[0,0,0]}})", "T_L_R must be"},
+      {R"({"v":1,"op":"register_set","name":"a","points_L":[[0,0,0]],"T_L_R":{"t":[0,0,0],"q":[0,0,0,2]}})",
+       "unit quaternion"},
+      {R"({"v":1,"op":"register_set","name":"a","points_L":[[0,0,0]],"pid":0})", "pid"},
+      {R"({"v":1,"op":"register_set","name":"a","points_L":[[0,0,0]],"colour":1})", "unknown field 'colour'"},
+      {R"({"v":1,"op":"unregister_set","generation":1})", "set must be an integer"},
+      {R"({"v":1,"op":"unregister_set","set":70000,"generation":1})", "set = 70000"},
+      {R"({"v":1,"op":"unregister_set","set":1,"generation":0})", "generation = 0"},
+  };
+  for (const auto& [text, needle] : cases) {
+    const DecodeControlResult r = decode(text);
+    EXPECT_FALSE(r.ok()) << text;
+    EXPECT_NE(r.error.find(needle), std::string::npos) << text << " -> " << r.error;
+  }
+}
+
 TEST(ControlMessage, BadRequestsAreRefusedNamingTheField) {
   const std::vector<std::pair<std::string, std::string>> cases{
       {"", "empty"},
