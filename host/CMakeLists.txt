@@ -34,6 +34,15 @@ target_include_directories(forcefield_protocol PUBLIC ${CMAKE_CURRENT_SOURCE_DIR
 target_link_libraries(forcefield_protocol PUBLIC forcefield_core nlohmann_json::nlohmann_json
                       PRIVATE forcefield_warnings)
 
+# The C++ client of `forcefield serve` and what the service shares with it (docs/client.md): the
+# endpoints, the real-time segment's layout, seqlock and mapping, and the ZeroMQ control/ingest
+# client. No Vulkan, no engine; the service links it for the segment and the endpoints.
+file(GLOB FORCEFIELD_CLIENT_SOURCES CONFIGURE_DEPENDS client/*.cpp)
+add_library(forcefield_client STATIC ${FORCEFIELD_CLIENT_SOURCES})
+target_include_directories(forcefield_client PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(forcefield_client PUBLIC forcefield_protocol forcefield_core cppzmq nlohmann_json::nlohmann_json
+                      Threads::Threads rt forcefield_sanitizers PRIVATE forcefield_warnings)
+
 add_library(forcefield_host INTERFACE)
 target_link_libraries(forcefield_host INTERFACE forcefield_io forcefield_scene forcefield_figures forcefield_demo
                       forcefield_control forcefield_util)
@@ -45,8 +54,17 @@ target_include_directories(forcefield_cli_options PUBLIC ${CMAKE_CURRENT_SOURCE_
 target_link_libraries(forcefield_cli_options PUBLIC forcefield_core CLI11::CLI11 forcefield_sanitizers
                       PRIVATE forcefield_warnings)
 
+# The service (forcefield serve, docs/service.md): ingest, integration, real-time and control threads
+# over one engine. Its real-time plane shares the segment layout with the client library.
+file(GLOB FORCEFIELD_SERVICE_SOURCES CONFIGURE_DEPENDS service/*.cpp)
+add_library(forcefield_service STATIC ${FORCEFIELD_SERVICE_SOURCES})
+target_include_directories(forcefield_service PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(forcefield_service PUBLIC forcefield_engine forcefield_io forcefield_protocol forcefield_client
+                      forcefield_util cppzmq nlohmann_json::nlohmann_json Threads::Threads PRIVATE forcefield_warnings)
+
 file(GLOB FORCEFIELD_CLI_SOURCES CONFIGURE_DEPENDS cli/*.cpp)
 list(REMOVE_ITEM FORCEFIELD_CLI_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/cli/option_types.cpp)
 add_executable(forcefield ${FORCEFIELD_CLI_SOURCES})
 target_link_libraries(forcefield PRIVATE forcefield_cli_options forcefield_engine forcefield_host forcefield_demo
+                      forcefield_service forcefield_client
                       forcefield_warnings spdlog::spdlog Threads::Threads)

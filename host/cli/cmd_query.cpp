@@ -8,6 +8,7 @@
 
 #include "cli/commands.h"
 #include "cli/engine_options.h"
+#include "cli/force_options.h"
 #include "cli/option_types.h"
 #include "dataset/points_csv.h"
 #include "dataset/volume_io.h"
@@ -52,30 +53,13 @@ int cmd_query(const std::vector<std::string>& argv) {
   std::optional<std::vector<double>> ref_pose;
   add_real_list(*app, "--ref-pose", ref_pose, 7, RealRange::finite(), "TX,TY,TZ,QX,QY,QZ,QW",
                 "pose T_W_R of the wrench's reference frame, metres and a quaternion (default identity)");
-  double wrench_max = 100.0;
-  add_real(*app, "--wrench-max", wrench_max, RealRange::positive(), "F",
-           "clamp of the wrench magnitude f_max, force units 1/m");
-  ForceParams params;
-  int64_t n = params.n, step = params.step;
-  add_int(*app, "--n", n, IntRange{3, kMaxNeighbourhoodSize, true}, "N", "neighbourhood size n");
-  // The upper bound keeps n·step, the kernel's reach in voxels, inside int32.
-  add_int(*app, "--step", step, IntRange{1, kMaxVoxelsPerAxis}, "S", "step s: sample every s-th voxel (the paper's 2)");
-  std::optional<double> sigma;
-  add_real(*app, "--sigma", sigma, RealRange::positive(), "SAMPLES", "Gaussian sigma in samples (default n/6)");
-  add_real(*app, "--min-observed", params.min_observed_fraction, RealRange::between(0.0, 1.0, true), "V",
-           "fraction v of observed cells needed");
-  add_real(*app, "--f-max", params.f_max, RealRange::positive(), "F", "saturation F_max of the clamp Psi, 1/m");
-  std::string clamp = "tanh", distance = "trilinear", fill = "plane", backend = "auto";
-  add_choice(*app, "--clamp", clamp, {"hard", "tanh"}, "force clamp", "shape of Psi");
-  add_choice(*app, "--distance", distance, {"trilinear", "nearest"}, "distance sampling", "how d is read at the point");
-  add_choice(*app, "--fill", fill, {"plane", "nearest", "arrival"}, "fill rule",
-             "completion of unobserved cells (nearest = paper)");
-  add_flag(*app, "--truncated-unobserved", params.truncated_as_unobserved,
-           "treat cells at +-mu as unobserved (and fill them)");
+  ForceOptionValues force_options;
+  add_force_options(*app, force_options);
   bool cpu = false;
   add_flag(*app, "--cpu", cpu,
            "use the literal eq. 6-15 reference (CpuForceQuery, double precision; slow, for checks) on a host copy of "
            "the volume (no Vulkan)");
+  std::string backend = "auto";
   CLI::Option* backend_option =
       add_choice(*app, "--backend", backend, {"auto", "device", "host"}, "force backend",
                  "force pass on the device or on the host over the volume's memory (auto: host on CPU devices such as "
@@ -89,13 +73,8 @@ int cmd_query(const std::vector<std::string>& argv) {
     }
   }
 
-  params.n = static_cast<int32_t>(n);
-  params.step = static_cast<int32_t>(step);
-  params.sigma_samples = sigma.value_or(default_sigma_samples(params.n));
-  params.clamp = parse_force_clamp(clamp);
-  params.distance = parse_distance_sampling(distance);
-  params.fill = parse_fill_rule(fill);
-  validate(params);
+  const ForceParams params = force_params_from(force_options);
+  const double wrench_max = force_options.wrench_max;
   const Eigen::Matrix4d T_W_R = ref_pose ? ref_pose_from(*ref_pose) : Eigen::Matrix4d::Identity();
 
   const VolumeFile file = read_volume_dir(volume_dir);
