@@ -32,6 +32,12 @@ forcefield_test_area(simulate forcefield_control forcefield_engine forcefield_ho
 forcefield_test_area(demo forcefield_demo forcefield_engine forcefield_host forcefield_core)
 # The service's wire formats (no Vulkan, no engine).
 forcefield_test_area(protocol forcefield_protocol forcefield_core)
+# The service end to end: `forcefield serve` run as a separate process, fed and queried through the
+# C++ client (host/client); faults and bad input. Needs the forcefield program and lavapipe.
+forcefield_test_area(service forcefield_client forcefield_io forcefield_forces forcefield_core)
+target_compile_definitions(test_service PRIVATE FORCEFIELD_BINARY="$<TARGET_FILE:forcefield>")
+add_dependencies(test_service forcefield)
+
 # The command line's strict option parsing (host/cli/option_types.h): property tests, no Vulkan.
 forcefield_test_area(cli forcefield_cli_options forcefield_core)
 
