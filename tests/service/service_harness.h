@@ -126,6 +126,9 @@ class ServiceProcess {
   ServiceProcess(const fs::path& runtime, const std::string& name, std::vector<std::string> extra_args,
                  const fs::path& log)
       : runtime_(runtime), name_(name), log_(log) {
+    for (size_t i = 0; i + 1 < extra_args.size(); ++i) {
+      if (extra_args[i] == "--control") control_ = extra_args[i + 1];
+    }
     std::vector<std::string> argv{forcefield_binary(), "serve", "--name", name, "--quiet"};
     argv.insert(argv.end(), extra_args.begin(), extra_args.end());
     pid_ = spawn(argv, {"XDG_RUNTIME_DIR=" + runtime.string()}, log);
@@ -144,6 +147,7 @@ class ServiceProcess {
     ::setenv("XDG_RUNTIME_DIR", runtime_.c_str(), 1);
     client::ServiceClientOptions o;
     o.name = name_;
+    o.control_endpoint = control_;
     o.reply_timeout_ms = reply_timeout_ms;
     o.ingest_queue_frames = 1000;
     return client::ServiceClient(o);
@@ -190,6 +194,7 @@ class ServiceProcess {
   fs::path runtime_;
   std::string name_;
   fs::path log_;
+  std::optional<std::string> control_;  // --control when given
   pid_t pid_ = -1;
   std::optional<int> exit_status_;
 };
