@@ -362,7 +362,8 @@ class Result:
     CLOCK_MONOTONIC nanoseconds (pose_stamp_ns is the stamp the client wrote with the pose).
 
     `valid` is True only for a record of this registration that is neither stale, nor from a gone
-    service or set, nor busy, nor flagged pose_invalid / map_changed. Whenever it is False the
+    service or set, nor busy, nor flagged pose_invalid / map_changed, nor (wait_result) older than
+    the pose waited for. Whenever it is False the
     forces (force_W, force_R, torque_R) are zero, as the C++ client returns them, and the flags
     say why; the other fields keep what the record held.
     """
@@ -396,7 +397,7 @@ class Result:
     def valid(self):
         """True when the forces are usable (see the class docstring)."""
         return (self.has_result and not (self.stale or self.service_gone or self.set_gone or self.busy
-                                         or self.pose_invalid or self.map_changed))
+                                         or self.pose_invalid or self.map_changed or self.timed_out))
 
     @property
     def latency_ns(self):

@@ -121,8 +121,9 @@ class FakeSegment:
         self.q[ch // 8] = k
         return k
 
-    def read_pose(self, s):
-        """The newest pose record: (pose_seq, stamp_ns, t_W_L, q_W_L), or None."""
+    def read_pose(self, s, with_record=False, before_copy=None):
+        """The newest pose record: (pose_seq, stamp_ns, t_W_L, q_W_L), or None; with_record: also
+        the record number k it was published as."""
         ch = self._ch(s, POSE_CH)
         for _ in range(100):
             k = self.q[ch // 8]
@@ -131,10 +132,13 @@ class FakeSegment:
             seq_off = ch + 16 + (k % 2) * (8 + POSE_P)
             if self.q[seq_off // 8] != 2 * k:
                 continue
+            if before_copy is not None:
+                before_copy()
             raw = bytes(self.mm[seq_off + 8: seq_off + 8 + POSE_P])
             if self.q[seq_off // 8] == 2 * k:
                 v = struct.unpack("<Qq3d4d", raw)
-                return v[0], v[1], v[2:5], v[5:9]
+                out = (v[0], v[1], v[2:5], v[5:9])
+                return (k,) + out if with_record else out
         raise RuntimeError("pose channel busy")
 
     def pose_published(self, s):
@@ -175,3 +179,15 @@ def killed_writer(name, set_index, n_points, complete, stop_after):
         seg.write_result(set_index, **consistent_record_fields(k, n_points))
     seg.write_result(set_index, **consistent_record_fields(complete + 1, n_points), stop_after=stop_after)
     os.kill(os.getpid(), signal.SIGKILL)
+
+
+def pose_writer(name, set_index, generation, n_poses, started):
+    """Child process: RealtimeSet.write_pose as fast as it can; pose k has t_W_L = (k, 2k, -k)
+    and stamp_ns = 10 k, so a torn record shows."""
+    import numpy as np
+    from forcefield_client import RealtimeSet
+    with RealtimeSet(name, set_index, generation) as rt:
+        started.set()
+        q = (0.0, 0.0, 0.0, 1.0)
+        for k in range(1, n_poses + 1):
+            assert rt.write_pose(((float(k), 2.0 * k, -float(k)), q), stamp_ns=10 * k, wake=False) == k
