@@ -191,3 +191,39 @@ def pose_writer(name, set_index, generation, n_poses, started):
         q = (0.0, 0.0, 0.0, 1.0)
         for k in range(1, n_poses + 1):
             assert rt.write_pose(((float(k), 2.0 * k, -float(k)), q), stamp_ns=10 * k, wake=False) == k
+
+
+class FakeControlServer:
+    """A ZeroMQ REP socket answering the control plane from a thread: handler(request dict) ->
+    reply dict (or bytes, sent as they are). Records every request."""
+
+    def __init__(self, endpoint, handler):
+        import threading
+        import zmq
+        self.endpoint = endpoint
+        self.handler = handler
+        self.requests = []
+        self._ctx = zmq.Context.instance()
+        self._sock = self._ctx.socket(zmq.REP)
+        self._sock.setsockopt(zmq.LINGER, 0)
+        self._sock.bind(endpoint)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self):
+        import json
+        import zmq
+        while not self._stop.is_set():
+            if not self._sock.poll(20, zmq.POLLIN):
+                continue
+            raw = self._sock.recv()
+            request = json.loads(raw)
+            self.requests.append(request)
+            reply = self.handler(request)
+            self._sock.send(reply if isinstance(reply, bytes) else json.dumps(reply).encode())
+
+    def close(self):
+        self._stop.set()
+        self._thread.join(5)
+        self._sock.close(linger=0)
