@@ -250,6 +250,12 @@ class Client:
             self._push = s
         return self._push
 
+    def open_ingest(self):
+        """Creates and connects the ingest socket now, rather than at the first send_frame. The
+        connection completes in the background; a frame sent before it has (a millisecond or so
+        on ipc) is not queued and send_frame returns False, so call this early."""
+        self._push_socket()
+
     def send_frame(self, depth, **frame):
         """Sends one depth frame to the ingest plane without blocking.
 

@@ -27,7 +27,11 @@ def now_ns():
 class FakeSegment:
     """A /dev/shm segment laid out as docs/protocol.md's real-time plane, version 1."""
 
-    def __init__(self, max_sets=16, name=None, create=True):
+    # Tests that are not about staleness read their results with a generous bound, so that a busy
+    # machine does not make them stale; the tests of staleness set the doc's default (20 ms).
+    TEST_STALE_AFTER_NS = 10_000_000_000
+
+    def __init__(self, max_sets=16, name=None, create=True, stale_after_ns=TEST_STALE_AFTER_NS):
         self.name = name or f"/ffpytest-{os.getpid()}-{uuid.uuid4().hex[:12]}"
         self.path = "/dev/shm/" + self.name[1:]
         self.max_sets = max_sets
@@ -45,7 +49,7 @@ class FakeSegment:
             struct.pack_into("<QQQ", self.mm, 16, self.size, SET_BYTES, SETS_OFFSET)
             struct.pack_into("<II", self.mm, 40, os.getpid(), 1)       # pid, serving
             struct.pack_into("<q", self.mm, 48, now_ns())               # heartbeat
-            struct.pack_into("<q", self.mm, 64, 20_000_000)             # stale after 20 ms
+            struct.pack_into("<q", self.mm, 64, stale_after_ns)
 
     @classmethod
     def attach(cls, name, max_sets=16):

@@ -37,7 +37,7 @@ def test_open_reads_the_registration(segment):
         assert (rt.set_index, rt.generation, rt.point_count, rt.name, rt.owner_pid) == (3, 9, 2, "link7", 4242)
         assert np.array_equal(rt.points_L, POINTS)
         assert np.allclose(rt.T_L_R, [[-1, 0, 0, 0], [0, -1, 0, 0], [0, 0, 1, 0.2], [0, 0, 0, 1]])
-        assert rt.stale_after_ns() == 20_000_000
+        assert rt.stale_after_ns() == segment.TEST_STALE_AFTER_NS
     assert rt.closed
     with pytest.raises(ValueError, match="closed"):
         rt.read_latest()
@@ -220,13 +220,14 @@ def assert_zero_forces(r):
 
 def test_stale(segment):
     segment.register(0, POINTS)
+    segment.set_stale_after_ns(20_000_000)  # the doc's default
     with RealtimeSet(segment.name, 0, 1) as rt:
         result_of(segment, k=1, pose_stamp_ns=now_ns() - 25_000_000)  # 25 ms old, bound 20 ms
         r = rt.read_latest()
         assert r.stale and not r.service_gone and not r.set_gone
         assert_zero_forces(r)
         assert np.array_equal(r.distance_m, [0.05, 0.07])  # the rest as the record holds it
-        segment.set_stale_after_ns(50_000_000)
+        segment.set_stale_after_ns(10_000_000_000)
         r = rt.read_latest()
         assert not r.stale and r.valid and r.force_R.any()
 
@@ -287,7 +288,6 @@ def test_flags(segment, flags, attr):
 
 def test_wait_result(segment):
     segment.register(0, POINTS)
-    segment.set_stale_after_ns(2_000_000_000)  # the answer comes 50 ms later on purpose
     with RealtimeSet(segment.name, 0, 1) as rt:
         seq = rt.write_pose(np.eye(4))
 
