@@ -8,6 +8,7 @@ packages=(
   libeigen3-dev libglm-dev libspdlog-dev libfmt-dev nlohmann-json3-dev libcli11-dev zlib1g-dev libzmq3-dev cppzmq-dev
   libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev
   libgtest-dev libbenchmark-dev python3-numpy python3-open3d python3-zmq
+  python3-pytest libatomic1  # the Python client's tests; libatomic: its atomic doorbell (ctypes)
   clang libclang-rt-14-dev  # the fuzz targets (libFuzzer): fuzz/run.sh
 )
 # Optional peers for bench_fusion (issue 5); the suite builds without them and says which it

@@ -54,3 +54,12 @@ forcefield_program_test(cli outputs cli/test_cli_outputs.sh)
 forcefield_program_test(cli inputs cli/test_cli_inputs.sh)
 # Peer cross-check with Open3D's TSDF volume (Debian python3-open3d), average merging.
 forcefield_program_test(peers open3d_average peers/test_open3d.sh)
+
+# The Python client (python/forcefield_client, docs/python_client.md): pure Python with Debian's
+# python3-numpy, python3-zmq and python3-pytest; needs neither a build nor a running service (the
+# service's side of each plane is played by the tests). No byte code or pytest cache is written
+# into the source tree.
+add_test(NAME python_client.unit
+         COMMAND ${FORCEFIELD_SYSTEM_PYTHON} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python_client)
+set_tests_properties(python_client.unit PROPERTIES LABELS python_client TIMEOUT 300
+                     ENVIRONMENT "PYTHONPATH=${CMAKE_SOURCE_DIR}/python;PYTHONDONTWRITEBYTECODE=1")
