@@ -178,6 +178,8 @@ class DatasetFrame:
 
 @dataclass
 class TumDataset:
+    """A dataset folder as read_tum_dataset returns it: the camera and the associated frames."""
+
     dir: str
     camera: CameraInfo
     frames: List[DatasetFrame] = field(default_factory=list)  # sorted by timestamp_s

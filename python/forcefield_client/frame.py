@@ -3,6 +3,7 @@
 import math
 import numbers
 import struct
+import sys
 import time
 
 import numpy as np
@@ -50,7 +51,8 @@ def _intrinsics(K, intrinsics, width, height):
         fx, fy, cx, cy = (_real(v, f"intrinsics[{i}] ({n})") for i, (v, n) in
                           enumerate(zip(intrinsics, ("fx", "fy", "cx", "cy"))))
     for v, n in ((fx, "fx"), (fy, "fy")):
-        if not (math.isfinite(v) and 0 < v <= L.MAX_FOCAL_LENGTH_PX):
+        # > 0 as the decoder reads it: at least the smallest normal double (DBL_MIN)
+        if not (math.isfinite(v) and sys.float_info.min <= v <= L.MAX_FOCAL_LENGTH_PX):
             raise ValueError(f"{n} must be finite and in (0, 1e6] pixels, got {v!r}")
     if not (math.isfinite(cx) and -width <= cx <= 2 * width):
         raise ValueError(f"cx must be finite and in [-width, 2*width] = [{-width}, {2 * width}] pixels, got {cx!r}")

@@ -504,6 +504,7 @@ class RealtimeSet:
 
     @property
     def closed(self):
+        """True once close() (or unregister()) has unmapped the segment."""
         return self._seg is None
 
     def _check_open(self):
@@ -544,9 +545,12 @@ class RealtimeSet:
                   `--rt-max-sleep-us`, like the C++ Wake::kNever).
 
         Returns pose_seq (>= 1, increasing), the number wait_result() waits for. The pose payload
-        is written with aligned 8-byte stores before its seq and `published` (the doc's order);
-        see the module docstring for why that is atomic and ordered on x86-64, and for how the
-        doorbell is rung without an atomic add in Python.
+        is written with aligned 8-byte stores, in the doc's order: seq = 2k - 1, payload, seq = 2k,
+        published = k. Python has no atomic stores; aligned 8-byte writes through a
+        memoryview.cast("Q") of the mapping are single `mov` instructions in practice, and x86-64
+        keeps stores in program order (the module docstring says more). The doorbell is then
+        rung with libatomic's lock xadd where it is found, else with a plain increment and an
+        unconditional FUTEX_WAKE (doorbell_mode()).
         """
         self._check_open()
         t, q = pose_to_tq(T_W_L, "T_W_L", float("inf"))
