@@ -69,3 +69,9 @@ add_test(NAME python_client.unit
          COMMAND ${FORCEFIELD_SYSTEM_PYTHON} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python_client)
 set_tests_properties(python_client.unit PROPERTIES LABELS python_client TIMEOUT 300
                      ENVIRONMENT "PYTHONPATH=${CMAKE_SOURCE_DIR}/python;PYTHONDONTWRITEBYTECODE=1")
+
+# The service end to end through the Python client (a separate `forcefield serve` process).
+add_test(NAME service.python_client_e2e
+         COMMAND ${FORCEFIELD_SYSTEM_PYTHON} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python_service)
+set_tests_properties(service.python_client_e2e PROPERTIES LABELS service TIMEOUT 600
+                     ENVIRONMENT "PYTHONPATH=${CMAKE_SOURCE_DIR}/python;PYTHONDONTWRITEBYTECODE=1;FORCEFIELD_BINARY=$<TARGET_FILE:forcefield>")

@@ -1,0 +1,144 @@
+"""End to end through the Python client: `forcefield serve` started as a separate process, a rendered
+scene streamed with Client.send_frame (16UC1 frames as the PNGs hold them), a control-point set
+registered, forces read from shared memory with RealtimeSet — and compared with `forcefield query`
+on the volume the service saved (the same check as tests/service/test_service_e2e.cpp makes for
+the C++ client).
+
+FORCEFIELD_BINARY names the program (CTest sets it)."""
+
+import json
+import os
+import subprocess
+import tempfile
+import time
+
+import numpy as np
+import pytest
+
+import forcefield_client as ff
+from forcefield_client.datasets import read_depth_png, read_tum_dataset
+
+BINARY = os.environ.get("FORCEFIELD_BINARY", "")
+# `forcefield query` prints 9 significant digits; values read back from its CSV are within 1e-8
+# relative of what it computed: these bounds hold that with margin (1/m for forces, m for d).
+QUERY_CSV_REL_TOLERANCE = 1e-7
+QUERY_CSV_ABS_TOLERANCE = 1e-9
+WAIT_S = 60.0  # generous: the sanitizer builds run several times slower
+
+SCENE = {
+    "solids": [
+        {"type": "plane", "point": [0, 0, 0], "normal": [0, 0, 1]},
+        {"type": "box", "center": [0.05, 0.0, 0.04], "size": [0.08, 0.06, 0.08]},
+        {"type": "sphere", "center": [-0.06, 0.03, 0.03], "radius": 0.03},
+    ],
+    "camera": {"width": 160, "height": 120, "fx": 150, "fy": 150, "cx": 79.5, "cy": 59.5,
+               "min_depth_m": 0.1, "max_depth_m": 3.0},
+    "trajectory": {"type": "orbit", "center": [0, 0, 0.04], "radius_m": 0.45, "height_m": 0.30,
+                   "start_deg": -150, "end_deg": -30, "frames": 30},
+    "noise": {"model": "none"},
+}
+VOLUME = ["--resolution", "64", "--size-m", "0.32", "--min-corner-m", "-0.16,-0.16,-0.04", "--truncation-m", "0.03"]
+POINTS_L = np.array([[0.0, 0.0, 0.0], [0.02, 0.0, 0.0], [0.0, 0.02, 0.01], [-0.02, -0.01, 0.02]])
+
+
+def close(a, b):
+    return abs(a - b) <= QUERY_CSV_ABS_TOLERANCE + QUERY_CSV_REL_TOLERANCE * max(abs(a), abs(b))
+
+
+def run(args, env, **kw):
+    return subprocess.run([BINARY] + args, env=env, capture_output=True, text=True, timeout=300, **kw)
+
+
+@pytest.mark.skipif(not BINARY, reason="FORCEFIELD_BINARY is not set (CTest sets it)")
+def test_python_client_forces_equal_query_on_the_saved_volume():
+    with tempfile.TemporaryDirectory(prefix="ff-pye2e-") as work:
+        runtime = os.path.join(work, "runtime")
+        os.mkdir(runtime, 0o700)
+        env = dict(os.environ, XDG_RUNTIME_DIR=runtime)
+        os.environ["XDG_RUNTIME_DIR"] = runtime  # the client derives the default endpoints from it
+        scene = os.path.join(work, "scene.json")
+        with open(scene, "w") as f:
+            json.dump(SCENE, f)
+        dataset_dir = os.path.join(work, "dataset")
+        r = run(["render", "--scene", scene, "--out", dataset_dir], env)
+        assert r.returncode == 0, r.stderr
+        name = f"py-{os.getpid()}"
+        log = open(os.path.join(work, "serve.log"), "w")
+        service = subprocess.Popen([BINARY, "serve", "--name", name, "--quiet", "--n", "7", "--step", "1",
+                                    "--stale-after-ms", "60000"] + VOLUME, env=env, stdout=log, stderr=log)
+        try:
+            client = ff.Client(name=name, timeout_ms=5000, max_queued_frames=100)
+            deadline = time.monotonic() + WAIT_S
+            while True:
+                assert service.poll() is None, open(log.name).read()
+                try:
+                    client.status()
+                    break
+                except TimeoutError:
+                    assert time.monotonic() < deadline, "the service did not answer"
+            client.open_ingest()
+            time.sleep(0.2)
+            dataset = read_tum_dataset(dataset_dir)
+            cam = dataset.camera
+            for i, frame in enumerate(dataset.frames):
+                raw = read_depth_png(frame.depth_path)
+                stamp_ns = int(round(frame.timestamp_s * 1e9))
+                while not client.send_frame(raw, T_W_C=frame.T_W_C, intrinsics=(cam.fx, cam.fy, cam.cx, cam.cy),
+                                            depth_scale=cam.depth_scale, stamp_ns=stamp_ns,
+                                            min_depth_m=cam.min_depth_m, max_depth_m=cam.max_depth_m):
+                    time.sleep(0.01)
+                while client.status()["frames"]["integrated"] < i + 1:
+                    assert time.monotonic() < deadline + WAIT_S, "a frame was not integrated"
+                    time.sleep(0.01)
+            status = client.status()
+            assert status["frames"]["dropped"] == 0 and status["frames"]["integrated"] == len(dataset.frames)
+
+            T_L_R = np.eye(4)
+            T_L_R[:3, 3] = [0.0, 0.0, -0.05]
+            rt = client.register_set("py_link", POINTS_L, T_L_R=T_L_R)
+            angle, axis = 0.3, np.array([0.2, 0.1, 1.0]) / np.linalg.norm([0.2, 0.1, 1.0])
+            K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+            T_W_L = np.eye(4)
+            T_W_L[:3, :3] = np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+            T_W_L[:3, 3] = [0.03, 0.01, 0.095]
+            seq = rt.write_pose(T_W_L)
+            result = rt.wait_result(seq, timeout_s=WAIT_S)
+            assert result.valid, result
+            assert result.map_frames == len(dataset.frames)
+            assert result.map_stamp_ns == int(round(dataset.frames[-1].timestamp_s * 1e9))
+
+            saved = os.path.join(work, "saved")
+            client.save(saved)
+            p_W = (T_W_L[:3, :3] @ POINTS_L.T).T + T_W_L[:3, 3]
+            points_csv = os.path.join(work, "points.csv")
+            np.savetxt(points_csv, p_W, delimiter=",", fmt="%.17g")
+            T_W_R = T_W_L @ T_L_R
+            R = T_W_R[:3, :3]
+            w = np.sqrt(max(0.0, 1 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
+            q = [(R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w), (R[1, 0] - R[0, 1]) / (4 * w), w]
+            ref = ",".join(f"{v:.17g}" for v in list(T_W_R[:3, 3]) + q)
+            forces_csv, wrench_csv = os.path.join(work, "forces.csv"), os.path.join(work, "wrench.csv")
+            r = run(["query", "--volume", saved, "--points", points_csv, "--n", "7", "--step", "1", "--ref-pose", ref,
+                     "--out", forces_csv, "--wrench-out", wrench_csv], env)
+            assert r.returncode == 0, r.stderr
+            rows = [line.split(",") for line in open(forces_csv).read().splitlines()[1:] if not line.startswith("#")]
+            assert len(rows) == len(POINTS_L)
+            felt = 0
+            for i, row in enumerate(rows):
+                for k in range(3):
+                    assert close(result.force_W[i, k], float(row[3 + k])), (i, k, result.force_W[i], row)
+                assert close(result.distance_m[i], float(row[6])), (i, result.distance_m[i], row)
+                felt += np.linalg.norm(result.force_W[i]) > 0
+            assert felt >= 2, "the control points should feel the box or the sphere"
+            wrench = [float(v) for v in open(wrench_csv).read().splitlines()[1].split(",")]
+            for k in range(3):
+                assert close(result.force_R[k], wrench[k]), (k, result.force_R, wrench)
+                assert close(result.torque_R[k], wrench[3 + k]), (k, result.torque_R, wrench)
+            assert result.n_cp == int(wrench[6])
+            client.stop()
+            assert service.wait(timeout=WAIT_S) == 0, open(log.name).read()
+        finally:
+            if service.poll() is None:
+                service.kill()
+                service.wait()
+            log.close()
