@@ -15,6 +15,9 @@ endif()
 string(REPLACE "-O2" "-O3" CMAKE_CXX_FLAGS_RELWITHDEBINFO "${CMAKE_CXX_FLAGS_RELWITHDEBINFO}")
 
 option(FORCEFIELD_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+# ThreadSanitizer: the build of the concurrency tests (scripts/run test-tsan: labels client,
+# service and the engine's threading tests).
+option(FORCEFIELD_TSAN "Build with ThreadSanitizer" OFF)
 option(FORCEFIELD_BUILD_TESTS "Build the test suite" ON)
 option(FORCEFIELD_BUILD_BENCHMARKS "Build the benchmarks" ON)
 # libFuzzer targets of every decoder a peer can reach (fuzz/); clang only, e.g.

@@ -12,6 +12,12 @@ foreach(src ${FORCEFIELD_BENCH_SOURCES})
   forcefield_add_benchmark(${name} ${src})
 endforeach()
 
+# bench_service: starts the forcefield program's service and measures it through the client library.
+target_link_libraries(bench_service PRIVATE forcefield_client forcefield_io)
+target_compile_definitions(bench_service PRIVATE FORCEFIELD_BINARY="$<TARGET_FILE:forcefield>"
+                                                 FORCEFIELD_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+add_dependencies(bench_service forcefield)
+
 # bench_fusion: the files of benchmarks/fusion/, one job each (fusion/main.cpp lists them); the
 # peer adapters are added below when their library is found.
 forcefield_add_benchmark(bench_fusion

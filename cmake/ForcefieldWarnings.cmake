@@ -8,6 +8,13 @@ if(FORCEFIELD_WERROR)
 endif()
 
 add_library(forcefield_sanitizers INTERFACE)
+if(FORCEFIELD_SANITIZE AND FORCEFIELD_TSAN)
+  message(FATAL_ERROR "FORCEFIELD_SANITIZE (ASan) and FORCEFIELD_TSAN cannot be combined: build them apart")
+endif()
+if(FORCEFIELD_TSAN)
+  target_compile_options(forcefield_sanitizers INTERFACE -fsanitize=thread -fno-omit-frame-pointer)
+  target_link_options(forcefield_sanitizers INTERFACE -fsanitize=thread)
+endif()
 if(FORCEFIELD_SANITIZE)
   target_compile_options(forcefield_sanitizers INTERFACE
     -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)

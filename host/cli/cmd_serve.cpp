@@ -109,6 +109,9 @@ int cmd_serve(const std::vector<std::string>& argv) {
   int64_t rt_max_sleep_us = 1000;
   add_int(*app, "--rt-max-sleep-us", rt_max_sleep_us, IntRange{10, 1'000'000}, "US",
           "longest sleep of the force thread without a doorbell (bounds the latency of clients that never wake it)");
+  int64_t rt_priority = 0;
+  add_int(*app, "--rt-priority", rt_priority, IntRange{0, 99}, "P",
+          "SCHED_FIFO priority of the force thread (0: normal scheduling; needs CAP_SYS_NICE or an rtprio limit)");
   bool quiet = false;
   add_flag(*app, "--quiet", quiet, "no progress line every 5 s");
   if (!parse_command_line(*app, argv)) return 0;
@@ -148,6 +151,7 @@ int cmd_serve(const std::vector<std::string>& argv) {
   if (replay) options.replay = service::ReplayOptions{*replay, rate_hz, loop};
   options.stale_after_ns = static_cast<int64_t>(stale_after_ms * 1e6);
   options.rt_max_sleep_us = rt_max_sleep_us;
+  options.rt_priority = static_cast<int>(rt_priority);
   options.quiet = quiet;
 
   service::Service service(std::move(options));

@@ -27,10 +27,12 @@ class MapState {
 
   void publish_frame(uint64_t frames, int64_t stamp_ns) {
     const uint64_t s = seq_.load(std::memory_order_relaxed);
+    // No fences (ThreadSanitizer does not model them): a reader that acquires a new field value
+    // sees the odd sequence number stored before it, and re-reads the sequence after its acquire
+    // loads, which later loads cannot pass.
     seq_.store(s + 1, std::memory_order_relaxed);
-    std::atomic_thread_fence(std::memory_order_release);
-    frames_.store(frames, std::memory_order_relaxed);
-    stamp_ns_.store(stamp_ns, std::memory_order_relaxed);
+    frames_.store(frames, std::memory_order_release);
+    stamp_ns_.store(stamp_ns, std::memory_order_release);
     seq_.store(s + 2, std::memory_order_release);
   }
   void begin_replace() { generation_.fetch_add(1, std::memory_order_acq_rel); }
@@ -45,9 +47,8 @@ class MapState {
     for (int i = 0; i < kRetries; ++i) {
       const uint64_t s1 = seq_.load(std::memory_order_acquire);
       if (s1 & 1u) continue;
-      out.frames = frames_.load(std::memory_order_relaxed);
-      out.newest_stamp_ns = stamp_ns_.load(std::memory_order_relaxed);
-      std::atomic_thread_fence(std::memory_order_acquire);
+      out.frames = frames_.load(std::memory_order_acquire);
+      out.newest_stamp_ns = stamp_ns_.load(std::memory_order_acquire);
       if (seq_.load(std::memory_order_relaxed) == s1) return out;
     }
     out.consistent = false;

@@ -1,6 +1,8 @@
 #include "service/service.h"
 
 #include <fcntl.h>
+#include <pthread.h>
+#include <sched.h>
 #include <sys/file.h>
 #include <sys/resource.h>
 #include <unistd.h>
@@ -568,6 +570,17 @@ struct Service::Impl {
   // ---- real-time thread ---------------------------------------------------------------------
 
   void realtime_loop() {
+    if (options.rt_priority > 0) {
+      sched_param param{};
+      param.sched_priority = options.rt_priority;
+      const int rc = pthread_setschedparam(pthread_self(), SCHED_FIFO, &param);
+      if (rc != 0) {
+        std::fprintf(stderr, "serve: warning: --rt-priority %d: cannot make the force thread SCHED_FIFO (%s); it runs "
+                             "at normal priority\n", options.rt_priority, std::strerror(rc));
+      } else {
+        std::printf("serve: force thread SCHED_FIFO priority %d\n", options.rt_priority);
+      }
+    }
     ForceQueryOptions query_options;
     query_options.backend = ForceBackend::kHost;
     ForceQuery query(engine, *volume, query_options);

@@ -54,6 +54,7 @@ struct ServiceOptions {
   std::optional<std::filesystem::path> save_on_exit;
   int64_t stale_after_ns = 20'000'000;  // results older than this are stale (client side)
   int64_t rt_max_sleep_us = 1000;       // the real-time thread's longest sleep without a doorbell
+  int rt_priority = 0;                  // > 0: SCHED_FIFO priority of the real-time thread
   bool quiet = false;                   // no per-second progress lines
 };
 
