@@ -139,6 +139,10 @@ int cmd_serve(const std::vector<std::string>& argv) {
   options.lock_file = client::runtime_dir() / (name + ".lock");
   options.engine = engine_options_from(engine_options);
   if (load_dir) {
+    for (const char* o : {"--resolution", "--dims", "--size-m", "--min-corner-m", "--truncation-m", "--merge", "--exp-n",
+                          "--max-weight", "--storage"}) {
+      if (given(app->get_option(o))) warn_ignored(*app, o, "does nothing with --load (the saved volume's config is used)");
+    }
     apply_saved_force_options(*app, *load_dir, force_options);
   } else {
     options.volume = volume_config_from(*app, volume_options, Eigen::Vector3d::Zero());
@@ -168,6 +172,7 @@ int cmd_serve(const std::vector<std::string>& argv) {
     throw;
   }
   g_service.store(nullptr);
+  fail_on_validation_messages(service.engine());
   return 0;
 }
 

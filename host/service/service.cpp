@@ -594,6 +594,8 @@ Service::Service(ServiceOptions options) : impl_(std::make_unique<Impl>(std::mov
 
 Service::~Service() = default;
 
+const Engine& Service::engine() const { return impl_->engine; }
+
 void Service::run() {
   Impl& s = *impl_;
   std::printf("serve: volume %lldx%lldx%lld, voxel %.4f m, merge %s, on %s\n", (long long)s.options.volume.dims[0],

@@ -72,6 +72,8 @@ class Service {
   /// save_on_exit if given, marks the segment stopped and returns. Throws only for a failed save
   /// on exit (after everything else has stopped).
   void run();
+  /// The engine (for its validation messages once run() has returned).
+  const Engine& engine() const;
   /// Async-signal-safe (one atomic store).
   void request_stop() noexcept { stop_requested_.store(true, std::memory_order_relaxed); }
 

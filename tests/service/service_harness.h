@@ -131,7 +131,8 @@ class ServiceProcess {
     }
     std::vector<std::string> argv{forcefield_binary(), "serve", "--name", name, "--quiet"};
     argv.insert(argv.end(), extra_args.begin(), extra_args.end());
-    pid_ = spawn(argv, {"XDG_RUNTIME_DIR=" + runtime.string()}, log);
+    // The Khronos validation layer on: the service fails its exit (status 1) on any message.
+    pid_ = spawn(argv, {"XDG_RUNTIME_DIR=" + runtime.string(), "FORCEFIELD_VALIDATION=1"}, log);
   }
   ~ServiceProcess() {
     if (pid_ > 0) {
