@@ -41,6 +41,8 @@ find_package(nlohmann_json 3.10 REQUIRED)
 # CLI11 (Debian libcli11-dev 2.1.2, header-only): the command line's option parser.
 find_package(CLI11 2.1 CONFIG REQUIRED)
 find_package(Threads REQUIRED)
+# ZeroMQ through cppzmq (Debian cppzmq-dev, libzmq3-dev): the service's ingest and control planes.
+find_package(cppzmq 4.7 CONFIG REQUIRED)
 find_package(ZLIB REQUIRED)
 
 find_program(GLSLANG_VALIDATOR glslangValidator REQUIRED)

@@ -34,6 +34,15 @@ target_include_directories(forcefield_protocol PUBLIC ${CMAKE_CURRENT_SOURCE_DIR
 target_link_libraries(forcefield_protocol PUBLIC forcefield_core nlohmann_json::nlohmann_json
                       PRIVATE forcefield_warnings)
 
+# The C++ client of `forcefield serve` and what the service shares with it (docs/client.md): the
+# endpoints, the real-time segment's layout, seqlock and mapping, and the ZeroMQ control/ingest
+# client. No Vulkan, no engine; the service links it for the segment and the endpoints.
+file(GLOB FORCEFIELD_CLIENT_SOURCES CONFIGURE_DEPENDS client/*.cpp)
+add_library(forcefield_client STATIC ${FORCEFIELD_CLIENT_SOURCES})
+target_include_directories(forcefield_client PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(forcefield_client PUBLIC forcefield_protocol forcefield_core cppzmq nlohmann_json::nlohmann_json
+                      Threads::Threads rt forcefield_sanitizers PRIVATE forcefield_warnings)
+
 add_library(forcefield_host INTERFACE)
 target_link_libraries(forcefield_host INTERFACE forcefield_io forcefield_scene forcefield_figures forcefield_demo
                       forcefield_control forcefield_util)

@@ -32,6 +32,9 @@ forcefield_test_area(simulate forcefield_control forcefield_engine forcefield_ho
 forcefield_test_area(demo forcefield_demo forcefield_engine forcefield_host forcefield_core)
 # The service's wire formats (no Vulkan, no engine).
 forcefield_test_area(protocol forcefield_protocol forcefield_core)
+# The service's client library (host/client: endpoints, the real-time segment, its seqlock, the
+# ZeroMQ client; no Vulkan): layout, concurrency across threads and processes, wake-up, refusals.
+forcefield_test_area(client forcefield_client forcefield_core)
 # The command line's strict option parsing (host/cli/option_types.h): property tests, no Vulkan.
 forcefield_test_area(cli forcefield_cli_options forcefield_core)
 
