@@ -58,4 +58,4 @@ file(GLOB FORCEFIELD_CLI_SOURCES CONFIGURE_DEPENDS cli/*.cpp)
 list(REMOVE_ITEM FORCEFIELD_CLI_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/cli/option_types.cpp)
 add_executable(forcefield ${FORCEFIELD_CLI_SOURCES})
 target_link_libraries(forcefield PRIVATE forcefield_cli_options forcefield_engine forcefield_host forcefield_demo
-                      forcefield_warnings spdlog::spdlog Threads::Threads)
+                      forcefield_client forcefield_warnings spdlog::spdlog Threads::Threads)

@@ -55,5 +55,7 @@ forcefield_program_test(cli options cli/test_cli_options.sh)
 forcefield_program_test(cli outputs cli/test_cli_outputs.sh)
 # Input files: bad points, dataset paths, poses, camera overrides, scenes.
 forcefield_program_test(cli inputs cli/test_cli_inputs.sh)
+# forcefield client without a service: the clear "no service answers" error, argument errors.
+forcefield_program_test(client cli client/test_cli_client.sh)
 # Peer cross-check with Open3D's TSDF volume (Debian python3-open3d), average merging.
 forcefield_program_test(peers open3d_average peers/test_open3d.sh)

@@ -14,6 +14,7 @@ std::string usage() {
          "  demo      the paper's validation experiment: merging schemes vs analytic and twin, figures\n"
          "  render    ray-cast a scene file (JSON) into a depth dataset that 'fuse' reads\n"
          "  simulate  closed-loop arm + haptics simulation in a fused scene, forces off and on\n"
+         "  client    ask a running 'forcefield serve': status | save DIR | reset | stop\n"
          "\n"
          "run 'forcefield <command> --help' for a command's options.\n";
 }
@@ -25,6 +26,7 @@ int run(const std::string& command, const std::vector<std::string>& args) {
   if (command == "demo") return cmd_demo(args);
   if (command == "render") return cmd_render(args);
   if (command == "simulate") return cmd_simulate(args);
+  if (command == "client") return cmd_client(args);
   throw Error(ErrorCode::kInvalidArgument, "unknown command '" + command + "'\n" + usage());
 }
 

@@ -14,5 +14,6 @@ int cmd_query(const std::vector<std::string>& args);
 int cmd_demo(const std::vector<std::string>& args);
 int cmd_render(const std::vector<std::string>& args);
 int cmd_simulate(const std::vector<std::string>& args);
+int cmd_client(const std::vector<std::string>& args);
 
 }  // namespace forcefield::cli

@@ -63,13 +63,15 @@ ServiceClient::ServiceClient(ServiceClientOptions options) : options_(std::move(
         ClientFailure::kInvalidArgument,
         "ingest_queue_frames = " + std::to_string(options_.ingest_queue_frames) + "; it must be at least 1");
   }
-  if (!options_.control_endpoint || !options_.ingest_endpoint) {
+  // The defaults only for what is not given (they create and check the runtime folder); the
+  // ingest endpoint not before it is needed.
+  if (!options_.control_endpoint || (!options_.ingest_endpoint && options_.connect_ingest)) {
     const ServiceEndpoints defaults = default_endpoints(options_.name);
     control_endpoint_ = options_.control_endpoint.value_or(defaults.control);
     ingest_endpoint_ = options_.ingest_endpoint.value_or(defaults.ingest);
   } else {
     control_endpoint_ = *options_.control_endpoint;
-    ingest_endpoint_ = *options_.ingest_endpoint;
+    ingest_endpoint_ = options_.ingest_endpoint.value_or("");
   }
   context_ = std::make_unique<zmq::context_t>(1);
   connect_control();
@@ -95,6 +97,7 @@ void ServiceClient::connect_control() {
 }
 
 void ServiceClient::connect_ingest() {
+  if (ingest_endpoint_.empty()) ingest_endpoint_ = default_endpoints(options_.name).ingest;
   try {
     auto socket = std::make_unique<zmq::socket_t>(*context_, zmq::socket_type::push);
     socket->set(zmq::sockopt::linger, 0);  // unsent frames are dropped at close, never waited for

@@ -30,7 +30,8 @@ namespace forcefield::client {
 struct ServiceClientOptions {
   /// The service's name; its endpoints default to default_endpoints(name).
   std::string name = std::string(kDefaultServiceName);
-  /// Other endpoints than the defaults (then `name` is not used for them).
+  /// Other endpoints than the defaults (then `name` is not used for them, and a client given
+  /// both, or the control endpoint with connect_ingest false, never touches the runtime folder).
   std::optional<std::string> control_endpoint;
   std::optional<std::string> ingest_endpoint;
   /// How long a request waits for its reply, milliseconds (≥ 1).
@@ -61,6 +62,7 @@ class ServiceClient {
   ServiceClient& operator=(const ServiceClient&) = delete;
 
   const std::string& control_endpoint() const noexcept { return control_endpoint_; }
+  /// Empty while not yet needed (connect_ingest false and no ingest_endpoint given).
   const std::string& ingest_endpoint() const noexcept { return ingest_endpoint_; }
 
   /// The service's statistics: the whole reply object ({"v": 1, "ok": true, "service": …, …}).
