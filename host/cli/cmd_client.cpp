@@ -60,7 +60,8 @@ int cmd_client(const std::vector<std::string>& argv) {
   options.reply_timeout_ms = static_cast<int>(timeout_ms);
   client::ServiceClient service(options);
   if (action == "status") {
-    std::printf("%s\n", service.status().dump(2).c_str());
+    // replace: a service name or path that is not UTF-8 is shown, not an exception.
+    std::printf("%s\n", service.status().dump(2, ' ', false, nlohmann::json::error_handler_t::replace).c_str());
   } else if (action == "save") {
     const std::string written = service.save(*dir);
     std::printf("saved the volume into %s\n", written.c_str());

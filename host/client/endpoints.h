@@ -16,7 +16,7 @@ inline constexpr std::string_view kDefaultServiceName = "default";
 /// Longest service or set name, bytes ([A-Za-z0-9_.-], 1 … 31).
 inline constexpr size_t kMaxNameBytes = 31;
 
-/// What a service named `name` listens on by default.
+/// What a service named `name` listens on by default. Thread safety: a plain value.
 struct ServiceEndpoints {
   std::string ingest;   // ipc://<runtime folder>/<name>.ingest (ZeroMQ PULL at the service)
   std::string control;  // ipc://<runtime folder>/<name>.control (ZeroMQ REP at the service)

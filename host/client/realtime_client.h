@@ -26,6 +26,7 @@
 #include <sys/syscall.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <array>
 #include <atomic>
 #include <cstdint>
@@ -70,7 +71,7 @@ constexpr const char* to_string(ReadStatus status) noexcept {
   return "unknown";
 }
 
-/// One control point's force (ResultPayload's per-point record).
+/// One control point's force (ResultPayload's per-point record). Thread safety: a plain value.
 struct PointForce {
   Eigen::Vector3d force_W = Eigen::Vector3d::Zero();  // world axes, 1/m
   double distance_m = 0;                              // signed distance at the point
@@ -232,12 +233,13 @@ class RealtimeSet {
   }
 
   /// Spins (cpu_relax between checks, no system call) until the result of pose `pose_seq` or of
-  /// a newer pose is read, the service or the set is gone, or timeout_us passes (≤ 0: one read).
+  /// a newer pose is read, the service or the set is gone, or timeout_us passes (≤ 0: one read;
+  /// at most kMaxWaitUs).
   /// Returns true when `out` holds the result of pose_seq or newer (out.status is then kOk or
   /// kStale); false otherwise, with `out` holding the newest read and its status — which can be
   /// kOk for an older pose: compare out.pose_seq before using it.
   bool wait_result(uint64_t pose_seq, int64_t timeout_us, Result& out) const noexcept {
-    const int64_t deadline_ns = monotonic_now_ns() + (timeout_us > 0 ? timeout_us * 1000 : 0);
+    const int64_t deadline_ns = monotonic_now_ns() + std::clamp(timeout_us, int64_t{0}, kMaxWaitUs) * 1000;
     uint64_t seen_published = std::numeric_limits<uint64_t>::max();
     for (;;) {
       // Copy the result only when the service has published since the last copy.

@@ -49,6 +49,10 @@ inline constexpr int64_t kServiceGoneAfterNs = 1'000'000'000;
 /// How often a serving service updates heartbeat_ns at least (100 ms).
 inline constexpr int64_t kHeartbeatPeriodNs = 100'000'000;
 
+/// The longest wait the segment's calls take (a day, µs): longer timeouts are cut to it, so that
+/// timeout_us · 1000 cannot overflow.
+inline constexpr int64_t kMaxWaitUs = int64_t{86'400} * 1'000'000;
+
 enum class ServiceState : uint32_t { kStarting = 0, kServing = 1, kStopped = 2 };
 enum class SetState : uint32_t { kFree = 0, kActive = 1 };
 

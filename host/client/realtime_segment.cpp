@@ -8,6 +8,7 @@
 #include <sys/syscall.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
@@ -399,7 +400,7 @@ bool ServiceSegment::wait_for_pose(int64_t timeout_us) noexcept {
   SegmentHeader& h = segment_->header;
   uint32_t bell = load_atomic(h.doorbell, std::memory_order_seq_cst);
   if (bell == seen_doorbell_ && timeout_us > 0) {
-    const int64_t deadline_ns = monotonic_now_ns() + timeout_us * 1000;
+    const int64_t deadline_ns = monotonic_now_ns() + std::min(timeout_us, kMaxWaitUs) * 1000;
     // The handshake: announce the sleep, then re-read the doorbell. A client adds to the doorbell
     // and then reads service_sleeping (both sequentially consistent), so either it sees 1 and
     // wakes us, or we see its increment here and do not sleep.

@@ -23,6 +23,7 @@ namespace forcefield::client {
 using SetMask = uint32_t;
 
 /// What register_set asks for (docs/protocol.md, "Register and unregister a control-point set").
+/// Thread safety: a plain value (as are AssignedSet and SetMask).
 struct SetRegistration {
   std::string name;                                          // 1 … 31 bytes of [A-Za-z0-9_.-]
   std::vector<Eigen::Vector3d> points_L;                     // 1 … 64 points in L, metres
@@ -107,7 +108,8 @@ class ServiceSegment {
   /// with the protocol's futex handshake: service_sleeping = 1, re-read doorbell, FUTEX_WAIT only
   /// if unchanged, service_sleeping = 0. Returns true when the doorbell changed since the last
   /// call returned (at once if it already has), false after the timeout. timeout_us ≤ 0 only
-  /// checks. Spurious wake-ups and signals do not end the wait early.
+  /// checks; above kMaxWaitUs it waits kMaxWaitUs. Spurious wake-ups and signals do not end the wait
+  /// early.
   bool wait_for_pose(int64_t timeout_us) noexcept;
 
  private:

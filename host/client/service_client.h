@@ -27,6 +27,7 @@ class socket_t;
 
 namespace forcefield::client {
 
+/// Thread safety: a plain value.
 struct ServiceClientOptions {
   /// The service's name; its endpoints default to default_endpoints(name).
   std::string name = std::string(kDefaultServiceName);
