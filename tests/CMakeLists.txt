@@ -32,6 +32,9 @@ forcefield_test_area(simulate forcefield_control forcefield_engine forcefield_ho
 forcefield_test_area(demo forcefield_demo forcefield_engine forcefield_host forcefield_core)
 # The service's wire formats (no Vulkan, no engine).
 forcefield_test_area(protocol forcefield_protocol forcefield_core)
+# The service's client library (host/client: endpoints, the real-time segment, its seqlock, the
+# ZeroMQ client; no Vulkan): layout, concurrency across threads and processes, wake-up, refusals.
+forcefield_test_area(client forcefield_client forcefield_core)
 # The service end to end: `forcefield serve` run as a separate process, fed and queried through the
 # C++ client (host/client); faults and bad input. Needs the forcefield program and lavapipe.
 forcefield_test_area(service forcefield_client forcefield_io forcefield_forces forcefield_core)
@@ -58,6 +61,8 @@ forcefield_program_test(cli options cli/test_cli_options.sh)
 forcefield_program_test(cli outputs cli/test_cli_outputs.sh)
 # Input files: bad points, dataset paths, poses, camera overrides, scenes.
 forcefield_program_test(cli inputs cli/test_cli_inputs.sh)
+# forcefield client without a service: the clear "no service answers" error, argument errors.
+forcefield_program_test(client cli client/test_cli_client.sh)
 # Peer cross-check with Open3D's TSDF volume (Debian python3-open3d), average merging.
 forcefield_program_test(peers open3d_average peers/test_open3d.sh)
 

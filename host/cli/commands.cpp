@@ -15,6 +15,7 @@ std::string usage() {
          "  render    ray-cast a scene file (JSON) into a depth dataset that 'fuse' reads\n"
          "  simulate  closed-loop arm + haptics simulation in a fused scene, forces off and on\n"
          "  serve     the long-running service: depth frames in, forces at 1 kHz out (docs/service.md)\n"
+         "  client    ask a running 'forcefield serve': status | save DIR | reset | stop\n"
          "\n"
          "run 'forcefield <command> --help' for a command's options.\n";
 }
@@ -27,6 +28,7 @@ int run(const std::string& command, const std::vector<std::string>& args) {
   if (command == "render") return cmd_render(args);
   if (command == "simulate") return cmd_simulate(args);
   if (command == "serve") return cmd_serve(args);
+  if (command == "client") return cmd_client(args);
   throw Error(ErrorCode::kInvalidArgument, "unknown command '" + command + "'\n" + usage());
 }
 

@@ -604,6 +604,9 @@ void Service::run() {
   std::printf("serve: ingest %s\nserve: control %s\nserve: segment %s\n", s.options.ingest_endpoint.c_str(),
               s.options.control_endpoint.c_str(), s.options.segment_name.c_str());
   std::fflush(stdout);
+  // Serving before any thread answers: a client that registers a set reads the segment at once, and
+  // treats a starting service as gone.
+  s.realtime->set_serving();
   std::exception_ptr replay_error;
   std::vector<std::thread> threads;
   threads.emplace_back([&] { s.integration_loop(); });
@@ -620,7 +623,6 @@ void Service::run() {
       }
     });
   }
-  s.realtime->set_serving();
   std::printf("serve: serving (stop with Ctrl-C, SIGTERM or `forcefield client stop`)\n");
   std::fflush(stdout);
   uint64_t last_integrated = 0;

@@ -186,8 +186,8 @@ TEST_F(ServiceFaults, AFloodAtTenTimesCameraRateKeepsMemoryBoundedAndResultsComi
   std::printf("flood: %llu sent, %llu received, %llu integrated, %llu dropped; RSS %.1f -> max %.1f MiB; %llu results, "
               "longest gap %.1f ms\n",
               (unsigned long long)sent, (unsigned long long)received, (unsigned long long)integrated,
-              (unsigned long long)dropped, rss_start / 1048576.0, rss_max / 1048576.0, (unsigned long long)results.load(),
-              longest_gap_ns.load() * 1e-6);
+              (unsigned long long)dropped, double(rss_start) / 1048576.0, double(rss_max) / 1048576.0, (unsigned long long)results.load(),
+              double(longest_gap_ns.load()) * 1e-6);
   EXPECT_LE(rss_max, rss_start + kFloodRssGrowthBoundBytes);
   // Every frame received is integrated or dropped (newest wins), none lost silently.
   EXPECT_EQ(received, integrated + dropped);
