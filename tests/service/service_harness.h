@@ -179,6 +179,16 @@ class ServiceProcess {
     }
     return false;
   }
+  /// Waits for the exit (after a `stop` request); the exit status, nullopt on timeout.
+  std::optional<int> wait_for_exit(std::chrono::milliseconds timeout = std::chrono::seconds(60)) {
+    if (pid_ <= 0) return exit_status_;
+    const std::optional<int> rc = wait_exit(pid_, timeout);
+    if (rc) {
+      pid_ = -1;
+      exit_status_ = *rc;
+    }
+    return rc;
+  }
   /// Sends `signal` and waits for the exit; the exit status.
   std::optional<int> stop_with(int signal, std::chrono::milliseconds timeout = std::chrono::seconds(60)) {
     if (pid_ <= 0) return exit_status_;

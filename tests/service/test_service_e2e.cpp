@@ -153,7 +153,7 @@ TEST_F(ServiceEndToEnd, SharedMemoryForcesEqualQueryOnTheSavedVolumeAndTheVolume
   EXPECT_EQ(r.n_cp, std::stoul(wrench[1][6]));
 
   c.stop();
-  EXPECT_EQ(wait_exit(service.pid(), std::chrono::seconds(60)).value_or(-1), 0) << read_file(service.log());
+  EXPECT_EQ(service.wait_for_exit().value_or(-1), 0) << read_file(service.log());
 }
 
 TEST_F(ServiceEndToEnd, SigtermSavesAndARestartWithLoadServesTheSameForces) {
