@@ -142,3 +142,50 @@ def test_python_client_forces_equal_query_on_the_saved_volume():
                 service.kill()
                 service.wait()
             log.close()
+
+
+@pytest.mark.skipif(not BINARY, reason="FORCEFIELD_BINARY is not set (CTest sets it)")
+def test_stream_dataset_example_against_a_live_service():
+    """examples/stream_dataset.py as a user runs it: frames streamed, a set moved, a wrench per step."""
+    example = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "examples", "stream_dataset.py")
+    with tempfile.TemporaryDirectory(prefix="ff-pyex-") as work:
+        runtime = os.path.join(work, "runtime")
+        os.mkdir(runtime, 0o700)
+        env = dict(os.environ, XDG_RUNTIME_DIR=runtime)
+        scene = os.path.join(work, "scene.json")
+        with open(scene, "w") as f:
+            json.dump(SCENE, f)
+        dataset_dir = os.path.join(work, "dataset")
+        assert run(["render", "--scene", scene, "--out", dataset_dir], env).returncode == 0
+        name = f"pyex-{os.getpid()}"
+        log = open(os.path.join(work, "serve.log"), "w")
+        service = subprocess.Popen([BINARY, "serve", "--name", name, "--quiet", "--stale-after-ms", "60000"] + VOLUME,
+                                   env=env, stdout=log, stderr=log)
+        try:
+            os.environ["XDG_RUNTIME_DIR"] = runtime
+            client = ff.Client(name=name, timeout_ms=5000)
+            deadline = time.monotonic() + WAIT_S
+            while True:
+                assert service.poll() is None, open(log.name).read()
+                try:
+                    client.status()
+                    break
+                except TimeoutError:
+                    assert time.monotonic() < deadline, "the service did not answer"
+            steps = 12
+            r = subprocess.run(["/usr/bin/python3", example, "--dataset", dataset_dir, "--name", name, "--rate", "20",
+                                "--steps", str(steps), "--line-from", "0.0,0.0,0.1", "--line-to", "0.06,0.0,0.1",
+                                "--wait-ms", "2000"], env=env, capture_output=True, text=True, timeout=300)
+            assert r.returncode == 0, r.stdout + r.stderr
+            lines = [line for line in r.stdout.splitlines() if line and not line.startswith("#")]
+            assert len(lines) == steps, r.stdout
+            last = lines[-1].split()
+            assert int(last[3]) > 0, f"the map had no frame at the last step: {lines[-1]}"
+            assert client.status()["frames"]["integrated"] > 0
+            client.stop()
+            assert service.wait(timeout=WAIT_S) == 0, open(log.name).read()
+        finally:
+            if service.poll() is None:
+                service.kill()
+                service.wait()
+            log.close()
