@@ -179,8 +179,15 @@ TEST_F(ServiceFaults, AFloodAtTenTimesCameraRateKeepsMemoryBoundedAndResultsComi
   }
   done.store(true);
   poser.join();
-  std::this_thread::sleep_for(std::chrono::milliseconds(500));
-  const nlohmann::json s = c.status();
+  // The frames still pending in the mailbox are integrated (or replaced) within a few frame times.
+  nlohmann::json s;
+  const auto drain_deadline = std::chrono::steady_clock::now() + kServiceWait;
+  do {
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    s = c.status();
+  } while (s["frames"]["received"].get<uint64_t>() !=
+               s["frames"]["integrated"].get<uint64_t>() + s["frames"]["dropped"].get<uint64_t>() &&
+           std::chrono::steady_clock::now() < drain_deadline);
   const uint64_t received = s["frames"]["received"], integrated = s["frames"]["integrated"],
                  dropped = s["frames"]["dropped"];
   std::printf("flood: %llu sent, %llu received, %llu integrated, %llu dropped; RSS %.1f -> max %.1f MiB; %llu results, "
@@ -268,7 +275,8 @@ TEST_F(ServiceFaults, ClientsKilledMidMessageOrWhileWritingTheSegmentAndClientsT
   const auto deadline = std::chrono::steady_clock::now() + kServiceWait;
   while (!freed && std::chrono::steady_clock::now() < deadline) {
     freed = true;
-    for (const auto& s : c.status()["sets"]) freed = freed && s["set"] != doomed["set"];
+    const nlohmann::json status = c.status();  // kept: the loop below iterates into it
+    for (const auto& s : status["sets"]) freed = freed && s["set"] != doomed["set"];
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
   EXPECT_TRUE(freed) << "the killed writer's set was not freed";
