@@ -21,6 +21,14 @@
 //
 // Compiled three times: as is (vec2 voxels), with FF_QUAD_INT64 (the same, quads as u64vec4) and
 // with FF_VOXEL_COMPACT16 (voxel_codec.glsl).
+//
+// Torn-free voxels for the host force path (ForceQuery kHost reads the slabs while this runs):
+// in the FF_QUAD_INT64 build every float32 voxel is written as ONE 64-bit element — a component of
+// the aligned path's u64vec4, or one uint64_t of `words` on the unaligned path — never as two
+// 32-bit floats, so a host reader that loads the voxel as one aligned 8-byte word sees (tsdf,
+// weight) of one frame. The compact16 build writes one uint per voxel (a uvec4 component or one
+// uint). The plain build (no shaderInt64) stores vec2s, which a driver may split: the host path
+// refuses float32 volumes there (force_query.h).
 #extension GL_GOOGLE_include_directive : require
 #ifdef FF_QUAD_INT64
 #extension GL_ARB_gpu_shader_int64 : require
@@ -43,6 +51,9 @@ layout(set = 0, binding = kIntegrateBindingVoxels, std430) buffer VoxelSlab {
 #ifdef FF_QUAD_INT64
 layout(set = 0, binding = kIntegrateBindingVoxels, std430) buffer VoxelSlabQuads {
   u64vec4 quads[];  // float32 only: one quad, (tsdf, weight) × 4 as 64-bit words
+};
+layout(set = 0, binding = kIntegrateBindingVoxels, std430) buffer VoxelSlabWords {
+  uint64_t words[];  // float32 only: one voxel, tsdf in the low and weight in the high half
 };
 #else
 layout(set = 0, binding = kIntegrateBindingVoxels, std430) buffer VoxelSlabQuads {
@@ -130,7 +141,12 @@ void store_quad(uint index, uint count, Quad qd) {
 #endif
   } else {
     for (uint q = 0u; q < kIntegrateQuad; ++q) {
+#ifdef FF_QUAD_INT64
+      // One 64-bit store per voxel (see the top of this file), not a vec2 a driver may split.
+      if (q < count) words[index + q] = packUint2x32(floatBitsToUint(quad_get(qd, q, 0.0)));
+#else
       if (q < count) voxels[index + q] = quad_get(qd, q, 0.0);
+#endif
     }
   }
 }

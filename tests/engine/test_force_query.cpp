@@ -338,5 +338,37 @@ TEST_F(ForceQueryTest, HostPathIsTheOptimisedEvaluatorAndMatchesTheReference) {
   }
 }
 
+// The host path reads a float32 voxel as one 64-bit word, which only integrate.comp's shaderInt64
+// build writes whole (force_query.h): without shaderInt64 (here the test aid
+// EngineOptions::use_shader_int64 = false) kAuto falls back to the device pass and an explicit
+// kHost is refused; compact16 voxels are one 32-bit word in every build and keep the host path.
+TEST_F(ForceQueryTest, HostPathOnFloat32VolumesNeedsTheInt64IntegrationBuild) {
+  if (engine->device().type != DeviceType::kCpu) GTEST_SKIP() << "the host path applies to CPU devices";
+  EXPECT_TRUE(engine->device().shader_int64);
+  {
+    TsdfVolume volume(*engine, small_volume(MergeScheme::kAverage));
+    EXPECT_EQ(ForceQuery(*engine, volume).backend(), ForceBackend::kHost);
+  }
+  EngineOptions o = testing::validated_options();
+  o.use_shader_int64 = false;
+  Engine engine32(o);
+  ASSERT_FALSE(engine32.device().shader_int64);
+  TsdfVolume float32(engine32, small_volume(MergeScheme::kAverage));
+  EXPECT_EQ(ForceQuery(engine32, float32).backend(), ForceBackend::kDevice);
+  try {
+    ForceQuery refused(engine32, float32, ForceQueryOptions{ForceBackend::kHost});
+    ADD_FAILURE() << "kHost on a float32 volume without shaderInt64 was accepted";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ErrorCode::kDeviceLimit);
+    EXPECT_NE(std::string(e.what()).find("shaderInt64"), std::string::npos) << e.what();
+  }
+  VolumeConfig compact = small_volume(MergeScheme::kAverage);
+  compact.storage = VoxelStorage::kCompact16;
+  TsdfVolume compact16(engine32, compact);
+  EXPECT_EQ(ForceQuery(engine32, compact16).backend(), ForceBackend::kHost);
+  EXPECT_EQ(ForceQuery(engine32, compact16, ForceQueryOptions{ForceBackend::kHost}).backend(), ForceBackend::kHost);
+  for (const auto& m : engine32.validation_messages()) ADD_FAILURE() << "Vulkan validation: " << m;
+}
+
 }  // namespace
 }  // namespace forcefield

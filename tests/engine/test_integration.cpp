@@ -202,7 +202,8 @@ TEST_F(OddShapeParity, UnalignedRowsAndStraddlingSlabsMatchTheReference) {
 }
 
 // The float32 quads move as one 64-bit u64vec4 where the device has shaderInt64 (lavapipe does)
-// and as two vec4 otherwise; both builds give the same bits.
+// and as two vec4 otherwise, and on unaligned rows (nz % 4 != 0) voxel by voxel as one uint64_t
+// or one vec2; both builds give the same bits, on both row layouts.
 TEST_F(IntegrationTest, Int64AndThirtyTwoBitQuadAccessesGiveTheSameVolume) {
   if (engine->device().type == DeviceType::kCpu) {
     EXPECT_TRUE(engine->device().shader_int64) << "lavapipe has shaderInt64: the int64 build is the one tested";
@@ -213,18 +214,21 @@ TEST_F(IntegrationTest, Int64AndThirtyTwoBitQuadAccessesGiveTheSameVolume) {
   EXPECT_FALSE(engine32.device().shader_int64);
   const auto ts = analytic_scenes()[0];
   const Intrinsics K = small_camera();
-  for (const MergeScheme merge : {MergeScheme::kAverage, MergeScheme::kMinimum, MergeScheme::kExp}) {
-    const VolumeConfig config = small_volume(merge);
-    TsdfVolume a(*engine, config), b(engine32, config);
-    ProjectiveIntegrator integrator_a(*engine, a), integrator_b(engine32, b);
-    for (const auto& T_W_C : three_views()) {
-      const DepthImage depth = render_depth(ts.scene, K, T_W_C, 0.1, 3.0);
-      integrator_a.integrate(a, depth, K, T_W_C);
-      integrator_b.integrate(b, depth, K, T_W_C);
+  for (const bool aligned : {true, false}) {
+    for (const MergeScheme merge : {MergeScheme::kAverage, MergeScheme::kMinimum, MergeScheme::kExp}) {
+      VolumeConfig config = small_volume(merge);
+      if (!aligned) config.dims[2] = 62;  // rows of 62 voxels: the per-voxel path
+      TsdfVolume a(*engine, config), b(engine32, config);
+      ProjectiveIntegrator integrator_a(*engine, a), integrator_b(engine32, b);
+      for (const auto& T_W_C : three_views()) {
+        const DepthImage depth = render_depth(ts.scene, K, T_W_C, 0.1, 3.0);
+        integrator_a.integrate(a, depth, K, T_W_C);
+        integrator_b.integrate(b, depth, K, T_W_C);
+      }
+      const VolumeData va = a.read_all();
+      EXPECT_EQ(count_differing(va, b.read_all()), 0) << to_string(merge) << (aligned ? " aligned" : " unaligned");
+      EXPECT_GT(std::count_if(va.weight.begin(), va.weight.end(), [](float w) { return w > 0; }), 20000);
     }
-    const VolumeData va = a.read_all();
-    EXPECT_EQ(count_differing(va, b.read_all()), 0) << to_string(merge);
-    EXPECT_GT(std::count_if(va.weight.begin(), va.weight.end(), [](float w) { return w > 0; }), 20000);
   }
 }
 

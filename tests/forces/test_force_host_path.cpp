@@ -367,6 +367,10 @@ TEST(HostPath, SlabsMustCoverTheVolumeAndResultsMatchThePoints) {
   VolumeConfig bad_storage = v.config;
   bad_storage.storage = static_cast<VoxelStorage>(7);
   EXPECT_THROW(compute_forces_from_slabs(bad_storage, slabs.pointers, 5, points, ForceParams{}, out, workspace), Error);
+  // Each voxel is one atomic load of its 8-byte word: a slab that is not 8-byte aligned is refused.
+  std::vector<const void*> misaligned = slabs.pointers;
+  misaligned[1] = static_cast<const std::byte*>(misaligned[1]) + 4;
+  EXPECT_THROW(compute_forces_from_slabs(v.config, misaligned, 5, points, ForceParams{}, out, workspace), Error);
 }
 
 // One workspace reused across changing (n, σ, rule) gives what a fresh workspace gives, run after

@@ -9,8 +9,17 @@
 //   integration already submitted.
 // - kHost: the query reads the volume's memory directly and never waits for the queue. Every
 //   completed integration is visible; voxels of a frame still being integrated may be seen before
-//   or after their update (each voxel's distance and weight are written together by one
-//   invocation, but the query may see some voxels of that frame updated and others not).
+//   or after their update, some voxels of that frame updated and others not — but never a voxel
+//   half updated: its (tsdf_m, weight) pair is always one the voxel held. Why: the host loads a
+//   float32 voxel with ONE relaxed 64-bit atomic load and splits it (a compact16 voxel with one
+//   32-bit load); the voxels are naturally aligned, aligned 8-byte (4-byte) accesses are
+//   single-copy atomic on x86-64 and AArch64, and the writer, integrate.comp's shaderInt64 build,
+//   stores each float32 voxel as one 64-bit element (a component of a u64vec4 on the aligned
+//   path, one uint64_t on the unaligned one) — compact16 as one uint. So kHost on a float32 volume
+//   needs DeviceInfo::shader_int64: without it kAuto picks kDevice and an explicit kHost throws
+//   Error{kDeviceLimit}. (The Vulkan memory model itself promises nothing for a non-atomic store
+//   racing with a host read; the argument rests on the store being one aligned 64-bit element,
+//   which llvmpipe and GPUs do not split.)
 // One ForceQuery must not be used by two threads at once.
 
 #include <memory>
@@ -27,7 +36,8 @@ namespace forcefield {
 
 /// Where the force pass runs.
 enum class ForceBackend {
-  kAuto,    // kHost on a CPU device (lavapipe) whose volume memory the host can read, else kDevice
+  kAuto,    // kHost on a CPU device (lavapipe) whose volume memory the host can read and whose
+            // integration writes whole voxels (compact16, or float32 with shaderInt64), else kDevice
   kDevice,  // shaders/force.comp on the device
   kHost,    // the reference computation on the host, reading the volume's memory in place
 };
@@ -47,7 +57,7 @@ class ForceQuery {
  public:
   /// Binds the volume's slabs. Throws Error{kDeviceLimit} when the device lacks the shared
   /// memory or storage-buffer bindings the pass needs, or kHost is asked for a volume the host
-  /// cannot read.
+  /// cannot read or, float32 without shaderInt64, could read torn (see above).
   ForceQuery(Engine& engine, const TsdfVolume& volume, const ForceQueryOptions& options = {});
   ~ForceQuery();
   ForceQuery(const ForceQuery&) = delete;

@@ -3,6 +3,7 @@
 // Both instantiate the same evaluator over a voxel source, so they agree bit for bit; CpuForceQuery
 // (cpu_force_query.cpp) is the literal reference both are tested against.
 
+#include <cstdint>
 #include <span>
 #include <vector>
 
@@ -49,6 +50,12 @@ void compute_forces_from_slabs(const VolumeConfig& config, std::span<const void*
   }
   for (int64_t s = 0; s * planes_per_slab < config.dims[0]; ++s) {
     if (slabs[size_t(s)] == nullptr) invalid("compute_forces_from_slabs: slab " + str(s) + " is null");
+    // Each voxel is read with one atomic load of its word (voxel_sources.h): it must be aligned.
+    const uintptr_t word_bytes = config.storage == VoxelStorage::kCompact16 ? 4 : 8;
+    if (reinterpret_cast<uintptr_t>(slabs[size_t(s)]) % word_bytes != 0) {
+      invalid("compute_forces_from_slabs: slab " + str(s) + " is not aligned to its " + str(uint64_t{word_bytes}) +
+              "-byte voxels");
+    }
   }
   forces_detail::check_points(p_cp_W);
   if (out.size() != p_cp_W.size()) {

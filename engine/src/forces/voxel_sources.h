@@ -8,7 +8,24 @@
 // Three sources: a VolumeData covering the volume (compute_forces_cpu) and the slabs of a volume
 // in host-visible memory in either VoxelStorage (compute_forces_from_slabs, ForceQuery's host
 // path). Plus the usable-voxel test every source's values go through.
+//
+// Torn-free slab reads. The slabs may be written by the device while they are read here (a frame
+// integrating while a control loop queries). Each voxel is therefore read with ONE relaxed atomic
+// load of its whole word — 8 bytes for a float32 (tsdf_m, weight) pair, 4 for a compact16 word —
+// and split afterwards; never as two 4-byte loads, which could take the distance from one frame
+// and the weight from the next. Why one load is enough: the voxels are naturally aligned (slabs
+// start at mapped allocations, voxels are 8 or 4 bytes apart; compute_forces_from_slabs checks
+// the slab pointers), aligned 8-byte and 4-byte accesses are single-copy atomic on x86-64 (Intel
+// SDM vol. 3A, "Guaranteed Atomic Operations") and on AArch64 (Arm ARM, "Single-copy
+// atomicity"), and
+// integrate.comp writes each voxel as one element of that size (its FF_QUAD_INT64 build for
+// float32: one 64-bit element of a u64vec4 or one uint64_t; compact16: one uint), so the writer
+// never splits it either. A relaxed load compiles to a plain mov / ldr: the atomicity costs no
+// instruction, only the compiler's freedom to merge or split these loads. It also makes the read
+// well-defined for ThreadSanitizer. The plain integrate.comp build (no shaderInt64) stores vec2s,
+// which is why ForceQuery refuses the host path for float32 volumes there.
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -20,6 +37,20 @@
 #include "row_sums.h"
 
 namespace forcefield::forces_detail {
+
+static_assert(std::endian::native == std::endian::little,
+              "a float32 voxel's tsdf is the low half of its 64-bit word on little-endian hosts only");
+
+// One voxel word, loaded with a single relaxed atomic access (the address must be aligned to the
+// word's size). may_alias: the memory holds floats (a VolumeData) or device-written words.
+using AliasedU64 = uint64_t __attribute__((may_alias));
+using AliasedU32 = uint32_t __attribute__((may_alias));
+inline uint64_t load_word64(const std::byte* p) {
+  return __atomic_load_n(reinterpret_cast<const AliasedU64*>(p), __ATOMIC_RELAXED);
+}
+inline uint32_t load_word32(const std::byte* p) {
+  return __atomic_load_n(reinterpret_cast<const AliasedU32*>(p), __ATOMIC_RELAXED);
+}
 
 // The generic four-cell load: one read() per cell.
 template <int N, typename Source>
@@ -53,21 +84,23 @@ struct VolumeDataSource {
   }
 };
 
-// VoxelStorage::kFloat32: interleaved (tsdf_m, weight) floats.
+// VoxelStorage::kFloat32: interleaved (tsdf_m, weight) floats, one 64-bit word per voxel (tsdf in
+// the low half).
 struct Float32Voxels {
   static constexpr int64_t kBytes = 2 * sizeof(float);
   static void load(const std::byte* p, float& tsdf, float& w) {
-    std::memcpy(&tsdf, p, sizeof(float));
-    std::memcpy(&w, p + sizeof(float), sizeof(float));
+    const uint64_t word = load_word64(p);  // one access: tsdf and weight of the same frame
+    tsdf = std::bit_cast<float>(static_cast<uint32_t>(word));
+    w = std::bit_cast<float>(static_cast<uint32_t>(word >> 32));
   }
-  // Interleaved pairs: two 8-byte loads per half, then split tsdf and weight lanes.
+  // Interleaved pairs: one 8-byte atomic load per voxel, then split tsdf and weight lanes.
   template <int N>
   static void load4(const std::byte* base, int64_t v, int64_t s, int c0, v4f& t, v4f& w) {
-    double lo[2], hi[2];  // bit containers for (tsdf, weight) pairs
-    std::memcpy(&lo[0], base + (v + std::min(c0 + 0, N - 1) * s) * 8, 8);
-    std::memcpy(&lo[1], base + (v + std::min(c0 + 1, N - 1) * s) * 8, 8);
-    std::memcpy(&hi[0], base + (v + std::min(c0 + 2, N - 1) * s) * 8, 8);
-    std::memcpy(&hi[1], base + (v + std::min(c0 + 3, N - 1) * s) * 8, 8);
+    uint64_t lo[2], hi[2];  // (tsdf, weight) pairs
+    lo[0] = load_word64(base + (v + std::min(c0 + 0, N - 1) * s) * 8);
+    lo[1] = load_word64(base + (v + std::min(c0 + 1, N - 1) * s) * 8);
+    hi[0] = load_word64(base + (v + std::min(c0 + 2, N - 1) * s) * 8);
+    hi[1] = load_word64(base + (v + std::min(c0 + 3, N - 1) * s) * 8);
     v4f a, b;
     std::memcpy(&a, lo, sizeof a);
     std::memcpy(&b, hi, sizeof b);
@@ -83,16 +116,14 @@ struct Compact16Voxels {
   float scale;  // mu_m / 32767 in float, as decode_tsdf16 computes it
   explicit Compact16Voxels(float mu) : mu_m(mu), scale(mu / codec::kSnorm16Max) {}
   void load(const std::byte* p, float& tsdf, float& w) const {
-    uint32_t raw;
-    std::memcpy(&raw, p, sizeof raw);
-    codec::decode_voxel16(raw, mu_m, tsdf, w);
+    codec::decode_voxel16(load_word32(p), mu_m, tsdf, w);  // one access per voxel
   }
   // codec::decode_voxel16 on four words at once, the same integer and float steps; an
   // unobserved voxel's tsdf is not set to μ here (its weight 0 makes it unusable anyway).
   template <int N>
   void load4(const std::byte* base, int64_t v, int64_t s, int c0, v4f& t, v4f& w) const {
     v4u raw;
-    for (int l = 0; l < 4; ++l) std::memcpy(&raw[l], base + (v + std::min(c0 + l, N - 1) * s) * 4, 4);
+    for (int l = 0; l < 4; ++l) raw[l] = load_word32(base + (v + std::min(c0 + l, N - 1) * s) * 4);
     const v4u h = raw >> 16;
     const v4u weight_bits = ((h + (112u << 10)) << 13) & (v4u)(h != 0u);
     std::memcpy(&w, &weight_bits, sizeof w);

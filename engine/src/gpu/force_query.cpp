@@ -155,14 +155,28 @@ ForceQuery::ForceQuery(Engine& engine, const TsdfVolume& volume, const ForceQuer
   const auto& slabs = const_cast<TsdfVolume&>(volume).impl().slabs;
   const bool host_readable =
       std::all_of(slabs.begin(), slabs.end(), [](const auto& b) { return b.mapped() != nullptr; });
+  // The host path reads each voxel with one atomic load of its word while integration may write
+  // it (voxel_sources.h); integrate.comp writes a float32 voxel as one 64-bit element only in its
+  // shaderInt64 build (compact16 voxels are one 32-bit word in every build).
+  const bool whole_voxel_writes = volume.config().storage == VoxelStorage::kCompact16 || engine.device().shader_int64;
   backend_ = options.backend;
   if (backend_ == ForceBackend::kAuto) {
-    backend_ = host_readable && engine.device().type == DeviceType::kCpu ? ForceBackend::kHost : ForceBackend::kDevice;
+    backend_ = host_readable && whole_voxel_writes && engine.device().type == DeviceType::kCpu ? ForceBackend::kHost
+                                                                                               : ForceBackend::kDevice;
   }
   if (backend_ == ForceBackend::kHost) {
     if (!host_readable) {
       throw Error(ErrorCode::kDeviceLimit, "the host force path needs the volume in host-visible memory; " +
                                                engine.device().name + " keeps it in device-only memory");
+    }
+    if (!whole_voxel_writes) {
+      throw Error(ErrorCode::kDeviceLimit,
+                  "ForceQueryOptions::backend = host needs shaderInt64 for a float32 volume: the host path reads "
+                  "each (tsdf, weight) pair as one 64-bit word, and only integrate.comp's shaderInt64 build writes "
+                  "it as one; " +
+                      engine.device().name +
+                      " runs without shaderInt64 (absent, or EngineOptions::use_shader_int64 = false). Use "
+                      "ForceBackend::kDevice or VoxelStorage::kCompact16");
     }
     for (const auto& b : slabs) host_slabs_.push_back(b.mapped());
     return;
