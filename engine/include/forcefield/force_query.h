@@ -47,10 +47,22 @@ struct ForceQueryOptions {
   ForceBackend backend = ForceBackend::kAuto;
 };
 
+/// What a query saw of the volume's map state (TsdfVolume::map_state()).
+struct QueriedMap {
+  MapState state;  // read before the query read its first voxel
+  /// state.generation was even and still the volume's generation after the last voxel was read:
+  /// no reset() or write() overlapped the query, so every voxel it read comes from integrated
+  /// frames (some of a frame in flight possibly, see above). False: the results may mix voxels
+  /// from before and after a reset()/write(); discard or repeat them.
+  bool consistent = false;
+};
+
 struct ForceQueryResult {
   std::vector<ForceResult> points;  // one per control point, in order
   Wrench wrench;                    // eq. 16–18 about the reference frame R
   double gpu_ms = -1.0;             // GPU time of the dispatch (negative if no timestamps)
+  MapState map_state;               // QueriedMap::state: read before the first voxel
+  bool consistent = false;          // QueriedMap::consistent
 };
 
 class ForceQuery {
@@ -69,8 +81,9 @@ class ForceQuery {
   std::vector<ForceResult> compute(std::span<const Eigen::Vector3d> p_cp_W, const ForceParams& params);
 
   /// compute() into out[0, p_cp_W.size()) (out.size() must be p_cp_W.size()): on the host path
-  /// this allocates nothing once the workspace has seen (n, σ), for control loops.
-  void compute(std::span<const Eigen::Vector3d> p_cp_W, const ForceParams& params, std::span<ForceResult> out);
+  /// this allocates nothing once the workspace has seen (n, σ), for control loops. Returns the map
+  /// state read before the first voxel and whether it held to the last (QueriedMap).
+  QueriedMap compute(std::span<const Eigen::Vector3d> p_cp_W, const ForceParams& params, std::span<ForceResult> out);
 
   /// compute() plus the wrench about the frame R at pose T_W_R, clamped to f_max (eq. 16–18).
   ForceQueryResult query(std::span<const Eigen::Vector3d> p_cp_W, const ForceParams& params,

@@ -41,9 +41,10 @@ class ProjectiveIntegrator {
   /// world, metres) into `volume`, which must be the one given at construction
   /// (Error{kInvalidArgument} otherwise). Validates everything first (image size vs K, K, pose,
   /// params; Error{kDeviceLimit} for an image over maxTexelBufferElements) and changes nothing
-  /// on error. Advances volume.frames_integrated(). Blocks until the GPU has finished.
+  /// on error. Blocks until the GPU has finished, then publishes the frame in the volume's map
+  /// state (frames_integrated() + 1, `stamp` as the newest frame's; TsdfVolume::map_state()).
   void integrate(TsdfVolume& volume, const DepthImage& depth, const Intrinsics& K, const Eigen::Matrix4d& T_W_C,
-                 const IntegrationParams& params = {});
+                 const IntegrationParams& params = {}, const FrameStamp& stamp = {});
 
   /// GPU time of the last integrate() in ms from timestamps (negative if unsupported).
   double last_integration_gpu_ms() const { return last_gpu_ms_; }

@@ -12,6 +12,7 @@
 // (ProjectiveIntegrator, ForceQuery) are objects of their own, each one thread at a time.
 
 #include <array>
+#include <atomic>
 #include <cstdint>
 #include <memory>
 
@@ -38,6 +39,25 @@ inline constexpr int64_t kMaxVolumeSlabs = 16;
 /// Error{kInvalidArgument} for an invalid config. Allocates nothing.
 VolumeLayout plan_volume_layout(const VolumeConfig& config, const DeviceLimits& limits);
 
+/// A frame as the caller names it (ProjectiveIntegrator::submit): an id of the caller's choice,
+/// e.g. the sensor's frame counter, and the sensor timestamp in ns. -1 where not given.
+struct FrameStamp {
+  int64_t id = -1;
+  int64_t stamp_ns = -1;
+};
+
+/// What a volume holds, as one consistent snapshot readable from any thread without blocking
+/// (TsdfVolume::map_state()).
+struct MapState {
+  int64_t frames = 0;  // frames complete (their fence has signalled) since construction or reset()
+  FrameStamp newest;   // the stamp of the newest complete frame; {-1, -1} while frames == 0
+  /// 0 at construction; reset() and write() make it odd when they start and even again when they
+  /// end (+2 per call). A query that read an even generation before its first voxel and the same
+  /// one after its last saw no reset() or write().
+  uint64_t generation = 0;
+  bool changing() const { return (generation & 1u) != 0; }
+};
+
 class TsdfVolume {
  public:
   /// Validates `config`, plans the layout against the engine's device and allocates the volume,
@@ -61,20 +81,43 @@ class TsdfVolume {
 
   const VolumeConfig& config() const { return config_; }
   const VolumeLayout& layout() const { return layout_; }
-  /// Frames fused since construction or the last reset() (ProjectiveIntegrator counts them).
-  int64_t frames_integrated() const { return frames_; }
+  /// Frames fused since construction or the last reset(): counted when a frame completes
+  /// (ProjectiveIntegrator::poll / wait_idle / integrate retire it). Any thread.
+  int64_t frames_integrated() const { return frames_.load(std::memory_order_acquire); }
+
+  /// frames_integrated(), the newest complete frame's stamp and the generation as one consistent
+  /// snapshot, from any thread, never blocking: a seqlock whose writers (frame completion, reset,
+  /// write) hold it for a few stores. It retries while a writer is mid-update, a bounded number of
+  /// times (kMapStateTries, yielding after the first few); should every try meet a writer (one
+  /// descheduled mid-update), it returns the last read with the generation made odd, i.e.
+  /// "changing": treat it as not consistent.
+  MapState map_state() const;
+  static constexpr int kMapStateTries = 256;
+  /// The generation alone (one atomic load, acquire): what a query compares after its last voxel.
+  uint64_t generation() const { return generation_.load(std::memory_order_acquire); }
 
   /// Private GPU resources (the slab buffers), for the passes that bind them.
   struct Impl;
   Impl& impl() { return *impl_; }
 
  private:
-  friend class ProjectiveIntegrator;  // the one writer of frames_ besides reset()
-  void count_integrated_frame() { ++frames_; }
+  friend class ProjectiveIntegrator;  // publishes the frames it completes
+  void publish_frame(const FrameStamp& stamp);
+  // reset()/write(): the generation odd while the voxels change, even again after (and, for a
+  // reset, the frame count and stamp cleared).
+  void begin_change();
+  void end_change(bool cleared);
+  void clear_slabs();
 
   VolumeConfig config_;
   VolumeLayout layout_;
-  int64_t frames_ = 0;
+  // The map state. Written by the owner thread only (see Thread safety), read by any: seq_ is the
+  // seqlock over the four fields (odd while they are written).
+  std::atomic<uint64_t> seq_{0};
+  std::atomic<int64_t> frames_{0};
+  std::atomic<int64_t> newest_id_{-1};
+  std::atomic<int64_t> newest_stamp_ns_{-1};
+  std::atomic<uint64_t> generation_{0};
   std::unique_ptr<Impl> impl_;
 };
 

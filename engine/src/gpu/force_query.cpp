@@ -2,6 +2,7 @@
 #include "forcefield/force_query.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstring>
 #include <string>
@@ -193,8 +194,8 @@ std::vector<ForceResult> ForceQuery::compute(std::span<const Eigen::Vector3d> p_
   return out;
 }
 
-void ForceQuery::compute(std::span<const Eigen::Vector3d> p_cp_W, const ForceParams& params,
-                         std::span<ForceResult> out) {
+QueriedMap ForceQuery::compute(std::span<const Eigen::Vector3d> p_cp_W, const ForceParams& params,
+                               std::span<ForceResult> out) {
   validate(params);
   if (p_cp_W.size() > kMaxControlPoints) {
     throw Error(ErrorCode::kInvalidArgument,
@@ -210,12 +211,21 @@ void ForceQuery::compute(std::span<const Eigen::Vector3d> p_cp_W, const ForcePar
     throw Error(ErrorCode::kInvalidArgument, "ForceQuery::compute: " + std::to_string(out.size()) + " results for " +
                                                  std::to_string(p_cp_W.size()) + " points");
   }
-  if (p_cp_W.empty()) return;
+  // The map state before the first voxel is read; the generation again after the last one
+  // (acquire fence: the voxel loads before it cannot move after it).
+  QueriedMap seen;
+  seen.state = volume_.map_state();
+  const auto held = [&] {
+    std::atomic_thread_fence(std::memory_order_acquire);
+    seen.consistent = !seen.state.changing() && volume_.generation() == seen.state.generation;
+    return seen;
+  };
+  if (p_cp_W.empty()) return held();
   if (backend_ == ForceBackend::kHost) {
     last_gpu_ms_ = -1.0;
     compute_forces_from_slabs(volume_.config(), host_slabs_, volume_.layout().planes_per_slab, p_cp_W, params, out,
                               host_workspace_);
-    return;
+    return held();
   }
   Impl& impl = *impl_;
   const VolumeConfig& config = volume_.config();
@@ -261,6 +271,7 @@ void ForceQuery::compute(std::span<const Eigen::Vector3d> p_cp_W, const ForcePar
 
   const auto* gpu_results = static_cast<const gpu::ForceResultGpu*>(impl.results.mapped());
   for (size_t i = 0; i < out.size(); ++i) out[i] = unpack_result(gpu_results[i]);
+  return held();
 }
 
 ForceQueryResult ForceQuery::query(std::span<const Eigen::Vector3d> p_cp_W, const ForceParams& params,
@@ -271,9 +282,12 @@ ForceQueryResult ForceQuery::query(std::span<const Eigen::Vector3d> p_cp_W, cons
     throw Error(ErrorCode::kInvalidArgument, "wrench f_max must be finite and > 0");
   }
   ForceQueryResult r;
-  r.points = compute(p_cp_W, params);
+  r.points.resize(p_cp_W.size());
+  const QueriedMap seen = compute(p_cp_W, params, r.points);
   r.wrench = combine_wrench(r.points, p_cp_W, T_W_R, f_max);
   r.gpu_ms = last_gpu_ms_;
+  r.map_state = seen.state;
+  r.consistent = seen.consistent;
   return r;
 }
 

@@ -169,7 +169,8 @@ ProjectiveIntegrator::ProjectiveIntegrator(Engine& engine, TsdfVolume& volume)
 ProjectiveIntegrator::~ProjectiveIntegrator() = default;
 
 void ProjectiveIntegrator::integrate(TsdfVolume& volume, const DepthImage& depth, const Intrinsics& K,
-                                     const Eigen::Matrix4d& T_W_C, const IntegrationParams& params) {
+                                     const Eigen::Matrix4d& T_W_C, const IntegrationParams& params,
+                                     const FrameStamp& stamp) {
   if (&volume != &volume_) {
     throw Error(ErrorCode::kInvalidArgument,
                 "ProjectiveIntegrator::integrate: not the volume this integrator was built for");
@@ -253,7 +254,7 @@ void ProjectiveIntegrator::integrate(TsdfVolume& volume, const DepthImage& depth
                               vk::PipelineStageFlagBits::eHost, vk::AccessFlagBits::eHostRead);
   });
   if (const std::optional<double> gpu_s = impl.timer.elapsed_s()) last_gpu_ms_ = *gpu_s * 1e3;
-  volume.count_integrated_frame();
+  volume.publish_frame(stamp);
 }
 
 std::vector<BlockClass> ProjectiveIntegrator::last_block_classes() const {

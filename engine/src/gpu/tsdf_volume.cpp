@@ -2,8 +2,10 @@
 #include "forcefield/tsdf_volume.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <sstream>
+#include <thread>
 
 #include "forcefield/error.h"
 #include "forcefield/validation.h"
@@ -104,12 +106,82 @@ TsdfVolume::Impl::Impl(vk_detail::EngineImpl& e, const VolumeConfig& config, con
 TsdfVolume::TsdfVolume(Engine& engine, const VolumeConfig& config)
     : config_(config), layout_(plan_volume_layout(config, engine.device().limits)) {
   impl_ = std::make_unique<Impl>(engine.impl(), config_, layout_);
-  reset();
+  clear_slabs();  // generation 0: nobody can have read the volume yet
 }
 
 TsdfVolume::~TsdfVolume() = default;
 
+// The map state's seqlock. Writers: the owner thread only (frame completion, reset, write), so
+// seq_ needs no read-modify-write. Write: seq odd, release fence, the fields, seq even (release).
+// Read: seq (acquire), the fields, acquire fence, seq again; equal and even = a consistent copy.
+namespace {
+template <typename Fields>
+void seqlock_write(std::atomic<uint64_t>& seq, Fields&& write_fields) {
+  const uint64_t s = seq.load(std::memory_order_relaxed);
+  seq.store(s + 1, std::memory_order_relaxed);
+  std::atomic_thread_fence(std::memory_order_release);
+  write_fields();
+  seq.store(s + 2, std::memory_order_release);
+}
+}  // namespace
+
+void TsdfVolume::publish_frame(const FrameStamp& stamp) {
+  seqlock_write(seq_, [&] {
+    frames_.store(frames_.load(std::memory_order_relaxed) + 1, std::memory_order_relaxed);
+    newest_id_.store(stamp.id, std::memory_order_relaxed);
+    newest_stamp_ns_.store(stamp.stamp_ns, std::memory_order_relaxed);
+  });
+}
+
+void TsdfVolume::begin_change() {
+  seqlock_write(seq_,
+                [&] { generation_.store(generation_.load(std::memory_order_relaxed) + 1, std::memory_order_relaxed); });
+  // The generation is odd before any voxel changes: the caller's submit hands the change to the
+  // device through the driver's synchronisation (a release after this store), so a query that
+  // reads a changed voxel and then the generation (acquire fence between) reads the odd or a later
+  // one. The fence keeps this store ahead of everything this thread does next.
+  std::atomic_thread_fence(std::memory_order_seq_cst);
+}
+
+void TsdfVolume::end_change(bool cleared) {
+  seqlock_write(seq_, [&] {
+    if (cleared) {
+      frames_.store(0, std::memory_order_relaxed);
+      newest_id_.store(-1, std::memory_order_relaxed);
+      newest_stamp_ns_.store(-1, std::memory_order_relaxed);
+    }
+    generation_.store(generation_.load(std::memory_order_relaxed) + 1, std::memory_order_relaxed);
+  });
+}
+
+MapState TsdfVolume::map_state() const {
+  MapState state;
+  for (int attempt = 0; attempt < kMapStateTries; ++attempt) {
+    const uint64_t s0 = seq_.load(std::memory_order_acquire);
+    state.frames = frames_.load(std::memory_order_relaxed);
+    state.newest.id = newest_id_.load(std::memory_order_relaxed);
+    state.newest.stamp_ns = newest_stamp_ns_.load(std::memory_order_relaxed);
+    state.generation = generation_.load(std::memory_order_relaxed);
+    std::atomic_thread_fence(std::memory_order_acquire);
+    if ((s0 & 1u) == 0 && seq_.load(std::memory_order_relaxed) == s0) return state;
+    if (attempt >= 4) std::this_thread::yield();  // the writer was descheduled mid-update
+  }
+  state.generation |= 1u;  // no stable copy: report "changing" (see the header)
+  return state;
+}
+
 void TsdfVolume::reset() {
+  begin_change();
+  // Whatever happens below, the generation is even again afterwards (a failed clear leaves the
+  // voxels undefined, and every query that overlapped it is flagged).
+  struct EndChange {
+    TsdfVolume& v;
+    ~EndChange() { v.end_change(true); }
+  } end{*this};
+  clear_slabs();
+}
+
+void TsdfVolume::clear_slabs() {
   impl_->commands.run([&](const vk::raii::CommandBuffer& cmd) {
     // Earlier shader reads/writes and transfers of the volume → the fill below.
     vk_detail::memory_barrier(cmd, vk::PipelineStageFlagBits::eComputeShader | vk::PipelineStageFlagBits::eTransfer,
@@ -119,7 +191,6 @@ void TsdfVolume::reset() {
     // All-zero bits = (tsdf 0.0, weight 0.0): weight 0 marks unobserved; tsdf is ignored there.
     for (const auto& slab : impl_->slabs) cmd.fillBuffer(*slab.buffer(), 0, VK_WHOLE_SIZE, 0u);
   });
-  frames_ = 0;
 }
 
 VolumeData TsdfVolume::read(const std::array<int64_t, 3>& origin, const std::array<int64_t, 3>& dims) const {
@@ -201,6 +272,11 @@ void TsdfVolume::write(const VolumeData& data) {
                                                    ": weight must be finite and >= 0 and an observed tsdf within ±μ");
     }
   }
+  begin_change();
+  struct EndChange {
+    TsdfVolume& v;
+    ~EndChange() { v.end_change(false); }
+  } end{*this};
   Impl& impl = *impl_;
   const uint64_t voxel_bytes = layout_.bytes_per_voxel;
   const uint64_t row_bytes = static_cast<uint64_t>(data.dims[2]) * voxel_bytes;
