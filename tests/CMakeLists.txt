@@ -24,6 +24,9 @@ forcefield_test_area(dataset forcefield_io forcefield_util forcefield_core)
 forcefield_test_area(scene forcefield_scene forcefield_core)
 forcefield_test_area(figures forcefield_figures forcefield_scene forcefield_core)
 forcefield_test_area(engine forcefield_engine forcefield_host forcefield_core)
+# Steady-state allocations of the real-time paths: a replaced operator new counts them, so they
+# run in their own executable (label engine_alloc, matched by ctest -L engine).
+forcefield_test_area(engine_alloc forcefield_engine forcefield_host forcefield_core)
 # Longer tests at the paper's full scale (512³), labelled apart: ctest -L engine_long / -LE engine_long.
 forcefield_test_area(engine_long forcefield_engine forcefield_host forcefield_core)
 forcefield_test_area(control forcefield_control forcefield_core)

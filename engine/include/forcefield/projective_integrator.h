@@ -29,10 +29,20 @@
 
 namespace forcefield {
 
+struct ProjectiveIntegratorOptions {
+  /// Frames that may be in flight at once (1 … kMaxRingSize), each with its own depth buffer,
+  /// pyramid, descriptor sets, command buffer, fence and GPU timer: submit() waits only when every
+  /// slot is in flight. 2 lets the host prepare frame k + 1 while the device integrates frame k.
+  uint32_t ring_size = 2;
+  static constexpr uint32_t kMaxRingSize = 8;
+};
+
 class ProjectiveIntegrator {
  public:
-  /// Builds the pipelines and work lists for `volume` (which must outlive the integrator).
-  ProjectiveIntegrator(Engine& engine, TsdfVolume& volume);
+  /// Builds the pipelines, work lists and ring for `volume` (which must outlive the
+  /// integrator). Throws Error{kInvalidArgument} for a ring_size outside 1 … kMaxRingSize.
+  ProjectiveIntegrator(Engine& engine, TsdfVolume& volume, const ProjectiveIntegratorOptions& options = {});
+  /// Waits for the frames still in flight (their GPU work uses the ring's resources).
   ~ProjectiveIntegrator();
   ProjectiveIntegrator(const ProjectiveIntegrator&) = delete;
   ProjectiveIntegrator& operator=(const ProjectiveIntegrator&) = delete;
@@ -41,18 +51,40 @@ class ProjectiveIntegrator {
   /// world, metres) into `volume`, which must be the one given at construction
   /// (Error{kInvalidArgument} otherwise). Validates everything first (image size vs K, K, pose,
   /// params; Error{kDeviceLimit} for an image over maxTexelBufferElements) and changes nothing
-  /// on error. Blocks until the GPU has finished, then publishes the frame in the volume's map
-  /// state (frames_integrated() + 1, `stamp` as the newest frame's; TsdfVolume::map_state()).
+  /// on error. Blocks until the GPU has finished this and every earlier frame, then publishes
+  /// them in the volume's map state (frames_integrated() + 1 each, `stamp` as the newest
+  /// frame's; TsdfVolume::map_state()). The same as submit() then wait_idle(), bit for bit.
   void integrate(TsdfVolume& volume, const DepthImage& depth, const Intrinsics& K, const Eigen::Matrix4d& T_W_C,
                  const IntegrationParams& params = {}, const FrameStamp& stamp = {});
 
-  /// GPU time of the last integrate() in ms from timestamps (negative if unsupported).
+  /// The frame of integrate(), without waiting for the device: validates as integrate() does
+  /// (and changes nothing on error), takes the next ring slot — waiting for its previous frame
+  /// (and retiring it) only when every slot is in flight —, uploads the masked depth image and
+  /// its pyramid into the slot's buffers, records and submits. `depth` may be reused as soon as
+  /// submit() returns. Frames are applied in submission order; each is published in the map
+  /// state (with `stamp`) when poll(), wait_idle() or a later submit() finds it complete.
+  void submit(TsdfVolume& volume, const DepthImage& depth, const Intrinsics& K, const Eigen::Matrix4d& T_W_C,
+              const IntegrationParams& params = {}, const FrameStamp& stamp = {});
+
+  /// Never blocks: retires the frames whose fence has signalled, oldest first (map state,
+  /// frames_integrated(), last_integration_gpu_ms()). Returns how many it retired.
+  int poll();
+
+  /// Blocks until every submitted frame is complete and retires them (Error{kTimeout} past the
+  /// engine's fence_timeout; the frame then stays in flight).
+  void wait_idle();
+
+  /// Frames submitted and not yet retired (0 … ring_size()).
+  int frames_in_flight() const { return in_flight_; }
+  uint32_t ring_size() const { return ring_size_; }
+
+  /// GPU time of the newest retired frame in ms from timestamps (negative if unsupported).
   double last_integration_gpu_ms() const { return last_gpu_ms_; }
 
   /// How the last integrate() classified the volume's 8³ blocks before touching voxels
   /// (shaders/cull.comp): skipped, free space (merged +μ without projecting) and general.
-  /// available = false where the block buffer is not host-visible (a discrete GPU) or the volume
-  /// has no frame since its last reset.
+  /// available = false where the block buffer is not host-visible (a discrete GPU), the volume
+  /// has no frame since its last reset, or frames are in flight (wait_idle() first).
   struct BlockStats {
     bool available = false;
     int64_t skipped = 0, free_space = 0, general = 0;
@@ -79,8 +111,12 @@ class ProjectiveIntegrator {
 
  private:
   struct Impl;
+  void retire_oldest();
   Engine& engine_;
   TsdfVolume& volume_;
+  uint32_t ring_size_ = 2;
+  uint32_t next_slot_ = 0;  // the slot the next submit() takes
+  int in_flight_ = 0;       // slots [next_slot_ − in_flight_, next_slot_) mod ring_size_
   double last_gpu_ms_ = -1.0;
   bool block_culling_ = true;
   Dispatch dispatch_ = Dispatch::kAuto;

@@ -68,6 +68,9 @@ class TsdfVolume {
   TsdfVolume& operator=(const TsdfVolume&) = delete;
 
   /// Copies the box [origin, origin + dims) to the host; tsdf is μ and weight 0 where unobserved.
+  /// Waits for the frames in flight of the integrators bound to the volume first (and retires
+  /// them), so it shows every submitted frame; so do write() and reset(). The staging buffer is
+  /// kept and reused (grown when a larger box needs it).
   VolumeData read(const std::array<int64_t, 3>& origin, const std::array<int64_t, 3>& dims) const;
   VolumeData read_all() const;
 
@@ -76,7 +79,7 @@ class TsdfVolume {
   /// values, weight ≥ 0, |tsdf| ≤ μ where observed) and changes nothing on error.
   void write(const VolumeData& data);
 
-  /// Marks every voxel unobserved again.
+  /// Marks every voxel unobserved again; the frame count and the newest stamp are cleared.
   void reset();
 
   const VolumeConfig& config() const { return config_; }

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <array>
+#include <vector>
 
 #include "forcefield/depth_pyramid.h"
 #include "shaders/cull.spv.h"
@@ -45,7 +46,7 @@ gpu::vec4 row(const Eigen::Matrix4d& T, int r) {
 
 }  // namespace
 
-BlockCuller::BlockCuller(vk_detail::EngineImpl& engine, const VolumeConfig& config)
+BlockCuller::BlockCuller(vk_detail::EngineImpl& engine, const VolumeConfig& config, uint32_t sets)
     : config_(config),
       block_count_(count_blocks(config)),
       engine_(engine),
@@ -53,21 +54,22 @@ BlockCuller::BlockCuller(vk_detail::EngineImpl& engine, const VolumeConfig& conf
               MemoryUse::kDeviceLocal),
       pipeline_(engine, cull_spv, kCullBindings, sizeof(gpu::CullPush)) {
   vk_detail::vk_call("allocate cull descriptor set", [&] {
-    const auto sizes = vk_detail::descriptor_pool_sizes(kCullBindings, 1);
+    const auto sizes = vk_detail::descriptor_pool_sizes(kCullBindings, sets);
     pool_ = vk::raii::DescriptorPool(
-        engine.device, vk::DescriptorPoolCreateInfo(vk::DescriptorPoolCreateFlagBits::eFreeDescriptorSet, 1, sizes));
-    const vk::DescriptorSetLayout layout = *pipeline_.set_layout();
-    set_ = std::move(vk::raii::DescriptorSets(engine.device, vk::DescriptorSetAllocateInfo(*pool_, layout))[0]);
+        engine.device, vk::DescriptorPoolCreateInfo(vk::DescriptorPoolCreateFlagBits::eFreeDescriptorSet, sets, sizes));
+    const std::vector<vk::DescriptorSetLayout> layouts(sets, *pipeline_.set_layout());
+    sets_ = vk::raii::DescriptorSets(engine.device, vk::DescriptorSetAllocateInfo(*pool_, layouts));
   });
 }
 
-void BlockCuller::bind(const Buffer& tiles, const Buffer& lists, const Buffer& args) {
+void BlockCuller::bind(uint32_t set, const Buffer& tiles, const Buffer& lists, const Buffer& args) {
   const vk::DescriptorBufferInfo tiles_info(*tiles.buffer(), 0, VK_WHOLE_SIZE);
   const vk::DescriptorBufferInfo blocks_info(*blocks_.buffer(), 0, VK_WHOLE_SIZE);
   const vk::DescriptorBufferInfo lists_info(*lists.buffer(), 0, VK_WHOLE_SIZE);
   const vk::DescriptorBufferInfo args_info(*args.buffer(), 0, VK_WHOLE_SIZE);
   auto write = [&](uint32_t binding, const vk::DescriptorBufferInfo& info) {
-    return vk::WriteDescriptorSet(*set_, binding, 0, vk_detail::descriptor_type(kCullBindings, binding), {}, info);
+    return vk::WriteDescriptorSet(*sets_[set], binding, 0, vk_detail::descriptor_type(kCullBindings, binding), {},
+                                  info);
   };
   const std::array writes{write(gpu::kCullBindingTiles, tiles_info), write(gpu::kCullBindingBlocks, blocks_info),
                           write(gpu::kCullBindingLists, lists_info), write(gpu::kCullBindingArgs, args_info)};
@@ -90,9 +92,9 @@ gpu::CullPush BlockCuller::push(const Eigen::Matrix4d& T_C_W, const Intrinsics& 
   return push;
 }
 
-void BlockCuller::record(const vk::raii::CommandBuffer& cmd, const gpu::CullPush& push) const {
+void BlockCuller::record(const vk::raii::CommandBuffer& cmd, uint32_t set, const gpu::CullPush& push) const {
   cmd.bindPipeline(vk::PipelineBindPoint::eCompute, *pipeline_.pipeline());
-  cmd.bindDescriptorSets(vk::PipelineBindPoint::eCompute, *pipeline_.layout(), 0, *set_, {});
+  cmd.bindDescriptorSets(vk::PipelineBindPoint::eCompute, *pipeline_.layout(), 0, *sets_[set], {});
   cmd.pushConstants<gpu::CullPush>(*pipeline_.layout(), vk::ShaderStageFlagBits::eCompute, 0, push);
   cmd.dispatch(div_up(block_count_, gpu::kCullLocalSize), 1, 1);
 }

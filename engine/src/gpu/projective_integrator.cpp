@@ -4,9 +4,15 @@
 
 #include <algorithm>
 #include <array>
+#include <chrono>
 #include <cmath>
+#include <cstdint>
+#include <mutex>
 #include <optional>
 #include <string>
+#include <vector>
+
+#include <spdlog/spdlog.h>
 
 #include "forcefield/depth_pyramid.h"
 #include "forcefield/error.h"
@@ -75,24 +81,38 @@ uint64_t block_list_capacity(const VolumeConfig& config, int64_t planes_per_slab
 
 }  // namespace
 
-struct ProjectiveIntegrator::Impl {
-  vk_detail::EngineImpl& engine;
+// One frame's resources (ring slot): what the host writes for a frame and what a frame's
+// command buffer binds exclusively. Shared by every slot: the pipelines, the work lists and
+// dispatch arguments (reset at the start of each frame, after the previous frame's reads: see
+// the first barrier in record()) and the block-class buffer.
+struct Slot {
   std::optional<Buffer> depth;               // host-visible, read by the shader directly
   vk::raii::BufferView depth_view{nullptr};  // R32_SFLOAT texels over `depth` (uniform texel buffer)
   std::optional<Buffer> tiles;               // host-visible min/max depth pyramid, read by cull.comp
   uint32_t pyramid_levels = 0;
-  uint64_t list_capacity;  // entries per work list
-  Buffer block_lists;      // per slab a general and a free list (shared_types.h), by cull.comp
-  Buffer dispatch_args;    // per list: (blocks listed, 1, 1), integrate's indirect dispatch
-  BlockCuller culler;
+  std::vector<vk::raii::DescriptorSet> sets;  // per slab s: 2s general list, 2s + 1 free list
+  vk::raii::CommandBuffer cmd{nullptr};
+  vk::raii::Fence fence{nullptr};
+  vk_detail::GpuTimer timer;
+  FrameStamp stamp;  // of the frame in flight here
+
+  explicit Slot(vk_detail::EngineImpl& e) : timer(e) {}
+};
+
+struct ProjectiveIntegrator::Impl {
+  vk_detail::EngineImpl& engine;
+  uint64_t list_capacity;                    // entries per work list
+  Buffer block_lists;                        // per slab a general and a free list (shared_types.h), by cull.comp
+  Buffer dispatch_args;                      // per list: (blocks listed, 1, 1), integrate's indirect dispatch
+  std::vector<uint32_t> initial_args;        // what dispatch_args starts each frame as: (0, 1, 1) per list
+  BlockCuller culler;                        // one descriptor set per slot
   vk_detail::ComputePipeline pipeline;       // integrate.comp (or its compact16 variant), general lists
   vk_detail::ComputePipeline free_pipeline;  // the same, specialised for the free lists
   vk::raii::DescriptorPool descriptor_pool{nullptr};
-  std::vector<vk::raii::DescriptorSet> sets;  // per slab s: 2s general list, 2s + 1 free list
-  vk_detail::GpuTimer timer;
-  vk_detail::CommandContext commands;
+  vk::raii::CommandPool command_pool{nullptr};
+  std::vector<Slot> slots;  // after the pools: freed first
 
-  Impl(vk_detail::EngineImpl& e, const VolumeConfig& config, const VolumeLayout& layout)
+  Impl(vk_detail::EngineImpl& e, const VolumeConfig& config, const VolumeLayout& layout, uint32_t ring_size)
       : engine(e),
         list_capacity(block_list_capacity(config, layout.planes_per_slab)),
         block_lists(e, list_capacity * list_count(layout) * sizeof(uint32_t),
@@ -102,32 +122,38 @@ struct ProjectiveIntegrator::Impl {
                       vk::BufferUsageFlagBits::eStorageBuffer | vk::BufferUsageFlagBits::eIndirectBuffer |
                           vk::BufferUsageFlagBits::eTransferDst,
                       MemoryUse::kDeviceLocal),
-        culler(e, config),
+        initial_args(static_cast<size_t>(list_count(layout)) * gpu::kDispatchArgsWords, 1u),
+        culler(e, config, ring_size),
         pipeline(e, integrate_spirv(config, e.info), kIntegrateBindings, sizeof(gpu::IntegratePush),
                  integrate_specialization(config, gpu::kListGeneral)),
         free_pipeline(e, integrate_spirv(config, e.info), kIntegrateBindings, sizeof(gpu::IntegratePush),
-                      integrate_specialization(config, gpu::kListFree)),
-        timer(e),
-        commands(e) {
-    vk_detail::vk_call("allocate integration descriptor sets", [&] {
-      const auto set_count = static_cast<uint32_t>(list_count(layout));
+                      integrate_specialization(config, gpu::kListFree)) {
+    for (size_t a = 0; a < initial_args.size(); a += gpu::kDispatchArgsWords) initial_args[a] = 0u;
+    vk_detail::vk_call("allocate the integration ring", [&] {
+      const auto lists = static_cast<uint32_t>(list_count(layout));
+      const uint32_t set_count = lists * ring_size;
       const auto sizes = vk_detail::descriptor_pool_sizes(kIntegrateBindings, set_count);
       descriptor_pool = vk::raii::DescriptorPool(
           e.device,
           vk::DescriptorPoolCreateInfo(vk::DescriptorPoolCreateFlagBits::eFreeDescriptorSet, set_count, sizes));
-      std::vector<vk::DescriptorSetLayout> layouts(set_count, *pipeline.set_layout());
-      sets = vk::raii::DescriptorSets(e.device, vk::DescriptorSetAllocateInfo(*descriptor_pool, layouts));
+      command_pool = vk::raii::CommandPool(
+          e.device, vk::CommandPoolCreateInfo(vk::CommandPoolCreateFlagBits::eResetCommandBuffer, e.queue_family));
+      vk::raii::CommandBuffers buffers(
+          e.device, vk::CommandBufferAllocateInfo(*command_pool, vk::CommandBufferLevel::ePrimary, ring_size));
+      const std::vector<vk::DescriptorSetLayout> layouts(lists, *pipeline.set_layout());
+      slots.reserve(ring_size);  // never reallocated: the descriptor sets stay where they are
+      for (uint32_t r = 0; r < ring_size; ++r) {
+        Slot& slot = slots.emplace_back(e);
+        slot.sets = vk::raii::DescriptorSets(e.device, vk::DescriptorSetAllocateInfo(*descriptor_pool, layouts));
+        slot.cmd = std::move(buffers[r]);
+        slot.fence = vk::raii::Fence(e.device, vk::FenceCreateInfo());
+      }
     });
   }
 
-  /// (Re)creates the depth and pyramid buffers when the image size changes and points every
-  /// set at them and at the volume's slabs.
-  void ensure_depth_buffer(const TsdfVolume::Impl& volume, uint32_t width, uint32_t height) {
-    const uint64_t bytes = uint64_t{width} * height * sizeof(float);
-    const uint64_t tile_bytes = pyramid_tile_count(width, height) * 2 * sizeof(float);
-    if (depth && depth->size() == bytes && tiles && tiles->size() == tile_bytes) return;
-    // Checked before anything is released: a refused frame leaves the volume and its buffers as
-    // they were.
+  /// Error{kDeviceLimit} for an image the depth texel buffer cannot hold (checked before a slot
+  /// is taken: a refused frame changes nothing).
+  void check_image(uint32_t width, uint32_t height) const {
     const uint64_t pixels = uint64_t{width} * height;
     if (pixels > engine.info.limits.max_texel_buffer_elements) {
       throw Error(ErrorCode::kDeviceLimit, "depth image of " + std::to_string(width) + "x" + std::to_string(height) +
@@ -135,61 +161,148 @@ struct ProjectiveIntegrator::Impl {
                                                " pixels exceeds the device's maxTexelBufferElements (" +
                                                std::to_string(engine.info.limits.max_texel_buffer_elements) + ")");
     }
-    depth_view = nullptr;
-    depth.reset();
-    tiles.reset();
-    depth.emplace(engine, bytes, vk::BufferUsageFlagBits::eUniformTexelBuffer, MemoryUse::kHostVisible);
-    depth_view = vk::raii::BufferView(
-        engine.device, vk::BufferViewCreateInfo({}, *depth->buffer(), vk::Format::eR32Sfloat, 0, VK_WHOLE_SIZE));
-    tiles.emplace(engine, tile_bytes, vk::BufferUsageFlagBits::eStorageBuffer, MemoryUse::kHostVisible);
-    pyramid_levels = pyramid_level_count(width, height);
+  }
+
+  /// (Re)creates a free slot's depth and pyramid buffers when the image size changes and points
+  /// its sets at them and at the volume's slabs.
+  void ensure_depth_buffer(Slot& slot, uint32_t slot_index, const TsdfVolume::Impl& volume, uint32_t width,
+                           uint32_t height) {
+    const uint64_t bytes = uint64_t{width} * height * sizeof(float);
+    const uint64_t tile_bytes = pyramid_tile_count(width, height) * 2 * sizeof(float);
+    if (slot.depth && slot.depth->size() == bytes && slot.tiles && slot.tiles->size() == tile_bytes) return;
+    slot.depth_view = nullptr;
+    slot.depth.reset();
+    slot.tiles.reset();
+    slot.depth.emplace(engine, bytes, vk::BufferUsageFlagBits::eUniformTexelBuffer, MemoryUse::kHostVisible);
+    slot.depth_view = vk::raii::BufferView(
+        engine.device, vk::BufferViewCreateInfo({}, *slot.depth->buffer(), vk::Format::eR32Sfloat, 0, VK_WHOLE_SIZE));
+    slot.tiles.emplace(engine, tile_bytes, vk::BufferUsageFlagBits::eStorageBuffer, MemoryUse::kHostVisible);
+    slot.pyramid_levels = pyramid_level_count(width, height);
     const uint64_t list_bytes = list_capacity * sizeof(uint32_t);
     auto type = [](uint32_t binding) { return vk_detail::descriptor_type(kIntegrateBindings, binding); };
-    for (size_t l = 0; l < sets.size(); ++l) {
+    for (size_t l = 0; l < slot.sets.size(); ++l) {
       const size_t s = l / gpu::kListsPerSlab;
       const vk::DescriptorBufferInfo slab_info(*volume.slabs[s].buffer(), 0, VK_WHOLE_SIZE);
       const vk::DescriptorBufferInfo list_info(*block_lists.buffer(), l * list_bytes, list_bytes);
-      const std::array writes{vk::WriteDescriptorSet(*sets[l], gpu::kIntegrateBindingDepth, 0,
-                                                     type(gpu::kIntegrateBindingDepth), {}, {}, *depth_view),
-                              vk::WriteDescriptorSet(*sets[l], gpu::kIntegrateBindingVoxels, 0,
+      const std::array writes{vk::WriteDescriptorSet(*slot.sets[l], gpu::kIntegrateBindingDepth, 0,
+                                                     type(gpu::kIntegrateBindingDepth), {}, {}, *slot.depth_view),
+                              vk::WriteDescriptorSet(*slot.sets[l], gpu::kIntegrateBindingVoxels, 0,
                                                      type(gpu::kIntegrateBindingVoxels), {}, slab_info),
-                              vk::WriteDescriptorSet(*sets[l], gpu::kIntegrateBindingList, 0,
+                              vk::WriteDescriptorSet(*slot.sets[l], gpu::kIntegrateBindingList, 0,
                                                      type(gpu::kIntegrateBindingList), {}, list_info)};
       engine.device.updateDescriptorSets(writes, {});
     }
-    culler.bind(*tiles, block_lists, dispatch_args);
+    culler.bind(slot_index, *slot.tiles, block_lists, dispatch_args);
+  }
+
+  /// Waits for a slot's fence (Error{kTimeout} past the engine's fence_timeout).
+  void wait(const Slot& slot) const {
+    const auto timeout_ns = static_cast<uint64_t>(
+        std::chrono::duration_cast<std::chrono::nanoseconds>(engine.options.fence_timeout).count());
+    const vk::Result r = vk_detail::vk_call(
+        "wait for integration", [&] { return engine.device.waitForFences(*slot.fence, VK_TRUE, timeout_ns); });
+    if (r == vk::Result::eTimeout) {
+      throw Error(ErrorCode::kTimeout,
+                  "integration did not finish within " + std::to_string(engine.options.fence_timeout.count()) + " ms");
+    }
   }
 };
 
-ProjectiveIntegrator::ProjectiveIntegrator(Engine& engine, TsdfVolume& volume)
-    : engine_(engine),
-      volume_(volume),
-      impl_(std::make_unique<Impl>(engine.impl(), volume.config(), volume.layout())) {}
+ProjectiveIntegrator::ProjectiveIntegrator(Engine& engine, TsdfVolume& volume,
+                                           const ProjectiveIntegratorOptions& options)
+    : engine_(engine), volume_(volume), ring_size_(options.ring_size) {
+  if (options.ring_size < 1 || options.ring_size > ProjectiveIntegratorOptions::kMaxRingSize) {
+    throw Error(ErrorCode::kInvalidArgument, "ProjectiveIntegratorOptions::ring_size must be 1 … " +
+                                                 std::to_string(ProjectiveIntegratorOptions::kMaxRingSize) + ", got " +
+                                                 std::to_string(options.ring_size));
+  }
+  impl_ = std::make_unique<Impl>(engine.impl(), volume.config(), volume.layout(), ring_size_);
+  volume.impl().integrators.push_back(this);  // its read/write/reset wait for our frames
+}
 
-ProjectiveIntegrator::~ProjectiveIntegrator() = default;
+ProjectiveIntegrator::~ProjectiveIntegrator() {
+  auto& bound = volume_.impl().integrators;
+  bound.erase(std::remove(bound.begin(), bound.end(), this), bound.end());
+  try {
+    wait_idle();
+  } catch (const std::exception& e) {
+    // Destroying resources a pending command buffer uses is undefined; there is nothing better
+    // to do than wait once more without a bound and say so.
+    spdlog::error("ProjectiveIntegrator: {} (waiting without a timeout before releasing the ring)", e.what());
+    for (int f = in_flight_; f > 0; --f) {
+      const Slot& slot = impl_->slots[(next_slot_ + ring_size_ - static_cast<uint32_t>(f)) % ring_size_];
+      try {
+        (void)impl_->engine.device.waitForFences(*slot.fence, VK_TRUE, UINT64_MAX);
+      } catch (const std::exception&) {  // device lost: nothing is pending any more
+      }
+    }
+  }
+}
 
 void ProjectiveIntegrator::integrate(TsdfVolume& volume, const DepthImage& depth, const Intrinsics& K,
                                      const Eigen::Matrix4d& T_W_C, const IntegrationParams& params,
                                      const FrameStamp& stamp) {
+  submit(volume, depth, K, T_W_C, params, stamp);
+  wait_idle();
+}
+
+void ProjectiveIntegrator::retire_oldest() {
+  Slot& slot = impl_->slots[(next_slot_ + ring_size_ - static_cast<uint32_t>(in_flight_)) % ring_size_];
+  if (const std::optional<double> gpu_s = slot.timer.elapsed_s()) last_gpu_ms_ = *gpu_s * 1e3;
+  --in_flight_;
+  volume_.publish_frame(slot.stamp);  // after the fence: every voxel of the frame is written
+}
+
+int ProjectiveIntegrator::poll() {
+  int retired = 0;
+  while (in_flight_ > 0) {
+    const Slot& oldest = impl_->slots[(next_slot_ + ring_size_ - static_cast<uint32_t>(in_flight_)) % ring_size_];
+    if (vk_detail::vk_call("poll integration", [&] { return oldest.fence.getStatus(); }) != vk::Result::eSuccess) break;
+    retire_oldest();
+    ++retired;
+  }
+  return retired;
+}
+
+void ProjectiveIntegrator::wait_idle() {
+  while (in_flight_ > 0) {
+    impl_->wait(impl_->slots[(next_slot_ + ring_size_ - static_cast<uint32_t>(in_flight_)) % ring_size_]);
+    retire_oldest();
+  }
+}
+
+void ProjectiveIntegrator::submit(TsdfVolume& volume, const DepthImage& depth, const Intrinsics& K,
+                                  const Eigen::Matrix4d& T_W_C, const IntegrationParams& params,
+                                  const FrameStamp& stamp) {
   if (&volume != &volume_) {
     throw Error(ErrorCode::kInvalidArgument,
-                "ProjectiveIntegrator::integrate: not the volume this integrator was built for");
+                "ProjectiveIntegrator::submit: not the volume this integrator was built for");
   }
   validate_frame(depth, K, T_W_C, params);
   Impl& impl = *impl_;
+  const auto width = static_cast<uint32_t>(K.width), height = static_cast<uint32_t>(K.height);
+  impl.check_image(width, height);
+  // The next slot in turn; in flight only when every slot is (the oldest frame): wait for it.
+  poll();
+  if (in_flight_ == static_cast<int>(ring_size_)) {
+    impl.wait(impl.slots[next_slot_]);
+    retire_oldest();
+  }
+  const uint32_t slot_index = next_slot_;
+  Slot& slot = impl.slots[slot_index];
   const VolumeConfig& config = volume.config();
   const VolumeLayout& layout = volume.layout();
-  const auto width = static_cast<uint32_t>(K.width), height = static_cast<uint32_t>(K.height);
-  impl.ensure_depth_buffer(volume.impl(), width, height);
+  impl.ensure_depth_buffer(slot, slot_index, volume.impl(), width, height);
   // Upload with every invalid depth (NaN, ±inf, ≤ min, > max) mapped to 0, so the shader needs a
-  // single comparison and the CPU twins and the GPU agree on what is invalid.
-  auto* dst = static_cast<float*>(impl.depth->mapped());
+  // single comparison and the CPU twins and the GPU agree on what is invalid. The slot's previous
+  // frame is complete (its fence has signalled): nothing reads these buffers now.
+  auto* dst = static_cast<float*>(slot.depth->mapped());
   mask_invalid_depth(depth, params, dst);
-  build_depth_pyramid(dst, width, height, static_cast<float*>(impl.tiles->mapped()));
+  build_depth_pyramid(dst, width, height, static_cast<float*>(slot.tiles->mapped()));
 
   const Eigen::Matrix4d T_C_W = T_W_C.inverse();
   const gpu::CullPush cull =
-      impl.culler.push(T_C_W, K, impl.pyramid_levels, static_cast<uint32_t>(layout.planes_per_slab),
+      impl.culler.push(T_C_W, K, slot.pyramid_levels, static_cast<uint32_t>(layout.planes_per_slab),
                        static_cast<uint32_t>(impl.list_capacity), block_culling_);
   gpu::IntegratePush push{};
   push.T_C_W_row0 = cull.T_C_W_row0;
@@ -201,43 +314,51 @@ void ProjectiveIntegrator::integrate(TsdfVolume& volume, const DepthImage& depth
                  std::exp(-float(config.exp_n))};
   const auto ny = static_cast<uint32_t>(config.dims[1]);
   const auto nz = static_cast<uint32_t>(config.dims[2]);
-  const auto& slabs = volume.impl().slabs;
+  const size_t slab_count = volume.impl().slabs.size();
+  const bool persistent =
+      dispatch_ == Dispatch::kPersistent || (dispatch_ == Dispatch::kAuto && engine_.device().type == DeviceType::kCpu);
 
-  impl.commands.run([&](const vk::raii::CommandBuffer& cmd) {
-    // Previous integration / clear / readback of the volume → this pass's reads and writes.
+  vk_detail::vk_call("record and submit integration", [&] {
+    const vk::raii::CommandBuffer& cmd = slot.cmd;
+    cmd.reset();
+    cmd.begin(vk::CommandBufferBeginInfo(vk::CommandBufferUsageFlagBits::eOneTimeSubmit));
+    // Earlier work on this queue → this frame. Voxels: the previous frame's integration, a clear,
+    // an upload (writes) or a readback (reads) → this pass's reads and writes. Work lists and
+    // dispatch arguments, shared by the ring's slots: the previous frame's cull writes, its
+    // integration's reads and its indirect dispatch's reads → the transfer writes that reset them
+    // below (write-after-read: with frames in flight no fence wait orders them any more).
     vk_detail::memory_barrier(
-        cmd, vk::PipelineStageFlagBits::eComputeShader | vk::PipelineStageFlagBits::eTransfer,
+        cmd,
+        vk::PipelineStageFlagBits::eComputeShader | vk::PipelineStageFlagBits::eTransfer |
+            vk::PipelineStageFlagBits::eDrawIndirect,
         vk::AccessFlagBits::eShaderWrite | vk::AccessFlagBits::eTransferWrite | vk::AccessFlagBits::eTransferRead,
-        vk::PipelineStageFlagBits::eComputeShader, vk::AccessFlagBits::eShaderRead | vk::AccessFlagBits::eShaderWrite);
-    impl.timer.begin(cmd);
+        vk::PipelineStageFlagBits::eComputeShader | vk::PipelineStageFlagBits::eTransfer,
+        vk::AccessFlagBits::eShaderRead | vk::AccessFlagBits::eShaderWrite | vk::AccessFlagBits::eTransferWrite);
+    slot.timer.begin(cmd);
     // Pass 1: classify the 8³ blocks (cull.comp); it appends the blocks to integrate to each
     // slab's work list and counts them in the slab's dispatch arguments, which start at (0, 1, 1).
-    std::vector<uint32_t> args(static_cast<size_t>(list_count(layout)) * gpu::kDispatchArgsWords, 1u);
-    for (size_t a = 0; a < args.size(); a += gpu::kDispatchArgsWords) args[a] = 0u;
-    cmd.updateBuffer<uint32_t>(*impl.dispatch_args.buffer(), 0, args);
+    cmd.updateBuffer<uint32_t>(*impl.dispatch_args.buffer(), 0, impl.initial_args);
     cmd.fillBuffer(*impl.block_lists.buffer(), 0, VK_WHOLE_SIZE, gpu::kBlockEntryNone);
     // Argument reset → the shader's atomics.
     vk_detail::memory_barrier(cmd, vk::PipelineStageFlagBits::eTransfer, vk::AccessFlagBits::eTransferWrite,
                               vk::PipelineStageFlagBits::eComputeShader,
                               vk::AccessFlagBits::eShaderRead | vk::AccessFlagBits::eShaderWrite);
-    impl.culler.record(cmd, cull);
+    impl.culler.record(cmd, slot_index, cull);
     // Work lists and counts written → read by the integration below and its indirect dispatch.
     vk_detail::memory_barrier(cmd, vk::PipelineStageFlagBits::eComputeShader, vk::AccessFlagBits::eShaderWrite,
                               vk::PipelineStageFlagBits::eComputeShader | vk::PipelineStageFlagBits::eDrawIndirect,
                               vk::AccessFlagBits::eShaderRead | vk::AccessFlagBits::eIndirectCommandRead);
     // Pass 2: integrate, one dispatch per work list: the general lists, then the free lists.
-    const bool persistent = dispatch_ == Dispatch::kPersistent ||
-                            (dispatch_ == Dispatch::kAuto && engine_.device().type == DeviceType::kCpu);
     for (const uint32_t kind : {gpu::kListGeneral, gpu::kListFree}) {
       const auto& pipeline = kind == gpu::kListGeneral ? impl.pipeline : impl.free_pipeline;
       cmd.bindPipeline(vk::PipelineBindPoint::eCompute, *pipeline.pipeline());
-      for (size_t s = 0; s < slabs.size(); ++s) {
+      for (size_t s = 0; s < slab_count; ++s) {
         const int64_t first_i = static_cast<int64_t>(s) * layout.planes_per_slab;
         const int64_t planes = std::min(layout.planes_per_slab, config.dims[0] - first_i);
         const size_t list = gpu::kListsPerSlab * s + kind;
         push.dims_first_i = {static_cast<uint32_t>(config.dims[0]), ny, nz, static_cast<uint32_t>(first_i)};
         push.image_planes_merge = {width, height, static_cast<uint32_t>(planes), 0u};
-        cmd.bindDescriptorSets(vk::PipelineBindPoint::eCompute, *pipeline.layout(), 0, *impl.sets[list], {});
+        cmd.bindDescriptorSets(vk::PipelineBindPoint::eCompute, *pipeline.layout(), 0, *slot.sets[list], {});
         cmd.pushConstants<gpu::IntegratePush>(*pipeline.layout(), vk::ShaderStageFlagBits::eCompute, 0, push);
         // A GPU: one workgroup per listed block. A CPU device: a few workgroups that loop over
         // the list, as starting a workgroup costs there (integrate.comp).
@@ -248,18 +369,24 @@ void ProjectiveIntegrator::integrate(TsdfVolume& volume, const DepthImage& depth
         }
       }
     }
-    impl.timer.end(cmd);
+    slot.timer.end(cmd);
     // Block classes → host reads (last_block_classes) of the mapped buffer on unified devices.
     vk_detail::memory_barrier(cmd, vk::PipelineStageFlagBits::eComputeShader, vk::AccessFlagBits::eShaderWrite,
                               vk::PipelineStageFlagBits::eHost, vk::AccessFlagBits::eHostRead);
+    cmd.end();
+    impl.engine.device.resetFences(*slot.fence);
+    const vk::CommandBuffer raw = *cmd;
+    std::lock_guard lock(impl.engine.queue_mutex);
+    impl.engine.queue.submit(vk::SubmitInfo({}, {}, raw), *slot.fence);
   });
-  if (const std::optional<double> gpu_s = impl.timer.elapsed_s()) last_gpu_ms_ = *gpu_s * 1e3;
-  volume.publish_frame(stamp);
+  slot.stamp = stamp;
+  next_slot_ = (next_slot_ + 1) % ring_size_;
+  ++in_flight_;
 }
 
 std::vector<BlockClass> ProjectiveIntegrator::last_block_classes() const {
   const uint32_t* classes = impl_->culler.mapped_classes();
-  if (classes == nullptr || volume_.frames_integrated() == 0) return {};
+  if (classes == nullptr || in_flight_ > 0 || volume_.frames_integrated() == 0) return {};
   std::vector<BlockClass> out(static_cast<size_t>(impl_->culler.block_count()));
   for (size_t b = 0; b < out.size(); ++b) out[b] = static_cast<BlockClass>(classes[b]);
   return out;

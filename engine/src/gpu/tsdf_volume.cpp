@@ -103,6 +103,19 @@ TsdfVolume::Impl::Impl(vk_detail::EngineImpl& e, const VolumeConfig& config, con
   });
 }
 
+void TsdfVolume::Impl::wait_for_integrators() const {
+  for (ProjectiveIntegrator* integrator : integrators) integrator->wait_idle();
+}
+
+vk_detail::Buffer& TsdfVolume::Impl::staging_for(uint64_t bytes) {
+  if (!staging || staging->size() < bytes) {
+    staging.reset();
+    staging.emplace(engine, bytes, vk::BufferUsageFlagBits::eTransferSrc | vk::BufferUsageFlagBits::eTransferDst,
+                    MemoryUse::kHostVisible);
+  }
+  return *staging;
+}
+
 TsdfVolume::TsdfVolume(Engine& engine, const VolumeConfig& config)
     : config_(config), layout_(plan_volume_layout(config, engine.device().limits)) {
   impl_ = std::make_unique<Impl>(engine.impl(), config_, layout_);
@@ -171,6 +184,7 @@ MapState TsdfVolume::map_state() const {
 }
 
 void TsdfVolume::reset() {
+  impl_->wait_for_integrators();  // frames in flight land (and are counted) before the clear
   begin_change();
   // Whatever happens below, the generation is even again afterwards (a failed clear leaves the
   // voxels undefined, and every query that overlapped it is flagged).
@@ -201,9 +215,10 @@ VolumeData TsdfVolume::read(const std::array<int64_t, 3>& origin, const std::arr
   const uint64_t row_bytes = static_cast<uint64_t>(dims[2]) * voxel_bytes;  // contiguous along k
   const uint64_t box_plane_bytes = row_bytes * static_cast<uint64_t>(dims[1]);
   const uint64_t chunk_bytes = std::max(kReadbackChunkBytes, box_plane_bytes);
-  Buffer staging(impl.engine, std::min<uint64_t>(chunk_bytes, box_plane_bytes * static_cast<uint64_t>(dims[0])),
-                 vk::BufferUsageFlagBits::eTransferDst, MemoryUse::kHostVisible);
-  const int64_t planes_per_chunk = static_cast<int64_t>(staging.size() / box_plane_bytes);
+  impl.wait_for_integrators();  // the readback shows every submitted frame
+  const uint64_t staging_bytes = std::min<uint64_t>(chunk_bytes, box_plane_bytes * static_cast<uint64_t>(dims[0]));
+  const Buffer& staging = impl.staging_for(staging_bytes);
+  const int64_t planes_per_chunk = static_cast<int64_t>(staging_bytes / box_plane_bytes);
   const float mu = static_cast<float>(config_.truncation_distance_m);
 
   for (int64_t i0 = 0; i0 < dims[0]; i0 += planes_per_chunk) {
@@ -218,7 +233,8 @@ VolumeData TsdfVolume::read(const std::array<int64_t, 3>& origin, const std::arr
         const int64_t i = origin[0] + i0 + p;
         const auto slab = static_cast<size_t>(i / layout_.planes_per_slab);
         const int64_t local_i = i - static_cast<int64_t>(slab) * layout_.planes_per_slab;
-        std::vector<vk::BufferCopy> regions;
+        std::vector<vk::BufferCopy>& regions = impl.regions;
+        regions.clear();
         const bool whole_rows = dims[2] == config_.dims[2];
         if (whole_rows) {  // the box's part of this plane is one contiguous run
           const int64_t first = (local_i * config_.dims[1] + origin[1]) * config_.dims[2];
@@ -272,6 +288,7 @@ void TsdfVolume::write(const VolumeData& data) {
                                                    ": weight must be finite and >= 0 and an observed tsdf within ±μ");
     }
   }
+  impl_->wait_for_integrators();  // the upload lands after every submitted frame
   begin_change();
   struct EndChange {
     TsdfVolume& v;
@@ -281,11 +298,10 @@ void TsdfVolume::write(const VolumeData& data) {
   const uint64_t voxel_bytes = layout_.bytes_per_voxel;
   const uint64_t row_bytes = static_cast<uint64_t>(data.dims[2]) * voxel_bytes;
   const uint64_t box_plane_bytes = row_bytes * static_cast<uint64_t>(data.dims[1]);
-  Buffer staging(impl.engine,
-                 std::min<uint64_t>(std::max(kReadbackChunkBytes, box_plane_bytes),
-                                    box_plane_bytes * static_cast<uint64_t>(data.dims[0])),
-                 vk::BufferUsageFlagBits::eTransferSrc, MemoryUse::kHostVisible);
-  const int64_t planes_per_chunk = static_cast<int64_t>(staging.size() / box_plane_bytes);
+  const uint64_t staging_bytes = std::min<uint64_t>(std::max(kReadbackChunkBytes, box_plane_bytes),
+                                                    box_plane_bytes * static_cast<uint64_t>(data.dims[0]));
+  const Buffer& staging = impl.staging_for(staging_bytes);
+  const int64_t planes_per_chunk = static_cast<int64_t>(staging_bytes / box_plane_bytes);
   for (int64_t i0 = 0; i0 < data.dims[0]; i0 += planes_per_chunk) {
     const int64_t planes = std::min(planes_per_chunk, data.dims[0] - i0);
     const size_t first_voxel = static_cast<size_t>(i0 * data.dims[1] * data.dims[2]);
@@ -314,7 +330,8 @@ void TsdfVolume::write(const VolumeData& data) {
         const int64_t i = data.origin[0] + i0 + p;
         const auto slab = static_cast<size_t>(i / layout_.planes_per_slab);
         const int64_t local_i = i - static_cast<int64_t>(slab) * layout_.planes_per_slab;
-        std::vector<vk::BufferCopy> regions;
+        std::vector<vk::BufferCopy>& regions = impl.regions;
+        regions.clear();
         for (int64_t j = 0; j < data.dims[1]; ++j) {
           const int64_t first = (local_i * config_.dims[1] + data.origin[1] + j) * config_.dims[2] + data.origin[2];
           regions.emplace_back(src_offset + static_cast<uint64_t>(j) * row_bytes,
