@@ -55,5 +55,23 @@ TEST(DeviceSelection, NoSuitableDeviceListsEveryCandidateAndWhy) {
   }
 }
 
+// The force pass gets a queue of its own exactly where the device has a second compute queue and
+// the test aid allows it. On lavapipe (one queue) it shares the queue: that path is the one
+// tested here; the separate-queue path is untested on hardware (engine.h).
+TEST(DeviceSelection, SecondComputeQueueOnlyWhereTheDeviceHasOne) {
+  EngineOptions options;
+  options.enable_validation = true;
+  Engine engine(options);
+  EXPECT_EQ(engine.separate_query_queue(), engine.device().second_compute_queue);
+  if (engine.device().driver_name == "llvmpipe") {
+    EXPECT_FALSE(engine.device().second_compute_queue) << "lavapipe has one queue";
+  }
+  options.use_second_queue = false;
+  Engine one_queue(options);
+  EXPECT_FALSE(one_queue.separate_query_queue());
+  EXPECT_EQ(one_queue.device().second_compute_queue, engine.device().second_compute_queue);
+  EXPECT_EQ(engine.validation_message_count() + one_queue.validation_message_count(), 0u);
+}
+
 }  // namespace
 }  // namespace forcefield

@@ -43,8 +43,13 @@ struct DeviceInfo {
   std::string driver_info;  // e.g. "Mesa 22.3.6 (LLVM 15.0.6)"
   std::string api_version;  // "1.3.230"
   DeviceLimits limits;
-  /// shaderInt64: integration then moves a float32 voxel quad (32 bytes) in one access.
+  /// shaderInt64: integration then moves a float32 voxel quad (32 bytes) in one access and
+  /// writes every float32 voxel as one 64-bit element (what ForceBackend::kHost relies on).
   bool shader_int64 = false;
+  /// A second compute-capable queue: queueCount ≥ 2 in the compute family integration uses, or
+  /// another family with compute. The engine then gives it to the force pass (Engine::
+  /// separate_query_queue()).
+  bool second_compute_queue = false;
   bool suitable = false;
   std::string rejection;  // why not suitable (empty when suitable)
 };
@@ -65,6 +70,9 @@ struct EngineOptions {
   /// Testing aid: false leaves shaderInt64 off even where the device has it, so the 32-bit
   /// integration variant runs (DeviceInfo::shader_int64 then reads false).
   bool use_shader_int64 = true;
+  /// false keeps every pass on one queue even where the device has a second compute queue
+  /// (DeviceInfo::second_compute_queue): the force pass then queues behind integration again.
+  bool use_second_queue = true;
 };
 
 /// Lists every Vulkan device with its limits and whether/why it is (un)suitable under `options`.
@@ -83,6 +91,10 @@ class Engine {
 
   const DeviceInfo& device() const;
   const EngineOptions& options() const;
+  /// Whether ForceQuery's device pass has a queue of its own (DeviceInfo::second_compute_queue and
+  /// EngineOptions::use_second_queue), so it never waits behind an integration. Untested on
+  /// hardware: the project's CI device (lavapipe) has one queue, where this is false.
+  bool separate_query_queue() const;
 
   /// Validation-layer messages (warnings and errors) recorded since creation or the last clear.
   std::vector<std::string> validation_messages() const;

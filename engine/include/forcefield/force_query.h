@@ -3,10 +3,15 @@
 // and one readback, plus the wrench of eq. 16–18 combined on the host in double precision.
 //
 // Concurrency: a ForceQuery may be used from another thread while the volume integrates.
-// - kDevice: each submit holds the engine's queue lock, and the query sees the volume as of whole
-//   frames: every integration submitted before the query's submit is complete in what it reads,
-//   none after it is. On a device with a single queue (lavapipe) the query waits behind an
-//   integration already submitted.
+// - kDevice, one queue (lavapipe, or EngineOptions::use_second_queue = false): each submit holds
+//   the engine's queue lock, and the query sees the volume as of whole frames: every integration
+//   submitted before the query's submit is complete in what it reads, none after it is; the query
+//   waits behind an integration already submitted.
+// - kDevice, a second compute queue (Engine::separate_query_queue()): the query runs on its own
+//   queue and never waits behind an integration; like kHost it then sees each voxel of a frame in
+//   flight before or after its update, and reset()/write() show as consistent = false. UNTESTED ON
+//   HARDWARE (no device with two queues was available), and the per-voxel atomicity argued for
+//   kHost below is not argued for force.comp's loads racing integrate.comp's stores.
 // - kHost: the query reads the volume's memory directly and never waits for the queue. Every
 //   completed integration is visible; voxels of a frame still being integrated may be seen before
 //   or after their update, some voxels of that frame updated and others not — but never a voxel

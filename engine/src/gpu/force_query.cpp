@@ -97,7 +97,9 @@ struct ForceQuery::Impl {
         kernels(e, 2 * gpu::kForceMaxN * sizeof(float), vk::BufferUsageFlagBits::eStorageBuffer,
                 vk_detail::MemoryUse::kHostVisible),
         timer(e),
-        commands(e) {
+        // The force pass's own queue where the device has a second one (engine.h): a query then
+        // never waits behind an integration.
+        commands(e, vk_detail::QueueRole::kQuery) {
     vk_detail::vk_call("create force pass descriptors", [&] {
       const std::vector<vk::DescriptorPoolSize> sizes = force_pool_sizes();
       pool = vk::raii::DescriptorPool(

@@ -1,10 +1,18 @@
 #include "vk/buffer.h"
 
+#include <vector>
+
 namespace forcefield::vk_detail {
 
 Buffer::Buffer(EngineImpl& engine, uint64_t size_bytes, vk::BufferUsageFlags usage, MemoryUse use) : size_(size_bytes) {
   vk_call("create buffer", [&] {
-    buffer_ = vk::raii::Buffer(engine.device, vk::BufferCreateInfo({}, size_bytes, usage, vk::SharingMode::eExclusive));
+    // Two queue families (a separate force-pass queue, EngineImpl::query_queue): concurrent
+    // sharing, so the volume's slabs need no ownership transfers between them.
+    const std::vector<uint32_t> families = engine.sharing_families();
+    buffer_ = vk::raii::Buffer(
+        engine.device,
+        vk::BufferCreateInfo({}, size_bytes, usage,
+                             families.empty() ? vk::SharingMode::eExclusive : vk::SharingMode::eConcurrent, families));
     const auto req = buffer_.getMemoryRequirements();
     const uint32_t type = use == MemoryUse::kDeviceLocal
                               ? engine.find_memory_type(req.memoryTypeBits, vk::MemoryPropertyFlagBits::eDeviceLocal)

@@ -5,11 +5,11 @@
 
 namespace forcefield::vk_detail {
 
-CommandContext::CommandContext(EngineImpl& engine) : engine_(&engine) {
+CommandContext::CommandContext(EngineImpl& engine, QueueRole role) : engine_(&engine), role_(role) {
   vk_call("create command context", [&] {
     pool_ = vk::raii::CommandPool(
         engine.device,
-        vk::CommandPoolCreateInfo(vk::CommandPoolCreateFlagBits::eResetCommandBuffer, engine.queue_family));
+        vk::CommandPoolCreateInfo(vk::CommandPoolCreateFlagBits::eResetCommandBuffer, engine.family(role)));
     vk::raii::CommandBuffers buffers(engine.device,
                                      vk::CommandBufferAllocateInfo(*pool_, vk::CommandBufferLevel::ePrimary, 1));
     cmd_ = std::move(buffers[0]);
@@ -25,8 +25,8 @@ void CommandContext::run(const std::function<void(const vk::raii::CommandBuffer&
     cmd_.end();
     engine_->device.resetFences(*fence_);
     const vk::CommandBuffer cmd = *cmd_;
-    std::lock_guard lock(engine_->queue_mutex);
-    engine_->queue.submit(vk::SubmitInfo({}, {}, cmd), *fence_);
+    std::lock_guard lock(engine_->mutex_for(role_));
+    engine_->queue_for(role_).submit(vk::SubmitInfo({}, {}, cmd), *fence_);
   });
   const auto timeout_ns = static_cast<uint64_t>(
       std::chrono::duration_cast<std::chrono::nanoseconds>(engine_->options.fence_timeout).count());

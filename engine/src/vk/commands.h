@@ -9,13 +9,15 @@ namespace forcefield::vk_detail {
 
 class CommandContext {
  public:
-  explicit CommandContext(EngineImpl& engine);
+  /// A pool, command buffer and fence for `role`'s queue (the force pass: QueueRole::kQuery).
+  explicit CommandContext(EngineImpl& engine, QueueRole role = QueueRole::kMain);
 
   /// Resets and begins the command buffer, lets `record` fill it, submits and waits.
   void run(const std::function<void(const vk::raii::CommandBuffer&)>& record);
 
  private:
   EngineImpl* engine_;
+  QueueRole role_;
   vk::raii::CommandPool pool_{nullptr};
   vk::raii::CommandBuffer cmd_{nullptr};  // after the pool: destroyed first
   vk::raii::Fence fence_{nullptr};

@@ -2,9 +2,12 @@
 #include "forcefield/engine.h"
 
 #include <algorithm>
+#include <array>
 #include <cctype>
 #include <cstdlib>
 #include <sstream>
+#include <tuple>
+#include <utility>
 
 #include <spdlog/spdlog.h>
 
@@ -92,6 +95,19 @@ std::optional<uint32_t> compute_queue_family(const vk::raii::PhysicalDevice& pd)
   return any;
 }
 
+/// A second compute-capable queue besides index 0 of `main_family`: (family, index).
+std::optional<std::pair<uint32_t, uint32_t>> second_compute_queue(const vk::raii::PhysicalDevice& pd,
+                                                                  uint32_t main_family) {
+  const auto families = pd.getQueueFamilyProperties();
+  if (main_family < families.size() && families[main_family].queueCount >= 2) return std::pair{main_family, 1u};
+  for (uint32_t i = 0; i < families.size(); ++i) {
+    if (i != main_family && families[i].queueCount >= 1 && (families[i].queueFlags & vk::QueueFlagBits::eCompute)) {
+      return std::pair{i, 0u};
+    }
+  }
+  return std::nullopt;
+}
+
 DeviceInfo describe(const vk::raii::PhysicalDevice& pd, uint32_t index) {
   DeviceInfo info;
   info.index = index;
@@ -117,6 +133,8 @@ DeviceInfo describe(const vk::raii::PhysicalDevice& pd, uint32_t index) {
   info.limits.timestamp_period_ns = l.timestampPeriod;
   info.limits.timestamps = l.timestampComputeAndGraphics == VK_TRUE;
   info.shader_int64 = pd.getFeatures().shaderInt64 == VK_TRUE;
+  if (const auto family = compute_queue_family(pd))
+    info.second_compute_queue = second_compute_queue(pd, *family).has_value();
   // Vulkan 1.1 core: maxMemoryAllocationSize; maintenance4 (1.3): maxBufferSize.
   const auto chain = pd.getProperties2<vk::PhysicalDeviceProperties2, vk::PhysicalDeviceMaintenance3Properties>();
   info.limits.max_memory_allocation_size =
@@ -269,14 +287,33 @@ Engine::Engine(const EngineOptions& options) : impl_(std::make_unique<EngineImpl
   }
   e.queue_family = *compute_queue_family(e.physical_device);
   e.memory_properties = e.physical_device.getMemoryProperties();
-  const float priority = 1.0f;
-  vk::DeviceQueueCreateInfo queue_info({}, e.queue_family, 1, &priority);
+  // The force pass's queue: a second compute queue where there is one (untested on hardware:
+  // lavapipe has a single queue, and this path then creates exactly what it did before).
+  bool second = false;
+  uint32_t second_family = 0, second_index = 0;
+  if (e.options.use_second_queue) {
+    if (const auto found = second_compute_queue(e.physical_device, e.queue_family)) {
+      second = true;
+      std::tie(second_family, second_index) = *found;
+    }
+  }
+  const std::array<float, 2> priorities{1.0f, 1.0f};
+  std::vector<vk::DeviceQueueCreateInfo> queue_infos{vk::DeviceQueueCreateInfo(
+      {}, e.queue_family, second && second_family == e.queue_family ? 2u : 1u, priorities.data())};
+  if (second && second_family != e.queue_family) {
+    queue_infos.emplace_back(vk::DeviceQueueCreateFlags{}, second_family, 1u, priorities.data());
+  }
   if (!e.options.use_shader_int64) e.info.shader_int64 = false;
   vk::PhysicalDeviceFeatures features{};
   features.shaderInt64 = e.info.shader_int64 ? VK_TRUE : VK_FALSE;
-  vk::DeviceCreateInfo device_info({}, queue_info, {}, {}, &features);
+  vk::DeviceCreateInfo device_info({}, queue_infos, {}, {}, &features);
   e.device = vk_detail::vk_call("vkCreateDevice", [&] { return vk::raii::Device(e.physical_device, device_info); });
   e.queue = vk::raii::Queue(e.device, e.queue_family, 0);
+  if (second) {
+    e.separate_query_queue = true;
+    e.query_queue_family = second_family;
+    e.query_queue = vk::raii::Queue(e.device, second_family, second_index);
+  }
   spdlog::debug("forcefield: using device [{}] {} ({}, {})", e.info.index, e.info.name, to_string(e.info.type),
                 e.info.driver_info);
 }
@@ -285,6 +322,7 @@ Engine::~Engine() = default;
 
 const DeviceInfo& Engine::device() const { return impl_->info; }
 const EngineOptions& Engine::options() const { return impl_->options; }
+bool Engine::separate_query_queue() const { return impl_->separate_query_queue; }
 bool Engine::validation_enabled() const { return impl_->options.enable_validation; }
 
 std::vector<std::string> Engine::validation_messages() const {
