@@ -3,14 +3,28 @@
 // and one readback, plus the wrench of eq. 16–18 combined on the host in double precision.
 //
 // Concurrency: a ForceQuery may be used from another thread while the volume integrates.
-// - kDevice: each submit holds the engine's queue lock, and the query sees the volume as of whole
-//   frames: every integration submitted before the query's submit is complete in what it reads,
-//   none after it is. On a device with a single queue (lavapipe) the query waits behind an
-//   integration already submitted.
+// - kDevice, one queue (lavapipe, or EngineOptions::use_second_queue = false): each submit holds
+//   the engine's queue lock, and the query sees the volume as of whole frames: every integration
+//   submitted before the query's submit is complete in what it reads, none after it is; the query
+//   waits behind an integration already submitted.
+// - kDevice, a second compute queue (Engine::separate_query_queue()): the query runs on its own
+//   queue and never waits behind an integration; like kHost it then sees each voxel of a frame in
+//   flight before or after its update, and reset()/write() show as consistent = false. UNTESTED ON
+//   HARDWARE (no device with two queues was available), and the per-voxel atomicity argued for
+//   kHost below is not argued for force.comp's loads racing integrate.comp's stores.
 // - kHost: the query reads the volume's memory directly and never waits for the queue. Every
 //   completed integration is visible; voxels of a frame still being integrated may be seen before
-//   or after their update (each voxel's distance and weight are written together by one
-//   invocation, but the query may see some voxels of that frame updated and others not).
+//   or after their update, some voxels of that frame updated and others not — but never a voxel
+//   half updated: its (tsdf_m, weight) pair is always one the voxel held. Why: the host loads a
+//   float32 voxel with ONE relaxed 64-bit atomic load and splits it (a compact16 voxel with one
+//   32-bit load); the voxels are naturally aligned, aligned 8-byte (4-byte) accesses are
+//   single-copy atomic on x86-64 and AArch64, and the writer, integrate.comp's shaderInt64 build,
+//   stores each float32 voxel as one 64-bit element (a component of a u64vec4 on the aligned
+//   path, one uint64_t on the unaligned one) — compact16 as one uint. So kHost on a float32 volume
+//   needs DeviceInfo::shader_int64: without it kAuto picks kDevice and an explicit kHost throws
+//   Error{kDeviceLimit}. (The Vulkan memory model itself promises nothing for a non-atomic store
+//   racing with a host read; the argument rests on the store being one aligned 64-bit element,
+//   which llvmpipe and GPUs do not split.)
 // One ForceQuery must not be used by two threads at once.
 
 #include <memory>
@@ -27,7 +41,8 @@ namespace forcefield {
 
 /// Where the force pass runs.
 enum class ForceBackend {
-  kAuto,    // kHost on a CPU device (lavapipe) whose volume memory the host can read, else kDevice
+  kAuto,    // kHost on a CPU device (lavapipe) whose volume memory the host can read and whose
+            // integration writes whole voxels (compact16, or float32 with shaderInt64), else kDevice
   kDevice,  // shaders/force.comp on the device
   kHost,    // the reference computation on the host, reading the volume's memory in place
 };
@@ -37,17 +52,29 @@ struct ForceQueryOptions {
   ForceBackend backend = ForceBackend::kAuto;
 };
 
+/// What a query saw of the volume's map state (TsdfVolume::map_state()).
+struct QueriedMap {
+  MapState state;  // read before the query read its first voxel
+  /// state.generation was even and still the volume's generation after the last voxel was read:
+  /// no reset() or write() overlapped the query, so every voxel it read comes from integrated
+  /// frames (some of a frame in flight possibly, see above). False: the results may mix voxels
+  /// from before and after a reset()/write(); discard or repeat them.
+  bool consistent = false;
+};
+
 struct ForceQueryResult {
   std::vector<ForceResult> points;  // one per control point, in order
   Wrench wrench;                    // eq. 16–18 about the reference frame R
   double gpu_ms = -1.0;             // GPU time of the dispatch (negative if no timestamps)
+  MapState map_state;               // QueriedMap::state: read before the first voxel
+  bool consistent = false;          // QueriedMap::consistent
 };
 
 class ForceQuery {
  public:
   /// Binds the volume's slabs. Throws Error{kDeviceLimit} when the device lacks the shared
   /// memory or storage-buffer bindings the pass needs, or kHost is asked for a volume the host
-  /// cannot read.
+  /// cannot read or, float32 without shaderInt64, could read torn (see above).
   ForceQuery(Engine& engine, const TsdfVolume& volume, const ForceQueryOptions& options = {});
   ~ForceQuery();
   ForceQuery(const ForceQuery&) = delete;
@@ -59,8 +86,9 @@ class ForceQuery {
   std::vector<ForceResult> compute(std::span<const Eigen::Vector3d> p_cp_W, const ForceParams& params);
 
   /// compute() into out[0, p_cp_W.size()) (out.size() must be p_cp_W.size()): on the host path
-  /// this allocates nothing once the workspace has seen (n, σ), for control loops.
-  void compute(std::span<const Eigen::Vector3d> p_cp_W, const ForceParams& params, std::span<ForceResult> out);
+  /// this allocates nothing once the workspace has seen (n, σ), for control loops. Returns the map
+  /// state read before the first voxel and whether it held to the last (QueriedMap).
+  QueriedMap compute(std::span<const Eigen::Vector3d> p_cp_W, const ForceParams& params, std::span<ForceResult> out);
 
   /// compute() plus the wrench about the frame R at pose T_W_R, clamped to f_max (eq. 16–18).
   ForceQueryResult query(std::span<const Eigen::Vector3d> p_cp_W, const ForceParams& params,

@@ -2,6 +2,7 @@
 #include "forcefield/force_query.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstring>
 #include <string>
@@ -96,7 +97,9 @@ struct ForceQuery::Impl {
         kernels(e, 2 * gpu::kForceMaxN * sizeof(float), vk::BufferUsageFlagBits::eStorageBuffer,
                 vk_detail::MemoryUse::kHostVisible),
         timer(e),
-        commands(e) {
+        // The force pass's own queue where the device has a second one (engine.h): a query then
+        // never waits behind an integration.
+        commands(e, vk_detail::QueueRole::kQuery) {
     vk_detail::vk_call("create force pass descriptors", [&] {
       const std::vector<vk::DescriptorPoolSize> sizes = force_pool_sizes();
       pool = vk::raii::DescriptorPool(
@@ -155,14 +158,28 @@ ForceQuery::ForceQuery(Engine& engine, const TsdfVolume& volume, const ForceQuer
   const auto& slabs = const_cast<TsdfVolume&>(volume).impl().slabs;
   const bool host_readable =
       std::all_of(slabs.begin(), slabs.end(), [](const auto& b) { return b.mapped() != nullptr; });
+  // The host path reads each voxel with one atomic load of its word while integration may write
+  // it (voxel_sources.h); integrate.comp writes a float32 voxel as one 64-bit element only in its
+  // shaderInt64 build (compact16 voxels are one 32-bit word in every build).
+  const bool whole_voxel_writes = volume.config().storage == VoxelStorage::kCompact16 || engine.device().shader_int64;
   backend_ = options.backend;
   if (backend_ == ForceBackend::kAuto) {
-    backend_ = host_readable && engine.device().type == DeviceType::kCpu ? ForceBackend::kHost : ForceBackend::kDevice;
+    backend_ = host_readable && whole_voxel_writes && engine.device().type == DeviceType::kCpu ? ForceBackend::kHost
+                                                                                               : ForceBackend::kDevice;
   }
   if (backend_ == ForceBackend::kHost) {
     if (!host_readable) {
       throw Error(ErrorCode::kDeviceLimit, "the host force path needs the volume in host-visible memory; " +
                                                engine.device().name + " keeps it in device-only memory");
+    }
+    if (!whole_voxel_writes) {
+      throw Error(ErrorCode::kDeviceLimit,
+                  "ForceQueryOptions::backend = host needs shaderInt64 for a float32 volume: the host path reads "
+                  "each (tsdf, weight) pair as one 64-bit word, and only integrate.comp's shaderInt64 build writes "
+                  "it as one; " +
+                      engine.device().name +
+                      " runs without shaderInt64 (absent, or EngineOptions::use_shader_int64 = false). Use "
+                      "ForceBackend::kDevice or VoxelStorage::kCompact16");
     }
     for (const auto& b : slabs) host_slabs_.push_back(b.mapped());
     return;
@@ -179,8 +196,8 @@ std::vector<ForceResult> ForceQuery::compute(std::span<const Eigen::Vector3d> p_
   return out;
 }
 
-void ForceQuery::compute(std::span<const Eigen::Vector3d> p_cp_W, const ForceParams& params,
-                         std::span<ForceResult> out) {
+QueriedMap ForceQuery::compute(std::span<const Eigen::Vector3d> p_cp_W, const ForceParams& params,
+                               std::span<ForceResult> out) {
   validate(params);
   if (p_cp_W.size() > kMaxControlPoints) {
     throw Error(ErrorCode::kInvalidArgument,
@@ -196,12 +213,21 @@ void ForceQuery::compute(std::span<const Eigen::Vector3d> p_cp_W, const ForcePar
     throw Error(ErrorCode::kInvalidArgument, "ForceQuery::compute: " + std::to_string(out.size()) + " results for " +
                                                  std::to_string(p_cp_W.size()) + " points");
   }
-  if (p_cp_W.empty()) return;
+  // The map state before the first voxel is read; the generation again after the last one
+  // (acquire fence: the voxel loads before it cannot move after it).
+  QueriedMap seen;
+  seen.state = volume_.map_state();
+  const auto held = [&] {
+    std::atomic_thread_fence(std::memory_order_acquire);
+    seen.consistent = !seen.state.changing() && volume_.generation() == seen.state.generation;
+    return seen;
+  };
+  if (p_cp_W.empty()) return held();
   if (backend_ == ForceBackend::kHost) {
     last_gpu_ms_ = -1.0;
     compute_forces_from_slabs(volume_.config(), host_slabs_, volume_.layout().planes_per_slab, p_cp_W, params, out,
                               host_workspace_);
-    return;
+    return held();
   }
   Impl& impl = *impl_;
   const VolumeConfig& config = volume_.config();
@@ -247,6 +273,7 @@ void ForceQuery::compute(std::span<const Eigen::Vector3d> p_cp_W, const ForcePar
 
   const auto* gpu_results = static_cast<const gpu::ForceResultGpu*>(impl.results.mapped());
   for (size_t i = 0; i < out.size(); ++i) out[i] = unpack_result(gpu_results[i]);
+  return held();
 }
 
 ForceQueryResult ForceQuery::query(std::span<const Eigen::Vector3d> p_cp_W, const ForceParams& params,
@@ -257,9 +284,12 @@ ForceQueryResult ForceQuery::query(std::span<const Eigen::Vector3d> p_cp_W, cons
     throw Error(ErrorCode::kInvalidArgument, "wrench f_max must be finite and > 0");
   }
   ForceQueryResult r;
-  r.points = compute(p_cp_W, params);
+  r.points.resize(p_cp_W.size());
+  const QueriedMap seen = compute(p_cp_W, params, r.points);
   r.wrench = combine_wrench(r.points, p_cp_W, T_W_R, f_max);
   r.gpu_ms = last_gpu_ms_;
+  r.map_state = seen.state;
+  r.consistent = seen.consistent;
   return r;
 }
 

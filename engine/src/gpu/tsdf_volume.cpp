@@ -2,8 +2,10 @@
 #include "forcefield/tsdf_volume.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <sstream>
+#include <thread>
 
 #include "forcefield/error.h"
 #include "forcefield/validation.h"
@@ -101,15 +103,99 @@ TsdfVolume::Impl::Impl(vk_detail::EngineImpl& e, const VolumeConfig& config, con
   });
 }
 
+void TsdfVolume::Impl::wait_for_integrators() const {
+  for (ProjectiveIntegrator* integrator : integrators) integrator->wait_idle();
+}
+
+vk_detail::Buffer& TsdfVolume::Impl::staging_for(uint64_t bytes) {
+  if (!staging || staging->size() < bytes) {
+    staging.reset();
+    staging.emplace(engine, bytes, vk::BufferUsageFlagBits::eTransferSrc | vk::BufferUsageFlagBits::eTransferDst,
+                    MemoryUse::kHostVisible);
+  }
+  return *staging;
+}
+
 TsdfVolume::TsdfVolume(Engine& engine, const VolumeConfig& config)
     : config_(config), layout_(plan_volume_layout(config, engine.device().limits)) {
   impl_ = std::make_unique<Impl>(engine.impl(), config_, layout_);
-  reset();
+  clear_slabs();  // generation 0: nobody can have read the volume yet
 }
 
 TsdfVolume::~TsdfVolume() = default;
 
+// The map state's seqlock. Writers: the owner thread only (frame completion, reset, write), so
+// seq_ needs no read-modify-write. Write: seq odd, release fence, the fields, seq even (release).
+// Read: seq (acquire), the fields, acquire fence, seq again; equal and even = a consistent copy.
+namespace {
+template <typename Fields>
+void seqlock_write(std::atomic<uint64_t>& seq, Fields&& write_fields) {
+  const uint64_t s = seq.load(std::memory_order_relaxed);
+  seq.store(s + 1, std::memory_order_relaxed);
+  std::atomic_thread_fence(std::memory_order_release);
+  write_fields();
+  seq.store(s + 2, std::memory_order_release);
+}
+}  // namespace
+
+void TsdfVolume::publish_frame(const FrameStamp& stamp) {
+  seqlock_write(seq_, [&] {
+    frames_.store(frames_.load(std::memory_order_relaxed) + 1, std::memory_order_relaxed);
+    newest_id_.store(stamp.id, std::memory_order_relaxed);
+    newest_stamp_ns_.store(stamp.stamp_ns, std::memory_order_relaxed);
+  });
+}
+
+void TsdfVolume::begin_change() {
+  seqlock_write(seq_,
+                [&] { generation_.store(generation_.load(std::memory_order_relaxed) + 1, std::memory_order_relaxed); });
+  // The generation is odd before any voxel changes: the caller's submit hands the change to the
+  // device through the driver's synchronisation (a release after this store), so a query that
+  // reads a changed voxel and then the generation (acquire fence between) reads the odd or a later
+  // one. The fence keeps this store ahead of everything this thread does next.
+  std::atomic_thread_fence(std::memory_order_seq_cst);
+}
+
+void TsdfVolume::end_change(bool cleared) {
+  seqlock_write(seq_, [&] {
+    if (cleared) {
+      frames_.store(0, std::memory_order_relaxed);
+      newest_id_.store(-1, std::memory_order_relaxed);
+      newest_stamp_ns_.store(-1, std::memory_order_relaxed);
+    }
+    generation_.store(generation_.load(std::memory_order_relaxed) + 1, std::memory_order_relaxed);
+  });
+}
+
+MapState TsdfVolume::map_state() const {
+  MapState state;
+  for (int attempt = 0; attempt < kMapStateTries; ++attempt) {
+    const uint64_t s0 = seq_.load(std::memory_order_acquire);
+    state.frames = frames_.load(std::memory_order_relaxed);
+    state.newest.id = newest_id_.load(std::memory_order_relaxed);
+    state.newest.stamp_ns = newest_stamp_ns_.load(std::memory_order_relaxed);
+    state.generation = generation_.load(std::memory_order_relaxed);
+    std::atomic_thread_fence(std::memory_order_acquire);
+    if ((s0 & 1u) == 0 && seq_.load(std::memory_order_relaxed) == s0) return state;
+    if (attempt >= 4) std::this_thread::yield();  // the writer was descheduled mid-update
+  }
+  state.generation |= 1u;  // no stable copy: report "changing" (see the header)
+  return state;
+}
+
 void TsdfVolume::reset() {
+  impl_->wait_for_integrators();  // frames in flight land (and are counted) before the clear
+  begin_change();
+  // Whatever happens below, the generation is even again afterwards (a failed clear leaves the
+  // voxels undefined, and every query that overlapped it is flagged).
+  struct EndChange {
+    TsdfVolume& v;
+    ~EndChange() { v.end_change(true); }
+  } end{*this};
+  clear_slabs();
+}
+
+void TsdfVolume::clear_slabs() {
   impl_->commands.run([&](const vk::raii::CommandBuffer& cmd) {
     // Earlier shader reads/writes and transfers of the volume → the fill below.
     vk_detail::memory_barrier(cmd, vk::PipelineStageFlagBits::eComputeShader | vk::PipelineStageFlagBits::eTransfer,
@@ -119,7 +205,6 @@ void TsdfVolume::reset() {
     // All-zero bits = (tsdf 0.0, weight 0.0): weight 0 marks unobserved; tsdf is ignored there.
     for (const auto& slab : impl_->slabs) cmd.fillBuffer(*slab.buffer(), 0, VK_WHOLE_SIZE, 0u);
   });
-  frames_ = 0;
 }
 
 VolumeData TsdfVolume::read(const std::array<int64_t, 3>& origin, const std::array<int64_t, 3>& dims) const {
@@ -130,9 +215,10 @@ VolumeData TsdfVolume::read(const std::array<int64_t, 3>& origin, const std::arr
   const uint64_t row_bytes = static_cast<uint64_t>(dims[2]) * voxel_bytes;  // contiguous along k
   const uint64_t box_plane_bytes = row_bytes * static_cast<uint64_t>(dims[1]);
   const uint64_t chunk_bytes = std::max(kReadbackChunkBytes, box_plane_bytes);
-  Buffer staging(impl.engine, std::min<uint64_t>(chunk_bytes, box_plane_bytes * static_cast<uint64_t>(dims[0])),
-                 vk::BufferUsageFlagBits::eTransferDst, MemoryUse::kHostVisible);
-  const int64_t planes_per_chunk = static_cast<int64_t>(staging.size() / box_plane_bytes);
+  impl.wait_for_integrators();  // the readback shows every submitted frame
+  const uint64_t staging_bytes = std::min<uint64_t>(chunk_bytes, box_plane_bytes * static_cast<uint64_t>(dims[0]));
+  const Buffer& staging = impl.staging_for(staging_bytes);
+  const int64_t planes_per_chunk = static_cast<int64_t>(staging_bytes / box_plane_bytes);
   const float mu = static_cast<float>(config_.truncation_distance_m);
 
   for (int64_t i0 = 0; i0 < dims[0]; i0 += planes_per_chunk) {
@@ -147,7 +233,8 @@ VolumeData TsdfVolume::read(const std::array<int64_t, 3>& origin, const std::arr
         const int64_t i = origin[0] + i0 + p;
         const auto slab = static_cast<size_t>(i / layout_.planes_per_slab);
         const int64_t local_i = i - static_cast<int64_t>(slab) * layout_.planes_per_slab;
-        std::vector<vk::BufferCopy> regions;
+        std::vector<vk::BufferCopy>& regions = impl.regions;
+        regions.clear();
         const bool whole_rows = dims[2] == config_.dims[2];
         if (whole_rows) {  // the box's part of this plane is one contiguous run
           const int64_t first = (local_i * config_.dims[1] + origin[1]) * config_.dims[2];
@@ -201,15 +288,20 @@ void TsdfVolume::write(const VolumeData& data) {
                                                    ": weight must be finite and >= 0 and an observed tsdf within ±μ");
     }
   }
+  impl_->wait_for_integrators();  // the upload lands after every submitted frame
+  begin_change();
+  struct EndChange {
+    TsdfVolume& v;
+    ~EndChange() { v.end_change(false); }
+  } end{*this};
   Impl& impl = *impl_;
   const uint64_t voxel_bytes = layout_.bytes_per_voxel;
   const uint64_t row_bytes = static_cast<uint64_t>(data.dims[2]) * voxel_bytes;
   const uint64_t box_plane_bytes = row_bytes * static_cast<uint64_t>(data.dims[1]);
-  Buffer staging(impl.engine,
-                 std::min<uint64_t>(std::max(kReadbackChunkBytes, box_plane_bytes),
-                                    box_plane_bytes * static_cast<uint64_t>(data.dims[0])),
-                 vk::BufferUsageFlagBits::eTransferSrc, MemoryUse::kHostVisible);
-  const int64_t planes_per_chunk = static_cast<int64_t>(staging.size() / box_plane_bytes);
+  const uint64_t staging_bytes = std::min<uint64_t>(std::max(kReadbackChunkBytes, box_plane_bytes),
+                                                    box_plane_bytes * static_cast<uint64_t>(data.dims[0]));
+  const Buffer& staging = impl.staging_for(staging_bytes);
+  const int64_t planes_per_chunk = static_cast<int64_t>(staging_bytes / box_plane_bytes);
   for (int64_t i0 = 0; i0 < data.dims[0]; i0 += planes_per_chunk) {
     const int64_t planes = std::min(planes_per_chunk, data.dims[0] - i0);
     const size_t first_voxel = static_cast<size_t>(i0 * data.dims[1] * data.dims[2]);
@@ -238,7 +330,8 @@ void TsdfVolume::write(const VolumeData& data) {
         const int64_t i = data.origin[0] + i0 + p;
         const auto slab = static_cast<size_t>(i / layout_.planes_per_slab);
         const int64_t local_i = i - static_cast<int64_t>(slab) * layout_.planes_per_slab;
-        std::vector<vk::BufferCopy> regions;
+        std::vector<vk::BufferCopy>& regions = impl.regions;
+        regions.clear();
         for (int64_t j = 0; j < data.dims[1]; ++j) {
           const int64_t first = (local_i * config_.dims[1] + data.origin[1] + j) * config_.dims[2] + data.origin[2];
           regions.emplace_back(src_offset + static_cast<uint64_t>(j) * row_bytes,
