@@ -192,27 +192,32 @@ void RealtimePlane::serve(Context& ctx) {
       result.generation = set.generation;
       result.point_count = set.count;
       result.wrench_scale = 1.0;
-      const MapSnapshot before = ctx.map.read();
-      result.map_frames = before.frames;
-      result.map_stamp_ns = before.newest_stamp_ns;
+      const int64_t base = ctx.frames_base.load(std::memory_order_acquire);
+      auto set_map = [&](const MapState& m) {
+        result.map_frames = static_cast<uint64_t>(base + m.frames);
+        result.map_stamp_ns = m.frames > 0 ? m.newest.stamp_ns : std::numeric_limits<int64_t>::min();
+      };
       const std::optional<Eigen::Isometry3d> T_W_L = pose_from(pose);
       if (!T_W_L) {
         result.flags |= client::result_flags::kPoseInvalid;
+        set_map(ctx.volume.map_state());
       } else {
         for (uint32_t i = 0; i < set.count; ++i) p_W[i] = *T_W_L * set.p_L[i];
         const std::span<const Eigen::Vector3d> points(p_W.data(), set.count);
         const std::span<ForceResult> out(forces.data(), set.count);
         bool computed = true;
         try {
-          ctx.query.compute(points, params, out);
+          // The map state read before the first voxel, and whether a reset or write overlapped.
+          const QueriedMap seen = ctx.query.compute(points, params, out);
+          set_map(seen.state);
+          if (!seen.consistent) {
+            result.flags |= client::result_flags::kMapChanged;
+            computed = false;
+          }
         } catch (const Error&) {
           computed = false;  // cannot happen for finite points and validated params; flagged if it does
           result.flags |= client::result_flags::kPoseInvalid;
-        }
-        const uint64_t generation_after = ctx.map.generation();
-        if (computed && ((before.generation & 1u) != 0 || generation_after != before.generation || !before.consistent)) {
-          result.flags |= client::result_flags::kMapChanged;
-          computed = false;
+          set_map(ctx.volume.map_state());
         }
         if (computed) {
           const Eigen::Isometry3d T_W_R = *T_W_L * set.T_L_R;

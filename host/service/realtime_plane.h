@@ -21,7 +21,7 @@
 #include "forcefield/force_query.h"
 #include "protocol/control_message.h"
 #include "service/latency_histogram.h"
-#include "service/map_state.h"
+#include "forcefield/tsdf_volume.h"
 
 namespace forcefield::service {
 
@@ -47,7 +47,8 @@ class RealtimePlane {
   /// What serve() needs from the service; every member outlives serve().
   struct Context {
     ForceQuery& query;              // host path, owned by the real-time thread
-    const MapState& map;
+    const TsdfVolume& volume;       // map_state() only (any thread)
+    const std::atomic<int64_t>& frames_base;  // frames a loaded volume held (0 after a reset)
     std::mutex& params_mutex;       // try_lock only
     const ForceParams& params;      // under params_mutex
     const double& wrench_max;       // under params_mutex

@@ -34,7 +34,6 @@
 #include "protocol/frame_message.h"
 #include "service/frame_mailbox.h"
 #include "service/latency_histogram.h"
-#include "service/map_state.h"
 #include "service/realtime_plane.h"
 #include "util/output_dir.h"
 #include "util/progress.h"
@@ -190,7 +189,9 @@ struct Service::Impl {
   Engine engine;
   std::unique_ptr<TsdfVolume> volume;
   std::unique_ptr<ProjectiveIntegrator> integrator;
-  MapState map;
+  // Frames the loaded volume held (--load): the engine counts frames since its last write/reset,
+  // the service reports them on top. Written by the integration thread (reset), read by any.
+  std::atomic<int64_t> frames_base{0};
 
   zmq::context_t zmq_context{1};
   zmq::socket_t ingest{zmq_context, zmq::socket_type::pull};    // ingest thread
@@ -238,8 +239,9 @@ struct Service::Impl {
     } else {
       volume = std::make_unique<TsdfVolume>(engine, options.volume);
     }
+    // A ring of 2 frame slots: the upload of frame k + 1 overlaps the device's work on frame k.
     integrator = std::make_unique<ProjectiveIntegrator>(engine, *volume);
-    map.publish_frame(static_cast<uint64_t>(frames), std::numeric_limits<int64_t>::min());
+    frames_base.store(frames);
     frames_integrated.store(static_cast<uint64_t>(frames));
 
     // Bounded before anything is buffered: a message over the largest frame this service takes
@@ -358,28 +360,51 @@ struct Service::Impl {
 
   void integration_loop() {
     DepthFrame* working = mailbox.initial_working();
+    std::deque<double> submitted_s;  // submit times of the frames in flight, oldest first
     while (!stop_requested.load(std::memory_order_relaxed)) {
       run_tasks();
-      if (!mailbox.take(working, std::chrono::milliseconds(100))) continue;
-      const DepthFrame& f = *working;
-      const double t0 = now_s();
-      try {
-        integrator->integrate(*volume, f.depth, f.K, f.T_W_C, f.params);
-      } catch (const Error& e) {
-        // validate_frame refused it (the decoder's checks passed): counted, the volume unchanged.
-        refused[static_cast<size_t>(IngestRefusal::kIntegration)].fetch_add(1, std::memory_order_relaxed);
-        log_rejection(to_string(IngestRefusal::kIntegration), e.what());
-        continue;
+      // With frames in flight, look again soon: their completion is published by poll().
+      const auto wait = integrator->frames_in_flight() > 0 ? std::chrono::milliseconds(1) : std::chrono::milliseconds(100);
+      if (mailbox.take(working, wait)) {
+        const DepthFrame& f = *working;
+        const size_t before = submitted_s.size();
+        try {
+          // Returns once the frame is uploaded into a ring slot and submitted; waits only when
+          // every slot is in flight (and then retires the oldest, counted below).
+          const int in_flight_before = integrator->frames_in_flight();
+          integrator->submit(*volume, f.depth, f.K, f.T_W_C, f.params,
+                             FrameStamp{static_cast<int64_t>(f.frame_seq), f.stamp_ns});
+          // submit() retires the oldest frame itself when the ring was full.
+          const int retired = in_flight_before + 1 - integrator->frames_in_flight();
+          retire(submitted_s, retired);
+          submitted_s.push_back(now_s());
+        } catch (const Error& e) {
+          // validate_frame refused it (the decoder's checks passed): counted, the volume unchanged.
+          refused[static_cast<size_t>(IngestRefusal::kIntegration)].fetch_add(1, std::memory_order_relaxed);
+          log_rejection(to_string(IngestRefusal::kIntegration), e.what());
+          (void)before;
+        }
       }
-      integration_ms.add((now_s() - t0) * 1e3);
-      const auto frames = static_cast<uint64_t>(volume->frames_integrated());
-      frames_integrated.store(frames, std::memory_order_relaxed);
-      map.publish_frame(frames, f.stamp_ns);
-      map_updated_ns.store(monotonic_ns(), std::memory_order_relaxed);
+      retire(submitted_s, integrator->poll());
     }
+    integrator->wait_idle();
+    retire(submitted_s, static_cast<int>(submitted_s.size()));
     run_tasks();  // a save queued just before stop still gets its reply
     integration_exited.store(true, std::memory_order_release);
     run_tasks();
+  }
+
+  // `count` frames completed (oldest first): their time from submit to completion, the counters.
+  void retire(std::deque<double>& submitted_s, int count) {
+    if (count <= 0) return;
+    const double t = now_s();
+    for (int i = 0; i < count && !submitted_s.empty(); ++i) {
+      integration_ms.add((t - submitted_s.front()) * 1e3);
+      submitted_s.pop_front();
+    }
+    const auto frames = static_cast<uint64_t>(frames_base.load() + volume->frames_integrated());
+    frames_integrated.store(frames, std::memory_order_relaxed);
+    map_updated_ns.store(monotonic_ns(), std::memory_order_relaxed);
   }
 
   void run_tasks() {
@@ -414,8 +439,8 @@ struct Service::Impl {
   }
 
   json save_volume(const std::filesystem::path& dir) {
-    const VolumeData data = volume->read_all();
-    const int64_t frames = volume->frames_integrated();
+    const VolumeData data = volume->read_all();  // waits for the frames in flight first
+    const int64_t frames = frames_base.load() + volume->frames_integrated();
     ForceParams p;
     double f_max = 0;
     {
@@ -436,9 +461,8 @@ struct Service::Impl {
   }
 
   json reset_volume() {
-    map.begin_replace();
-    volume->reset();
-    map.end_replace(0);
+    volume->reset();  // waits for the frames in flight; the generation tells concurrent queries
+    frames_base.store(0);
     frames_integrated.store(0, std::memory_order_relaxed);
     return json::object();
   }
@@ -525,7 +549,7 @@ struct Service::Impl {
       const uint64_t n = refused[i].load(std::memory_order_relaxed);
       if (n > 0) rejected_by_reason[to_string(static_cast<IngestRefusal>(i))] = n;
     }
-    const MapSnapshot m = map.read();
+    const MapState m = volume->map_state();
     const int64_t now = monotonic_ns();
     ForceParams p;
     double f_max = 0;
@@ -556,9 +580,8 @@ struct Service::Impl {
           {"p999", query_latency.percentile_us(0.999)},
           {"max", query_latency.max_us()}}},
         {"map",
-         {{"frames", m.frames},
-          {"newest_stamp_ns", m.newest_stamp_ns == std::numeric_limits<int64_t>::min() ? json(nullptr)
-                                                                                       : json(m.newest_stamp_ns)},
+         {{"frames", frames_base.load() + m.frames},
+          {"newest_stamp_ns", m.frames > 0 ? json(m.newest.stamp_ns) : json(nullptr)},
           {"age_s", map_updated_ns.load() == 0 ? json(nullptr) : json(double(now - map_updated_ns.load()) * 1e-9)}}},
         {"volume", volume_json(options.volume)},
         {"force_params", force_params_json(p, f_max)},
@@ -584,7 +607,8 @@ struct Service::Impl {
     ForceQueryOptions query_options;
     query_options.backend = ForceBackend::kHost;
     ForceQuery query(engine, *volume, query_options);
-    RealtimePlane::Context context{query, map, params_mutex, force_params, wrench_max, params_version, query_latency,
+    RealtimePlane::Context context{query,          *volume,       frames_base,   params_mutex,
+                                   force_params,   wrench_max,    params_version, query_latency,
                                    stop_requested, options.rt_max_sleep_us};
     realtime->serve(context);
   }
