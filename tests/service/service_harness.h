@@ -4,6 +4,7 @@
 #include <fcntl.h>
 #include <signal.h>
 #include <spawn.h>
+#include <sys/mman.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -134,11 +135,17 @@ class ServiceProcess {
     // The Khronos validation layer on: the service fails its exit (status 1) on any message.
     pid_ = spawn(argv, {"XDG_RUNTIME_DIR=" + runtime.string(), "FORCEFIELD_VALIDATION=1"}, log);
   }
+  /// Stops the service if it still runs (SIGTERM, then SIGKILL after the wait) and removes its
+  /// segment should a killed service have left it behind.
   ~ServiceProcess() {
     if (pid_ > 0) {
-      ::kill(pid_, SIGKILL);
-      ::waitpid(pid_, nullptr, 0);
+      ::kill(pid_, SIGTERM);
+      if (!wait_exit(pid_, std::chrono::seconds(30))) {
+        ::kill(pid_, SIGKILL);
+        ::waitpid(pid_, nullptr, 0);
+      }
     }
+    ::shm_unlink(("/forcefield-" + std::to_string(::getuid()) + "-" + name_).c_str());
   }
   pid_t pid() const { return pid_; }
   const fs::path& log() const { return log_; }
