@@ -1,8 +1,11 @@
 // bench_service: the service's real-time latency (docs/bench_service.md). Starts `forcefield serve`
 // as a separate process, streams depth frames into it at a camera rate, and runs a 1 kHz client
-// loop that writes a link pose every millisecond and measures the time until that pose's result is
-// readable from shared memory. Reports p50 / p99 / p99.9 / max, the 1 kHz deadlines missed, and
-// the longest single read (a read that blocked would show there). Measures; asserts nothing.
+// loop that, every millisecond, reads the newest result (never waiting) and writes the next link
+// pose. The latency of a pose is the time from its write until its result was readable (the
+// result's computed_ns on the same CLOCK_MONOTONIC). Reports p50 / p99 / p99.9 / max, the poses
+// whose result was not readable within the 1 ms tick (later, or superseded by the next pose
+// before the service read it), and the longest single read and write of the client (a call that
+// blocked would show there). Measures; asserts nothing.
 //
 //   bench_service [--resolution 512] [--seconds 60] [--frame-rates 30,300] [--points 16] [--n 15]
 //                 [--step 2] [--rt-priority 0] [--out DIR]
@@ -109,7 +112,10 @@ std::vector<Frame> load_frames(const fs::path& dir) {
 
 struct Run {
   double frame_rate_hz = 0;
-  uint64_t poses = 0, answered = 0, missed_deadlines = 0, not_answered = 0;
+  uint64_t poses = 0;
+  uint64_t answered = 0;          // poses whose own result was read
+  uint64_t not_answered = 0;      // poses superseded by the next before the service read them
+  uint64_t missed_deadlines = 0;  // not_answered + answered later than 1 ms after the write
   double p50_us = 0, p99_us = 0, p999_us = 0, max_us = 0;
   double longest_read_us = 0;  // the longest single read_latest() call
   double longest_write_us = 0;
@@ -148,51 +154,52 @@ Run measure(client::ServiceClient& c, const client::RealtimeSet& set, const std:
       std::this_thread::sleep_until(next);
     }
   });
+  // Latency of pose k = the service's computed_ns of k's result − the time k was written (one
+  // CLOCK_MONOTONIC for both processes): the moment that pose's result became readable, measured
+  // without a spinning reader (which would take a core from the service on a small machine). The
+  // loop is a controller's: at each 1 kHz tick read the newest result (never waits), then write
+  // the next pose, then sleep to the next tick.
+  constexpr size_t kRing = 1 << 16;
+  std::vector<int64_t> written_ns(kRing, 0);
   std::vector<double> latency_us;
   latency_us.reserve(static_cast<size_t>(seconds * 1000) + 16);
   timespec next{};
   clock_gettime(CLOCK_MONOTONIC, &next);
   const int64_t end_ns = now_ns() + static_cast<int64_t>(seconds * 1e9);
-  uint64_t tick = 0;
+  uint64_t tick = 0, last_seen = 0, first_seq = 0;
   client::Result r;
   while (now_ns() < end_ns) {
-    // The 1 kHz tick: absolute deadlines, as a control loop keeps them.
-    next.tv_nsec += 1'000'000;
-    if (next.tv_nsec >= 1'000'000'000) {
-      next.tv_nsec -= 1'000'000'000;
-      ++next.tv_sec;
+    const int64_t r0 = now_ns();
+    set.read_latest(r);
+    const int64_t r1 = now_ns();
+    run.longest_read_us = std::max(run.longest_read_us, double(r1 - r0) * 1e-3);
+    if (r.ok() && first_seq != 0 && r.pose_seq > last_seen && r.pose_seq >= first_seq) {
+      const double us = double(r.computed_ns - written_ns[r.pose_seq % kRing]) * 1e-3;
+      latency_us.push_back(us);
+      ++run.answered;
+      if (us > 1000.0) ++run.missed_deadlines;  // readable only after the next tick's write
+      if (last_seen != 0) run.not_answered += r.pose_seq - last_seen - 1;  // superseded, never computed
+      last_seen = r.pose_seq;
     }
     const double phase = 2 * M_PI * double(tick++) / 2000.0;  // a 2 s circle of 2 cm radius
     const Eigen::Vector3d t(0.02 * std::cos(phase), 0.02 * std::sin(phase), 0.12);
     const int64_t t0 = now_ns();
     const uint64_t seq = set.write_pose(t, Eigen::Vector4d(0, 0, 0, 1), t0);
     const int64_t t1 = now_ns();
+    written_ns[seq % kRing] = t0;
+    if (first_seq == 0) first_seq = seq;
     run.longest_write_us = std::max(run.longest_write_us, double(t1 - t0) * 1e-3);
     ++run.poses;
-    const int64_t deadline = int64_t{next.tv_sec} * 1'000'000'000 + next.tv_nsec;
-    bool answered = false;
-    while (now_ns() < deadline) {
-      const int64_t r0 = now_ns();
-      set.read_latest(r);
-      const int64_t r1 = now_ns();
-      run.longest_read_us = std::max(run.longest_read_us, double(r1 - r0) * 1e-3);
-      if (r.ok() && r.pose_seq >= seq) {
-        latency_us.push_back(double(r1 - t0) * 1e-3);
-        answered = true;
-        break;
-      }
-      client::cpu_relax();
-    }
-    if (answered) {
-      ++run.answered;
-    } else {
-      ++run.missed_deadlines;
+    next.tv_nsec += 1'000'000;
+    if (next.tv_nsec >= 1'000'000'000) {
+      next.tv_nsec -= 1'000'000'000;
+      ++next.tv_sec;
     }
     clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &next, nullptr);
   }
   done.store(true);
   sender.join();
-  run.not_answered = run.poses - run.answered;
+  run.missed_deadlines += run.not_answered;  // a superseded pose never had a result in time
   run.p50_us = percentile(latency_us, 0.5);
   run.p99_us = percentile(latency_us, 0.99);
   run.p999_us = percentile(latency_us, 0.999);
@@ -293,9 +300,11 @@ int main(int argc, char** argv) {
                 step);
     std::fflush(stdout);
     const Run r = measure(*c, set, frames, rate, seconds);
-    std::printf("  poses %llu, answered within the 1 ms tick %llu, missed %llu; latency p50 %.1f, p99 %.1f, p99.9 %.1f, "
-                "max %.1f us; longest read %.2f us, longest write %.2f us; frames integrated %s, dropped %s\n",
-                (unsigned long long)r.poses, (unsigned long long)r.answered, (unsigned long long)r.missed_deadlines,
+    std::printf("  poses %llu, answered %llu, superseded %llu, later than 1 ms (or superseded) %llu; latency p50 %.1f, "
+                "p99 %.1f, p99.9 %.1f, max %.1f us; longest read %.2f us, longest write %.2f us; frames integrated %s, "
+                "dropped %s\n",
+                (unsigned long long)r.poses, (unsigned long long)r.answered, (unsigned long long)r.not_answered,
+                (unsigned long long)r.missed_deadlines,
                 r.p50_us, r.p99_us, r.p999_us, r.max_us, r.longest_read_us, r.longest_write_us,
                 r.service_status["frames"]["integrated"].dump().c_str(),
                 r.service_status["frames"]["dropped"].dump().c_str());
@@ -303,7 +312,8 @@ int main(int argc, char** argv) {
     results.push_back({{"frame_rate_hz", rate},
                        {"seconds", seconds},
                        {"poses", r.poses},
-                       {"answered_within_tick", r.answered},
+                       {"answered", r.answered},
+                       {"superseded", r.not_answered},
                        {"missed_deadlines", r.missed_deadlines},
                        {"latency_us", {{"p50", r.p50_us}, {"p99", r.p99_us}, {"p999", r.p999_us}, {"max", r.max_us}}},
                        {"longest_read_us", r.longest_read_us},
