@@ -373,6 +373,41 @@ TEST(HostPath, SlabsMustCoverTheVolumeAndResultsMatchThePoints) {
   EXPECT_THROW(compute_forces_from_slabs(v.config, misaligned, 5, points, ForceParams{}, out, workspace), Error);
 }
 
+// read_voxels_from_slabs reads each voxel as stored (the loads of the host path), in both
+// storages and across slab boundaries, and validates like compute_forces_from_slabs.
+TEST(HostPath, ReadVoxelsGivesEachVoxelAsStored) {
+  for (const VoxelStorage storage : {VoxelStorage::kFloat32, VoxelStorage::kCompact16}) {
+    const TestVolume v = noisy_scene(storage, 4);
+    const Slabs slabs = to_slabs(v.config, v.data, 5);
+    const auto mu = float(v.config.truncation_distance_m);
+    std::vector<std::array<int64_t, 3>> ijk;
+    for (int64_t i = 0; i < v.config.dims[0]; i += 3) {
+      for (int64_t j = 0; j < v.config.dims[1]; j += 2) {
+        for (int64_t k = 0; k < v.config.dims[2]; ++k) ijk.push_back({i, j, k});
+      }
+    }
+    std::vector<VoxelSample> out(ijk.size());
+    read_voxels_from_slabs(v.config, slabs.pointers, slabs.planes_per_slab, ijk, out);
+    for (size_t n = 0; n < ijk.size(); ++n) {
+      const auto index = size_t(v.config.linear_index(ijk[n][0], ijk[n][1], ijk[n][2]));
+      float tsdf = v.data.tsdf_m[index], weight = v.data.weight[index];
+      if (storage == VoxelStorage::kCompact16) {
+        codec::decode_voxel16(codec::encode_voxel16(tsdf, weight, mu), mu, tsdf, weight);
+      }
+      // Bits, not values: the noisy scene holds NaN distances on purpose.
+      ASSERT_EQ(std::memcmp(&out[n].tsdf_m, &tsdf, 4), 0) << to_string(storage) << " voxel " << index;
+      ASSERT_EQ(std::memcmp(&out[n].weight, &weight, 4), 0) << to_string(storage) << " voxel " << index;
+    }
+    std::vector<VoxelSample> short_out(ijk.size() - 1);
+    EXPECT_THROW(read_voxels_from_slabs(v.config, slabs.pointers, 5, ijk, short_out), Error);
+    const std::array<int64_t, 3> outside{0, 0, v.config.dims[2]};
+    EXPECT_THROW(read_voxels_from_slabs(v.config, slabs.pointers, 5, std::span(&outside, 1), std::span(out.data(), 1)),
+                 Error);
+    const std::vector<const void*> too_few(slabs.pointers.begin(), slabs.pointers.end() - 1);
+    EXPECT_THROW(read_voxels_from_slabs(v.config, too_few, 5, ijk, out), Error);
+  }
+}
+
 // One workspace reused across changing (n, σ, rule) gives what a fresh workspace gives, run after
 // run, and allocates nothing once it has seen the parameters.
 TEST(HostPath, ReusedWorkspaceIsDeterministicAndAllocationFree) {

@@ -1,6 +1,8 @@
 #pragma once
 // Memory-bandwidth probe of an Engine's device: the "machine limit" that the benchmarks express
 // fusion's effective bandwidth against (benchmarks/fusion/, docs/bench.md).
+// Thread safety: any thread, concurrently with other work on the engine (its submits take the
+// engine's queue lock); it makes and frees its own buffers and commands.
 
 #include <cstdint>
 

@@ -1,6 +1,7 @@
 #pragma once
 // The classes of 8³ voxel blocks that the block classification before integration assigns
 // (shaders/cull.comp on the GPU, CpuBlockCuller on the CPU), and the constants both use.
+// Thread safety: constants and a value type; any thread.
 
 #include <cstdint>
 

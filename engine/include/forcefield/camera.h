@@ -2,6 +2,7 @@
 // Camera model, poses and depth images. Frames: C = camera (x right, y down, z forward, OpenCV
 // convention), W = world. T_W_C maps points from the camera frame into the world frame. Pixel
 // (u, v) = (column, row); pixel centres sit at integer coordinates, as in OpenCV.
+// Thread safety: value types and pure functions; any thread.
 
 #include <cmath>
 #include <cstdint>

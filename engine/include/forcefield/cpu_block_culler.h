@@ -3,7 +3,9 @@
 // 8³ block of a volume for one frame — skip, free space or general (block_class.h) — from the
 // block's eight corner voxel centres and the frame's depth pyramid (depth_pyramid.h), by the
 // same tests in the same order as the shader. Tests compare the GPU's classes with it block by
-// block. Thread safety: not thread-safe; one thread at a time per object.
+// block.
+// Thread safety: classify() is const and keeps no state: several threads may call it at once on
+// one object. Tested in tests/engine/test_threading.cpp (ThreadingCpu.*).
 
 #include <cstdint>
 #include <vector>

@@ -11,6 +11,10 @@
 //
 // Frames and units as in forcefield/force.h: control points in the world frame W (metres),
 // d in metres, ∇C in m/m, forces in 1/m.
+//
+// Thread safety: compute() and query() are const and keep no state: any number of threads may
+// call them at once on one object, as long as nothing writes the VolumeData it reads. Tested in
+// tests/engine/test_threading.cpp (ThreadingCpu.*).
 
 #include <span>
 #include <vector>

@@ -4,8 +4,10 @@
 // pixel steps as shaders/integrate.comp (camera.h's project() / nearest_pixel()), same merge
 // rules, in double, and no blocks: the GPU's block classes change which path a voxel takes,
 // never its value. Tests compare the GPU against it; benchmarks use it as "our CPU reference".
-// Thread safety: not thread-safe; one thread at a time per object (it holds no state, so
-// separate objects on separate volumes may run concurrently).
+// Thread safety: integrate() is const and keeps no state, and the free functions below are pure:
+// integrations into different CpuTsdfVolumes may run on different threads at once (each volume
+// one writer at a time, cpu_tsdf_volume.h). Tested in tests/engine/test_threading.cpp
+// (ThreadingCpu.*).
 
 #include <Eigen/Core>
 

@@ -2,7 +2,10 @@
 // Double-precision CPU twin of TsdfVolume (no Vulkan): a dense volume of (tsdf_m, weight) per
 // voxel, C order with k fastest, all unobserved (weight 0, tsdf μ) at first. It holds voxels only;
 // CpuProjectiveIntegrator fuses frames into it, as ProjectiveIntegrator does into a TsdfVolume.
-// Thread safety: not thread-safe; one thread at a time per object.
+// Thread safety: one writer at a time (reset(), the non-const accessors, a
+// CpuProjectiveIntegrator::integrate into it) and no reader while it writes; the const methods
+// may run on several threads at once while nothing writes. Separate volumes are independent.
+// Tested in tests/engine/test_threading.cpp (ThreadingCpu.*).
 
 #include <array>
 #include <cstdint>

@@ -4,6 +4,7 @@
 // and a min/max depth pyramid over it that the block classification (cull.comp, CpuBlockCuller)
 // reads. Level 0 holds one tile per kDepthTileBasePx² pixels, each further level one per 2 × 2
 // tiles of the level below, until one tile covers the image.
+// Thread safety: pure functions writing only the buffers they are given; any thread.
 
 #include <array>
 #include <cstdint>

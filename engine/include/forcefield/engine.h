@@ -5,6 +5,14 @@
 // device whose name contains a substring (EngineOptions::device_substring, else the
 // FORCEFIELD_DEVICE environment variable). When nothing is suitable the error lists every
 // candidate and why it was rejected (as vk-bootstrap does).
+//
+// Thread safety: once constructed, an Engine may be used from any number of threads: device(),
+// options() and separate_query_queue() only read; the validation-message calls take a lock; and
+// every submit to a queue holds that queue's lock, so the objects made from one engine (volumes,
+// integrators, queries, the bandwidth probe) may run on different threads at once — each object
+// one thread at a time, as its own header says. Construct and destroy the engine on one thread,
+// after every object made from it is gone. enumerate_devices() may run on any thread (it makes
+// an instance of its own). Tested in tests/engine/test_threading.cpp (TwoThreadsShareOneEngine…).
 
 #include <chrono>
 #include <cstdint>

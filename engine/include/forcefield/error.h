@@ -2,6 +2,7 @@
 // The one error type of forcefield (as vk::raii has one error channel): every failure that can
 // happen at run time is thrown as forcefield::Error carrying a category and, for Vulkan failures,
 // the VkResult. Library code never exits or aborts; the program catches once at its boundary.
+// Thread safety: an immutable value type; any thread.
 
 #include <stdexcept>
 #include <string>

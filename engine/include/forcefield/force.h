@@ -8,11 +8,18 @@
 // pass is ForceQuery (shaders/force.comp), whose layouts live in shaders/shared_types.h, not
 // here. docs/forces.md states each reading of the paper and the defaults.
 //
+// Thread safety: the functions are pure apart from the ForceWorkspace they are given: they may run
+// on several threads at once over the same VolumeData or slabs, each thread with its own
+// workspace (one thread at a time per ForceWorkspace). The slabs may even be written meanwhile
+// (a volume integrating): every voxel is read with one atomic load of its word
+// (read_voxels_from_slabs, force_query.h). Tested in tests/engine/test_threading.cpp.
+//
 // Frames: W = world (the TSDF's frame), R = the reference frame of the wrench (robot root or end
 // effector), given as T_W_R. Units: metres for positions and distances, the TSDF gradient ∇C is
 // metres per metre (≈ 1 for an exact signed distance), forces are Ψ(1/d) in 1/m (the paper's
 // "inverse distance" force; scale it into newtons downstream).
 
+#include <array>
 #include <cstddef>
 #include <cstdint>
 #include <memory>
@@ -169,7 +176,8 @@ std::vector<ForceResult> compute_forces_cpu(const VolumeConfig& config, const Vo
 
 /// Reusable state of the force computation: the 1-D kernels of the last (n, σ) and the scratch
 /// of one neighbourhood. Holding one across calls makes the computation allocation-free in steady
-/// state (ForceQuery's host path keeps one). Not thread-safe: one workspace per thread.
+/// state (ForceQuery's host path keeps one). Thread safety: one thread at a time per workspace;
+/// give each thread its own.
 class ForceWorkspace {
  public:
   ForceWorkspace();
@@ -197,6 +205,22 @@ class ForceWorkspace {
 void compute_forces_from_slabs(const VolumeConfig& config, std::span<const void* const> slabs, int64_t planes_per_slab,
                                std::span<const Eigen::Vector3d> p_cp_W, const ForceParams& params,
                                std::span<ForceResult> out, ForceWorkspace& workspace);
+/// A voxel as stored: (tsdf_m, weight) of a float32 voxel, or a compact16 word decoded by
+/// codec::decode_voxel16. Weight 0 = unobserved.
+struct VoxelSample {
+  float tsdf_m = 0.0f;
+  float weight = 0.0f;
+};
+
+/// The voxels ijk[v] = {i, j, k} of slabs in compute_forces_from_slabs's layout, into out[v],
+/// each read as the host force path reads it: ONE relaxed atomic load of the voxel's whole word
+/// (8 bytes float32, 4 compact16), so a voxel being written meanwhile is seen whole, before or
+/// after. For monitoring a live volume and for the threading tests. Throws Error{kInvalidArgument}
+/// like compute_forces_from_slabs for the slabs, and naming the entry for an index outside the
+/// volume or out.size() != ijk.size(). Allocates nothing (on success).
+void read_voxels_from_slabs(const VolumeConfig& config, std::span<const void* const> slabs, int64_t planes_per_slab,
+                            std::span<const std::array<int64_t, 3>> ijk, std::span<VoxelSample> out);
+
 /// Convenience overload with its own workspace and result vector (allocates).
 std::vector<ForceResult> compute_forces_from_slabs(const VolumeConfig& config, std::span<const void* const> slabs,
                                                    int64_t planes_per_slab, std::span<const Eigen::Vector3d> p_cp_W,

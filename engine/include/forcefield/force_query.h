@@ -2,7 +2,10 @@
 // The force pass on the GPU (shaders/force.comp): forces at many control points in one dispatch
 // and one readback, plus the wrench of eq. 16–18 combined on the host in double precision.
 //
-// Concurrency: a ForceQuery may be used from another thread while the volume integrates.
+// Thread safety: one thread at a time per ForceQuery object; any number of ForceQuery objects, on
+// one volume or several, may run on different threads at once, concurrently with the volume's
+// owner thread integrating, resetting or writing it (tsdf_volume.h). A query must be destroyed
+// before its volume. Tested in tests/engine/test_threading.cpp. What a query sees meanwhile:
 // - kDevice, one queue (lavapipe, or EngineOptions::use_second_queue = false): each submit holds
 //   the engine's queue lock, and the query sees the volume as of whole frames: every integration
 //   submitted before the query's submit is complete in what it reads, none after it is; the query
@@ -23,10 +26,14 @@
 //   path, one uint64_t on the unaligned one) — compact16 as one uint. So kHost on a float32 volume
 //   needs DeviceInfo::shader_int64: without it kAuto picks kDevice and an explicit kHost throws
 //   Error{kDeviceLimit}. (The Vulkan memory model itself promises nothing for a non-atomic store
-//   racing with a host read; the argument rests on the store being one aligned 64-bit element,
-//   which llvmpipe and GPUs do not split.)
-// One ForceQuery must not be used by two threads at once.
+//   racing with a host read; the argument rests on the driver not splitting an aligned 64-bit
+//   element — checked on llvmpipe by tests/engine/test_threading.cpp (TornFree…), assumed
+//   elsewhere. A unified-memory GPU would be the other place kHost runs.)
+// - Both: the map state read before the first voxel comes back with the result (QueriedMap,
+//   ForceQueryResult::map_state), and `consistent` says that no reset() or write() overlapped.
 
+#include <array>
+#include <cstdint>
 #include <memory>
 #include <span>
 #include <vector>
@@ -93,6 +100,13 @@ class ForceQuery {
   /// compute() plus the wrench about the frame R at pose T_W_R, clamped to f_max (eq. 16–18).
   ForceQueryResult query(std::span<const Eigen::Vector3d> p_cp_W, const ForceParams& params,
                          const Eigen::Matrix4d& T_W_R, double f_max);
+
+  /// kHost only: the stored voxels ijk[v] = {i, j, k} into out[v], each read the way the host
+  /// path reads voxels (read_voxels_from_slabs: one atomic load of its word), with the map state
+  /// before and whether it held (QueriedMap). For monitoring a live volume and for the threading
+  /// tests. Error{kDeviceLimit} on the device backend; Error{kInvalidArgument} naming the entry
+  /// for a voxel outside the volume or out.size() != ijk.size(). Allocates nothing.
+  QueriedMap read_voxels(std::span<const std::array<int64_t, 3>> ijk, std::span<VoxelSample> out);
 
   double last_gpu_ms() const { return last_gpu_ms_; }
   ForceBackend backend() const { return backend_; }

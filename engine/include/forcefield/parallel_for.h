@@ -1,6 +1,6 @@
 #pragma once
 // The one parallel loop of the project (host-side work: rendering rows, scoring voxels, peers'
-// set-up in the benchmarks). Threading rule: parallel_for blocks the caller until every chunk
+// set-up in the benchmarks). Thread safety: parallel_for blocks the caller until every chunk
 // has run; `body` is called concurrently from up to `max_threads` threads (the caller's among
 // them) on disjoint chunks and must not share writable state without its own synchronisation.
 // Deterministic: the chunks are fixed by (begin, end, threads), not by timing.

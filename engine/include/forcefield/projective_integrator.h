@@ -11,9 +11,13 @@
 // all of that, and a pointer compared per call could not tell a new volume at a freed one's
 // address from the old one. integrate() still names the volume, as the CPU twin does, so a call
 // site reads what it changes; passing another volume throws. The volume must outlive it.
-// Thread safety: not thread-safe; one thread at a time per object. A ForceQuery may read the
-// same volume from another thread meanwhile (benchmarks/bench_query.cpp does, on purpose); it
-// then sees each voxel before or after the frame.
+// Thread safety: every method runs on the volume's owner thread (tsdf_volume.h), one call at a
+// time. submit() and poll() there while other threads query the volume is the intended use (a
+// 30 Hz integration loop beside a 1 kHz control loop): the queries never wait for integration
+// (the host path; the device path where the engine has a second queue) and see every voxel
+// whole, before or after a frame in flight (force_query.h). Integrators of different volumes may
+// run on different threads sharing one Engine. Tested in tests/engine/test_threading.cpp
+// (SubmitAndPollOnOneThreadWhileOthersQuery, TornFree…, TwoThreadsShareOneEngine…).
 
 #include <cstdint>
 #include <memory>

@@ -8,8 +8,14 @@
 // so that no storage-buffer binding exceeds the device's maxStorageBufferRange (128 MiB on
 // lavapipe): the paper's 512³ volume is 1 GiB in 8 slabs (512 MiB in 4 when compact).
 // Each slab is its own buffer and allocation. Voxels with weight 0 are unobserved.
-// Thread safety: not thread-safe; one thread at a time calls its methods. The passes bound to it
-// (ProjectiveIntegrator, ForceQuery) are objects of their own, each one thread at a time.
+// Thread safety: a volume has one owner thread at a time: the thread that calls read(), write(),
+// reset() and the submit() / poll() / wait_idle() / integrate() of the integrators bound to it
+// (read, write and reset wait for those integrators' frames, so they belong to the same thread).
+// Any thread may meanwhile call map_state(), frames_integrated(), generation(), config() and
+// layout() — they never block — and run ForceQuery objects on the volume, each object one
+// thread at a time; force_query.h says what a query sees while the volume changes (whole voxels,
+// QueriedMap::consistent). Ownership may move between threads with the usual hand-over (a
+// mutex, a join). Tested in tests/engine/test_threading.cpp (MapState…, ResetAndWrite…).
 
 #include <array>
 #include <atomic>

@@ -1,6 +1,7 @@
 #pragma once
 // Input checks shared by the GPU passes and their CPU twins (no Vulkan): each throws the typed
 // error for its inputs and changes nothing.
+// Thread safety: pure functions; any thread.
 
 #include <array>
 #include <cstdint>

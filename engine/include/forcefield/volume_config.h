@@ -2,6 +2,7 @@
 // Geometry and merge rule of a dense TSDF volume. Voxel [i, j, k] has its centre at
 // min_corner_m + voxel_size_m · (i + ½, j + ½, k + ½) in the world frame; storage and readback
 // are C order with k fastest, index = (i·ny + j)·nz + k, matching NumPy shape (nx, ny, nz).
+// Thread safety: value types and pure functions; any thread.
 
 #include <array>
 #include <cstdint>

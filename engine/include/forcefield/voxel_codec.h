@@ -13,6 +13,7 @@
 // CPU reference produce the same bits from the same float32 inputs. docs/merging.md explains
 // what the 11-bit weight costs (a weight stops growing once an observation adds less than half
 // an ulp: at 2048 for weight-1 observations) and measures the accuracy against float32.
+// Thread safety: pure functions; any thread.
 #include <bit>
 #include <cmath>
 #include <cstdint>

@@ -276,6 +276,20 @@ QueriedMap ForceQuery::compute(std::span<const Eigen::Vector3d> p_cp_W, const Fo
   return held();
 }
 
+QueriedMap ForceQuery::read_voxels(std::span<const std::array<int64_t, 3>> ijk, std::span<VoxelSample> out) {
+  if (backend_ != ForceBackend::kHost) {
+    throw Error(ErrorCode::kDeviceLimit,
+                "ForceQuery::read_voxels reads the volume's memory in place: it needs the "
+                "host backend (ForceBackend::kHost), this query runs on the device");
+  }
+  QueriedMap seen;
+  seen.state = volume_.map_state();
+  read_voxels_from_slabs(volume_.config(), host_slabs_, volume_.layout().planes_per_slab, ijk, out);
+  std::atomic_thread_fence(std::memory_order_acquire);
+  seen.consistent = !seen.state.changing() && volume_.generation() == seen.state.generation;
+  return seen;
+}
+
 ForceQueryResult ForceQuery::query(std::span<const Eigen::Vector3d> p_cp_W, const ForceParams& params,
                                    const Eigen::Matrix4d& T_W_R, double f_max) {
   // Validate the wrench inputs before running anything, so a bad pose or f_max changes nothing.
