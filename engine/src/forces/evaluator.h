@@ -254,6 +254,10 @@ class Evaluator {
     const double* dk = ws_.dk.data();  // zero past N
     v4i count = {0, 0, 0, 0};
     v4d acc_k = {0.0, 0.0, 0.0, 0.0}, acc_dk = {0.0, 0.0, 0.0, 0.0};
+    // Unrolled completely (kGroups ≤ 4): GCC counts the slab loaders' atomic loads
+    // (voxel_sources.h) as calls and would otherwise keep this a loop with the accumulators in
+    // memory — the host path ran 1.5–2× slower that way.
+#pragma GCC unroll 4
     for (int g = 0; g < kGroups; ++g) {
       v4f t, w;
       src.template load4<N>(plane, v, s, 4 * g, t, w);

@@ -44,6 +44,7 @@ static_assert(std::endian::native == std::endian::little,
 // One voxel word, loaded with a single relaxed atomic access (the address must be aligned to the
 // word's size). may_alias: the memory holds floats (a VolumeData) or device-written words.
 using AliasedU64 = uint64_t __attribute__((may_alias));
+using v2u64 = uint64_t __attribute__((vector_size(16)));
 using AliasedU32 = uint32_t __attribute__((may_alias));
 inline uint64_t load_word64(const std::byte* p) {
   return __atomic_load_n(reinterpret_cast<const AliasedU64*>(p), __ATOMIC_RELAXED);
@@ -93,17 +94,17 @@ struct Float32Voxels {
     tsdf = std::bit_cast<float>(static_cast<uint32_t>(word));
     w = std::bit_cast<float>(static_cast<uint32_t>(word >> 32));
   }
-  // Interleaved pairs: one 8-byte atomic load per voxel, then split tsdf and weight lanes.
+  // Interleaved pairs: one 8-byte atomic load per voxel, then split tsdf and weight lanes. The
+  // words go into vector registers directly (a vector initialiser, not an array copied through
+  // memory: two 8-byte stores read back as one 16-byte load defeat store forwarding and made the
+  // host path 4× slower).
   template <int N>
   static void load4(const std::byte* base, int64_t v, int64_t s, int c0, v4f& t, v4f& w) {
-    uint64_t lo[2], hi[2];  // (tsdf, weight) pairs
-    lo[0] = load_word64(base + (v + std::min(c0 + 0, N - 1) * s) * 8);
-    lo[1] = load_word64(base + (v + std::min(c0 + 1, N - 1) * s) * 8);
-    hi[0] = load_word64(base + (v + std::min(c0 + 2, N - 1) * s) * 8);
-    hi[1] = load_word64(base + (v + std::min(c0 + 3, N - 1) * s) * 8);
-    v4f a, b;
-    std::memcpy(&a, lo, sizeof a);
-    std::memcpy(&b, hi, sizeof b);
+    const v2u64 lo = {load_word64(base + (v + std::min(c0 + 0, N - 1) * s) * 8),
+                      load_word64(base + (v + std::min(c0 + 1, N - 1) * s) * 8)};
+    const v2u64 hi = {load_word64(base + (v + std::min(c0 + 2, N - 1) * s) * 8),
+                      load_word64(base + (v + std::min(c0 + 3, N - 1) * s) * 8)};
+    const v4f a = (v4f)lo, b = (v4f)hi;  // (tsdf, weight) pairs
     t = __builtin_shufflevector(a, b, 0, 2, 4, 6);
     w = __builtin_shufflevector(a, b, 1, 3, 5, 7);
   }
@@ -122,8 +123,10 @@ struct Compact16Voxels {
   // unobserved voxel's tsdf is not set to μ here (its weight 0 makes it unusable anyway).
   template <int N>
   void load4(const std::byte* base, int64_t v, int64_t s, int c0, v4f& t, v4f& w) const {
-    v4u raw;
-    for (int l = 0; l < 4; ++l) raw[l] = load_word32(base + (v + std::min(c0 + l, N - 1) * s) * 4);
+    const v4u raw = {load_word32(base + (v + std::min(c0 + 0, N - 1) * s) * 4),
+                     load_word32(base + (v + std::min(c0 + 1, N - 1) * s) * 4),
+                     load_word32(base + (v + std::min(c0 + 2, N - 1) * s) * 4),
+                     load_word32(base + (v + std::min(c0 + 3, N - 1) * s) * 4)};
     const v4u h = raw >> 16;
     const v4u weight_bits = ((h + (112u << 10)) << 13) & (v4u)(h != 0u);
     std::memcpy(&w, &weight_bits, sizeof w);
