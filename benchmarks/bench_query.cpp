@@ -1,6 +1,7 @@
 // Force-query latency: host call → results on the host, for 1, 16 and 64 control points,
 // n ∈ {7, 15}, s ∈ {1, 2}, paced at 1 kHz like a control loop, once on an idle engine and once
-// while frames are integrated continuously at camera rate into the same volume.
+// while frames are integrated continuously at camera rate into the same volume (by integrate(),
+// or with --fusion submit by ProjectiveIntegrator::submit() + poll(), the asynchronous path).
 // Writes query.json and query.md to --out. Measures; asserts nothing about time.
 #include <algorithm>
 #include <atomic>
@@ -90,6 +91,7 @@ int main(int argc, char** argv) {
   std::string device;
   std::string paths = "both";                             // which force paths to measure: host, device or both
   std::string modes = "both";                             // idle, integrating or both
+  std::string fusion_call = "integrate";                  // how the integrating mode fuses: integrate|submit
   int only_points = 0, only_n = 0, only_s = 0;            // --only P,N,S: one case (0 = all)
   ff::VoxelStorage storage = ff::VoxelStorage::kFloat32;  // the frozen workload's; --storage to compare
   for (int i = 1; i < argc; ++i) {
@@ -104,6 +106,8 @@ int main(int argc, char** argv) {
       paths = argv[++i];
     else if (a == "--mode" && i + 1 < argc)
       modes = argv[++i];
+    else if (a == "--fusion" && i + 1 < argc)
+      fusion_call = argv[++i];
     else if (a == "--storage" && i + 1 < argc) {
       try {
         storage = ff::parse_voxel_storage(argv[++i]);
@@ -122,17 +126,22 @@ int main(int argc, char** argv) {
       std::fprintf(stderr,
                    "usage: bench_query [--out DIR] [--queries N] [--quick] [--device SUBSTRING]\n"
                    "                   [--path host|device|both] [--mode idle|integrating|both] [--only POINTS,N,S]\n"
-                   "                   [--storage float32|compact16]\n"
+                   "                   [--storage float32|compact16] [--fusion integrate|submit]\n"
                    "  --path  which force path to measure (default both; host exists on CPU devices only)\n"
                    "  --mode  idle engine, integration at camera rate, or both (default)\n"
                    "  --only  one case, e.g. 16,15,2 (points, n, s); default every case\n"
-                   "  --storage  voxel storage of the volume (default float32, the committed workload)\n");
+                   "  --storage  voxel storage of the volume (default float32, the committed workload)\n"
+                   "  --fusion  how the integrating mode fuses frames: integrate() (default, blocking) or\n"
+                   "            submit() + poll() (asynchronous, ring of 2)\n");
       return a == "--help" || a == "-h" ? 0 : 2;
     }
   }
   if ((paths != "host" && paths != "device" && paths != "both") ||
-      (modes != "idle" && modes != "integrating" && modes != "both")) {
-    std::fprintf(stderr, "bench_query: --path takes host|device|both, --mode idle|integrating|both\n");
+      (modes != "idle" && modes != "integrating" && modes != "both") ||
+      (fusion_call != "integrate" && fusion_call != "submit")) {
+    std::fprintf(stderr,
+                 "bench_query: --path takes host|device|both, --mode idle|integrating|both, "
+                 "--fusion integrate|submit\n");
     return 2;
   }
   if (quick) queries = std::min(queries, 50);
@@ -191,6 +200,7 @@ int main(int argc, char** argv) {
                         {"storage", ff::to_string(storage)}};
     report["queries_per_case"] = queries;
     report["loop_rate_hz"] = kLoopRate_hz;
+    report["fusion_call"] = fusion_call;
     std::string md =
         "# Force-query latency\n\nDevice: " + engine.device().name + " (" + engine.device().driver_info + "). Volume " +
         std::to_string(resolution) + "³ over 1.2 m, μ = 0.15 m, " + ff::to_string(storage) + " voxels. " +
@@ -211,11 +221,17 @@ int main(int argc, char** argv) {
           auto next = Clock::now();
           for (size_t f = 0; !stop; ++f) {
             std::this_thread::sleep_until(next);
-            fusion.integrate(volume, frames[f % frames.size()], K, poses[f % poses.size()]);
+            if (fusion_call == "submit") {
+              fusion.submit(volume, frames[f % frames.size()], K, poses[f % poses.size()]);
+              (void)fusion.poll();
+            } else {
+              fusion.integrate(volume, frames[f % frames.size()], K, poses[f % poses.size()]);
+            }
             ++integrated;
             next += period;
             if (next < Clock::now()) next = Clock::now();
           }
+          fusion.wait_idle();
         });
       }
       const auto t0 = Clock::now();
@@ -268,8 +284,9 @@ int main(int argc, char** argv) {
       if (integrating) {
         const double seconds = std::chrono::duration<double>(Clock::now() - t0).count();
         report["integration_rate_hz"] = integrated / seconds;
-        md += "\nWhile integrating: " + std::to_string(integrated.load()) + " frames fused in " +
-              std::to_string(seconds) + " s (" + std::to_string(integrated / seconds) + " Hz; target 30 Hz).\n";
+        md += "\nWhile integrating with " + fusion_call + "(): " + std::to_string(integrated.load()) +
+              " frames fused in " + std::to_string(seconds) + " s (" + std::to_string(integrated / seconds) +
+              " Hz; target 30 Hz).\n";
       }
     }
     std::filesystem::create_directories(out_dir);
