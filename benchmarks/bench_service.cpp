@@ -177,7 +177,7 @@ Run measure(client::ServiceClient& c, const client::RealtimeSet& set, const std:
       const double us = double(r.computed_ns - written_ns[r.pose_seq % kRing]) * 1e-3;
       latency_us.push_back(us);
       ++run.answered;
-      if (us > 1000.0) ++run.missed_deadlines;  // readable only after the next tick's write
+      if (us > 1000.0) ++run.missed_deadlines;                             // readable only after the next tick's write
       if (last_seen != 0) run.not_answered += r.pose_seq - last_seen - 1;  // superseded, never computed
       last_seen = r.pose_seq;
     }
@@ -244,14 +244,22 @@ int main(int argc, char** argv) {
   }
   const std::vector<Frame> frames = load_frames(dataset);
   const std::string name = "bench-" + std::to_string(getpid());
-  std::vector<std::string> serve{binary,       "serve",
-                                 "--name",     name,
-                                 "--quiet",    "--resolution",
-                                 std::to_string(resolution), "--size-m",
-                                 "1.2",        "--min-corner-m",
-                                 "-0.6,-0.6,-0.2", "--n",
-                                 std::to_string(n), "--step",
-                                 std::to_string(step), "--rt-priority",
+  std::vector<std::string> serve{binary,
+                                 "serve",
+                                 "--name",
+                                 name,
+                                 "--quiet",
+                                 "--resolution",
+                                 std::to_string(resolution),
+                                 "--size-m",
+                                 "1.2",
+                                 "--min-corner-m",
+                                 "-0.6,-0.6,-0.2",
+                                 "--n",
+                                 std::to_string(n),
+                                 "--step",
+                                 std::to_string(step),
+                                 "--rt-priority",
                                  std::to_string(rt_priority)};
   std::printf("bench_service: starting the service (%d³ voxels) ...\n", resolution);
   const pid_t service = spawn(serve, runtime, fs::path(out_dir) / "serve.log");
@@ -300,14 +308,14 @@ int main(int argc, char** argv) {
                 step);
     std::fflush(stdout);
     const Run r = measure(*c, set, frames, rate, seconds);
-    std::printf("  poses %llu, answered %llu, superseded %llu, later than 1 ms (or superseded) %llu; latency p50 %.1f, "
-                "p99 %.1f, p99.9 %.1f, max %.1f us; longest read %.2f us, longest write %.2f us; frames integrated %s, "
-                "dropped %s\n",
-                (unsigned long long)r.poses, (unsigned long long)r.answered, (unsigned long long)r.not_answered,
-                (unsigned long long)r.missed_deadlines,
-                r.p50_us, r.p99_us, r.p999_us, r.max_us, r.longest_read_us, r.longest_write_us,
-                r.service_status["frames"]["integrated"].dump().c_str(),
-                r.service_status["frames"]["dropped"].dump().c_str());
+    std::printf(
+        "  poses %llu, answered %llu, superseded %llu, later than 1 ms (or superseded) %llu; latency p50 %.1f, "
+        "p99 %.1f, p99.9 %.1f, max %.1f us; longest read %.2f us, longest write %.2f us; frames integrated %s, "
+        "dropped %s\n",
+        (unsigned long long)r.poses, (unsigned long long)r.answered, (unsigned long long)r.not_answered,
+        (unsigned long long)r.missed_deadlines, r.p50_us, r.p99_us, r.p999_us, r.max_us, r.longest_read_us,
+        r.longest_write_us, r.service_status["frames"]["integrated"].dump().c_str(),
+        r.service_status["frames"]["dropped"].dump().c_str());
     std::fflush(stdout);
     results.push_back({{"frame_rate_hz", rate},
                        {"seconds", seconds},
@@ -323,8 +331,8 @@ int main(int argc, char** argv) {
   c->stop();
   int status = 0;
   waitpid(service, &status, 0);
-  const nlohmann::json report{{"resolution", resolution}, {"points", points},  {"n", n},
-                              {"step", step},             {"rt_priority", rt_priority}, {"runs", results}};
+  const nlohmann::json report{{"resolution", resolution},   {"points", points}, {"n", n}, {"step", step},
+                              {"rt_priority", rt_priority}, {"runs", results}};
   std::ofstream(fs::path(out_dir) / "results.json") << report.dump(2) << '\n';
   std::printf("bench_service: wrote %s/results.json\n", out_dir.c_str());
   return 0;

@@ -12,8 +12,8 @@
 #include "cli/json_config.h"
 #include "cli/option_types.h"
 #include "cli/volume_options.h"
-#include "forcefield/error.h"
 #include "client/endpoints.h"
+#include "forcefield/error.h"
 #include "service/service.h"
 
 namespace forcefield::cli {
@@ -76,7 +76,8 @@ int cmd_serve(const std::vector<std::string>& argv) {
   add_text(*app, "--name", name, "NAME",
            "service name: the default endpoints and shared-memory segment derive from it (docs/protocol.md)");
   std::optional<std::string> ingest, control;
-  add_text(*app, "--ingest", ingest, "ENDPOINT", "ingest plane (ZeroMQ PULL) endpoint (default ipc://<runtime>/<name>.ingest)");
+  add_text(*app, "--ingest", ingest, "ENDPOINT",
+           "ingest plane (ZeroMQ PULL) endpoint (default ipc://<runtime>/<name>.ingest)");
   add_text(*app, "--control", control, "ENDPOINT",
            "control plane (ZeroMQ REP) endpoint (default ipc://<runtime>/<name>.control)");
   bool allow_remote = false;
@@ -96,8 +97,8 @@ int cmd_serve(const std::vector<std::string>& argv) {
   add_path(*app, "--save-on-exit", save_on_exit, "DIR", "save the volume here (atomically) when stopping");
   add_path(*app, "--replay", replay, "DATASET", "feed a TUM-layout dataset in place of a camera");
   double rate_hz = 30.0;
-  CLI::Option* rate_option =
-      add_real(*app, "--rate", rate_hz, RealRange::between(0.0, 10'000.0, true), "HZ", "replay rate, frames per second");
+  CLI::Option* rate_option = add_real(*app, "--rate", rate_hz, RealRange::between(0.0, 10'000.0, true), "HZ",
+                                      "replay rate, frames per second");
   bool loop = false;
   CLI::Option* loop_option = add_flag(*app, "--loop", loop, "replay: start again after the last frame");
   int64_t max_frame_pixels = 1920 * 1200;
@@ -126,8 +127,8 @@ int cmd_serve(const std::vector<std::string>& argv) {
   options.name = name;
   options.ingest_endpoint = ingest.value_or(defaults.ingest);
   options.control_endpoint = control.value_or(defaults.control);
-  for (const auto& [option, endpoint] : {std::pair{"--ingest", options.ingest_endpoint},
-                                         std::pair{"--control", options.control_endpoint}}) {
+  for (const auto& [option, endpoint] :
+       {std::pair{"--ingest", options.ingest_endpoint}, std::pair{"--control", options.control_endpoint}}) {
     try {
       const std::optional<std::string> warning = client::check_bind_address(endpoint, allow_remote);
       if (warning) std::fprintf(stderr, "forcefield serve: warning: %s: %s\n", option, warning->c_str());
@@ -139,9 +140,10 @@ int cmd_serve(const std::vector<std::string>& argv) {
   options.lock_file = client::runtime_dir() / (name + ".lock");
   options.engine = engine_options_from(engine_options);
   if (load_dir) {
-    for (const char* o : {"--resolution", "--dims", "--size-m", "--min-corner-m", "--truncation-m", "--merge", "--exp-n",
-                          "--max-weight", "--storage"}) {
-      if (given(app->get_option(o))) warn_ignored(*app, o, "does nothing with --load (the saved volume's config is used)");
+    for (const char* o : {"--resolution", "--dims", "--size-m", "--min-corner-m", "--truncation-m", "--merge",
+                          "--exp-n", "--max-weight", "--storage"}) {
+      if (given(app->get_option(o)))
+        warn_ignored(*app, o, "does nothing with --load (the saved volume's config is used)");
     }
     apply_saved_force_options(*app, *load_dir, force_options);
   } else {

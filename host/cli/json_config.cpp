@@ -53,8 +53,9 @@ class JsonConfig final : public CLI::Config {
 CLI::Option* add_json_config(CLI::App& app) {
   app.config_formatter(std::make_shared<JsonConfig>());
   app.allow_config_extras(CLI::config_extras_mode::error);
-  return app.set_config("--config", "", "JSON file of option values (keys: option names without '--'); flags given "
-                                        "on the command line override it");
+  return app.set_config("--config", "",
+                        "JSON file of option values (keys: option names without '--'); flags given "
+                        "on the command line override it");
 }
 
 }  // namespace forcefield::cli

@@ -150,7 +150,8 @@ bool decode_registration(const nlohmann::json& j, ControlRequest& r, std::string
     }
     const auto& q = reg.q_L_R;
     const double qn = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
-    if (!(std::abs(qn - 1.0) <= 1e-3)) return (error = "T_L_R.q must be a unit quaternion (|q| within 1e-3 of 1)", false);
+    if (!(std::abs(qn - 1.0) <= 1e-3))
+      return (error = "T_L_R.q must be a unit quaternion (|q| within 1e-3 of 1)", false);
     for (double& c : reg.q_L_R) c /= qn;
   }
   if (j.contains("pid")) {
@@ -262,7 +263,8 @@ DecodeControlResult decode_control_request(std::span<const std::byte> message) {
     allowed.insert(allowed.end(), {"set", "generation"});
     std::string error;
     // The slot bound is the segment's (the service checks it against max_sets); 2^16 bounds it here.
-    if (!get_top_uint(j, "set", 0, 65535, r.set, error) || !get_top_uint(j, "generation", 1, UINT32_MAX, r.generation, error)) {
+    if (!get_top_uint(j, "set", 0, 65535, r.set, error) ||
+        !get_top_uint(j, "generation", 1, UINT32_MAX, r.generation, error)) {
       return fail(error);
     }
   } else {

@@ -39,11 +39,11 @@ struct ForceParamsUpdate {
 
 /// A control-point set fixed in a link frame L (register_set).
 struct SetRegistration {
-  std::string name;                               // 1..kMaxSetNameBytes of [A-Za-z0-9_.-]
-  std::vector<std::array<double, 3>> points_L;    // 1..kMaxSetPoints points in L, metres
-  std::array<double, 3> t_L_R{0.0, 0.0, 0.0};     // origin of the wrench frame R in L, metres
+  std::string name;                                 // 1..kMaxSetNameBytes of [A-Za-z0-9_.-]
+  std::vector<std::array<double, 3>> points_L;      // 1..kMaxSetPoints points in L, metres
+  std::array<double, 3> t_L_R{0.0, 0.0, 0.0};       // origin of the wrench frame R in L, metres
   std::array<double, 4> q_L_R{0.0, 0.0, 0.0, 1.0};  // rotation of R in L (x, y, z, w), normalised
-  uint32_t pid = 0;                               // the client's process id (0 = not given)
+  uint32_t pid = 0;                                 // the client's process id (0 = not given)
 };
 
 struct ControlRequest {

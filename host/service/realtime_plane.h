@@ -19,9 +19,9 @@
 
 #include "forcefield/force.h"
 #include "forcefield/force_query.h"
+#include "forcefield/tsdf_volume.h"
 #include "protocol/control_message.h"
 #include "service/latency_histogram.h"
-#include "forcefield/tsdf_volume.h"
 
 namespace forcefield::service {
 
@@ -46,14 +46,14 @@ class RealtimePlane {
 
   /// What serve() needs from the service; every member outlives serve().
   struct Context {
-    ForceQuery& query;              // host path, owned by the real-time thread
-    const TsdfVolume& volume;       // map_state() only (any thread)
+    ForceQuery& query;                        // host path, owned by the real-time thread
+    const TsdfVolume& volume;                 // map_state() only (any thread)
     const std::atomic<int64_t>& frames_base;  // frames a loaded volume held (0 after a reset)
-    std::mutex& params_mutex;       // try_lock only
-    const ForceParams& params;      // under params_mutex
-    const double& wrench_max;       // under params_mutex
+    std::mutex& params_mutex;                 // try_lock only
+    const ForceParams& params;                // under params_mutex
+    const double& wrench_max;                 // under params_mutex
     const std::atomic<uint64_t>& params_version;
-    LatencyHistogram& latency;      // pose seen → result published
+    LatencyHistogram& latency;  // pose seen → result published
     const std::atomic<bool>& stop;
     int64_t max_sleep_us;
   };

@@ -116,7 +116,9 @@ json force_params_json(const ForceParams& p, double wrench_max) {
           {"f_max", p.f_max},
           {"clamp", p.clamp == ForceClamp::kHard ? "hard" : "tanh"},
           {"distance", p.distance == DistanceSampling::kNearest ? "nearest" : "trilinear"},
-          {"fill", p.fill == FillRule::kNearestSource ? "nearest" : p.fill == FillRule::kMinArrival ? "arrival" : "plane"},
+          {"fill", p.fill == FillRule::kNearestSource ? "nearest"
+                   : p.fill == FillRule::kMinArrival  ? "arrival"
+                                                      : "plane"},
           {"truncated_unobserved", p.truncated_as_unobserved},
           {"wrench_max", wrench_max}};
 }
@@ -194,7 +196,7 @@ struct Service::Impl {
   std::atomic<int64_t> frames_base{0};
 
   zmq::context_t zmq_context{1};
-  zmq::socket_t ingest{zmq_context, zmq::socket_type::pull};    // ingest thread
+  zmq::socket_t ingest{zmq_context, zmq::socket_type::pull};  // ingest thread
   zmq::socket_t control{zmq_context, zmq::socket_type::rep};  // control thread
   FrameMailbox mailbox;
 
@@ -364,7 +366,8 @@ struct Service::Impl {
     while (!stop_requested.load(std::memory_order_relaxed)) {
       run_tasks();
       // With frames in flight, look again soon: their completion is published by poll().
-      const auto wait = integrator->frames_in_flight() > 0 ? std::chrono::milliseconds(1) : std::chrono::milliseconds(100);
+      const auto wait =
+          integrator->frames_in_flight() > 0 ? std::chrono::milliseconds(1) : std::chrono::milliseconds(100);
       if (mailbox.take(working, wait)) {
         const DepthFrame& f = *working;
         const size_t before = submitted_s.size();
@@ -532,9 +535,7 @@ struct Service::Impl {
         const RealtimePlane::Registered reg = realtime->register_set(q.registration);
         return {{"set", reg.set}, {"generation", reg.generation}, {"segment", options.segment_name}};
       }
-      case protocol::ControlOp::kUnregisterSet:
-        realtime->unregister_set(q.set, q.generation);
-        return json::object();
+      case protocol::ControlOp::kUnregisterSet: realtime->unregister_set(q.set, q.generation); return json::object();
     }
     throw Error(ErrorCode::kInvalidArgument, "unknown operation");
   }
@@ -598,8 +599,10 @@ struct Service::Impl {
       param.sched_priority = options.rt_priority;
       const int rc = pthread_setschedparam(pthread_self(), SCHED_FIFO, &param);
       if (rc != 0) {
-        std::fprintf(stderr, "serve: warning: --rt-priority %d: cannot make the force thread SCHED_FIFO (%s); it runs "
-                             "at normal priority\n", options.rt_priority, std::strerror(rc));
+        std::fprintf(stderr,
+                     "serve: warning: --rt-priority %d: cannot make the force thread SCHED_FIFO (%s); it runs "
+                     "at normal priority\n",
+                     options.rt_priority, std::strerror(rc));
       } else {
         std::printf("serve: force thread SCHED_FIFO priority %d\n", options.rt_priority);
       }
@@ -607,9 +610,8 @@ struct Service::Impl {
     ForceQueryOptions query_options;
     query_options.backend = ForceBackend::kHost;
     ForceQuery query(engine, *volume, query_options);
-    RealtimePlane::Context context{query,          *volume,       frames_base,   params_mutex,
-                                   force_params,   wrench_max,    params_version, query_latency,
-                                   stop_requested, options.rt_max_sleep_us};
+    RealtimePlane::Context context{query,      *volume,        frames_base,   params_mutex,   force_params,
+                                   wrench_max, params_version, query_latency, stop_requested, options.rt_max_sleep_us};
     realtime->serve(context);
   }
 };
