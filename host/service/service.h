@@ -39,16 +39,16 @@ struct ReplayOptions {
 };
 
 struct ServiceOptions {
-  std::string name = "default";      // service name: default endpoints and segment (docs/protocol.md)
-  std::string ingest_endpoint;       // ZeroMQ endpoint the ingest plane binds
-  std::string control_endpoint;      // ZeroMQ endpoint the control plane binds
-  std::string segment_name;          // POSIX shared-memory name of the real-time plane
-  std::filesystem::path lock_file;   // held (flock) while serving: one service per name
+  std::string name = "default";     // service name: default endpoints and segment (docs/protocol.md)
+  std::string ingest_endpoint;      // ZeroMQ endpoint the ingest plane binds
+  std::string control_endpoint;     // ZeroMQ endpoint the control plane binds
+  std::string segment_name;         // POSIX shared-memory name of the real-time plane
+  std::filesystem::path lock_file;  // held (flock) while serving: one service per name
   EngineOptions engine;
-  VolumeConfig volume;               // ignored with load_dir (the saved volume's config is used)
+  VolumeConfig volume;                            // ignored with load_dir (the saved volume's config is used)
   std::optional<std::filesystem::path> load_dir;  // start from a saved volume (fuse format)
-  ForceParams force;                 // the force options (as `query`)
-  double wrench_max = 100.0;         // f_max of eq. 18, 1/m
+  ForceParams force;                              // the force options (as `query`)
+  double wrench_max = 100.0;                      // f_max of eq. 18, 1/m
   uint64_t max_frame_pixels = 1920ull * 1200ull;  // a larger frame is refused (bad_dimensions)
   std::optional<ReplayOptions> replay;
   std::optional<std::filesystem::path> save_on_exit;

@@ -36,9 +36,8 @@ TEST(ControlMessage, EachOperationDecodes) {
 }
 
 TEST(ControlMessage, RegisterAndUnregisterDecode) {
-  const auto reg = decode(
-      R"({"v":1,"op":"register_set","name":"link7","points_L":[[0,0,0.1],[0,0.05,0.1]],)"
-      R"("T_L_R":{"t":[0,0,0.2],"q":[0,0,0,1.0005]},"pid":4242})");
+  const auto reg = decode(R"({"v":1,"op":"register_set","name":"link7","points_L":[[0,0,0.1],[0,0.05,0.1]],)"
+                          R"("T_L_R":{"t":[0,0,0.2],"q":[0,0,0,1.0005]},"pid":4242})");
   ASSERT_TRUE(reg.ok()) << reg.error;
   const SetRegistration& r = reg.request->registration;
   EXPECT_EQ(reg.request->op, ControlOp::kRegisterSet);

@@ -20,8 +20,8 @@
 #include <thread>
 #include <vector>
 
-#include <gtest/gtest.h>
 #include <Eigen/Geometry>
+#include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
@@ -64,7 +64,8 @@ inline pid_t spawn(const std::vector<std::string>& argv, const std::vector<std::
   for (char** e = environ; *e != nullptr; ++e) {
     const std::string entry(*e);
     bool overridden = false;  // an extra entry replaces the inherited one of the same name
-    for (const std::string& x : extra_env) overridden = overridden || entry.substr(0, entry.find('=')) == x.substr(0, x.find('='));
+    for (const std::string& x : extra_env)
+      overridden = overridden || entry.substr(0, entry.find('=')) == x.substr(0, x.find('='));
     if (!overridden) env_strings.push_back(entry);
   }
   for (const std::string& e : extra_env) env_strings.push_back(e);
@@ -323,8 +324,8 @@ inline void stream_all(client::ServiceClient& c, const TumDataset& dataset) {
 inline client::Result pose_result(const client::RealtimeSet& set, const Eigen::Isometry3d& T_W_L,
                                   std::chrono::milliseconds timeout = std::chrono::seconds(10)) {
   const Eigen::Quaterniond q(T_W_L.linear());
-  const uint64_t seq = set.write_pose(T_W_L.translation(), Eigen::Vector4d(q.x(), q.y(), q.z(), q.w()),
-                                      client::monotonic_now_ns());
+  const uint64_t seq =
+      set.write_pose(T_W_L.translation(), Eigen::Vector4d(q.x(), q.y(), q.z(), q.w()), client::monotonic_now_ns());
   client::Result r;
   EXPECT_GT(seq, 0u) << "the set is not registered";
   const auto deadline = std::chrono::steady_clock::now() + timeout;

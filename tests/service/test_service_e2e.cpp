@@ -121,14 +121,14 @@ TEST_F(ServiceEndToEnd, SharedMemoryForcesEqualQueryOnTheSavedVolumeAndTheVolume
   const Eigen::Quaterniond q_W_R(T_W_R.linear());
   std::ostringstream ref;
   ref.precision(17);
-  ref << T_W_R.translation().x() << ',' << T_W_R.translation().y() << ',' << T_W_R.translation().z() << ','
-      << q_W_R.x() << ',' << q_W_R.y() << ',' << q_W_R.z() << ',' << q_W_R.w();
+  ref << T_W_R.translation().x() << ',' << T_W_R.translation().y() << ',' << T_W_R.translation().z() << ',' << q_W_R.x()
+      << ',' << q_W_R.y() << ',' << q_W_R.z() << ',' << q_W_R.w();
   const fs::path forces_csv = work_.path() / "forces.csv", wrench_csv = work_.path() / "wrench.csv";
-  ASSERT_EQ(run_forcefield({"query", "--volume", saved.string(), "--points", points_csv.string(), "--n", "7", "--step",
-                            "1", "--ref-pose", ref.str(), "--out", forces_csv.string(), "--wrench-out",
-                            wrench_csv.string()},
-                           runtime_.path(), work_.path() / "query.log"),
-            0)
+  ASSERT_EQ(
+      run_forcefield({"query", "--volume", saved.string(), "--points", points_csv.string(), "--n", "7", "--step", "1",
+                      "--ref-pose", ref.str(), "--out", forces_csv.string(), "--wrench-out", wrench_csv.string()},
+                     runtime_.path(), work_.path() / "query.log"),
+      0)
       << read_file(work_.path() / "query.log");
   const auto rows = read_csv(forces_csv);
   ASSERT_EQ(rows.size(), p_L.size() + 1);  // header + one row per point

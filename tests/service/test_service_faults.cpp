@@ -46,14 +46,16 @@ class ServiceFaults : public ::testing::Test {
 
 std::vector<std::byte> message_of(const WireFrame& w) {
   std::vector<std::byte> m(protocol::kFrameHeaderBytes + w.pixels.size());
-  protocol::encode_frame_header(w.header, std::span<std::byte, protocol::kFrameHeaderBytes>(m.data(), protocol::kFrameHeaderBytes));
+  protocol::encode_frame_header(
+      w.header, std::span<std::byte, protocol::kFrameHeaderBytes>(m.data(), protocol::kFrameHeaderBytes));
   std::memcpy(m.data() + protocol::kFrameHeaderBytes, w.pixels.data(), w.pixels.size());
   return m;
 }
 
 TEST_F(ServiceFaults, BadMessagesAreRefusedCountedAndChangeNothing) {
   const std::string name = name_of("bad");
-  ServiceProcess service(runtime_.path(), name, serve_args({"--max-frame-pixels", "19200"}), work_.path() / "serve.log");
+  ServiceProcess service(runtime_.path(), name, serve_args({"--max-frame-pixels", "19200"}),
+                         work_.path() / "serve.log");
   service.wait_ready();
   client::ServiceClient c = service.client();
   stream_all(c, dataset_);
@@ -72,21 +74,21 @@ TEST_F(ServiceFaults, BadMessagesAreRefusedCountedAndChangeNothing) {
     std::memcpy(m.data() + offset, value, bytes);
     return m;
   };
-  send(std::vector<std::byte>(10, std::byte{0x41}));                             // too_short
-  send(std::vector<std::byte>(valid.size(), std::byte{0x7f}));                   // bad_magic
+  send(std::vector<std::byte>(10, std::byte{0x41}));            // too_short
+  send(std::vector<std::byte>(valid.size(), std::byte{0x7f}));  // bad_magic
   const uint16_t version = 2;
-  send(patched(4, &version, 2));                                                 // bad_version
+  send(patched(4, &version, 2));  // bad_version
   const double fx = 0.0;
-  send(patched(56, &fx, 8));                                                     // bad_intrinsics
+  send(patched(56, &fx, 8));  // bad_intrinsics
   const double qx = 0.5;
-  send(patched(128, &qx, 8));                                                    // bad_pose (non-unit)
-  send(std::vector<std::byte>(valid.begin(), valid.end() - 4));                  // size_mismatch (truncated)
+  send(patched(128, &qx, 8));                                    // bad_pose (non-unit)
+  send(std::vector<std::byte>(valid.begin(), valid.end() - 4));  // size_mismatch (truncated)
   // 160×121 = 19 360 px > --max-frame-pixels 19 200, as 16UC1 (2 bytes per pixel: within the
   // transport's bound of 160 + 19 200·4 bytes, so it reaches the decoder and is counted).
   WireFrame big = wire_frame(dataset_, 0, true);
   big.header.height_px = 121;
   big.pixels.resize(big.pixels.size() + 160 * 2);
-  send(message_of(big));                                                         // too_large_for_service
+  send(message_of(big));  // too_large_for_service
   // Over the transport's bound: ZeroMQ drops it (and the connection) before the service sees it.
   WireFrame huge = good;
   huge.header.height_px = 200;
@@ -98,7 +100,8 @@ TEST_F(ServiceFaults, BadMessagesAreRefusedCountedAndChangeNothing) {
   req.set(zmq::sockopt::rcvtimeo, 30'000);
   req.set(zmq::sockopt::linger, 0);
   req.connect("ipc://" + (runtime_.path() / "forcefield" / (name + ".control")).string());
-  for (const std::string bad : {"not json", R"({"v":1,"op":"explode"})", R"({"v":1,"op":"set_force_params","params":{"n":4}})"}) {
+  for (const std::string bad :
+       {"not json", R"({"v":1,"op":"explode"})", R"({"v":1,"op":"set_force_params","params":{"n":4}})"}) {
     req.send(zmq::buffer(bad), zmq::send_flags::none);
     zmq::message_t reply;
     ASSERT_TRUE(req.recv(reply)) << "no reply to " << bad;
@@ -124,7 +127,8 @@ TEST_F(ServiceFaults, BadMessagesAreRefusedCountedAndChangeNothing) {
   EXPECT_EQ(s["control"]["rejected"], 3);
   EXPECT_EQ(s["force_params"]["n"], 3) << "a refused set_force_params changed the parameters";
 
-  EXPECT_EQ(s["frames"]["received"], dataset_.frames.size() + 7) << "the over-bound message was not dropped by the transport";
+  EXPECT_EQ(s["frames"]["received"], dataset_.frames.size() + 7)
+      << "the over-bound message was not dropped by the transport";
   // The volume is byte for byte what it was, and the service still integrates a good frame.
   const fs::path after = work_.path() / "after";
   c.save(after);
@@ -152,8 +156,8 @@ TEST_F(ServiceFaults, AFloodAtTenTimesCameraRateKeepsMemoryBoundedAndResultsComi
   std::thread poser([&] {
     int64_t last = client::monotonic_now_ns();
     while (!done.load()) {
-      const uint64_t seq = set.write_pose(Eigen::Vector3d(0.03, 0.0, 0.1), Eigen::Vector4d(0, 0, 0, 1),
-                                          client::monotonic_now_ns());
+      const uint64_t seq =
+          set.write_pose(Eigen::Vector3d(0.03, 0.0, 0.1), Eigen::Vector4d(0, 0, 0, 1), client::monotonic_now_ns());
       client::Result r;
       if (set.wait_result(seq, 200'000, r)) {
         results.fetch_add(1);
@@ -190,11 +194,12 @@ TEST_F(ServiceFaults, AFloodAtTenTimesCameraRateKeepsMemoryBoundedAndResultsComi
            std::chrono::steady_clock::now() < drain_deadline);
   const uint64_t received = s["frames"]["received"], integrated = s["frames"]["integrated"],
                  dropped = s["frames"]["dropped"];
-  std::printf("flood: %llu sent, %llu received, %llu integrated, %llu dropped; RSS %.1f -> max %.1f MiB; %llu results, "
-              "longest gap %.1f ms\n",
-              (unsigned long long)sent, (unsigned long long)received, (unsigned long long)integrated,
-              (unsigned long long)dropped, double(rss_start) / 1048576.0, double(rss_max) / 1048576.0, (unsigned long long)results.load(),
-              double(longest_gap_ns.load()) * 1e-6);
+  std::printf(
+      "flood: %llu sent, %llu received, %llu integrated, %llu dropped; RSS %.1f -> max %.1f MiB; %llu results, "
+      "longest gap %.1f ms\n",
+      (unsigned long long)sent, (unsigned long long)received, (unsigned long long)integrated,
+      (unsigned long long)dropped, double(rss_start) / 1048576.0, double(rss_max) / 1048576.0,
+      (unsigned long long)results.load(), double(longest_gap_ns.load()) * 1e-6);
   EXPECT_LE(rss_max, rss_start + kFloodRssGrowthBoundBytes);
   // Every frame received is integrated or dropped (newest wins), none lost silently.
   EXPECT_EQ(received, integrated + dropped);
@@ -213,18 +218,19 @@ TEST_F(ServiceFaults, ClientsKilledMidMessageOrWhileWritingTheSegmentAndClientsT
   // A sender killed while sending 8 MiB frames, and a client that sends a request and a frame's
   // first part and never reads anything (Python's pyzmq, a separate process).
   const fs::path script = work_.path() / "rude.py";
-  std::ofstream(script) << "import sys, time, zmq\n"
-                           "ctx = zmq.Context()\n"
-                           "if sys.argv[1] == 'flood':\n"
-                           "    s = ctx.socket(zmq.PUSH); s.connect(sys.argv[2])\n"
-                           "    big = b'FFDF' + bytes(8 * 1024 * 1024)\n"
-                           "    while True: s.send(big)\n"
-                           "else:\n"
-                           "    r = ctx.socket(zmq.REQ); r.connect(sys.argv[2]); r.send(b'{\"v\":1,\"op\":\"status\"}')\n"
-                           "    time.sleep(60)\n";
+  std::ofstream(script)
+      << "import sys, time, zmq\n"
+         "ctx = zmq.Context()\n"
+         "if sys.argv[1] == 'flood':\n"
+         "    s = ctx.socket(zmq.PUSH); s.connect(sys.argv[2])\n"
+         "    big = b'FFDF' + bytes(8 * 1024 * 1024)\n"
+         "    while True: s.send(big)\n"
+         "else:\n"
+         "    r = ctx.socket(zmq.REQ); r.connect(sys.argv[2]); r.send(b'{\"v\":1,\"op\":\"status\"}')\n"
+         "    time.sleep(60)\n";
   const std::string control = "ipc://" + (runtime_.path() / "forcefield" / (name + ".control")).string();
-  const pid_t flood = spawn({"/usr/bin/python3", script.string(), "flood", ingest_endpoint(name)}, {},
-                            work_.path() / "flood.log");
+  const pid_t flood =
+      spawn({"/usr/bin/python3", script.string(), "flood", ingest_endpoint(name)}, {}, work_.path() / "flood.log");
   const pid_t silent = spawn({"/usr/bin/python3", script.string(), "silent", control}, {}, work_.path() / "silent.log");
   std::this_thread::sleep_for(std::chrono::milliseconds(1500));
   ::kill(flood, SIGKILL);
@@ -241,7 +247,8 @@ TEST_F(ServiceFaults, ClientsKilledMidMessageOrWhileWritingTheSegmentAndClientsT
         client::SetSlot& sl = segment->segment().sets[s];
         if (client::load_atomic(sl.state) == 1 && sl.owner_pid == static_cast<uint32_t>(::getpid())) {
           const client::RealtimeSet rs(segment, s, client::load_atomic(sl.generation));
-          for (;;) rs.write_pose(Eigen::Vector3d(0.03, 0, 0.1), Eigen::Vector4d(0, 0, 0, 1), client::monotonic_now_ns());
+          for (;;)
+            rs.write_pose(Eigen::Vector3d(0.03, 0, 0.1), Eigen::Vector4d(0, 0, 0, 1), client::monotonic_now_ns());
         }
       }
     }
@@ -309,9 +316,9 @@ TEST_F(ServiceFaults, ASecondServiceOnTheSameNameOrEndpointFailsClearlyAndTheFir
 }
 
 TEST_F(ServiceFaults, StaleResultsAndAGoneServiceGiveZeroForce) {
-  ServiceProcess service(runtime_.path(), name_of("stale"), {"--resolution", "64", "--size-m", "0.32", "--min-corner-m",
-                                                             "-0.16,-0.16,-0.04", "--truncation-m", "0.03",
-                                                             "--stale-after-ms", "50"},
+  ServiceProcess service(runtime_.path(), name_of("stale"),
+                         {"--resolution", "64", "--size-m", "0.32", "--min-corner-m", "-0.16,-0.16,-0.04",
+                          "--truncation-m", "0.03", "--stale-after-ms", "50"},
                          work_.path() / "serve.log");
   service.wait_ready();
   client::ServiceClient c = service.client();
@@ -321,8 +328,8 @@ TEST_F(ServiceFaults, StaleResultsAndAGoneServiceGiveZeroForce) {
   ASSERT_TRUE(fresh.ok());
   ASSERT_GT(fresh.points[0].force_W.norm(), 0.0) << "the probe point should feel the box";
   // A pose stamped 1 s ago: its result is stale, forces zero.
-  const uint64_t seq = set.write_pose(Eigen::Vector3d::Zero(), Eigen::Vector4d(0, 0, 0, 1),
-                                      client::monotonic_now_ns() - 1'000'000'000);
+  const uint64_t seq =
+      set.write_pose(Eigen::Vector3d::Zero(), Eigen::Vector4d(0, 0, 0, 1), client::monotonic_now_ns() - 1'000'000'000);
   client::Result r;
   set.wait_result(seq, 5'000'000, r);
   EXPECT_EQ(r.status, client::ReadStatus::kStale);
