@@ -12,6 +12,10 @@ function(forcefield_test_area area)
   endif()
   add_executable(test_${area} ${sources} ${CMAKE_CURRENT_SOURCE_DIR}/support/test_main.cpp)
   target_include_directories(test_${area} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/support)
+  # The source tree for tests that read committed files (host/scenes/): __FILE__ is relative to
+  # the build directory when ccache's base_dir rewrites the compile command, and ctest runs the
+  # tests elsewhere.
+  target_compile_definitions(test_${area} PRIVATE FORCEFIELD_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   target_link_libraries(test_${area} PRIVATE ${ARGN} GTest::gtest forcefield_warnings
                         Threads::Threads)
   gtest_discover_tests(test_${area} DISCOVERY_TIMEOUT 60

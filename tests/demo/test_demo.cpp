@@ -47,8 +47,7 @@ class Scratch {
 };
 
 std::filesystem::path paper_scene_file() {
-  return std::filesystem::path(__FILE__).parent_path().parent_path().parent_path() / "host" / "scenes" /
-         "paper_cylinder.json";
+  return std::filesystem::path(FORCEFIELD_SOURCE_DIR) / "host" / "scenes" / "paper_cylinder.json";
 }
 
 TEST(DemoScene, BuiltInSceneEqualsThePaperSceneFile) {

@@ -1,4 +1,4 @@
-// The paper's scene file host/scenes/paper_cylinder.json (found relative to this source file).
+// The paper's scene file host/scenes/paper_cylinder.json (found in the source tree, FORCEFIELD_SOURCE_DIR).
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -10,8 +10,7 @@ namespace forcefield {
 namespace {
 
 std::filesystem::path paper_scene_file() {
-  return std::filesystem::path(__FILE__).parent_path().parent_path().parent_path() / "host" / "scenes" /
-         "paper_cylinder.json";
+  return std::filesystem::path(FORCEFIELD_SOURCE_DIR) / "host" / "scenes" / "paper_cylinder.json";
 }
 
 TEST(PaperScene, ParsesWithThirtyPosesLookingAtTheCylinder) {
