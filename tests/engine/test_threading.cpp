@@ -100,7 +100,9 @@ bool same_bits(const VolumeData& a, const VolumeData& b) {
          std::memcmp(a.weight.data(), b.weight.data(), a.weight.size() * sizeof(float)) == 0;
 }
 
-// Waits (spinning politely) until `counter` exceeds `value`.
+// Waits (spinning politely) until `counter` exceeds `value`. With value = counter.load() + 1 the
+// other thread has completed an iteration that began after this call (the one in progress at the
+// call ends with the first increment, the next one with the second).
 void wait_past(const std::atomic<int64_t>& counter, int64_t value) {
   while (counter.load(std::memory_order_acquire) <= value) std::this_thread::yield();
 }
@@ -296,7 +298,7 @@ TEST_P(TornFreeTest, HostReadsSeeOnlyStatesEachVoxelPassesThrough) {
     (void)integrator.poll();
   }
   integrator.wait_idle();
-  wait_past(reads, reads.load() + 1);  // at least one whole read after the last frame
+  wait_past(reads, reads.load() + 1);  // at least one whole read begun after the last frame
   stop.store(true, std::memory_order_release);
   reader_thread.join();
 

@@ -14,10 +14,11 @@
 // Thread safety: every method runs on the volume's owner thread (tsdf_volume.h), one call at a
 // time. submit() and poll() there while other threads query the volume is the intended use (a
 // 30 Hz integration loop beside a 1 kHz control loop): the queries never wait for integration
-// (the host path; the device path where the engine has a second queue) and see every voxel
-// whole, before or after a frame in flight (force_query.h). Integrators of different volumes may
-// run on different threads sharing one Engine. Tested in tests/engine/test_threading.cpp
-// (SubmitAndPollOnOneThreadWhileOthersQuery, TornFree…, TwoThreadsShareOneEngine…).
+// (the host path; the device path where the engine has a second queue), and the host path sees
+// every voxel whole, before or after a frame in flight (force_query.h). Integrators of different
+// volumes may run on different threads sharing one Engine. Tested in
+// tests/engine/test_threading.cpp (SubmitAndPollOnOneThreadWhileOthersQuery, TornFree…,
+// TwoThreadsShareOneEngine…).
 
 #include <cstdint>
 #include <memory>
