@@ -13,6 +13,15 @@ endif()
 # ≈ 3× faster at -O3 (bench_query, 16 points, n = 15: median 250 µs at -O2, 85 µs at -O3 on the
 # 2-vCPU development VM). Floating-point results are the same (no fast-math at either level).
 string(REPLACE "-O2" "-O3" CMAKE_CXX_FLAGS_RELWITHDEBINFO "${CMAKE_CXX_FLAGS_RELWITHDEBINFO}")
+# Its debug information is line tables (-g1: every frame of a backtrace, a crash or a sanitizer
+# report has its function, file and line), not -g's full variable and type information, most of
+# which -O3 optimises away anyway: the build takes about 40 % less time (host/control/impedance.cpp
+# on the 2-vCPU VM: 58 s at -O3 -g, 34 s at -O3 -g1, the same as with no debug information).
+# -DFORCEFIELD_FULL_DEBUG_INFO=ON restores -g (for stepping through an optimised build in gdb).
+option(FORCEFIELD_FULL_DEBUG_INFO "RelWithDebInfo with -g (full debug information) rather than -g1" OFF)
+if(NOT FORCEFIELD_FULL_DEBUG_INFO)
+  string(REGEX REPLACE "(^| )-g( |$)" "\\1-g1\\2" CMAKE_CXX_FLAGS_RELWITHDEBINFO "${CMAKE_CXX_FLAGS_RELWITHDEBINFO}")
+endif()
 
 option(FORCEFIELD_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 # ThreadSanitizer: the build of the concurrency tests (scripts/run test-tsan: labels client,

@@ -8,7 +8,7 @@
 // blocked would show there). Measures; asserts nothing.
 //
 //   bench_service [--resolution 512] [--seconds 60] [--frame-rates 30,300] [--points 16] [--n 15]
-//                 [--step 2] [--rt-priority 0] [--out DIR]
+//                 [--step 2] [--rt-priority 0] [--rt-cpu -1] [--client-cpu -1] [--out DIR]
 #include <fcntl.h>
 #include <pthread.h>
 #include <sched.h>
@@ -226,6 +226,9 @@ int main(int argc, char** argv) {
   app.add_option("--n", n, "neighbourhood size n");
   app.add_option("--step", step, "step s");
   app.add_option("--rt-priority", rt_priority, "the service's --rt-priority (0: normal scheduling)");
+  int rt_cpu = -1, client_cpu = -1;
+  app.add_option("--rt-cpu", rt_cpu, "the service's --rt-cpu (-1: none)");
+  app.add_option("--client-cpu", client_cpu, "CPU the 1 kHz client loop is pinned to (-1: not pinned)");
   app.add_option("--scene", scene, "scene file rendered into the frames streamed");
   app.add_option("--out", out_dir, "folder for results.json and the service's log");
   CLI11_PARSE(app, argc, argv);
@@ -260,7 +263,9 @@ int main(int argc, char** argv) {
                                  "--step",
                                  std::to_string(step),
                                  "--rt-priority",
-                                 std::to_string(rt_priority)};
+                                 std::to_string(rt_priority),
+                                 "--rt-cpu",
+                                 std::to_string(rt_cpu)};
   std::printf("bench_service: starting the service (%d³ voxels) ...\n", resolution);
   const pid_t service = spawn(serve, runtime, fs::path(out_dir) / "serve.log");
   setenv("XDG_RUNTIME_DIR", runtime.c_str(), 1);
@@ -297,6 +302,14 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "bench_service: warning: cannot make the client loop SCHED_FIFO; it runs normally\n");
     }
   }
+  if (client_cpu >= 0) {
+    cpu_set_t only;
+    CPU_ZERO(&only);
+    CPU_SET(client_cpu, &only);
+    if (pthread_setaffinity_np(pthread_self(), sizeof(only), &only) != 0) {
+      std::fprintf(stderr, "bench_service: warning: cannot pin the client loop to CPU %d\n", client_cpu);
+    }
+  }
   // Warm the map: a few frames integrated before measuring.
   for (size_t f = 0; f < std::min<size_t>(5, frames.size()); ++f) {
     c->send_frame(frames[f].header, frames[f].pixels);
@@ -331,8 +344,14 @@ int main(int argc, char** argv) {
   c->stop();
   int status = 0;
   waitpid(service, &status, 0);
-  const nlohmann::json report{{"resolution", resolution},   {"points", points}, {"n", n}, {"step", step},
-                              {"rt_priority", rt_priority}, {"runs", results}};
+  const nlohmann::json report{{"resolution", resolution},
+                              {"points", points},
+                              {"n", n},
+                              {"step", step},
+                              {"rt_priority", rt_priority},
+                              {"rt_cpu", rt_cpu},
+                              {"client_cpu", client_cpu},
+                              {"runs", results}};
   std::ofstream(fs::path(out_dir) / "results.json") << report.dump(2) << '\n';
   std::printf("bench_service: wrote %s/results.json\n", out_dir.c_str());
   return 0;

@@ -9,7 +9,7 @@ cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_
   -DFORCEFIELD_BUILD_FUZZERS=ON -DFORCEFIELD_BUILD_TESTS=OFF -DFORCEFIELD_BUILD_BENCHMARKS=OFF >/dev/null
 cmake --build build-fuzz --target forcefield_fuzzers
 mkdir -p build-fuzz/artifacts
-for name in frame_message control_message; do
+for name in frame_message control_message realtime_segment; do
   work="build-fuzz/corpus/$name"
   rm -rf "$work" && mkdir -p "$work" && cp fuzz/corpus/$name/* "$work/"
   echo "fuzz: $name for ${seconds} s"

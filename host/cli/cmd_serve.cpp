@@ -113,6 +113,10 @@ int cmd_serve(const std::vector<std::string>& argv) {
   int64_t rt_priority = 0;
   add_int(*app, "--rt-priority", rt_priority, IntRange{0, 99}, "P",
           "SCHED_FIFO priority of the force thread (0: normal scheduling; needs CAP_SYS_NICE or an rtprio limit)");
+  int64_t rt_cpu = -1;
+  add_int(*app, "--rt-cpu", rt_cpu, IntRange{-1, 1023}, "CPU",
+          "run the force thread alone on this CPU and every other thread of the service on the others (-1: no "
+          "reservation)");
   bool quiet = false;
   add_flag(*app, "--quiet", quiet, "no progress line every 5 s");
   if (!parse_command_line(*app, argv)) return 0;
@@ -158,6 +162,7 @@ int cmd_serve(const std::vector<std::string>& argv) {
   options.stale_after_ns = static_cast<int64_t>(stale_after_ms * 1e6);
   options.rt_max_sleep_us = rt_max_sleep_us;
   options.rt_priority = static_cast<int>(rt_priority);
+  options.rt_cpu = static_cast<int>(rt_cpu);
   options.quiet = quiet;
 
   service::Service service(std::move(options));

@@ -294,10 +294,13 @@ void ServiceSegment::heartbeat(int64_t now_ns) noexcept { store_atomic(segment_-
 std::optional<AssignedSet> ServiceSegment::assign_set(const SetRegistration& r) {
   validate_registration(r);
   for (uint32_t s = 0; s < kMaxSets; ++s) {
-    SetSlot& slot = segment_->sets[s];
-    if (load_atomic(slot.state) != static_cast<uint32_t>(SetState::kFree)) continue;
-    uint32_t generation = load_atomic(slot.generation) + 1;
+    OwnedSet& owned = owned_[s];
+    if (owned.active) continue;
+    uint32_t generation = owned.generation + 1;
     if (generation == 0) generation = 1;  // after 2³² assignments
+    SetSlot& slot = segment_->sets[s];
+    // Taken from the client's side too, so that a client of the slot's previous generation sees it end.
+    store_atomic(slot.state, static_cast<uint32_t>(SetState::kFree));
     // The registration: plain fields, written while the slot is free.
     slot.point_count = static_cast<uint32_t>(r.points_L.size());
     slot.owner_pid = r.owner_pid;
@@ -315,6 +318,11 @@ std::optional<AssignedSet> ServiceSegment::assign_set(const SetRegistration& r) 
     empty_channel(slot.pose);
     empty_channel(slot.result);
     last_pose_seq_[s] = 0;
+    // The service's own record, which is what it trusts: a client can write every byte of the slot.
+    owned.registration = r;
+    owned.registration.q_L_R_xyzw = q;
+    owned.generation = generation;
+    owned.active = true;
     store_atomic(slot.generation, generation);
     store_atomic(slot.state, static_cast<uint32_t>(SetState::kActive));
     return AssignedSet{s, generation};
@@ -323,59 +331,57 @@ std::optional<AssignedSet> ServiceSegment::assign_set(const SetRegistration& r) 
 }
 
 bool ServiceSegment::free_set(uint32_t set, uint32_t generation) noexcept {
-  if (set >= kMaxSets) return false;
-  SetSlot& slot = segment_->sets[set];
-  if (load_atomic(slot.state) != static_cast<uint32_t>(SetState::kActive) ||
-      load_atomic(slot.generation) != generation) {
-    return false;
-  }
-  store_atomic(slot.state, static_cast<uint32_t>(SetState::kFree));
+  if (set >= kMaxSets || !owned_[set].active || owned_[set].generation != generation) return false;
+  owned_[set].active = false;
+  store_atomic(segment_->sets[set].state, static_cast<uint32_t>(SetState::kFree));
   return true;
 }
 
 SetMask ServiceSegment::free_sets_of_dead_owners() noexcept {
   SetMask freed = 0;
   for (uint32_t s = 0; s < kMaxSets; ++s) {
-    SetSlot& slot = segment_->sets[s];
-    if (load_atomic(slot.state) != static_cast<uint32_t>(SetState::kActive) || slot.owner_pid == 0) continue;
-    if (slot.owner_pid > static_cast<uint32_t>(INT32_MAX) ||
-        (::kill(static_cast<pid_t>(slot.owner_pid), 0) != 0 && errno == ESRCH)) {
-      store_atomic(slot.state, static_cast<uint32_t>(SetState::kFree));
+    const uint32_t pid = owned_[s].registration.owner_pid;
+    if (!owned_[s].active || pid == 0) continue;
+    if (pid > static_cast<uint32_t>(INT32_MAX) || (::kill(static_cast<pid_t>(pid), 0) != 0 && errno == ESRCH)) {
+      owned_[s].active = false;
+      store_atomic(segment_->sets[s].state, static_cast<uint32_t>(SetState::kFree));
       freed |= SetMask{1} << s;
     }
   }
   return freed;
 }
 
-bool ServiceSegment::set_active(uint32_t set) const noexcept {
-  return set < kMaxSets && load_atomic(segment_->sets[set].state) == static_cast<uint32_t>(SetState::kActive);
-}
+bool ServiceSegment::set_active(uint32_t set) const noexcept { return set < kMaxSets && owned_[set].active; }
 
 uint32_t ServiceSegment::set_generation(uint32_t set) const noexcept {
-  return set < kMaxSets ? load_atomic(segment_->sets[set].generation) : 0;
+  return set < kMaxSets ? owned_[set].generation : 0;
 }
 
-SetRegistration ServiceSegment::registration(uint32_t set) const {
+const SetRegistration& ServiceSegment::registration(uint32_t set) const {
   if (!set_active(set)) {
     throw ClientError(ClientFailure::kInvalidArgument, "set " + std::to_string(set) + " is not active");
   }
-  const SetSlot& slot = segment_->sets[set];
-  SetRegistration r;
-  r.name.assign(slot.name.data(), strnlen(slot.name.data(), slot.name.size()));
-  r.owner_pid = slot.owner_pid;
-  r.t_L_R_m = Eigen::Vector3d(slot.t_L_R[0], slot.t_L_R[1], slot.t_L_R[2]);
-  r.q_L_R_xyzw = Eigen::Vector4d(slot.q_L_R[0], slot.q_L_R[1], slot.q_L_R[2], slot.q_L_R[3]);
-  for (uint32_t i = 0; i < slot.point_count && i < kMaxPointsPerSet; ++i) {
-    r.points_L.emplace_back(slot.p_L[i][0], slot.p_L[i][1], slot.p_L[i][2]);
+  return owned_[set].registration;
+}
+
+std::optional<Eigen::Isometry3d> checked_pose(const PosePayload& p) noexcept {
+  const Eigen::Vector3d t(p.t_W_L[0], p.t_W_L[1], p.t_W_L[2]);
+  const Eigen::Vector4d q(p.q_W_L[0], p.q_W_L[1], p.q_W_L[2], p.q_W_L[3]);
+  if (!t.allFinite() || !q.allFinite() || !(t.norm() <= kMaxPoseTranslationM) ||
+      !(std::abs(q.norm() - 1.0) <= kPoseQuaternionNormTolerance)) {
+    return std::nullopt;
   }
-  return r;
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = Eigen::Quaterniond(q.w(), q.x(), q.y(), q.z()).normalized().toRotationMatrix();
+  T.translation() = t;
+  return T;
 }
 
 SetMask ServiceSegment::read_new_poses(std::array<PosePayload, kMaxSets>& poses) noexcept {
   SetMask fresh = 0;
   for (uint32_t s = 0; s < kMaxSets; ++s) {
+    if (!owned_[s].active) continue;
     SetSlot& slot = segment_->sets[s];
-    if (load_atomic(slot.state) != static_cast<uint32_t>(SetState::kActive)) continue;
     PosePayload pose;
     if (seqlock_read(slot.pose, pose) != SeqlockRead::kOk || pose.pose_seq <= last_pose_seq_[s]) continue;
     last_pose_seq_[s] = pose.pose_seq;
@@ -386,13 +392,8 @@ SetMask ServiceSegment::read_new_poses(std::array<PosePayload, kMaxSets>& poses)
 }
 
 bool ServiceSegment::publish_result(uint32_t set, const ResultPayload& result) noexcept {
-  if (set >= kMaxSets) return false;
-  SetSlot& slot = segment_->sets[set];
-  if (load_atomic(slot.state) != static_cast<uint32_t>(SetState::kActive) ||
-      load_atomic(slot.generation) != result.generation) {
-    return false;
-  }
-  seqlock_publish(slot.result, result);
+  if (set >= kMaxSets || !owned_[set].active || owned_[set].generation != result.generation) return false;
+  seqlock_publish(segment_->sets[set].result, result);
   return true;
 }
 

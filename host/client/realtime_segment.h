@@ -14,6 +14,7 @@
 #include <vector>
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 
 #include "client/realtime_layout.h"
 
@@ -91,10 +92,15 @@ class ServiceSegment {
   /// fails with ESRCH); returns the sets freed.
   SetMask free_sets_of_dead_owners() noexcept;
 
+  /// Whether the service assigned `set` and has not freed it, and its generation. These, the
+  /// registration and every decision below come from the service's own record, never from the
+  /// slot's bytes: a client can write all of its slot (state, generation, registration), and
+  /// what it scribbles there changes nothing the service computes.
   bool set_active(uint32_t set) const noexcept;
   uint32_t set_generation(uint32_t set) const noexcept;
-  /// The registration stored in an active slot (what assign_set wrote; the quaternion normalised).
-  SetRegistration registration(uint32_t set) const;
+  /// The registration of an active set, as assign_set received it (the quaternion normalised).
+  /// Throws ClientError{kInvalidArgument} for a set that is not active.
+  const SetRegistration& registration(uint32_t set) const;
 
   /// Reads the newest pose of every active set; bit s of the result is set, and poses[s] holds
   /// it, when set s has a pose_seq newer than the last one this call returned for it. A channel
@@ -120,7 +126,21 @@ class ServiceSegment {
   ino_t inode_ = 0;
   uint32_t seen_doorbell_ = 0;
   std::array<uint64_t, kMaxSets> last_pose_seq_{};
+  struct OwnedSet {
+    bool active = false;
+    uint32_t generation = 0;
+    SetRegistration registration;
+  };
+  std::array<OwnedSet, kMaxSets> owned_{};
 };
+
+/// The service's check of a pose a client wrote (docs/protocol.md, "Pose record"), the same as the
+/// ingest plane's for camera poses: t_W_L and q_W_L finite, ‖t_W_L‖ ≤ kMaxPoseTranslationM,
+/// | ‖q_W_L‖ − 1 | ≤ kPoseQuaternionNormTolerance. Returns T_W_L (the quaternion normalised), or
+/// std::nullopt for a pose outside those bounds. No allocation.
+inline constexpr double kMaxPoseTranslationM = 1000.0;
+inline constexpr double kPoseQuaternionNormTolerance = 1e-3;
+std::optional<Eigen::Isometry3d> checked_pose(const PosePayload& pose) noexcept;
 
 /// A client's mapping of a service's segment. The constructor opens `shm_name` O_RDWR and
 /// refuses it (ClientError) unless it is owned by this user with mode 0600 (kUnsafePath: a

@@ -96,20 +96,6 @@ void RealtimePlane::free_sets_of_dead_clients() {
 
 namespace {
 
-// A pose a client wrote, checked as the ingest plane checks camera poses: finite, ‖t‖ ≤ 1000 m,
-// | ‖q‖ − 1 | ≤ 1e-3 (then normalised).
-std::optional<Eigen::Isometry3d> pose_from(const client::PosePayload& p) {
-  const Eigen::Vector3d t(p.t_W_L[0], p.t_W_L[1], p.t_W_L[2]);
-  const Eigen::Vector4d q(p.q_W_L[0], p.q_W_L[1], p.q_W_L[2], p.q_W_L[3]);
-  if (!t.allFinite() || !q.allFinite() || t.norm() > 1000.0 || !(std::abs(q.norm() - 1.0) <= 1e-3)) {
-    return std::nullopt;
-  }
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  T.linear() = Eigen::Quaterniond(q.w(), q.x(), q.y(), q.z()).normalized().toRotationMatrix();
-  T.translation() = t;
-  return T;
-}
-
 // What the real-time thread keeps of one registered set (refreshed when its generation changes).
 struct CachedSet {
   uint32_t generation = 0;
@@ -171,9 +157,8 @@ void RealtimePlane::serve(Context& ctx) {
         if (!impl.segment.set_active(s)) continue;
         const uint32_t generation = impl.segment.set_generation(s);
         if (generation != set.generation) {
-          // A new registration: read once (this allocates a small vector; it happens once per
-          // registration, not per pose).
-          const client::SetRegistration reg = impl.segment.registration(s);
+          // A new registration: copied once (from the service's own record, not the slot).
+          const client::SetRegistration& reg = impl.segment.registration(s);
           set.generation = generation;
           set.count = static_cast<uint32_t>(reg.points_L.size());
           for (uint32_t i = 0; i < set.count; ++i) set.p_L[i] = reg.points_L[i];
@@ -197,7 +182,7 @@ void RealtimePlane::serve(Context& ctx) {
         result.map_frames = static_cast<uint64_t>(base + m.frames);
         result.map_stamp_ns = m.frames > 0 ? m.newest.stamp_ns : std::numeric_limits<int64_t>::min();
       };
-      const std::optional<Eigen::Isometry3d> T_W_L = pose_from(pose);
+      const std::optional<Eigen::Isometry3d> T_W_L = client::checked_pose(pose);
       if (!T_W_L) {
         result.flags |= client::result_flags::kPoseInvalid;
         set_map(ctx.volume.map_state());
@@ -275,7 +260,7 @@ nlohmann::json RealtimePlane::sets_json() const {
   std::lock_guard lock(impl_->registry);
   for (uint32_t s = 0; s < kMaxSets; ++s) {
     if (!impl_->segment.set_active(s)) continue;
-    const client::SetRegistration reg = impl_->segment.registration(s);
+    const client::SetRegistration& reg = impl_->segment.registration(s);
     sets.push_back({{"set", s},
                     {"generation", impl_->segment.set_generation(s)},
                     {"name", reg.name},

@@ -5,6 +5,7 @@
 #include <sched.h>
 #include <sys/file.h>
 #include <sys/resource.h>
+#include <sys/syscall.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -12,8 +13,10 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <deque>
+#include <filesystem>
 #include <functional>
 #include <future>
 #include <mutex>
@@ -181,11 +184,84 @@ uint64_t resident_bytes() {
 
 }  // namespace
 
+// --rt-cpu: takes `cpu` out of the calling thread's affinity before any other thread exists, so
+// that every thread created later (the driver's, ZeroMQ's, the service's) inherits the mask
+// without it; the real-time thread then moves itself onto `cpu` alone. Throws Error unless `cpu`
+// is one of the CPUs this process may use and at least one other remains.
+class CpuReservation {
+ public:
+  explicit CpuReservation(int cpu) : cpu_(cpu) {
+    if (cpu < 0) return;
+    cpu_set_t allowed;
+    CPU_ZERO(&allowed);
+    if (sched_getaffinity(0, sizeof(allowed), &allowed) != 0) {
+      throw Error(ErrorCode::kInvalidArgument, std::string("--rt-cpu: sched_getaffinity: ") + std::strerror(errno));
+    }
+    if (cpu >= CPU_SETSIZE || !CPU_ISSET(cpu, &allowed)) {
+      throw Error(ErrorCode::kInvalidArgument, "--rt-cpu " + std::to_string(cpu) +
+                                                   ": this process may not run on that CPU (it may use " +
+                                                   describe(allowed) + ")");
+    }
+    if (CPU_COUNT(&allowed) < 2) {
+      throw Error(ErrorCode::kInvalidArgument, "--rt-cpu " + std::to_string(cpu) +
+                                                   ": it is the only CPU this process may use; the other threads "
+                                                   "need one more");
+    }
+    CPU_CLR(cpu, &allowed);
+    if (sched_setaffinity(0, sizeof(allowed), &allowed) != 0) {
+      throw Error(ErrorCode::kInvalidArgument, std::string("--rt-cpu: sched_setaffinity: ") + std::strerror(errno));
+    }
+    others_ = describe(allowed);
+  }
+  int cpu() const noexcept { return cpu_; }
+  const std::string& others() const noexcept { return others_; }
+
+  /// Takes cpu() out of the affinity of every thread of the process except `keep` (the force
+  /// thread's tid); returns how many threads it moved. Needed beyond the inherited mask because a
+  /// driver may widen its own threads' masks: Mesa starts its shader disk-cache thread with
+  /// UTIL_QUEUE_INIT_SET_FULL_THREAD_AFFINITY, i.e. on every CPU. The service sweeps once when
+  /// every thread has started and then every second (a thread a driver starts later runs at most
+  /// that long on the reserved CPU).
+  int confine_others(pid_t keep) const {
+    if (cpu_ < 0) return 0;
+    int moved = 0;
+    std::error_code ec;
+    for (const auto& task : std::filesystem::directory_iterator("/proc/self/task", ec)) {
+      const pid_t tid = static_cast<pid_t>(std::atoi(task.path().filename().c_str()));
+      if (tid <= 0 || tid == keep) continue;
+      cpu_set_t mask;
+      CPU_ZERO(&mask);
+      if (sched_getaffinity(tid, sizeof(mask), &mask) != 0 || !CPU_ISSET(cpu_, &mask)) continue;
+      CPU_CLR(cpu_, &mask);
+      if (CPU_COUNT(&mask) == 0) continue;  // cannot happen: every mask is within the process's CPUs
+      if (sched_setaffinity(tid, sizeof(mask), &mask) == 0) ++moved;
+    }
+    return moved;
+  }
+
+  static std::string describe(const cpu_set_t& set) {
+    std::string out;
+    for (int c = 0; c < CPU_SETSIZE; ++c) {
+      if (!CPU_ISSET(c, &set)) continue;
+      if (!out.empty()) out += ',';
+      out += std::to_string(c);
+    }
+    return out;
+  }
+
+ private:
+  int cpu_ = -1;
+  std::string others_;
+};
+
 struct Service::Impl {
   ServiceOptions options;
   std::atomic<bool>& stop_requested;
   const int64_t started_ns = monotonic_ns();
   NameLock name_lock;
+  // Before the engine: the driver starts its threads when the device is created.
+  CpuReservation cpu_reservation;
+  std::atomic<pid_t> realtime_tid{0};  // the force thread's tid once it runs (for --rt-cpu's sweeps)
 
   // Owned by the integration thread once run() starts (constructed before any thread exists).
   Engine engine;
@@ -226,7 +302,11 @@ struct Service::Impl {
   std::unique_ptr<RealtimePlane> realtime;
 
   Impl(ServiceOptions o, std::atomic<bool>& stop)
-      : options(std::move(o)), stop_requested(stop), name_lock(options.lock_file), engine(options.engine) {
+      : options(std::move(o)),
+        stop_requested(stop),
+        name_lock(options.lock_file),
+        cpu_reservation(options.rt_cpu),
+        engine(options.engine) {
     force_params = options.force;
     wrench_max = options.wrench_max;
     validate(force_params);
@@ -607,6 +687,21 @@ struct Service::Impl {
         std::printf("serve: force thread SCHED_FIFO priority %d\n", options.rt_priority);
       }
     }
+    realtime_tid.store(static_cast<pid_t>(::syscall(SYS_gettid)), std::memory_order_release);
+    if (cpu_reservation.cpu() >= 0) {
+      cpu_set_t only;
+      CPU_ZERO(&only);
+      CPU_SET(cpu_reservation.cpu(), &only);
+      const int rc = pthread_setaffinity_np(pthread_self(), sizeof(only), &only);
+      if (rc != 0) {
+        std::fprintf(stderr, "serve: warning: --rt-cpu %d: cannot move the force thread there (%s)\n",
+                     cpu_reservation.cpu(), std::strerror(rc));
+      } else {
+        std::printf("serve: force thread on CPU %d alone; the other threads on CPUs %s\n", cpu_reservation.cpu(),
+                    cpu_reservation.others().c_str());
+      }
+    }
+    std::fflush(stdout);
     ForceQueryOptions query_options;
     query_options.backend = ForceBackend::kHost;
     ForceQuery query(engine, *volume, query_options);
@@ -653,8 +748,22 @@ void Service::run() {
   std::fflush(stdout);
   uint64_t last_integrated = 0;
   auto last_print = Clock::now();
+  auto last_sweep = Clock::now();
+  bool swept = false;
   while (!stop_requested_.load(std::memory_order_relaxed)) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    const pid_t rt_tid = s.realtime_tid.load(std::memory_order_acquire);
+    if (s.cpu_reservation.cpu() >= 0 && rt_tid != 0 &&
+        (!swept || Clock::now() - last_sweep > std::chrono::seconds(1))) {
+      const int moved = s.cpu_reservation.confine_others(rt_tid);
+      if (!swept || moved > 0) {
+        std::printf("serve: CPU %d reserved for the force thread: %d thread(s) moved off it%s\n",
+                    s.cpu_reservation.cpu(), moved, swept ? " (started since the last check)" : "");
+        std::fflush(stdout);
+      }
+      swept = true;
+      last_sweep = Clock::now();
+    }
     s.realtime->heartbeat(monotonic_ns());
     s.realtime->free_sets_of_dead_clients();
     if (!s.options.quiet && Clock::now() - last_print > std::chrono::seconds(5)) {

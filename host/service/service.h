@@ -55,7 +55,10 @@ struct ServiceOptions {
   int64_t stale_after_ns = 20'000'000;  // results older than this are stale (client side)
   int64_t rt_max_sleep_us = 1000;       // the real-time thread's longest sleep without a doorbell
   int rt_priority = 0;                  // > 0: SCHED_FIFO priority of the real-time thread
-  bool quiet = false;                   // no per-second progress lines
+  // ≥ 0: a CPU for the real-time thread alone: it runs only there, and every other thread of the
+  // service (integration, Vulkan's own, ingest, control, ZeroMQ's) runs only on the others.
+  int rt_cpu = -1;
+  bool quiet = false;  // no per-second progress lines
 };
 
 class Service {

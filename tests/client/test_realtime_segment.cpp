@@ -11,8 +11,10 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstddef>
 #include <cstdio>
 #include <cstring>
+#include <limits>
 #include <memory>
 #include <string>
 #include <thread>
@@ -636,6 +638,69 @@ TEST_F(RealtimeResults, AServiceThreadAnswersEveryPoseAClientWaitsFor) {
   stop = true;
   service.join();
   EXPECT_EQ(answered, 100);
+}
+
+TEST(RealtimeSegment, AClientWritingOverItsSlotChangesNothingTheServiceSees) {
+  // A client can write every byte of its slot: the service decides from its own record.
+  const std::string name = unique_segment_name();
+  ServiceSegment svc(name);
+  svc.set_state(ServiceState::kServing);
+  const SetRegistration registered = two_points("scribbled", static_cast<uint32_t>(::getpid()));
+  const auto a = svc.assign_set(registered);
+  ASSERT_TRUE(a.has_value());
+  const RealtimeSet view(std::make_shared<ClientSegment>(name), a->set, a->generation);
+  ASSERT_EQ(view.write_pose(t_of(1), q_of(1), 1, Wake::kNever), 1u);
+  SetSlot& slot = svc.segment().sets[a->set];
+  std::memset(&slot, 0xA5, offsetof(SetSlot, pose));  // state, generation, owner_pid, registration
+  std::memset(&slot.reserved3, 0xA5, sizeof(slot.reserved3));
+  EXPECT_TRUE(svc.set_active(a->set));
+  EXPECT_EQ(svc.set_generation(a->set), a->generation);
+  const SetRegistration& r = svc.registration(a->set);
+  EXPECT_EQ(r.name, registered.name);
+  EXPECT_EQ(r.owner_pid, registered.owner_pid);
+  EXPECT_EQ(r.points_L, registered.points_L);
+  EXPECT_EQ(r.t_L_R_m, registered.t_L_R_m);
+  EXPECT_EQ(svc.free_sets_of_dead_owners(), 0u) << "the scribbled owner_pid (0xA5A5A5A5) was believed";
+  std::array<PosePayload, kMaxSets> poses{};
+  EXPECT_EQ(svc.read_new_poses(poses), SetMask{1} << a->set) << "the slot's scribbled state hid its pose";
+  EXPECT_EQ(poses[a->set].pose_seq, 1u);
+  ResultPayload result{};
+  result.generation = a->generation;
+  EXPECT_TRUE(svc.publish_result(a->set, result));
+  result.generation = 0xA5A5A5A5u;  // the scribbled generation is not the set's
+  EXPECT_FALSE(svc.publish_result(a->set, result));
+  // The set is still freed (and then re-assigned) by its own generation only.
+  EXPECT_TRUE(svc.free_set(a->set, a->generation));
+  EXPECT_EQ(slot.state, static_cast<uint32_t>(SetState::kFree)) << "a freed set's client sees it end";
+  const auto again = svc.assign_set(two_points("again"));
+  ASSERT_TRUE(again.has_value());
+  EXPECT_EQ(again->generation, a->generation + 1) << "generations continue from the service's record";
+}
+
+TEST(RealtimeSegment, CheckedPoseTakesOnlyFiniteRigidPosesWithinTheBounds) {
+  auto pose = [](Eigen::Vector3d t, Eigen::Vector4d q) {
+    PosePayload p{};
+    p.pose_seq = 1;
+    for (int i = 0; i < 3; ++i) p.t_W_L[i] = t[i];
+    for (int i = 0; i < 4; ++i) p.q_W_L[i] = q[i];
+    return p;
+  };
+  const Eigen::Vector4d unit(0, 0, std::sin(0.25), std::cos(0.25));
+  const auto ok = checked_pose(pose(Eigen::Vector3d(1, 2, 3), unit));
+  ASSERT_TRUE(ok.has_value());
+  EXPECT_TRUE(ok->translation().isApprox(Eigen::Vector3d(1, 2, 3)));
+  EXPECT_NEAR(ok->linear()(0, 0), std::cos(0.5), 1e-15);
+  // Within the quaternion tolerance: normalised, so the rotation is orthonormal.
+  const auto near_unit = checked_pose(pose(Eigen::Vector3d::Zero(), unit * (1 + 0.5 * kPoseQuaternionNormTolerance)));
+  ASSERT_TRUE(near_unit.has_value());
+  EXPECT_LT((near_unit->linear().transpose() * near_unit->linear() - Eigen::Matrix3d::Identity()).norm(), 1e-12);
+  const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
+  EXPECT_FALSE(checked_pose(pose(Eigen::Vector3d(nan, 0, 0), unit)));
+  EXPECT_FALSE(checked_pose(pose(Eigen::Vector3d(0, inf, 0), unit)));
+  EXPECT_FALSE(checked_pose(pose(Eigen::Vector3d::Zero(), Eigen::Vector4d(0, 0, 0, nan))));
+  EXPECT_FALSE(checked_pose(pose(Eigen::Vector3d(kMaxPoseTranslationM * 1.001, 0, 0), unit)));
+  EXPECT_FALSE(checked_pose(pose(Eigen::Vector3d::Zero(), unit * (1 + 2 * kPoseQuaternionNormTolerance))));
+  EXPECT_FALSE(checked_pose(pose(Eigen::Vector3d::Zero(), Eigen::Vector4d::Zero())));
 }
 
 TEST(RealtimeSegment, SetsOfDeadOwnersAreFreed) {

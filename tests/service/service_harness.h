@@ -126,7 +126,7 @@ inline int run_forcefield(const std::vector<std::string>& args, const fs::path& 
 class ServiceProcess {
  public:
   ServiceProcess(const fs::path& runtime, const std::string& name, std::vector<std::string> extra_args,
-                 const fs::path& log)
+                 const fs::path& log, std::vector<std::string> extra_env = {})
       : runtime_(runtime), name_(name), log_(log) {
     for (size_t i = 0; i + 1 < extra_args.size(); ++i) {
       if (extra_args[i] == "--control") control_ = extra_args[i + 1];
@@ -134,7 +134,9 @@ class ServiceProcess {
     std::vector<std::string> argv{forcefield_binary(), "serve", "--name", name, "--quiet"};
     argv.insert(argv.end(), extra_args.begin(), extra_args.end());
     // The Khronos validation layer on: the service fails its exit (status 1) on any message.
-    pid_ = spawn(argv, {"XDG_RUNTIME_DIR=" + runtime.string(), "FORCEFIELD_VALIDATION=1"}, log);
+    extra_env.push_back("XDG_RUNTIME_DIR=" + runtime.string());
+    extra_env.push_back("FORCEFIELD_VALIDATION=1");
+    pid_ = spawn(argv, extra_env, log);
   }
   /// Stops the service if it still runs (SIGTERM, then SIGKILL after the wait) and removes its
   /// segment should a killed service have left it behind.

@@ -3,6 +3,7 @@
 #include <sys/mman.h>
 
 #include <atomic>
+#include <cstdlib>
 #include <cstring>
 
 #include <zmq.hpp>
@@ -19,6 +20,28 @@ namespace {
 /// arrive: its frame buffers are (8 cameras + 2) × the largest frame (160×120×4 B here, 0.8 MiB in
 /// all) and ZeroMQ holds at most rcvhwm (2) messages per sender; the rest is allocator slack.
 constexpr uint64_t kFloodRssGrowthBoundBytes = 64ull << 20;
+/// The bound on growth after the flood's first second (no steady growth: what a leak or an
+/// unbounded queue would show), in every build.
+constexpr uint64_t kFloodRssDriftBoundBytes = 16ull << 20;
+
+#if defined(__SANITIZE_ADDRESS__)
+constexpr bool kAddressSanitizer = true;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+constexpr bool kAddressSanitizer = true;
+#else
+constexpr bool kAddressSanitizer = false;
+#endif
+#else
+constexpr bool kAddressSanitizer = false;
+#endif
+/// Under AddressSanitizer the service runs the flood with quarantine_size_mb=0: the quarantine
+/// holds freed memory back from reuse to catch use-after-free, so resident memory then grows with
+/// everything freed (measured 150–200 MiB/s during the flood, 10 s to 1.9 GiB), which says
+/// nothing about the service. Without it ASan's allocator still makes a one-time step in the
+/// flood's first second (separate free lists per size class and thread: measured 65 MiB, flat
+/// after), hence its own bound.
+constexpr uint64_t kFloodRssGrowthBoundBytesAsan = 128ull << 20;
 
 std::string name_of(const std::string& tag) { return tag + "-" + std::to_string(::getpid()); }
 
@@ -143,7 +166,13 @@ TEST_F(ServiceFaults, AFloodAtTenTimesCameraRateKeepsMemoryBoundedAndResultsComi
   // 128³ so that integration cannot keep up with 300 frames/s on lavapipe: the newest frame wins.
   std::vector<std::string> args = serve_args();
   args[1] = "128";
-  ServiceProcess service(runtime_.path(), name_of("flood"), args, work_.path() / "serve.log");
+  std::vector<std::string> env;
+  if (kAddressSanitizer) {
+    const char* inherited = std::getenv("ASAN_OPTIONS");
+    env.push_back(std::string("ASAN_OPTIONS=") + (inherited ? std::string(inherited) + ":" : "") +
+                  "quarantine_size_mb=0");
+  }
+  ServiceProcess service(runtime_.path(), name_of("flood"), args, work_.path() / "serve.log", env);
   service.wait_ready();
   client::ServiceClient c = service.client();
   stream_all(c, dataset_);
@@ -172,12 +201,19 @@ TEST_F(ServiceFaults, AFloodAtTenTimesCameraRateKeepsMemoryBoundedAndResultsComi
   const auto period = std::chrono::microseconds(1'000'000 / 300);
   auto next = std::chrono::steady_clock::now();
   const auto end = next + std::chrono::seconds(10);
-  uint64_t sent = 0, rss_max = rss_start;
+  uint64_t sent = 0, rss_max = rss_start, rss_after_first_second = 0, rss_max_after_first_second = 0;
+  std::string rss_trace;  // every second, MiB: a bound exceeded by steady growth reads differently from a step
   while (std::chrono::steady_clock::now() < end) {
     WireFrame f = frame;
     f.header.frame_seq = ++sent;
     c.send_frame(f.header, f.pixels);
-    if (sent % 100 == 0) rss_max = std::max(rss_max, c.status()["service"]["resident_bytes"].get<uint64_t>());
+    if (sent % 100 == 0) {
+      const uint64_t rss = c.status()["service"]["resident_bytes"].get<uint64_t>();
+      rss_max = std::max(rss_max, rss);
+      if (sent == 300) rss_after_first_second = rss;
+      if (sent >= 300) rss_max_after_first_second = std::max(rss_max_after_first_second, rss);
+      if (sent % 300 == 0) rss_trace += " " + std::to_string(rss >> 20);
+    }
     next += period;
     std::this_thread::sleep_until(next);
   }
@@ -200,7 +236,11 @@ TEST_F(ServiceFaults, AFloodAtTenTimesCameraRateKeepsMemoryBoundedAndResultsComi
       (unsigned long long)sent, (unsigned long long)received, (unsigned long long)integrated,
       (unsigned long long)dropped, double(rss_start) / 1048576.0, double(rss_max) / 1048576.0,
       (unsigned long long)results.load(), double(longest_gap_ns.load()) * 1e-6);
-  EXPECT_LE(rss_max, rss_start + kFloodRssGrowthBoundBytes);
+  std::printf("flood: RSS each second (MiB):%s\n", rss_trace.c_str());
+  EXPECT_LE(rss_max, rss_start + (kAddressSanitizer ? kFloodRssGrowthBoundBytesAsan : kFloodRssGrowthBoundBytes));
+  ASSERT_GT(rss_after_first_second, 0u) << "fewer than 300 frames were sent";
+  EXPECT_LE(rss_max_after_first_second, rss_after_first_second + kFloodRssDriftBoundBytes)
+      << "resident memory kept growing during the flood";
   // Every frame received is integrated or dropped (newest wins), none lost silently.
   EXPECT_EQ(received, integrated + dropped);
   EXPECT_GT(dropped, 0u) << "integration kept up with 300 frames/s: the flood tested nothing";

@@ -1,6 +1,11 @@
 // `forcefield serve`'s options and operations besides the end-to-end path: a JSON config file that
 // command-line flags override, --replay of a dataset (with --loop), reset, run-time force
-// parameters, and `forcefield client` against a live service.
+// parameters, `forcefield client` against a live service, and --rt-cpu's thread placement.
+#include <sched.h>
+
+#include <fstream>
+#include <sstream>
+
 #include "service_harness.h"
 
 #include "forcefield/force.h"
@@ -105,6 +110,98 @@ TEST_F(ServiceOptions, TheClientCommandTalksToALiveService) {
   EXPECT_TRUE(fs::exists(saved / "service.json"));
   EXPECT_EQ(run_forcefield({"client", "reset", "--name", name}, runtime_.path(), log), 0) << read_file(log);
   EXPECT_EQ(run_forcefield({"client", "stop", "--name", name}, runtime_.path(), log), 0) << read_file(log);
+  EXPECT_EQ(service.wait_for_exit().value_or(-1), 0) << read_file(service.log());
+}
+
+// Each thread's Cpus_allowed_list from /proc/<pid>/task/<tid>/status.
+std::vector<std::string> thread_cpu_lists(pid_t pid) {
+  std::vector<std::string> lists;
+  for (const auto& task : fs::directory_iterator("/proc/" + std::to_string(pid) + "/task")) {
+    std::ifstream in(task.path() / "status");
+    std::string line;
+    while (std::getline(in, line)) {
+      if (line.rfind("Cpus_allowed_list:", 0) == 0) {
+        std::istringstream fields(line.substr(18));
+        std::string list;
+        fields >> list;
+        lists.push_back(list);
+      }
+    }
+  }
+  return lists;
+}
+
+TEST_F(ServiceOptions, RtCpuPutsTheForceThreadAloneOnItsCpuAndEveryOtherThreadElsewhere) {
+  cpu_set_t allowed;
+  CPU_ZERO(&allowed);
+  ASSERT_EQ(sched_getaffinity(0, sizeof(allowed), &allowed), 0);
+  int first = -1;
+  for (int c = 0; c < CPU_SETSIZE && first < 0; ++c) {
+    if (CPU_ISSET(c, &allowed)) first = c;
+  }
+  ASSERT_GE(first, 0);
+  // A CPU the process may not use is refused before anything starts, naming the CPUs it may use.
+  {
+    const fs::path log = work_.path() / "bad_cpu.log";
+    std::vector<std::string> args{"serve", "--name", name_of("badcpu"), "--quiet", "--rt-cpu", "1023"};
+    for (const std::string& a : test_volume_args()) args.push_back(a);
+    EXPECT_EQ(run_forcefield(args, runtime_.path(), log), 1);
+    EXPECT_NE(read_file(log).find("--rt-cpu 1023: this process may not run on that CPU"), std::string::npos)
+        << read_file(log);
+  }
+  if (CPU_COUNT(&allowed) < 2) {
+    // One CPU: nothing is left for the other threads, and the service says so.
+    const fs::path log = work_.path() / "one_cpu.log";
+    std::vector<std::string> args{"serve", "--name", name_of("onecpu"), "--quiet", "--rt-cpu", std::to_string(first)};
+    for (const std::string& a : test_volume_args()) args.push_back(a);
+    EXPECT_EQ(run_forcefield(args, runtime_.path(), log), 1);
+    EXPECT_NE(read_file(log).find("it is the only CPU"), std::string::npos) << read_file(log);
+    return;
+  }
+  std::vector<std::string> args = test_volume_args();
+  args.push_back("--rt-cpu");
+  args.push_back(std::to_string(first));
+  ServiceProcess service(runtime_.path(), name_of("rtcpu"), args, work_.path() / "serve.log");
+  service.wait_ready();
+  // The force thread moves itself when it starts, and the service then moves every other thread
+  // off the CPU (Mesa widens its disk-cache thread's mask to every CPU): wait for that line.
+  const std::string moved = "serve: CPU " + std::to_string(first) + " reserved for the force thread";
+  const auto deadline = std::chrono::steady_clock::now() + kServiceWait;
+  while (read_file(service.log()).find(moved) == std::string::npos && std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  ASSERT_NE(read_file(service.log()).find(moved), std::string::npos) << read_file(service.log());
+  const std::vector<std::string> lists = thread_cpu_lists(service.pid());
+  const std::string alone = std::to_string(first);
+  size_t on_reserved = 0, elsewhere = 0;
+  for (const std::string& list : lists) {
+    if (list == alone) {
+      ++on_reserved;
+      continue;
+    }
+    // Every other thread's list must leave `first` out: parse "a-b,c,..." ranges.
+    bool includes = false;
+    std::istringstream parts(list);
+    std::string part;
+    while (std::getline(parts, part, ',')) {
+      const size_t dash = part.find('-');
+      const int lo = std::stoi(part.substr(0, dash));
+      const int hi = dash == std::string::npos ? lo : std::stoi(part.substr(dash + 1));
+      includes = includes || (lo <= first && first <= hi);
+    }
+    EXPECT_FALSE(includes) << "a thread other than the force thread may run on CPU " << first << ": " << list;
+    ++elsewhere;
+  }
+  EXPECT_EQ(on_reserved, 1u) << "exactly one thread (the force thread) on the reserved CPU";
+  EXPECT_GE(elsewhere, 4u) << "main, integration, ingest and control, at least";
+  // And it serves: a pose written is answered.
+  client::ServiceClient c = service.client();
+  const client::RealtimeSet set = c.register_set("probe", std::vector<Eigen::Vector3d>{{0.0, 0.0, 0.1}});
+  const uint64_t seq =
+      set.write_pose(Eigen::Vector3d(0, 0, 0.1), Eigen::Vector4d(0, 0, 0, 1), client::monotonic_now_ns());
+  client::Result r;
+  EXPECT_TRUE(set.wait_result(seq, 1'000'000, r));
+  c.stop();
   EXPECT_EQ(service.wait_for_exit().value_or(-1), 0) << read_file(service.log());
 }
 
