@@ -27,6 +27,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -130,12 +131,18 @@ double percentile(std::vector<double> v, double q) {
 
 int64_t now_ns() { return client::monotonic_now_ns(); }
 
+// The CPUs the frame sender may use: the process's CPUs without the client loop's (--client-cpu),
+// so that the sender and its ZeroMQ I/O thread, whose socket writes copy 0.6 MB frames in the
+// kernel, never share the client's CPU. Empty: no restriction.
+std::optional<cpu_set_t> g_sender_cpus;
+
 Run measure(client::ServiceClient& c, const client::RealtimeSet& set, const std::vector<Frame>& frames,
             double frame_rate_hz, double seconds) {
   Run run;
   run.frame_rate_hz = frame_rate_hz;
   std::atomic<bool> done{false};
   std::thread sender([&] {
+    if (g_sender_cpus) pthread_setaffinity_np(pthread_self(), sizeof(cpu_set_t), &*g_sender_cpus);
     // Its own client: a ServiceClient is one thread's (ZeroMQ sockets are).
     client::ServiceClientOptions o;
     o.control_endpoint = c.control_endpoint();
@@ -303,6 +310,11 @@ int main(int argc, char** argv) {
     }
   }
   if (client_cpu >= 0) {
+    cpu_set_t others;
+    CPU_ZERO(&others);
+    sched_getaffinity(0, sizeof(others), &others);
+    CPU_CLR(client_cpu, &others);
+    if (CPU_COUNT(&others) > 0) g_sender_cpus = others;
     cpu_set_t only;
     CPU_ZERO(&only);
     CPU_SET(client_cpu, &only);

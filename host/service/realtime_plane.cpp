@@ -4,9 +4,11 @@
 #include <sys/syscall.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <limits>
 #include <optional>
 
@@ -14,6 +16,7 @@
 
 #include "client/realtime_segment.h"
 #include "forcefield/error.h"
+#include "service/pi_mutex.h"
 
 namespace forcefield::service {
 
@@ -22,10 +25,11 @@ using client::kMaxSets;
 
 struct RealtimePlane::Impl {
   // Every ServiceSegment call is serialised by `registry` (its rule: one thread at a time). The
-  // control and main threads hold it for a slot assignment or the dead-owner check (no I/O, no
-  // allocation inside: microseconds); the real-time thread holds it for reading poses and
-  // publishing a result.
-  mutable std::mutex registry;
+  // control and main threads hold it for a slot assignment, the dead-owner check or a copy of the
+  // sets for status (microseconds); the real-time thread holds it for reading poses and
+  // publishing a result. Priority inheritance (pi_mutex.h): a holder of normal priority runs at
+  // the force thread's priority while the force thread waits.
+  mutable PriorityInheritanceMutex registry;
   client::ServiceSegment segment;
   // Per set, written by the real-time thread, read by status: poses seen and results published.
   std::array<std::atomic<uint64_t>, kMaxSets> poses{};
@@ -256,18 +260,37 @@ nlohmann::json RealtimePlane::segment_json() const {
 }
 
 nlohmann::json RealtimePlane::sets_json() const {
+  // Copied under the lock, the JSON built after it (the force thread may be waiting).
+  struct Row {
+    uint32_t set = 0, generation = 0, pid = 0;
+    size_t points = 0;
+    std::array<char, client::kSetNameBytes + 1> name{};
+  };
+  std::array<Row, kMaxSets> rows{};
+  size_t count = 0;
+  {
+    std::lock_guard lock(impl_->registry);
+    for (uint32_t s = 0; s < kMaxSets; ++s) {
+      if (!impl_->segment.set_active(s)) continue;
+      const client::SetRegistration& reg = impl_->segment.registration(s);
+      Row& row = rows[count++];
+      row.set = s;
+      row.generation = impl_->segment.set_generation(s);
+      row.pid = reg.owner_pid;
+      row.points = reg.points_L.size();
+      std::memcpy(row.name.data(), reg.name.data(), std::min(reg.name.size(), client::kSetNameBytes));
+    }
+  }
   nlohmann::json sets = nlohmann::json::array();
-  std::lock_guard lock(impl_->registry);
-  for (uint32_t s = 0; s < kMaxSets; ++s) {
-    if (!impl_->segment.set_active(s)) continue;
-    const client::SetRegistration& reg = impl_->segment.registration(s);
-    sets.push_back({{"set", s},
-                    {"generation", impl_->segment.set_generation(s)},
-                    {"name", reg.name},
-                    {"points", reg.points_L.size()},
-                    {"pid", reg.owner_pid},
-                    {"poses", impl_->poses[s].load(std::memory_order_relaxed)},
-                    {"results", impl_->results[s].load(std::memory_order_relaxed)}});
+  for (size_t i = 0; i < count; ++i) {
+    const Row& row = rows[i];
+    sets.push_back({{"set", row.set},
+                    {"generation", row.generation},
+                    {"name", std::string(row.name.data())},
+                    {"points", row.points},
+                    {"pid", row.pid},
+                    {"poses", impl_->poses[row.set].load(std::memory_order_relaxed)},
+                    {"results", impl_->results[row.set].load(std::memory_order_relaxed)}});
   }
   return sets;
 }
