@@ -33,6 +33,19 @@ option(FORCEFIELD_BUILD_BENCHMARKS "Build the benchmarks" ON)
 #   cmake -B build-fuzz -DCMAKE_CXX_COMPILER=clang++ -DFORCEFIELD_BUILD_FUZZERS=ON -DFORCEFIELD_BUILD_TESTS=OFF
 #         -DFORCEFIELD_BUILD_BENCHMARKS=OFF && cmake --build build-fuzz --target forcefield_fuzzers
 option(FORCEFIELD_BUILD_FUZZERS "Build the libFuzzer targets (clang only)" OFF)
+# The Python module `forcefield` (python/module, docs/python.md). Off by default in the sanitizer
+# and fuzz builds: an instrumented extension needs the sanitizer runtime preloaded into Python.
+set(FORCEFIELD_PYTHON_DEFAULT ON)
+if(FORCEFIELD_SANITIZE OR FORCEFIELD_TSAN OR FORCEFIELD_BUILD_FUZZERS)
+  set(FORCEFIELD_PYTHON_DEFAULT OFF)
+endif()
+option(FORCEFIELD_BUILD_PYTHON "Build the Python module (pybind11)" ${FORCEFIELD_PYTHON_DEFAULT})
+if(FORCEFIELD_BUILD_PYTHON)
+  # The module is a shared object that links the static engine libraries, so they are compiled as
+  # position-independent code (-fPIC rather than Debian's default -fPIE; the same speed on x86-64
+  # and AArch64 for code that makes no calls across shared objects).
+  set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+endif()
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(ForcefieldWarnings)
@@ -72,6 +85,9 @@ endif()
 add_subdirectory(shaders)
 add_subdirectory(engine)
 add_subdirectory(host)
+if(FORCEFIELD_BUILD_PYTHON)
+  add_subdirectory(python/module)
+endif()
 
 if(FORCEFIELD_BUILD_TESTS)
   enable_testing()

@@ -9,6 +9,7 @@ packages=(
   libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev
   libgtest-dev libbenchmark-dev python3-numpy python3-open3d python3-zmq
   python3-pytest libatomic1  # the Python client's tests; libatomic: its atomic doorbell (ctypes)
+  pybind11-dev python3-pybind11 python3-matplotlib python3-venv python3-pip  # the Python module (python/module)
   clang libclang-rt-14-dev  # the fuzz targets (libFuzzer): fuzz/run.sh
 )
 # Optional peers for bench_fusion (issue 5); the suite builds without them and says which it

@@ -91,3 +91,14 @@ add_test(NAME service.python_client_e2e
          COMMAND ${FORCEFIELD_SYSTEM_PYTHON} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python_service)
 set_tests_properties(service.python_client_e2e PROPERTIES LABELS service TIMEOUT 600
                      ENVIRONMENT "PYTHONPATH=${CMAKE_SOURCE_DIR}/python;PYTHONDONTWRITEBYTECODE=1;FORCEFIELD_BINARY=$<TARGET_FILE:forcefield>")
+
+# The Python module (python/module, docs/python.md) against the program: pytest with Debian's
+# python3-pytest, python3-numpy, python3-open3d, python3-matplotlib, python3-pil; validation on
+# in every engine. Only where the module is built (not in the sanitizer builds).
+if(FORCEFIELD_BUILD_PYTHON)
+  add_test(NAME python_module.pytest
+           COMMAND ${FORCEFIELD_SYSTEM_PYTHON} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python_module)
+  set_tests_properties(python_module.pytest PROPERTIES LABELS python_module TIMEOUT 900
+                       ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;PYTHONDONTWRITEBYTECODE=1;FORCEFIELD_BINARY=$<TARGET_FILE:forcefield>;FORCEFIELD_SOURCE_DIR=${CMAKE_SOURCE_DIR};FORCEFIELD_BUILD_DIR=${CMAKE_BINARY_DIR}")
+endif()
+

@@ -4,8 +4,11 @@
 // the VkResult. Library code never exits or aborts; the program catches once at its boundary.
 // Thread safety: an immutable value type; any thread.
 
+#include <cstdint>
+#include <optional>
 #include <stdexcept>
 #include <string>
+#include <utility>
 
 namespace forcefield {
 
@@ -25,17 +28,34 @@ enum class ErrorCode {
 
 const char* to_string(ErrorCode code) noexcept;
 
+/// What a kDeviceLimit error ran into, as values a program can compare (the message says the same
+/// in words): the limit's name (a Vulkan limit such as "maxStorageBufferRange", or one of
+/// forcefield's own), its value and the amount asked for, both in `unit` ("bytes", "voxels",
+/// "pixels", "slabs"). The Python module raises it as forcefield.DeviceLimitError's attributes.
+struct DeviceLimitInfo {
+  std::string limit;
+  uint64_t limit_value = 0;
+  uint64_t requested = 0;
+  std::string unit;
+};
+
 class Error : public std::runtime_error {
  public:
   Error(ErrorCode code, const std::string& message, int vk_result = 0)
       : std::runtime_error(message), code_(code), vk_result_(vk_result) {}
+  /// A kDeviceLimit error with the limit and the size asked for.
+  Error(const std::string& message, DeviceLimitInfo limit)
+      : std::runtime_error(message), code_(ErrorCode::kDeviceLimit), vk_result_(0), limit_(std::move(limit)) {}
   ErrorCode code() const noexcept { return code_; }
   /// The VkResult of a failed Vulkan call (0 = VK_SUCCESS when not a Vulkan error).
   int vk_result() const noexcept { return vk_result_; }
+  /// The limit and the size asked for, where a kDeviceLimit error knows them (empty otherwise).
+  const std::optional<DeviceLimitInfo>& device_limit() const noexcept { return limit_; }
 
  private:
   ErrorCode code_;
   int vk_result_;
+  std::optional<DeviceLimitInfo> limit_;
 };
 
 }  // namespace forcefield

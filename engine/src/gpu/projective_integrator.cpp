@@ -156,10 +156,11 @@ struct ProjectiveIntegrator::Impl {
   void check_image(uint32_t width, uint32_t height) const {
     const uint64_t pixels = uint64_t{width} * height;
     if (pixels > engine.info.limits.max_texel_buffer_elements) {
-      throw Error(ErrorCode::kDeviceLimit, "depth image of " + std::to_string(width) + "x" + std::to_string(height) +
-                                               " = " + std::to_string(pixels) +
-                                               " pixels exceeds the device's maxTexelBufferElements (" +
-                                               std::to_string(engine.info.limits.max_texel_buffer_elements) + ")");
+      throw Error(
+          "depth image of " + std::to_string(width) + "x" + std::to_string(height) + " = " + std::to_string(pixels) +
+              " pixels exceeds the device's maxTexelBufferElements (" +
+              std::to_string(engine.info.limits.max_texel_buffer_elements) + ")",
+          DeviceLimitInfo{"maxTexelBufferElements", engine.info.limits.max_texel_buffer_elements, pixels, "pixels"});
     }
   }
 

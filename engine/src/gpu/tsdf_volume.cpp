@@ -40,10 +40,12 @@ VolumeLayout plan_volume_layout(const VolumeConfig& config, const DeviceLimits& 
   for (int a = 0; a < 3; ++a) {
     // cull.comp's work-list entries hold each block coordinate in 10 bits (shared_types.h).
     if ((config.dims[a] + gpu::kBlockEdge - 1) / gpu::kBlockEdge > gpu::kMaxBlocksPerAxis) {
-      throw Error(ErrorCode::kDeviceLimit, "volume axis " + std::to_string(a) + " has " +
-                                               std::to_string(config.dims[a]) +
-                                               " voxels; the GPU engine supports at most " +
-                                               std::to_string(gpu::kMaxBlocksPerAxis * gpu::kBlockEdge));
+      throw Error("volume axis " + std::to_string(a) + " has " + std::to_string(config.dims[a]) +
+                      " voxels; the GPU engine supports at most " +
+                      std::to_string(gpu::kMaxBlocksPerAxis * gpu::kBlockEdge),
+                  DeviceLimitInfo{"voxels per axis (work-list block coordinates)",
+                                  uint64_t{gpu::kMaxBlocksPerAxis} * gpu::kBlockEdge,
+                                  static_cast<uint64_t>(config.dims[a]), "voxels"});
     }
   }
   VolumeLayout layout;
@@ -57,17 +59,19 @@ VolumeLayout plan_volume_layout(const VolumeConfig& config, const DeviceLimits& 
   // Indices in the shader are 32-bit and each dim goes into a uint push constant.
   for (int a = 0; a < 3; ++a) {
     if (config.dims[a] > (int64_t{1} << 20)) {
-      throw Error(ErrorCode::kDeviceLimit, "volume dim " + std::to_string(config.dims[a]) + " exceeds 2^20 voxels");
+      throw Error("volume dim " + std::to_string(config.dims[a]) + " exceeds 2^20 voxels",
+                  DeviceLimitInfo{"voxels per axis (32-bit indices)", uint64_t{1} << 20,
+                                  static_cast<uint64_t>(config.dims[a]), "voxels"});
     }
   }
   const uint64_t slab_limit =
       std::min({limits.max_storage_buffer_range, limits.max_memory_allocation_size, limits.max_buffer_size});
   if (layout.plane_bytes > slab_limit) {
-    throw Error(ErrorCode::kDeviceLimit,
-                "one x-plane of " + std::to_string(ny) + "x" + std::to_string(nz) + " voxels needs " +
+    throw Error("one x-plane of " + std::to_string(ny) + "x" + std::to_string(nz) + " voxels needs " +
                     mib(layout.plane_bytes) + " but one storage-buffer binding/allocation may cover at most " +
                     mib(slab_limit) + " (maxStorageBufferRange " + mib(limits.max_storage_buffer_range) +
-                    ", maxMemoryAllocationSize " + mib(limits.max_memory_allocation_size) + ")");
+                    ", maxMemoryAllocationSize " + mib(limits.max_memory_allocation_size) + ")",
+                DeviceLimitInfo{"maxStorageBufferRange", slab_limit, layout.plane_bytes, "bytes"});
   }
   // At most kMaxPlanesPerSlab planes: integrate.comp walks a slab's planes in one loop, and
   // llvmpipe silently stops loops after a fixed iteration count (see force.comp).
@@ -76,15 +80,16 @@ VolumeLayout plan_volume_layout(const VolumeConfig& config, const DeviceLimits& 
   layout.slab_count = (config.dims[0] + layout.planes_per_slab - 1) / layout.planes_per_slab;
   layout.slab_bytes = static_cast<uint64_t>(layout.planes_per_slab) * layout.plane_bytes;
   if (layout.slab_count > kMaxVolumeSlabs) {
-    throw Error(ErrorCode::kDeviceLimit, "volume of " + mib(layout.total_bytes) + " needs " +
-                                             std::to_string(layout.slab_count) + " slabs of at most " +
-                                             mib(slab_limit) + " (maxStorageBufferRange), more than the " +
-                                             std::to_string(kMaxVolumeSlabs) + " a pass can bind");
+    throw Error("volume of " + mib(layout.total_bytes) + " needs " + std::to_string(layout.slab_count) +
+                    " slabs of at most " + mib(slab_limit) + " (maxStorageBufferRange), more than the " +
+                    std::to_string(kMaxVolumeSlabs) + " a pass can bind",
+                DeviceLimitInfo{"slabs a pass can bind (kMaxVolumeSlabs)", uint64_t{kMaxVolumeSlabs},
+                                static_cast<uint64_t>(layout.slab_count), "slabs"});
   }
   if (limits.device_local_heap_bytes > 0 && layout.total_bytes > limits.device_local_heap_bytes) {
-    throw Error(ErrorCode::kDeviceLimit, "volume needs " + mib(layout.total_bytes) +
-                                             " but the largest device-local memory heap has " +
-                                             mib(limits.device_local_heap_bytes));
+    throw Error("volume needs " + mib(layout.total_bytes) + " but the largest device-local memory heap has " +
+                    mib(limits.device_local_heap_bytes),
+                DeviceLimitInfo{"device-local heap size", limits.device_local_heap_bytes, layout.total_bytes, "bytes"});
   }
   return layout;
 }

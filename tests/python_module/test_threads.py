@@ -1,0 +1,114 @@
+"""The GIL is released while the engine works, and the documented threading rule holds: any
+thread may call any method; forces run beside integration (docs/python.md, threading)."""
+
+import threading
+import time
+
+import numpy as np
+
+from conftest import POINTS_W, make_volume
+
+# A second thread that only counts must get at least this many turns while one integrate() call
+# runs; with the GIL held for the whole call it gets none (a C++ call holding the GIL never lets
+# another Python thread run). Each integrate here takes tens of milliseconds on lavapipe and the
+# counter loop turns thousands of times per millisecond, so the bound leaves a wide margin.
+MIN_TURNS_DURING_A_CALL = 100
+
+
+class Counter(threading.Thread):
+    def __init__(self):
+        super().__init__(daemon=True)
+        self.stop = False
+        self.stamps = []
+
+    def run(self):
+        while not self.stop:
+            self.stamps.append(time.perf_counter())
+
+    def turns_between(self, t0, t1):
+        stamps = np.array(self.stamps)
+        return int(((stamps > t0) & (stamps < t1)).sum())
+
+
+def test_a_second_python_thread_runs_while_integrate_and_forces_run(engine, dataset):
+    volume = make_volume(engine)
+    counter = Counter()
+    counter.start()
+    time.sleep(0.01)
+    integrate_turns, forces_turns = [], []
+    for depth, T_W_C in zip(dataset["depth"], dataset["T_W_C"]):
+        t0 = time.perf_counter()
+        volume.integrate(depth, dataset["K"], T_W_C)
+        t1 = time.perf_counter()
+        integrate_turns.append(counter.turns_between(t0, t1))
+        t0 = time.perf_counter()
+        for _ in range(20):
+            volume.forces(POINTS_W, n=15, step=1)
+        t1 = time.perf_counter()
+        forces_turns.append(counter.turns_between(t0, t1))
+    counter.stop = True
+    counter.join()
+    # The first frame builds nothing new (the pipelines were made with the volume), so every call counts.
+    assert min(integrate_turns) >= MIN_TURNS_DURING_A_CALL, integrate_turns
+    assert min(forces_turns) >= MIN_TURNS_DURING_A_CALL, forces_turns
+
+
+def test_forces_from_other_threads_while_integrating_and_resetting(engine, dataset):
+    """Queries on three threads while the main thread integrates, reads and resets: no error, every
+    result is one of a complete map (the frame count it reports is whole), and the final volume is
+    the same as a volume fused with nobody querying."""
+    volume = make_volume(engine)
+    reference = make_volume(engine)
+    errors, frames_seen = [], []
+    stop = threading.Event()
+
+    def query():
+        try:
+            while not stop.is_set():
+                result = volume.wrench(POINTS_W, backend="auto")
+                frames_seen.append(result.map_state["frames"])
+                assert np.all(np.isfinite(result.force_R))
+        except Exception as e:  # noqa: BLE001 - reported by the main thread
+            errors.append(e)
+
+    threads = [threading.Thread(target=query) for _ in range(3)]
+    for t in threads:
+        t.start()
+    try:
+        for repeat in range(2):
+            for depth, T_W_C in zip(dataset["depth"], dataset["T_W_C"]):
+                volume.integrate(depth, dataset["K"], T_W_C)
+                volume.read((0, 0, 0), (8, 8, 8))
+            if repeat == 0:
+                volume.reset()
+    finally:
+        stop.set()
+        for t in threads:
+            t.join()
+    assert not errors, errors
+    assert frames_seen and max(frames_seen) <= len(dataset["depth"])
+    for depth, T_W_C in zip(dataset["depth"], dataset["T_W_C"]):
+        reference.integrate(depth, dataset["K"], T_W_C)
+    assert np.array_equal(volume.tsdf(), reference.tsdf())
+    assert np.array_equal(volume.weight(), reference.weight())
+    assert np.array_equal(volume.forces(POINTS_W), reference.forces(POINTS_W))
+
+
+def test_two_volumes_integrate_on_two_threads(engine, dataset):
+    volumes = [make_volume(engine, merge="average"), make_volume(engine, merge="minimum")]
+    errors = []
+
+    def fuse(v):
+        try:
+            for depth, T_W_C in zip(dataset["depth"], dataset["T_W_C"]):
+                v.integrate(depth, dataset["K"], T_W_C)
+        except Exception as e:  # noqa: BLE001
+            errors.append(e)
+
+    threads = [threading.Thread(target=fuse, args=(v,)) for v in volumes]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors
+    assert all(v.frames_integrated == len(dataset["depth"]) for v in volumes)
