@@ -85,9 +85,7 @@ endif()
 add_subdirectory(shaders)
 add_subdirectory(engine)
 add_subdirectory(host)
-if(FORCEFIELD_BUILD_PYTHON)
-  add_subdirectory(python/module)
-endif()
+add_subdirectory(python/module)  # the module's C++ core always; the module itself with FORCEFIELD_BUILD_PYTHON
 
 if(FORCEFIELD_BUILD_TESTS)
   enable_testing()

@@ -31,7 +31,7 @@ forcefield_test_area(engine forcefield_engine forcefield_host forcefield_core)
 # The engine's threading rules and its submit/poll ring (Vulkan): their own executable so that the
 # ThreadSanitizer build (scripts/run test-tsan) builds and runs them without the rest of
 # test_engine. Label engine_threading, matched by ctest -L engine.
-forcefield_test_area(engine_threading forcefield_engine forcefield_host forcefield_core)
+forcefield_test_area(engine_threading forcefield_engine forcefield_host forcefield_python_volume forcefield_core)
 # Steady-state allocations of the real-time paths: a replaced operator new counts them, so they
 # run in their own executable (label engine_alloc, matched by ctest -L engine).
 forcefield_test_area(engine_alloc forcefield_engine forcefield_host forcefield_core)

@@ -211,6 +211,24 @@ TEST_F(VolumeConfigErrors, VolumeOverTheDeviceLimitsFailsBeforeAllocatingAndName
   } catch (const Error& e) {
     EXPECT_EQ(e.code(), ErrorCode::kDeviceLimit);
     EXPECT_NE(std::string(e.what()).find("8192"), std::string::npos) << e.what();
+    // The same numbers as values (what forcefield.DeviceLimitError carries in Python).
+    ASSERT_TRUE(e.device_limit().has_value());
+    EXPECT_EQ(e.device_limit()->limit_value, 8192u);
+    EXPECT_EQ(e.device_limit()->requested, 8200u);
+    EXPECT_EQ(e.device_limit()->unit, "voxels");
+  }
+  // One x-plane over a binding: the limit is maxStorageBufferRange, in bytes.
+  VolumeConfig wide_plane = VolumeConfig::cube(8, 1.2, 0.15, Eigen::Vector3d::Zero());
+  wide_plane.dims = {1, 4200, 4200};  // 4200² voxels of 8 bytes = 134.6 MiB > 128 MiB
+  try {
+    (void)plan_volume_layout(wide_plane, lavapipe_like);
+    ADD_FAILURE() << "a 134.6 MiB plane must be rejected";
+  } catch (const Error& e) {
+    ASSERT_TRUE(e.device_limit().has_value()) << e.what();
+    EXPECT_EQ(e.device_limit()->limit, "maxStorageBufferRange");
+    EXPECT_EQ(e.device_limit()->limit_value, 128ull << 20);
+    EXPECT_EQ(e.device_limit()->requested, 4200ull * 4200ull * 8ull);
+    EXPECT_EQ(e.device_limit()->unit, "bytes");
   }
   long_axis.dims = {8, 8, 8192};
   EXPECT_NO_THROW((void)plan_volume_layout(long_axis, lavapipe_like));

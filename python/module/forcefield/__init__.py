@@ -5,7 +5,8 @@ Distance Fields for Collision Avoidance and Haptic Feedback") in-process, NumPy 
 
     import forcefield as ff
     engine = ff.Engine()
-    vol = ff.Volume(engine, dims=256, voxel_size_m=1.2 / 256, min_corner_m=(-0.6, -0.6, -0.2),
+    v = 1.2 / 256                             # voxel edge, m
+    vol = ff.Volume(engine, dims=256, voxel_size_m=v, min_corner_m=(-0.6 - v / 2, -0.6 - v / 2, -0.3),
                     truncation_m=0.15, merge="exp", exp_n=3)
     vol.integrate(depth_m, K, T_W_C)          # (H, W) float32 metres, 3x3 K, 4x4 camera->world
     rows = vol.forces(points_W)               # structured array: x, y, z, fx, fy, fz, d, ...

@@ -152,7 +152,7 @@ def render(
     base_dir: _Path | None = None,
 ) -> RenderedScene:
     """Ray-casts a scene (dict in host/scenes/*.json form, or a file) along its trajectory, with its
-    D435 noise model unless noise=False."""
+    D435 noise model unless noise=False. max_frames keeps the first N poses."""
 
 def load_dataset(dir: _Path, *, max_frames: int | None = None) -> Dataset:
     """Reads a TUM-layout dataset as `forcefield fuse` does."""
@@ -174,9 +174,9 @@ class WrenchResult:
     """Volume.wrench()'s result; unpacks as (force_R, torque_R, points)."""
 
     force_R: npt.NDArray[np.float64]
-    """(3,) F_ext in R's axes, 1/m."""
+    """(3,) F_ext in R's axes, 1/m: the mean of the contributing points' forces (eq. 16), clamped."""
     torque_R: npt.NDArray[np.float64]
-    """(3,) T_ext about R's origin, (1/m)·m."""
+    """(3,) T_ext about R's origin, (1/m)·m: the mean of p_i x F_i (eq. 17-18), clamped."""
     points: npt.NDArray[np.void]
     """Per-point results as Volume.forces() returns them."""
     n_cp: int

@@ -479,14 +479,26 @@ PYBIND11_MODULE(_forcefield, m) {
 
   // ------------------------------------------------------------------------------------------
   py::class_<WrenchResult>(m, "WrenchResult", "Volume.wrench()'s result: unpacks as (force_R, torque_R, points).")
-      .def_readonly("force_R", &WrenchResult::force_R, "F_ext of eq. 16–18 in R's axes, 1/m (force units).")
-      .def_readonly("torque_R", &WrenchResult::torque_R, "T_ext about R's origin, force units · m.")
+      .def_readonly("force_R", &WrenchResult::force_R,
+                    "F_ext of eq. 16–18 in R's axes, 1/m (force units): the MEAN of the contributing points' forces "
+                    "(eq. 16 divides by n_cp), clamped.")
+      .def_readonly("torque_R", &WrenchResult::torque_R,
+                    "T_ext about R's origin, force units · m: the mean of p_i × F_i over the contributing points.")
       .def_readonly("points", &WrenchResult::points, "Per-point results, as Volume.forces() returns them.")
       .def_readonly("n_cp", &WrenchResult::n_cp, "Control points that contributed (status has 'ok').")
       .def_readonly("scale", &WrenchResult::scale, "The clamping factor applied to the wrench (1 = none).")
       .def_readonly("map_state", &WrenchResult::map_state,
                     "The volume's map state the forces saw: frames, frame_id, stamp_ns of the newest frame.")
       .def_readonly("backend", &WrenchResult::backend, "Where the forces were computed: 'device' or 'host'.")
+      .def("__repr__",
+           [](const WrenchResult& w) {
+             auto text = [](const py::array_t<double>& v) {
+               return "(" + std::to_string(v.at(0)) + ", " + std::to_string(v.at(1)) + ", " + std::to_string(v.at(2)) +
+                      ")";
+             };
+             return "<forcefield.WrenchResult force_R=" + text(w.force_R) + " torque_R=" + text(w.torque_R) +
+                    " n_cp=" + std::to_string(w.n_cp) + " scale=" + std::to_string(w.scale) + ">";
+           })
       .def("__len__", [](const WrenchResult&) { return 3; })
       .def("__iter__", [](const WrenchResult& w) { return py::iter(py::make_tuple(w.force_R, w.torque_R, w.points)); })
       .def("__getitem__", [](const WrenchResult& w, int i) -> py::object {
@@ -773,7 +785,9 @@ PYBIND11_MODULE(_forcefield, m) {
         "base_dir"_a = py::none(),
         "Ray-casts a scene (a dict in the JSON form of host/scenes/*.json, or a scene file path) along its "
         "trajectory, with its D435 noise model unless noise=False: what `forcefield render` writes, before the "
-        "16-bit PNG rounding. Returns a dict: depth (N, H, W) float32 metres (0 = no hit), T_W_C (N, 4, 4), "
+        "16-bit PNG rounding. max_frames keeps the FIRST N poses of the trajectory (as `forcefield render "
+        "--max-frames`); to spread fewer frames over the whole arc render all and pick. Returns a dict: depth (N, H, "
+        "W) float32 metres (0 = no hit), T_W_C (N, 4, 4), "
         "timestamps_s (N,), K (3, 3), width, height, min_depth_m, max_depth_m, noise ('d435' | 'none'). base_dir "
         "resolves a dict's relative poses file (default: the working directory).");
   m.def("load_dataset", &load_dataset, "dir"_a, py::kw_only(), "max_frames"_a = py::none(),
