@@ -772,6 +772,9 @@ PYBIND11_MODULE(_forcefield, m) {
                              "GPU time of the last frame from timestamps, ms (negative where unsupported).")
       .def_property_readonly("last_integration_host_ms", &Volume::last_integration_host_ms,
                              "Wall time of the last integrate() inside the engine call, ms (no Python around it).")
+      .def_property_readonly("last_forces_host_ms", &Volume::last_forces_host_ms,
+                             "Wall time of the last forces()/wrench() inside the engine call, ms (no Python around "
+                             "it).")
       .def_property_readonly("engine", [](const Volume& v) { return v.engine(); })
       .def("__repr__", [](const Volume& v) {
         const VolumeConfig& c = v.config();

@@ -26,6 +26,7 @@ void Volume::integrate(const DepthImage& depth, const Intrinsics& K, const Eigen
   const auto t0 = std::chrono::steady_clock::now();
   integrator_->integrate(*volume_, depth, K, T_W_C, params, stamp);
   last_host_ms_ = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  last_gpu_ms_ = integrator_->last_integration_gpu_ms();
 }
 
 VolumeData Volume::read(const std::array<int64_t, 3>& origin, const std::array<int64_t, 3>& dims) const {
@@ -90,7 +91,9 @@ ForceCall Volume::forces(std::span<const Eigen::Vector3d> p_cp_W, const ForcePar
   std::shared_lock change(change_mutex_);
   ForceCall call;
   call.results.resize(p_cp_W.size());
+  const auto t0 = std::chrono::steady_clock::now();
   const QueriedMap seen = query->compute(p_cp_W, params, call.results);
+  last_forces_ms_ = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   // reset()/write() hold the change lock exclusively, so nothing can have overlapped.
   if (!seen.consistent) throw std::logic_error("forcefield: internal error: a force query overlapped a reset or write");
   call.map_state = seen.state;
@@ -103,16 +106,6 @@ MapState Volume::map_state() const {
   MapState state = volume_->map_state();
   state.frames += frames_base_;
   return state;
-}
-
-double Volume::last_integration_gpu_ms() const {
-  std::lock_guard owner(owner_mutex_);
-  return integrator_->last_integration_gpu_ms();
-}
-
-double Volume::last_integration_host_ms() const {
-  std::lock_guard owner(owner_mutex_);
-  return last_host_ms_;
 }
 
 }  // namespace forcefield::python

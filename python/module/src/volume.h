@@ -67,9 +67,11 @@ class Volume {
   /// Frames fused since construction or the last reset(), plus those a loaded folder held.
   int64_t frames_integrated() const { return frames_base_.load() + volume_->frames_integrated(); }
   MapState map_state() const;
-  double last_integration_gpu_ms() const;
+  double last_integration_gpu_ms() const { return last_gpu_ms_.load(); }
   /// Host wall time of the last integrate() inside the engine call (no Python around it), ms.
-  double last_integration_host_ms() const;
+  double last_integration_host_ms() const { return last_host_ms_.load(); }
+  /// Host wall time of the last forces() inside the engine call (ForceQuery::compute), ms.
+  double last_forces_host_ms() const { return last_forces_ms_.load(); }
   const std::shared_ptr<Engine>& engine() const { return engine_; }
 
  private:
@@ -83,7 +85,10 @@ class Volume {
   mutable std::shared_mutex change_mutex_;
   std::mutex query_mutex_;
   std::atomic<int64_t> frames_base_{0};  // written under owner + change (exclusive), read by any thread
-  double last_host_ms_ = -1.0;
+  // Timings of the last calls, readable from any thread without waiting for a call in progress.
+  std::atomic<double> last_host_ms_{-1.0};
+  std::atomic<double> last_gpu_ms_{-1.0};
+  std::atomic<double> last_forces_ms_{-1.0};
 };
 
 }  // namespace forcefield::python
