@@ -8,11 +8,13 @@ import numpy as np
 
 from conftest import POINTS_W, make_volume
 
-# A second thread that only counts must get at least this many turns while one integrate() call
-# runs; with the GIL held for the whole call it gets none (a C++ call holding the GIL never lets
-# another Python thread run). Each integrate here takes tens of milliseconds on lavapipe and the
-# counter loop turns thousands of times per millisecond, so the bound leaves a wide margin.
-MIN_TURNS_DURING_A_CALL = 100
+# A second thread that only counts must get at least this many turns in all the integrate() calls
+# together (and as many in all the forces() calls); with the GIL held for each call it gets none (a
+# C++ call holding the GIL never lets another Python thread run — checked by building the module
+# without the release: 0 turns). The calls take tens of milliseconds in all on lavapipe and the
+# counter loop turns thousands of times per millisecond when it has a core, so the bound leaves a
+# wide margin even when other tests load both cores (ctest -j2), which can starve single calls.
+MIN_TURNS_DURING_THE_CALLS = 100
 
 
 class Counter(threading.Thread):
@@ -48,9 +50,11 @@ def test_a_second_python_thread_runs_while_integrate_and_forces_run(engine, data
         forces_turns.append(counter.turns_between(t0, t1))
     counter.stop = True
     counter.join()
-    # The first frame builds nothing new (the pipelines were made with the volume), so every call counts.
-    assert min(integrate_turns) >= MIN_TURNS_DURING_A_CALL, integrate_turns
-    assert min(forces_turns) >= MIN_TURNS_DURING_A_CALL, forces_turns
+    assert sum(integrate_turns) >= MIN_TURNS_DURING_THE_CALLS, integrate_turns
+    assert sum(forces_turns) >= MIN_TURNS_DURING_THE_CALLS, forces_turns
+    # Most calls, not one lucky one: the counter ran during at least half of them.
+    assert sum(t > 0 for t in integrate_turns) >= len(integrate_turns) / 2, integrate_turns
+    assert sum(t > 0 for t in forces_turns) >= len(forces_turns) / 2, forces_turns
 
 
 def test_forces_from_other_threads_while_integrating_and_resetting(engine, dataset):

@@ -75,16 +75,9 @@ struct VolumeData {
   std::vector<float> weight;
   int64_t index(int64_t i, int64_t j, int64_t k) const { return (i * dims[1] + j) * dims[2] + k; }
 
-  /// A box of dims voxels at origin with room for every voxel (values zero).
-  static VolumeData box(const std::array<int64_t, 3>& origin, const std::array<int64_t, 3>& dims) {
-    VolumeData out;
-    out.origin = origin;
-    out.dims = dims;
-    const auto count = static_cast<size_t>(dims[0] * dims[1] * dims[2]);
-    out.tsdf_m.resize(count);
-    out.weight.resize(count);
-    return out;
-  }
+  /// A box of dims voxels at origin with room for every voxel (values zero). Large boxes ask for
+  /// huge pages before their memory is first touched (host_memory.h): a 512³ read-back fills 1 GiB.
+  static VolumeData box(const std::array<int64_t, 3>& origin, const std::array<int64_t, 3>& dims);
 };
 
 }  // namespace forcefield

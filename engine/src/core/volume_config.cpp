@@ -4,6 +4,7 @@
 #include <sstream>
 
 #include "forcefield/error.h"
+#include "forcefield/host_memory.h"
 
 namespace forcefield {
 
@@ -95,6 +96,19 @@ void validate(const IntegrationParams& p) {
       p.max_depth_m <= p.min_depth_m) {
     throw Error(ErrorCode::kInvalidArgument, "integration depth range must satisfy 0 <= min_depth_m < max_depth_m");
   }
+}
+
+VolumeData VolumeData::box(const std::array<int64_t, 3>& origin, const std::array<int64_t, 3>& dims) {
+  VolumeData out;
+  out.origin = origin;
+  out.dims = dims;
+  const auto count = static_cast<size_t>(dims[0] * dims[1] * dims[2]);
+  for (std::vector<float>* values : {&out.tsdf_m, &out.weight}) {
+    values->reserve(count);  // allocated, not yet touched
+    (void)advise_huge_pages(values->data(), count * sizeof(float));
+    values->resize(count);
+  }
+  return out;
 }
 
 }  // namespace forcefield

@@ -4,10 +4,13 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstring>
 #include <sstream>
 #include <thread>
 
 #include "forcefield/error.h"
+#include "forcefield/host_memory.h"
+#include "forcefield/parallel_for.h"
 #include "forcefield/validation.h"
 #include "forcefield/voxel_codec.h"
 #include "gpu/tsdf_volume_impl.h"
@@ -104,9 +107,24 @@ TsdfVolume::Impl::Impl(vk_detail::EngineImpl& e, const VolumeConfig& config, con
                          vk::BufferUsageFlagBits::eStorageBuffer | vk::BufferUsageFlagBits::eTransferSrc |
                              vk::BufferUsageFlagBits::eTransferDst,
                          MemoryUse::kDeviceLocal);
+      // On a CPU device (lavapipe) the slab is host memory, mapped: huge pages make its first
+      // touch (the clear below) 10-50x cheaper (host_memory.h). A GPU's mapping is not anonymous
+      // memory, and the advice is then refused, harmlessly.
+      if (e.info.type == DeviceType::kCpu && slabs.back().mapped() != nullptr) {
+        (void)advise_huge_pages(slabs.back().mapped(), slabs.back().size());
+      }
     }
   });
+  host_mapped = std::all_of(slabs.begin(), slabs.end(), [](const Buffer& b) { return b.mapped() != nullptr; });
 }
+
+namespace {
+
+/// Host threads for a copy of `bytes`: one below 16 MiB (starting threads costs more), else up to
+/// 8. A first touch of fresh memory (page faults) and the copy itself both scale with them.
+int copy_threads(uint64_t bytes) { return bytes < (uint64_t{16} << 20) ? 1 : parallel_threads(8); }
+
+}  // namespace
 
 void TsdfVolume::Impl::wait_for_integrators() const {
   for (ProjectiveIntegrator* integrator : integrators) integrator->wait_idle();
@@ -124,7 +142,27 @@ vk_detail::Buffer& TsdfVolume::Impl::staging_for(uint64_t bytes) {
 TsdfVolume::TsdfVolume(Engine& engine, const VolumeConfig& config)
     : config_(config), layout_(plan_volume_layout(config, engine.device().limits)) {
   impl_ = std::make_unique<Impl>(engine.impl(), config_, layout_);
-  clear_slabs();  // generation 0: nobody can have read the volume yet
+  // generation 0: nobody can have read the volume yet. Host-mapped slabs are cleared by the host
+  // on every core: the first touch of fresh memory is the cost here (host_memory.h), and a
+  // device fill runs on one thread of a CPU driver. Host writes to coherent memory are visible to
+  // every later submission (vkQueueSubmit's host-write ordering), so no barrier is needed.
+  if (impl_->host_mapped) {
+    const uint64_t chunk = uint64_t{16} << 20;
+    std::vector<std::pair<void*, uint64_t>> pieces;
+    for (const auto& slab : impl_->slabs) {
+      for (uint64_t offset = 0; offset < slab.size(); offset += chunk) {
+        pieces.emplace_back(static_cast<char*>(slab.mapped()) + offset, std::min(chunk, slab.size() - offset));
+      }
+    }
+    parallel_for_chunks(0, static_cast<int64_t>(pieces.size()), copy_threads(layout_.total_bytes),
+                        [&](int64_t begin, int64_t end, int) {
+                          for (int64_t p = begin; p < end; ++p) {
+                            std::memset(pieces[size_t(p)].first, 0, pieces[size_t(p)].second);
+                          }
+                        });
+  } else {
+    clear_slabs();
+  }
 }
 
 TsdfVolume::~TsdfVolume() = default;
@@ -209,6 +247,9 @@ void TsdfVolume::clear_slabs() {
                               vk::PipelineStageFlagBits::eTransfer, vk::AccessFlagBits::eTransferWrite);
     // All-zero bits = (tsdf 0.0, weight 0.0): weight 0 marks unobserved; tsdf is ignored there.
     for (const auto& slab : impl_->slabs) cmd.fillBuffer(*slab.buffer(), 0, VK_WHOLE_SIZE, 0u);
+    // The fill → host reads of mapped slabs (read(), the host force path).
+    vk_detail::memory_barrier(cmd, vk::PipelineStageFlagBits::eTransfer, vk::AccessFlagBits::eTransferWrite,
+                              vk::PipelineStageFlagBits::eHost, vk::AccessFlagBits::eHostRead);
   });
 }
 
@@ -221,6 +262,41 @@ VolumeData TsdfVolume::read(const std::array<int64_t, 3>& origin, const std::arr
   const uint64_t box_plane_bytes = row_bytes * static_cast<uint64_t>(dims[1]);
   const uint64_t chunk_bytes = std::max(kReadbackChunkBytes, box_plane_bytes);
   impl.wait_for_integrators();  // the readback shows every submitted frame
+  const float mu_m = static_cast<float>(config_.truncation_distance_m);
+  if (impl.host_mapped) {
+    // Straight from the mapped slabs: every write to them (integration, fill, upload) ended with
+    // a barrier to host reads before its fence, which has been waited for. Plane by plane, rows
+    // contiguous along k, on several threads (a 512³ volume is 1 GiB).
+    parallel_for_chunks(
+        0, dims[0], copy_threads(box_plane_bytes * static_cast<uint64_t>(dims[0])),
+        [&](int64_t begin, int64_t end, int) {
+          for (int64_t p = begin; p < end; ++p) {
+            const int64_t i = origin[0] + p;
+            const auto slab = static_cast<size_t>(i / layout_.planes_per_slab);
+            const int64_t local_i = i - static_cast<int64_t>(slab) * layout_.planes_per_slab;
+            const char* base = static_cast<const char*>(impl.slabs[slab].mapped());
+            for (int64_t j = 0; j < dims[1]; ++j) {
+              const int64_t first = (local_i * config_.dims[1] + origin[1] + j) * config_.dims[2] + origin[2];
+              const size_t dst = static_cast<size_t>((p * dims[1] + j) * dims[2]);
+              const char* row = base + static_cast<uint64_t>(first) * voxel_bytes;
+              if (config_.storage == VoxelStorage::kCompact16) {
+                const auto* src = reinterpret_cast<const uint32_t*>(row);
+                for (int64_t k = 0; k < dims[2]; ++k) {
+                  codec::decode_voxel16(src[k], mu_m, out.tsdf_m[dst + size_t(k)], out.weight[dst + size_t(k)]);
+                }
+              } else {
+                const auto* src = reinterpret_cast<const float*>(row);
+                for (int64_t k = 0; k < dims[2]; ++k) {
+                  const float weight = src[2 * k + 1];
+                  out.tsdf_m[dst + size_t(k)] = weight > 0.0f ? src[2 * k] : mu_m;
+                  out.weight[dst + size_t(k)] = weight;
+                }
+              }
+            }
+          }
+        });
+    return out;
+  }
   const uint64_t staging_bytes = std::min<uint64_t>(chunk_bytes, box_plane_bytes * static_cast<uint64_t>(dims[0]));
   const Buffer& staging = impl.staging_for(staging_bytes);
   const int64_t planes_per_chunk = static_cast<int64_t>(staging_bytes / box_plane_bytes);
@@ -345,6 +421,9 @@ void TsdfVolume::write(const VolumeData& data) {
         cmd.copyBuffer(*staging.buffer(), *impl.slabs[slab].buffer(), regions);
         src_offset += box_plane_bytes;
       }
+      // The upload → host reads of mapped slabs (read(), the host force path).
+      vk_detail::memory_barrier(cmd, vk::PipelineStageFlagBits::eTransfer, vk::AccessFlagBits::eTransferWrite,
+                                vk::PipelineStageFlagBits::eHost, vk::AccessFlagBits::eHostRead);
     });
   }
 }

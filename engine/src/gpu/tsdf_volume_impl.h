@@ -23,6 +23,10 @@ struct TsdfVolume::Impl {
   /// wait for their frames in flight first, so the volume's own copies and clears follow every
   /// submitted frame and the map state counts those frames before a reset clears it.
   std::vector<ProjectiveIntegrator*> integrators;
+  /// Every slab is host-visible, coherent and mapped (a CPU device such as lavapipe, or a GPU with
+  /// unified memory): read() then copies straight from the slabs, without a device copy into the
+  /// staging buffer, and the constructor clears them on the host.
+  bool host_mapped = false;
 
   Impl(vk_detail::EngineImpl& e, const VolumeConfig& config, const VolumeLayout& layout);
   void wait_for_integrators() const;
