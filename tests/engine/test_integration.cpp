@@ -232,6 +232,55 @@ TEST_F(IntegrationTest, Int64AndThirtyTwoBitQuadAccessesGiveTheSameVolume) {
   }
 }
 
+// A volume whose slabs the host can map (lavapipe) is created by a host clear and read straight
+// from its slabs; unmapped (a discrete GPU's memory, EngineOptions::map_device_memory = false) it
+// is cleared by a device fill and read through a device copy into a staging buffer. Both give the
+// same bits: whole volumes and boxes, both storages, on several slabs and unaligned rows, after
+// integration, reset, write and a read before any frame.
+TEST_F(IntegrationTest, MappedAndUnmappedSlabsReadTheSameVoxels) {
+  EngineOptions o = testing::validated_options();
+  o.map_device_memory = false;
+  o.max_storage_buffer_range_override = 256 * 1024;  // several slabs at 64³
+  Engine unmapped(o);
+  EngineOptions m = testing::validated_options();
+  m.max_storage_buffer_range_override = 256 * 1024;
+  Engine mapped(m);
+  const auto ts = analytic_scenes()[2];
+  const Intrinsics K = small_camera();
+  for (const VoxelStorage storage : {VoxelStorage::kFloat32, VoxelStorage::kCompact16}) {
+    for (const bool aligned : {true, false}) {
+      VolumeConfig config = small_volume(MergeScheme::kExp);
+      config.storage = storage;
+      if (!aligned) config.dims[2] = 62;
+      TsdfVolume a(mapped, config), b(unmapped, config);
+      EXPECT_GT(a.layout().slab_count, 1);
+      EXPECT_EQ(count_differing(a.read_all(), b.read_all()), 0) << "fresh volumes";
+      ProjectiveIntegrator integrator_a(mapped, a), integrator_b(unmapped, b);
+      for (const auto& T_W_C : three_views()) {
+        const DepthImage depth = render_depth(ts.scene, K, T_W_C, 0.1, 3.0);
+        integrator_a.integrate(a, depth, K, T_W_C);
+        integrator_b.integrate(b, depth, K, T_W_C);
+      }
+      const VolumeData va = a.read_all();
+      EXPECT_EQ(count_differing(va, b.read_all()), 0) << to_string(storage) << (aligned ? " aligned" : " unaligned");
+      EXPECT_GT(std::count_if(va.weight.begin(), va.weight.end(), [](float w) { return w > 0; }), 20000);
+      const std::array<int64_t, 3> origin{5, 7, 3}, dims{40, 30, 50};
+      EXPECT_EQ(count_differing(a.read(origin, dims), b.read(origin, dims)), 0) << "a box across slabs";
+      // write() lands where read() finds it, on both paths.
+      VolumeData box = a.read(origin, dims);
+      for (float& t : box.tsdf_m) t *= 0.5f;
+      a.write(box);
+      b.write(box);
+      EXPECT_EQ(count_differing(a.read_all(), b.read_all()), 0) << "after write";
+      a.reset();
+      b.reset();
+      const VolumeData ra = a.read_all();
+      EXPECT_EQ(count_differing(ra, b.read_all()), 0) << "after reset";
+      EXPECT_EQ(std::count_if(ra.weight.begin(), ra.weight.end(), [](float w) { return w > 0; }), 0);
+    }
+  }
+}
+
 // True projective distance of voxel centre p_W seen from the camera at T_W_C: the distance along
 // the ray from the camera through p_W between p_W and the first surface hit; also |cos| of the
 // angle between the ray and the surface normal there.

@@ -78,6 +78,10 @@ struct EngineOptions {
   /// Testing aid: false leaves shaderInt64 off even where the device has it, so the 32-bit
   /// integration variant runs (DeviceInfo::shader_int64 then reads false).
   bool use_shader_int64 = true;
+  /// Testing aid: false leaves device-local memory unmapped even where it is also host-visible
+  /// (lavapipe, unified-memory GPUs), so a volume takes a discrete GPU's paths: read() through a
+  /// device copy into a staging buffer, creation by a device fill, forces on the device.
+  bool map_device_memory = true;
   /// false keeps every pass on one queue even where the device has a second compute queue
   /// (DeviceInfo::second_compute_queue): the force pass then queues behind integration again.
   bool use_second_queue = true;

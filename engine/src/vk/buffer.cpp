@@ -26,7 +26,8 @@ Buffer::Buffer(EngineImpl& engine, uint64_t size_bytes, vk::BufferUsageFlags usa
     // device is unified or CPU-backed (lavapipe), so the host can read the volume in place.
     const auto flags = engine.memory_properties.memoryTypes[type].propertyFlags;
     if (use == MemoryUse::kHostVisible ||
-        (flags & vk::MemoryPropertyFlagBits::eHostVisible && flags & vk::MemoryPropertyFlagBits::eHostCoherent)) {
+        (engine.options.map_device_memory && flags & vk::MemoryPropertyFlagBits::eHostVisible &&
+         flags & vk::MemoryPropertyFlagBits::eHostCoherent)) {
       mapped_ = memory_.mapMemory(0, VK_WHOLE_SIZE);
     }
   });
