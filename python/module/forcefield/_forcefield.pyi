@@ -286,4 +286,7 @@ class Volume:
     @property
     def last_forces_host_ms(self) -> float: ...
     @property
+    def last_block_stats(self) -> dict[str, int] | None:
+        """skipped, free_space and general 8³ blocks of the last integrate() (None where unavailable)."""
+    @property
     def engine(self) -> Engine: ...

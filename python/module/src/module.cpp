@@ -772,6 +772,21 @@ PYBIND11_MODULE(_forcefield, m) {
                              "GPU time of the last frame from timestamps, ms (negative where unsupported).")
       .def_property_readonly("last_integration_host_ms", &Volume::last_integration_host_ms,
                              "Wall time of the last integrate() inside the engine call, ms (no Python around it).")
+      .def_property_readonly(
+          "last_block_stats",
+          [](const Volume& v) -> py::object {
+            ProjectiveIntegrator::BlockStats stats;
+            {
+              py::gil_scoped_release release;
+              stats = v.last_block_stats();
+            }
+            if (!stats.available) return py::none();
+            return py::dict("skipped"_a = stats.skipped, "free_space"_a = stats.free_space,
+                            "general"_a = stats.general);
+          },
+          "How the last integrate() classified the volume's 8³ blocks: skipped (outside the frustum, no depth, "
+          "beyond mu behind the surface), free_space (merged +mu without projecting), general (per-voxel "
+          "projection); None where the device cannot show them (a discrete GPU) or before the first frame.")
       .def_property_readonly("last_forces_host_ms", &Volume::last_forces_host_ms,
                              "Wall time of the last forces()/wrench() inside the engine call, ms (no Python around "
                              "it).")

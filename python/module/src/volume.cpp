@@ -102,6 +102,11 @@ ForceCall Volume::forces(std::span<const Eigen::Vector3d> p_cp_W, const ForcePar
   return call;
 }
 
+ProjectiveIntegrator::BlockStats Volume::last_block_stats() const {
+  std::lock_guard owner(owner_mutex_);
+  return integrator_->last_block_stats();
+}
+
 MapState Volume::map_state() const {
   MapState state = volume_->map_state();
   state.frames += frames_base_;

@@ -67,6 +67,8 @@ class Volume {
   /// Frames fused since construction or the last reset(), plus those a loaded folder held.
   int64_t frames_integrated() const { return frames_base_.load() + volume_->frames_integrated(); }
   MapState map_state() const;
+  /// How the last integrate() classified the volume's 8³ blocks (ProjectiveIntegrator::BlockStats).
+  ProjectiveIntegrator::BlockStats last_block_stats() const;
   double last_integration_gpu_ms() const { return last_gpu_ms_.load(); }
   /// Host wall time of the last integrate() inside the engine call (no Python around it), ms.
   double last_integration_host_ms() const { return last_host_ms_.load(); }
