@@ -3,8 +3,9 @@
 pip runs this for `pip install --no-build-isolation --no-index ./python/module`. The extension is the
 CMake target forcefield_python; this file only drives CMake and copies the result, so the module an
 install gets is the one the test suite tests. Environment:
-  FORCEFIELD_BUILD_DIR   an existing CMake build tree of this source tree to build the target in
-                         (default: a fresh one under setuptools' build_temp: a full build, minutes)
+  FORCEFIELD_BUILD_DIR   an existing CMake build tree of this source tree to build the target in,
+                         absolute or relative to the repository root (default: a fresh one under
+                         setuptools' build_temp: a full build, minutes)
   FORCEFIELD_SOURCE_DIR  the repository root (default: two folders up from this file)
 """
 
@@ -25,7 +26,9 @@ class CMakeBuild(build_ext):
     def build_extension(self, ext):
         build_dir = os.environ.get("FORCEFIELD_BUILD_DIR")
         if build_dir:
-            build_dir = Path(build_dir).resolve()
+            # pip runs this from the package folder: a relative path is taken from the repository root.
+            build_dir = Path(build_dir) if Path(build_dir).is_absolute() else SOURCE_DIR / build_dir
+            build_dir = build_dir.resolve()
             if not (build_dir / "CMakeCache.txt").is_file():
                 raise RuntimeError(f"FORCEFIELD_BUILD_DIR={build_dir} is not a CMake build tree")
         else:

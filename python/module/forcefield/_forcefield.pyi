@@ -102,9 +102,9 @@ class MapState(TypedDict):
     """stamp_ns of the newest fused frame (-1 where not given)."""
     generation: int
 
-class RenderedScene(TypedDict):
+class _Frames(TypedDict):
     depth: npt.NDArray[np.float32]
-    """(N, H, W) z-depth in metres, 0 = no hit."""
+    """(N, H, W) depth in metres, 0 = no hit / invalid."""
     T_W_C: npt.NDArray[np.float64]
     """(N, 4, 4) camera-to-world poses."""
     timestamps_s: npt.NDArray[np.float64]
@@ -112,19 +112,14 @@ class RenderedScene(TypedDict):
     """(3, 3) pinhole matrix, pixels."""
     width: int
     height: int
+
+class RenderedScene(_Frames):
     min_depth_m: float
     max_depth_m: float
     noise: str
     """'d435' or 'none'."""
 
-class Dataset(TypedDict):
-    depth: npt.NDArray[np.float32]
-    """(N, H, W) depth in metres (raw / depth_scale), 0 = invalid."""
-    T_W_C: npt.NDArray[np.float64]
-    timestamps_s: npt.NDArray[np.float64]
-    K: npt.NDArray[np.float64]
-    width: int
-    height: int
+class Dataset(_Frames):
     depth_scale: float
     min_depth_m: float | None
     max_depth_m: float | None

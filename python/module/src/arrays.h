@@ -37,13 +37,17 @@ inline std::string dtype_text(const py::array& a) { return py::str(a.dtype()).ca
 
 /// `obj` as a C-order float64 array, from any array-like of integers or reals (a list, a tuple,
 /// an ndarray of any real dtype): TypeError for anything else (strings, objects, complex, bool).
-inline py::array_t<double> as_real_array(const py::handle& obj, const std::string& param, const std::string& expected) {
-  py::array a;
+/// numpy.asarray(obj), or TypeError naming the parameter when NumPy cannot make an array of it.
+inline py::array as_ndarray(const py::handle& obj, const std::string& param, const std::string& expected) {
   try {
-    a = py::module_::import("numpy").attr("asarray")(obj);
+    return py::module_::import("numpy").attr("asarray")(obj);
   } catch (const py::error_already_set&) {
     throw py::type_error(param + ": expected " + expected);
   }
+}
+
+inline py::array_t<double> as_real_array(const py::handle& obj, const std::string& param, const std::string& expected) {
+  const py::array a = as_ndarray(obj, param, expected);
   const char kind = a.dtype().kind();
   if (kind != 'f' && kind != 'i' && kind != 'u') {
     throw py::type_error(param + ": expected " + expected + " of real numbers, got dtype " + dtype_text(a));
@@ -88,12 +92,7 @@ inline std::array<int64_t, 3> as_index3(const py::handle& obj, const std::string
   if (allow_scalar && py::isinstance<py::int_>(obj) && !py::isinstance<py::bool_>(obj)) {
     out.fill(obj.cast<int64_t>());
   } else {
-    py::array a;
-    try {
-      a = py::module_::import("numpy").attr("asarray")(obj);
-    } catch (const py::error_already_set&) {
-      throw py::type_error(param + ": expected " + expected);
-    }
+    const py::array a = as_ndarray(obj, param, expected);
     const char kind = a.dtype().kind();
     if (kind != 'i' && kind != 'u')
       throw py::type_error(param + ": expected " + expected + ", got dtype " + dtype_text(a));
