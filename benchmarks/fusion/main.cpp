@@ -82,7 +82,10 @@ int run(const Options& o) {
   const Limits lim = measure_limits(engine, o.quick, threads, r["limits"]);
 
   // ---- the workload --------------------------------------------------------------------------
-  const Workload w = make_workload(o.frames);
+  const Workload w = make_workload(o.frames, o.workload);
+  r["workload"]["name"] = w.name;
+  r["workload"]["scene"] = w.scene_text;
+  r["workload"]["orbit"] = w.orbit_text;
   const int V = std::min(o.frames, kVerifyFrames);
   auto peers = make_peers(o, w, threads);
   r["engines"][kEngineOurs] = "TsdfVolume on " + di.name + " (" + std::string(ff::to_string(di.type)) + ")";

@@ -39,6 +39,8 @@ void usage(FILE* to) {
                "                      default 128,256,512\n"
                "  --frames N          frames of the frozen orbit to fuse per case (default 10, max %d)\n"
                "  --cpu-frames N      frames timed for the CPU reference and peers (default: --frames)\n"
+               "  --workload NAME     orbit (the frozen default: a small object from an arc) or wide (a\n"
+               "                      table with boxes from a full orbit 1.1 m out: half the volume in view)\n"
                "  --device SUBSTRING  Vulkan device whose name contains SUBSTRING\n"
                "  --peers LIST        optional peers: kinfu,open3d-uniform,open3d-scalable, all or none\n"
                "                      (default all; our CPU reference always runs)\n"
@@ -80,6 +82,12 @@ bool parse_options(int argc, char** argv, Options& o) {
     } else if (arg == "--frames") {
       o.frames = parse_int("--frames", value(), 1, kMaxFrames);
       frames_given = true;
+    } else if (arg == "--workload") {
+      o.workload = value();
+      if (o.workload != "orbit" && o.workload != "wide") {
+        throw ff::Error(ff::ErrorCode::kInvalidArgument,
+                        "--workload: expected orbit or wide, got '" + o.workload + "'");
+      }
     } else if (arg == "--cpu-frames") {
       o.cpu_frames = parse_int("--cpu-frames", value(), 1, kMaxFrames);
     } else if (arg == "--device") {

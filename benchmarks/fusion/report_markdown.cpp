@@ -56,10 +56,18 @@ std::string write_markdown(const json& r) {
      << r["options"]["cpu_frames"].get<int>() << " for the CPU reference and peers; "
      << r["options"]["verify_frames"].get<int>() << " verification frames\n\n";
 
-  md << "Workload (frozen): 640×480 depth of a table + a 5 cm × 10 cm cylinder + a 10 × 6 × 5 cm box "
-        "(render_depth, D435 noise seed 1) from an orbit arc (radius 0.45 m, 0.30 m up, azimuth "
-        "−165° + 5°·f); N³ voxels over a 1.2 m cube, μ = 0.15 m. All figures are medians over frames. "
-        "Every figure, per frame, is in bench.json.\n\n";
+  const json& wl = r["workload"];
+  if (wl.value("name", std::string("orbit")) == "wide") {
+    md << "Workload **wide** (frozen, `--workload wide`): 640×480 depth (render_depth, D435 noise seed 1) of "
+       << wl["scene"].get<std::string>() << ", from a full orbit (" << wl["orbit"].get<std::string>()
+       << "); N³ voxels over a 1.2 m cube, μ = 0.15 m. All figures are medians over frames. Every "
+          "figure, per frame, is in bench.json.\n\n";
+  } else {
+    md << "Workload (frozen): 640×480 depth of a table + a 5 cm × 10 cm cylinder + a 10 × 6 × 5 cm box "
+          "(render_depth, D435 noise seed 1) from an orbit arc (radius 0.45 m, 0.30 m up, azimuth "
+          "−165° + 5°·f); N³ voxels over a 1.2 m cube, μ = 0.15 m. All figures are medians over frames. "
+          "Every figure, per frame, is in bench.json.\n\n";
+  }
   md << "Ours integrates in two passes: `cull.comp` classifies every 8³ block against a min/max depth "
         "pyramid of the frame (skip: outside the frustum, no valid depth, or more than μ behind the "
         "surface; free: wholly in the image, every footprint pixel valid and μ in front of it, so every "

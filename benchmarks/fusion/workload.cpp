@@ -4,6 +4,7 @@
 
 #include <Eigen/Geometry>
 
+#include "forcefield/error.h"
 #include "scene/d435_noise.h"
 
 namespace bench_fusion {
@@ -22,18 +23,59 @@ ff::Scene make_scene() {
   return ff::Scene({ff::Solid(table), ff::Solid(cylinder), ff::Solid(box)});
 }
 
+ff::Scene make_wide_scene() {
+  auto box = [](Eigen::Vector3d c, Eigen::Vector3d size, double yaw_deg) {
+    ff::Box b;
+    b.center_W = c;
+    b.size_m = size;
+    b.R_W_B = Eigen::AngleAxisd(yaw_deg * M_PI / 180.0, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    return ff::Solid(b);
+  };
+  auto sphere = [](Eigen::Vector3d c, double r) {
+    ff::Sphere s;
+    s.center_W = c;
+    s.radius_m = r;
+    return ff::Solid(s);
+  };
+  ff::Cylinder post;
+  post.radius_m = 0.04;
+  post.height_m = 0.30;
+  return ff::Scene({ff::Solid(ff::Plane{}), box({0.22, 0.15, 0.10}, {0.20, 0.15, 0.20}, 20.0),
+                    box({-0.25, 0.22, 0.06}, {0.30, 0.12, 0.12}, -35.0),
+                    box({0.05, -0.35, 0.04}, {0.16, 0.16, 0.08}, 0.0), sphere({-0.12, -0.22, 0.12}, 0.12),
+                    sphere({0.32, -0.18, 0.07}, 0.07), ff::Solid(post)});
+}
+
 }  // namespace
 
-Workload make_workload(int frames) {
+Workload make_workload(int frames, const std::string& name) {
   Workload w;
-  w.scene = make_scene();
+  w.name = name;
+  if (name != kWorkloadOrbit && name != kWorkloadWide) {
+    throw ff::Error(ff::ErrorCode::kInvalidArgument, "unknown workload '" + name + "' (expected orbit or wide)");
+  }
+  const bool wide = name == kWorkloadWide;
+  w.scene = wide ? make_wide_scene() : make_scene();
+  w.scene_text = wide ? "table plane z=0 (solid below); boxes 0.20x0.15x0.20 m at (0.22, 0.15, 0.10) yaw 20 deg, "
+                        "0.30x0.12x0.12 m at (-0.25, 0.22, 0.06) yaw -35 deg, 0.16x0.16x0.08 m at (0.05, -0.35, "
+                        "0.04); spheres r=0.12 m at (-0.12, -0.22, 0.12), r=0.07 m at (0.32, -0.18, 0.07); post "
+                        "r=0.04 m h=0.30 m at the origin"
+                      : "table plane z=0 (solid below); cylinder r=0.025 m h=0.10 m at the origin; box "
+                        "0.10x0.06x0.05 m at (0.12, 0.06, 0.025) m, yaw 30 deg";
+  w.orbit_text = wide ? "center (0,0,0.1) m, radius 1.1 m, height 0.7 m, azimuth 12*f deg, looking at the center"
+                      : "center (0,0,0.05) m, radius 0.45 m, height 0.30 m, azimuth -165 + 5*f deg, looking at the "
+                        "center";
   w.K = ff::pinhole(workload::kFocal_px, workload::kFocal_px, workload::kCx_px, workload::kCy_px, workload::kWidth_px,
                     workload::kHeight_px);
   w.params = ff::IntegrationParams{workload::kMinDepth_m, workload::kMaxDepth_m};
-  const Eigen::Vector3d center(workload::kOrbitCenter_m[0], workload::kOrbitCenter_m[1], workload::kOrbitCenter_m[2]);
-  const double end_deg = workload::kOrbitStartAzimuth_deg + workload::kOrbitStepAzimuth_deg * (frames - 1);
-  const auto poses = ff::orbit_trajectory(center, workload::kOrbitRadius_m, workload::kOrbitHeight_m,
-                                          workload::kOrbitStartAzimuth_deg, end_deg, frames);
+  const double* c = wide ? workload_wide::kOrbitCenter_m : workload::kOrbitCenter_m;
+  const Eigen::Vector3d center(c[0], c[1], c[2]);
+  const double start_deg = wide ? workload_wide::kOrbitStartAzimuth_deg : workload::kOrbitStartAzimuth_deg;
+  const double step_deg = wide ? workload_wide::kOrbitStepAzimuth_deg : workload::kOrbitStepAzimuth_deg;
+  const double end_deg = start_deg + step_deg * (frames - 1);
+  const auto poses =
+      ff::orbit_trajectory(center, wide ? workload_wide::kOrbitRadius_m : workload::kOrbitRadius_m,
+                           wide ? workload_wide::kOrbitHeight_m : workload::kOrbitHeight_m, start_deg, end_deg, frames);
   ff::D435NoiseParams noise;
   noise.seed = workload::kNoiseSeed;
   for (int f = 0; f < frames; ++f) {
@@ -48,8 +90,8 @@ Workload make_workload(int frames) {
       fr.peer_m[p] = valid ? d : 0.0f;
     }
     w.frames.push_back(std::move(fr));
-    progress("workload: rendered frame %d/%d (azimuth %.0f deg)", f + 1, frames,
-             workload::kOrbitStartAzimuth_deg + workload::kOrbitStepAzimuth_deg * f);
+    progress("workload %s: rendered frame %d/%d (azimuth %.0f deg)", name.c_str(), f + 1, frames,
+             start_deg + step_deg * f);
   }
   return w;
 }

@@ -11,6 +11,7 @@
 // weight cap, merge scheme average, minimum or exp (n = 3). Frame f is the same in every run
 // whatever --frames says (--frames only says how many of them are used).
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include <Eigen/Core>
@@ -57,15 +58,37 @@ struct Frame {
   Eigen::Matrix4d T_W_C;
 };
 
+// A second workload, "wide" (--workload wide; the same scene as benchmarks/bench_python.py's
+// WIDE_SCENE): a table with three boxes, two spheres and a 30 cm post, seen from a full orbit
+// 1.1 m out and 0.7 m up around (0, 0, 0.1) m, frame f at azimuth 12°·f, the same camera, noise and
+// volume as the orbit. About half the volume lies in view every frame, and the 0.15 m truncation
+// band along the table puts about 40 % of the 8³ blocks on the per-voxel path (measured with
+// Volume.last_block_stats at 256³). FROZEN like the orbit.
+namespace workload_wide {
+constexpr double kOrbitCenter_m[3] = {0.0, 0.0, 0.1};
+constexpr double kOrbitRadius_m = 1.1;
+constexpr double kOrbitHeight_m = 0.7;
+constexpr double kOrbitStartAzimuth_deg = 0.0;
+constexpr double kOrbitStepAzimuth_deg = 12.0;
+}  // namespace workload_wide
+
+/// The workloads --workload names.
+inline constexpr const char* kWorkloadOrbit = "orbit";
+inline constexpr const char* kWorkloadWide = "wide";
+
 struct Workload {
+  std::string name;        // kWorkloadOrbit or kWorkloadWide
+  std::string scene_text;  // for the report
+  std::string orbit_text;  // for the report
   ff::Scene scene;
   ff::Intrinsics K;
   ff::IntegrationParams params;
   std::vector<Frame> frames;
 };
 
-// Renders frames 0 … frames−1 of the frozen orbit (progress line per frame).
-Workload make_workload(int frames);
+// Renders frames 0 … frames−1 of the named workload (progress line per frame); Error
+// {kInvalidArgument} for another name.
+Workload make_workload(int frames, const std::string& name = kWorkloadOrbit);
 
 // The frozen volume: N³ voxels over the 1.2 m cube, μ, exp n, no weight cap, the given scheme.
 ff::VolumeConfig make_config(int64_t n, ff::MergeScheme merge);
