@@ -17,6 +17,12 @@ from conftest import POINTS_W, make_volume
 MIN_TURNS_DURING_THE_CALLS = 100
 
 
+# 1000 control points with n = 15: a forces() call of about 6 ms on lavapipe, so the windows in
+# which the counter must run are as long as the integrate calls' (a 7-point call of a fraction of a
+# millisecond left the counter no turn at all when other tests loaded both cores).
+HEAVY_POINTS_W = np.random.default_rng(1).uniform((-0.2, -0.2, 0.0), (0.2, 0.2, 0.3), (1000, 3))
+
+
 class Counter(threading.Thread):
     def __init__(self):
         super().__init__(daemon=True)
@@ -45,14 +51,14 @@ def test_a_second_python_thread_runs_while_integrate_and_forces_run(engine, data
         integrate_turns.append(counter.turns_between(t0, t1))
         t0 = time.perf_counter()
         for _ in range(20):
-            volume.forces(POINTS_W, n=15, step=1)
+            volume.forces(HEAVY_POINTS_W, n=15, step=1)
         t1 = time.perf_counter()
         forces_turns.append(counter.turns_between(t0, t1))
     counter.stop = True
     counter.join()
     assert sum(integrate_turns) >= MIN_TURNS_DURING_THE_CALLS, integrate_turns
     assert sum(forces_turns) >= MIN_TURNS_DURING_THE_CALLS, forces_turns
-    # Most calls, not one lucky one: the counter ran during at least half of them.
+    # Most windows, not one lucky one: the counter ran during at least half of them.
     assert sum(t > 0 for t in integrate_turns) >= len(integrate_turns) / 2, integrate_turns
     assert sum(t > 0 for t in forces_turns) >= len(forces_turns) / 2, forces_turns
 
