@@ -315,6 +315,33 @@ struct WrenchResult {
 // ---------------------------------------------------------------------------------------------
 // Scenes and datasets.
 
+/// The (N, 4, 4) poses T_W_C and (N,) timestamps of N frames, as render() and load_dataset()
+/// return them.
+template <typename Pose, typename Stamp>
+std::pair<py::array_t<double>, py::array_t<double>> pose_arrays(size_t frames, Pose&& pose, Stamp&& stamp) {
+  py::array_t<double> poses({static_cast<py::ssize_t>(frames), py::ssize_t{4}, py::ssize_t{4}});
+  auto p = poses.mutable_unchecked<3>();
+  py::array_t<double> stamps(static_cast<py::ssize_t>(frames));
+  for (size_t f = 0; f < frames; ++f) {
+    const Eigen::Matrix4d& T = pose(f);
+    for (int r = 0; r < 4; ++r) {
+      for (int c = 0; c < 4; ++c) p(static_cast<py::ssize_t>(f), r, c) = T(r, c);
+    }
+    stamps.mutable_at(static_cast<py::ssize_t>(f)) = stamp(f);
+  }
+  return {poses, stamps};
+}
+
+/// The whole volume read back as (tsdf, weight), for tsdf() and weight().
+py::tuple whole_volume_arrays(const Volume& v) {
+  VolumeData data;
+  {
+    py::gil_scoped_release release;
+    data = v.read({0, 0, 0}, v.config().dims);
+  }
+  return volume_arrays(std::move(data));
+}
+
 py::dict render_scene(const py::object& scene, bool noise, std::optional<int64_t> max_frames,
                       std::optional<std::filesystem::path> base_dir) {
   SceneSpec spec;
@@ -348,15 +375,9 @@ py::dict render_scene(const py::object& scene, bool noise, std::optional<int64_t
       std::memcpy(depth.data() + f * pixels, image.depth_m.data(), pixels * sizeof(float));
     }
   }
-  py::array_t<double> poses({static_cast<py::ssize_t>(frames), py::ssize_t{4}, py::ssize_t{4}});
-  auto p = poses.mutable_unchecked<3>();
-  py::array_t<double> stamps(static_cast<py::ssize_t>(frames));
-  for (size_t f = 0; f < frames; ++f) {
-    for (int r = 0; r < 4; ++r) {
-      for (int c = 0; c < 4; ++c) p(static_cast<py::ssize_t>(f), r, c) = spec.T_W_C[f](r, c);
-    }
-    stamps.mutable_at(static_cast<py::ssize_t>(f)) = spec.timestamps_s[f];
-  }
+  const auto [poses, stamps] = pose_arrays(
+      frames, [&](size_t f) -> const Eigen::Matrix4d& { return spec.T_W_C[f]; },
+      [&](size_t f) { return spec.timestamps_s[f]; });
   return py::dict(
       "depth"_a = owning_array(std::move(depth), {static_cast<py::ssize_t>(frames), spec.K.height, spec.K.width}),
       "T_W_C"_a = poses, "timestamps_s"_a = stamps, "K"_a = k_matrix(spec.K), "width"_a = spec.K.width,
@@ -383,15 +404,9 @@ py::dict load_dataset(const std::filesystem::path& dir, std::optional<int64_t> m
     }
   }
   const Intrinsics& K = dataset.camera.K;
-  py::array_t<double> poses({static_cast<py::ssize_t>(frames), py::ssize_t{4}, py::ssize_t{4}});
-  auto p = poses.mutable_unchecked<3>();
-  py::array_t<double> stamps(static_cast<py::ssize_t>(frames));
-  for (size_t f = 0; f < frames; ++f) {
-    for (int r = 0; r < 4; ++r) {
-      for (int c = 0; c < 4; ++c) p(static_cast<py::ssize_t>(f), r, c) = dataset.frames[f].T_W_C(r, c);
-    }
-    stamps.mutable_at(static_cast<py::ssize_t>(f)) = dataset.frames[f].timestamp_s;
-  }
+  const auto [poses, stamps] = pose_arrays(
+      frames, [&](size_t f) -> const Eigen::Matrix4d& { return dataset.frames[f].T_W_C; },
+      [&](size_t f) { return dataset.frames[f].timestamp_s; });
   py::list warnings;
   for (const std::string& w : dataset.warnings) warnings.append(w);
   auto optional_real = [](const std::optional<double>& v) { return v ? py::object(py::float_(*v)) : py::none(); };
@@ -586,28 +601,10 @@ PYBIND11_MODULE(_forcefield, m) {
           "(tsdf, weight) of the box [origin, origin + dims) as (dx, dy, dz) float32 arrays: tsdf in metres "
           "(mu where unobserved), weight 0 where unobserved. dims None = up to the volume's far corner.")
       .def(
-          "tsdf",
-          [](const Volume& v) {
-            VolumeData data;
-            {
-              py::gil_scoped_release release;
-              data = v.read({0, 0, 0}, v.config().dims);
-            }
-            const py::tuple arrays = volume_arrays(std::move(data));
-            return py::object(arrays[0]);
-          },
+          "tsdf", [](const Volume& v) { return py::object(whole_volume_arrays(v)[0]); },
           "The whole volume's signed distance, (nx, ny, nz) float32, metres within ±mu (mu where unobserved).")
       .def(
-          "weight",
-          [](const Volume& v) {
-            VolumeData data;
-            {
-              py::gil_scoped_release release;
-              data = v.read({0, 0, 0}, v.config().dims);
-            }
-            const py::tuple arrays = volume_arrays(std::move(data));
-            return py::object(arrays[1]);
-          },
+          "weight", [](const Volume& v) { return py::object(whole_volume_arrays(v)[1]); },
           "The whole volume's accumulated weight, (nx, ny, nz) float32, 0 where unobserved.")
       .def(
           "write",
