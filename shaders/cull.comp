@@ -79,11 +79,12 @@ void main() {
       const ivec2 px_lo = clamp(ivec2(floor(uv_min + 0.5)) - 1, ivec2(0), ivec2(pc.image.xy) - 1);
       const ivec2 px_hi = clamp(ivec2(floor(uv_max + 0.5)) + 1, ivec2(0), ivec2(pc.image.xy) - 1);
       const bool inside = uv_min.x >= 0.5 && uv_min.y >= 0.5 && uv_max.x <= width - 1.5 && uv_max.y <= height - 1.5;
-      // The coarsest level whose tile covers the extent: the box spans at most 2 × 2 tiles.
+      // The finest level whose kCullTileSpan tiles cover the extent: the box spans at most
+      // (kCullTileSpan + 1)² tiles of it.
       const uint extent = uint(max(px_hi.x - px_lo.x, px_hi.y - px_lo.y)) + 1u;
       uint level = 0u, offset = 0u;
       uvec2 level_tiles = (pc.image.xy + (kDepthTileBasePx - 1u)) >> kDepthTileBaseShift;
-      while (level + 1u < pc.dims_levels.w && (kDepthTileBasePx << level) < extent) {
+      while (level + 1u < pc.dims_levels.w && (kDepthTileBasePx << level) * kCullTileSpan < extent) {
         offset += level_tiles.x * level_tiles.y;
         ++level;
         level_tiles = (pc.image.xy + ((kDepthTileBasePx << level) - 1u)) >> (kDepthTileBaseShift + level);

@@ -40,6 +40,7 @@ layout(local_size_x = kIntegrateLocalSize, local_size_y = 1, local_size_z = 1) i
 layout(constant_id = kIntegrateSpecScheme) const uint kScheme = kMergeAverage;
 layout(constant_id = kIntegrateSpecAligned) const bool kAligned = true;  // nz % kIntegrateQuad == 0
 layout(constant_id = kIntegrateSpecList) const uint kList = kListGeneral;
+layout(constant_id = kIntegrateSpecTexelLoads) const bool kTexelLoads = false;
 
 #include "voxel_codec.glsl"
 
@@ -60,8 +61,14 @@ layout(set = 0, binding = kIntegrateBindingVoxels, std430) buffer VoxelSlabQuads
   FF_QUAD_TYPE quads[];
 };
 #endif
+// The slab again, for loads: a texel fetch is one vector gather on a CPU driver (llvmpipe), where
+// a storage-buffer load is a loop over the lanes with a branch per element (see the top).
+layout(set = 0, binding = kIntegrateBindingVoxelTexels) uniform usamplerBuffer voxel_texels;
 layout(set = 0, binding = kIntegrateBindingList, std430) readonly buffer BlockList {
   uint block_list[];  // cull.comp's entries, then kBlockEntryNone
+};
+layout(set = 0, binding = kIntegrateBindingArgs, std430) readonly buffer Args {
+  uint dispatch_args[];  // cull.comp's (count, 1, 1) per list; this list's at kDispatchArgsWords · pc.image_planes_merge.w
 };
 layout(push_constant, std430) uniform Push { IntegratePush pc; };
 
@@ -77,7 +84,9 @@ vec2 quad_get(Quad qd, uint q, float mu_m) { return ff_decode_voxel(qd.raw[q], m
 void quad_set(inout Quad qd, uint q, vec2 voxel, float mu_m) { qd.raw[q] = ff_encode_voxel(voxel, mu_m); }
 Quad load_quad(uint index, uint count) {
   Quad qd;
-  if (kAligned) {
+  if (kTexelLoads) {
+    for (uint q = 0u; q < kIntegrateQuad; ++q) qd.raw[q] = q < count ? texelFetch(voxel_texels, int(index + q)).x : 0u;
+  } else if (kAligned) {
     qd.raw = quads[index >> 2];
   } else {
     qd.raw = uvec4(0u);
@@ -113,7 +122,12 @@ void quad_set(inout Quad qd, uint q, vec2 voxel, float mu_m) {
 }
 Quad load_quad(uint index, uint count) {
   Quad qd;
-  if (kAligned) {
+  if (kTexelLoads) {
+    uvec2 t[kIntegrateQuad];
+    for (uint q = 0u; q < kIntegrateQuad; ++q) t[q] = q < count ? texelFetch(voxel_texels, int(index + q)).xy : uvec2(0u);
+    qd.lo = uintBitsToFloat(uvec4(t[0], t[1]));
+    qd.hi = uintBitsToFloat(uvec4(t[2], t[3]));
+  } else if (kAligned) {
 #ifdef FF_QUAD_INT64
     const u64vec4 w = quads[index >> 2];
     qd.lo = uintBitsToFloat(uvec4(unpackUint2x32(w.x), unpackUint2x32(w.y)));
@@ -180,20 +194,34 @@ void integrate_block(uint entry) {
   const vec3 p0_W = pc.min_corner_voxel.xyz + voxel_m * (vec3(float(gi0), float(j), float(k0)) + 0.5);
   const vec3 p0_C = ff_world_to_camera(T_C_W, p0_W);
 
+  if (kList == kListFree) {
+    // Every voxel here is in the image, sees valid depth and is ≥ μ in front of it: f = +μ.
+    // All the invocation's quads are loaded before any is merged, so their cache misses overlap
+    // (the pass waits on memory: a block's rows are 64-byte lines dims.z · 8 bytes apart).
+    Quad qd[kIntegratePlanesPerInvocation];
+    bool in_slab[kIntegratePlanesPerInvocation];
+    uint index[kIntegratePlanesPerInvocation];
+    for (uint p = 0u; p < kIntegratePlanesPerInvocation; ++p) {
+      const uint gi = gi0 + p;
+      in_slab[p] = gi >= first_i && gi < first_i + planes;
+      index[p] = in_slab[p] ? ((gi - first_i) * dims.y + j) * dims.z + k0 : 0u;
+      if (in_slab[p]) qd[p] = load_quad(index[p], count);
+    }
+    for (uint p = 0u; p < kIntegratePlanesPerInvocation; ++p) {
+      if (!in_slab[p]) continue;
+      for (uint q = 0u; q < kIntegrateQuad; ++q) {
+        quad_set(qd[p], q, ff_merge(quad_get(qd[p], q, mu_m), mu_m, kScheme, mu_m, pc.params.y, pc.params.z, w_free),
+                 mu_m);
+      }
+      store_quad(index[p], count, qd[p]);
+    }
+    return;
+  }
   for (uint p = 0u; p < kIntegratePlanesPerInvocation; ++p) {
     const uint gi = gi0 + p;
     // Planes of another slab (a block straddling two) or past the volume's end.
     if (gi < first_i || gi >= first_i + planes) continue;
     const uint index = ((gi - first_i) * dims.y + j) * dims.z + k0;
-    if (kList == kListFree) {
-      // Every voxel here is in the image, sees valid depth and is ≥ μ in front of it: f = +μ.
-      Quad qd = load_quad(index, count);
-      for (uint q = 0u; q < kIntegrateQuad; ++q) {
-        quad_set(qd, q, ff_merge(quad_get(qd, q, mu_m), mu_m, kScheme, mu_m, pc.params.y, pc.params.z, w_free), mu_m);
-      }
-      store_quad(index, count, qd);
-      continue;
-    }
     // The truncated observation of each voxel of the quad, or "unchanged".
     bool update[kIntegrateQuad];
     float f_m[kIntegrateQuad];
@@ -227,9 +255,17 @@ void integrate_block(uint entry) {
 }
 
 void main() {
-  for (uint e = gl_WorkGroupID.x; e < block_list.length(); e += gl_NumWorkGroups.x) {
-    const uint entry = block_list[e];
-    if (entry == kBlockEntryNone) break;  // the list is dense: nothing follows
-    integrate_block(entry);
-  }
+  // Workgroup g integrates entries [g·chunk, (g + 1)·chunk) of the list, chunk = ⌈count / groups⌉:
+  // one entry per workgroup in the indirect launch (groups = count), a contiguous run of the list
+  // per workgroup in the persistent one. The cull pass lists a slab's blocks roughly in index
+  // order, bz fastest, so a run is mostly rows of neighbouring blocks whose voxel rows continue one
+  // another in memory: on a CPU device one thread then walks memory forwards, which its hardware
+  // prefetcher follows, where a stride of `groups` entries made every block a cold start (the
+  // pass waits on memory: docs/merging.md measures 1.2-2.9x).
+  const uint count = min(dispatch_args[kDispatchArgsWords * pc.image_planes_merge.w], block_list.length());
+  const uint groups = gl_NumWorkGroups.x;
+  const uint chunk = (count + groups - 1u) / groups;
+  const uint begin = gl_WorkGroupID.x * chunk;
+  const uint end = min(begin + chunk, count);
+  for (uint e = begin; e < end; ++e) integrate_block(block_list[e]);
 }

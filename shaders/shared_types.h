@@ -42,6 +42,10 @@ FF_CONST kIntegrateLocalSize = 64;
 FF_CONST kIntegratePlanesPerInvocation = kBlockEdge * kBlockEdge * kIntegrateQuadsPerRow / kIntegrateLocalSize;
 FF_CONST kDepthTileBasePx = 8;  // pyramid level 0: 8 × 8 pixel tiles
 FF_CONST kDepthTileBaseShift = 3;
+// cull.comp reads the finest pyramid level whose tiles cover a block's footprint in at most
+// (kCullTileSpan + 1)² tiles: one tile per footprint (span 1) lets a far larger area's minimum
+// decide, which on wide views put a third more blocks on the per-voxel path (docs/architecture.md).
+FF_CONST kCullTileSpan = 4;
 FF_CONST kDepthPyramidMaxLevels = 12;
 FF_CONST kBlockSkip = 0;
 FF_CONST kBlockFree = 1;
@@ -71,10 +75,15 @@ FF_CONST kDispatchArgsWords = 3;
 FF_CONST kIntegrateSpecScheme = 0;
 FF_CONST kIntegrateSpecAligned = 1;
 FF_CONST kIntegrateSpecList = 2;
+FF_CONST kIntegrateSpecTexelLoads = 3;  // 1: voxels are read through kIntegrateBindingVoxelTexels
 
 FF_CONST kIntegrateBindingDepth = 0;   // uniform texel buffer, R32_SFLOAT depth (m), 0 = invalid
 FF_CONST kIntegrateBindingVoxels = 1;  // one slab: vec2 (tsdf_m, weight) or uint (compact16)
 FF_CONST kIntegrateBindingList = 2;    // the work list this dispatch runs on
+// The same slab as kIntegrateBindingVoxels, seen as a uniform texel buffer for loads: R32G32_UINT
+// (float32: tsdf and weight bits) or R32_UINT (compact16), one texel per voxel.
+FF_CONST kIntegrateBindingVoxelTexels = 3;
+FF_CONST kIntegrateBindingArgs = 4;  // every list's dispatch arguments (cull.comp's counts)
 FF_CONST kCullBindingTiles = 0;        // vec2 (max depth, min depth with invalid = 0) per tile
 FF_CONST kCullBindingBlocks = 1;       // uint class[] per block (ProjectiveIntegrator::last_block_classes)
 FF_CONST kCullBindingLists = 2;        // every work list, list capacity entries each
@@ -92,7 +101,7 @@ struct IntegratePush {
   vec4 intrinsics;           // fx, fy, cx, cy in pixels
   vec4 min_corner_voxel;     // xyz: world min corner of voxel [0,0,0] (m); w: voxel size (m)
   uvec4 dims_first_i;        // nx, ny, nz, first x-plane of this slab
-  uvec4 image_planes_merge;  // width, height, x-planes in this slab, unused (the merge scheme is a
+  uvec4 image_planes_merge;  // width, height, x-planes in this slab, the list's index (the merge scheme is a
                              // specialisation constant, kIntegrateSpecScheme)
   vec4 params;               // μ (m), exp n, max weight (0 = none), unused
 };

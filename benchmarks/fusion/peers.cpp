@@ -67,7 +67,10 @@ PeerOutcome run_peer_case(Peer& peer, const std::string& name, const CaseRun& ru
     json v;
     v["frames"] = V;
     bool surface_ok = false, voxels_ok = true;
-    v["surface_points"] = surface_points_check(peer.surface_points(), w.scene, config.voxel_size_m, surface_ok);
+    // The noise floor of these frames: the same extraction from the CPU reference's volume.
+    const double reference_median_m = median_abs_distance_m(zero_crossings(ref, config), w.scene);
+    v["surface_points"] =
+        surface_points_check(peer.surface_points(), w.scene, config.voxel_size_m, reference_median_m, surface_ok);
     double touched = cpu_touched;
     std::string touched_source = "the CPU reference's measured fraction (same frame)";
     if (has_voxels && peer.read_voxels(config, vox)) {

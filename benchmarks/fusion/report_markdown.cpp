@@ -134,7 +134,8 @@ std::string write_markdown(const json& r) {
         const json& a = v["surface_points"];
         row("surface points vs analytic",
             std::to_string(a["points"].get<int64_t>()) + " points, median \\|d\\| " +
-                mm(a, "median_abs_distance_m", 2) + " mm",
+                mm(a, "median_abs_distance_m", 2) + " mm (CPU reference's zero crossings: " +
+                mm(a, "reference_median_abs_distance_m", 2) + " mm; passes ≤ that + voxel/4)",
             a["passed"].get<bool>());
       }
       if (e.contains("grid_mapping") && !e["grid_mapping"]["voxel_centres_coincide"].get<bool>()) {

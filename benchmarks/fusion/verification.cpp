@@ -87,8 +87,47 @@ json analytic_check(const ff::VolumeData& data, const ff::VolumeConfig& c, const
   return j;
 }
 
+std::vector<Eigen::Vector3d> zero_crossings(const ff::VolumeData& data, const ff::VolumeConfig& c) {
+  const double mu = c.truncation_distance_m;
+  const int64_t nx = c.dims[0], ny = c.dims[1], nz = c.dims[2];
+  auto at = [&](int64_t i, int64_t j, int64_t k) { return static_cast<size_t>((i * ny + j) * nz + k); };
+  // A voxel takes part when observed and not clamped at ±μ (a clamped value says only "beyond").
+  auto usable = [&](size_t v) { return data.weight[v] > 0 && std::abs(data.tsdf_m[v]) < mu * (1 - 1e-6); };
+  std::vector<Eigen::Vector3d> out;
+  for (int64_t i = 0; i < nx; ++i) {
+    for (int64_t j = 0; j < ny; ++j) {
+      for (int64_t k = 0; k < nz; ++k) {
+        const size_t v = at(i, j, k);
+        if (!usable(v)) continue;
+        const double t0 = data.tsdf_m[v];
+        const int64_t next[3][3] = {{i + 1, j, k}, {i, j + 1, k}, {i, j, k + 1}};
+        for (const auto& n : next) {
+          if (n[0] >= nx || n[1] >= ny || n[2] >= nz) continue;
+          const size_t u = at(n[0], n[1], n[2]);
+          if (!usable(u)) continue;
+          const double t1 = data.tsdf_m[u];
+          if ((t0 > 0) == (t1 > 0) || t0 == t1) continue;
+          const double a = t0 / (t0 - t1);
+          out.push_back((1 - a) * c.voxel_center_m(i, j, k) + a * c.voxel_center_m(n[0], n[1], n[2]));
+        }
+      }
+    }
+  }
+  return out;
+}
+
+double median_abs_distance_m(const std::vector<Eigen::Vector3d>& points, const ff::Scene& scene) {
+  if (points.empty()) return INFINITY;
+  std::vector<double> d;
+  d.reserve(points.size());
+  for (const auto& p : points) d.push_back(std::abs(scene.signed_distance(p)));
+  auto mid = d.begin() + static_cast<std::ptrdiff_t>(d.size() / 2);
+  std::nth_element(d.begin(), mid, d.end());
+  return *mid;
+}
+
 json surface_points_check(const std::vector<Eigen::Vector3d>& points, const ff::Scene& scene, double voxel_m,
-                          bool& passed) {
+                          double reference_median_m, bool& passed) {
   std::vector<double> d, signed_d, by_axis[3];
   d.reserve(points.size());
   signed_d.reserve(points.size());
@@ -120,8 +159,12 @@ json surface_points_check(const std::vector<Eigen::Vector3d>& points, const ff::
   // A bias (points consistently in front of or behind the surface) shows a convention mismatch.
   j["median_signed_distance_m"] = signed_d.empty() ? json(nullptr) : json(signed_d[signed_d.size() / 2]);
   j["median_offset_along_normal_by_axis_m"] = bias;  // sign: + = the point lies towards +axis of the surface
-  j["criteria"] = ">= 100 points, median |d| <= voxel/4";
-  passed = static_cast<int64_t>(d.size()) >= kMinSurfacePoints && median <= 0.25 * voxel_m;
+  j["reference_median_abs_distance_m"] = std::isfinite(reference_median_m) ? json(reference_median_m) : json(nullptr);
+  j["reference_definition"] =
+      "median |d| of the CPU reference's zero crossings along grid edges, fused from the same frames";
+  j["criteria"] = ">= 100 points, median |d| <= reference median + voxel/4";
+  const double floor_m = std::isfinite(reference_median_m) ? reference_median_m : 0.0;
+  passed = static_cast<int64_t>(d.size()) >= kMinSurfacePoints && median <= floor_m + 0.25 * voxel_m;
   j["passed"] = passed;
   return j;
 }

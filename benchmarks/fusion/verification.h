@@ -69,9 +69,21 @@ int64_t count_changed(const std::vector<float>& before, const std::vector<float>
 // Observed voxels against the exact signed distance of the scene (on a sample).
 json analytic_check(const ff::VolumeData& data, const ff::VolumeConfig& c, const ff::Scene& scene, bool& passed);
 
+// The zero crossings of a volume along its grid edges (world frame, metres): for two neighbouring
+// observed voxels with unclamped tsdf of opposite signs, the point between their centres where the
+// linear interpolation of their tsdf is 0 — what the peers' extractors (Open3D's
+// ExtractPointCloud, kinfu's fetchPointsNormals) report, here from our CPU reference's volume.
+std::vector<Eigen::Vector3d> zero_crossings(const ff::VolumeData& data, const ff::VolumeConfig& c);
+
+// The median |d| of points against the scene's exact distance (+inf when there are none).
+double median_abs_distance_m(const std::vector<Eigen::Vector3d>& points, const ff::Scene& scene);
+
 // A peer's extracted surface points (world frame, metres) against the scene's exact distance.
+// Passes with ≥ kMinSurfacePoints points whose median |d| is at most voxel/4 beyond the noise
+// floor of these frames: the median |d| of the CPU reference's own zero crossings
+// (reference_median_m, from the same frames; ≈ 0 on near views, millimetres on far noisy ones).
 json surface_points_check(const std::vector<Eigen::Vector3d>& points, const ff::Scene& scene, double voxel_m,
-                          bool& passed);
+                          double reference_median_m, bool& passed);
 
 // A peer's voxels on our grid (where its grid coincides with ours): what the voxel check reads.
 struct PeerVoxels {

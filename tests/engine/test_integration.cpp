@@ -232,6 +232,49 @@ TEST_F(IntegrationTest, Int64AndThirtyTwoBitQuadAccessesGiveTheSameVolume) {
   }
 }
 
+// Voxels loaded through the slab's texel view (the default) or its storage buffer, with either
+// launch of the work lists (one workgroup per block, or a few workgroups each taking a contiguous
+// run of the list): the same bits, for every scheme and both storages, on aligned and unaligned
+// rows and blocks straddling slabs.
+TEST_F(IntegrationTest, TexelAndStorageLoadsAndBothLaunchesGiveTheSameVolume) {
+  EngineOptions o = testing::validated_options();
+  o.max_storage_buffer_range_override = 256 * 1024;  // several slabs at 64³, blocks straddling two
+  Engine slabbed(o);
+  const auto ts = analytic_scenes()[0];
+  const Intrinsics K = small_camera();
+  for (const VoxelStorage storage : {VoxelStorage::kFloat32, VoxelStorage::kCompact16}) {
+    for (const bool aligned : {true, false}) {
+      for (const MergeScheme merge : {MergeScheme::kAverage, MergeScheme::kMinimum, MergeScheme::kExp}) {
+        VolumeConfig config = small_volume(merge);
+        config.storage = storage;
+        if (!aligned) config.dims[2] = 62;
+        const std::string what = std::string(to_string(merge)) + (aligned ? " aligned " : " unaligned ") +
+                                 (storage == VoxelStorage::kCompact16 ? "compact16" : "float32");
+        TsdfVolume texel(slabbed, config), stored(slabbed, config), indirect(slabbed, config);
+        ASSERT_GT(texel.layout().slab_count, 1) << what;
+        ProjectiveIntegratorOptions storage_loads;
+        storage_loads.texel_voxel_loads = false;
+        ProjectiveIntegrator via_texels(slabbed, texel), via_storage(slabbed, stored, storage_loads),
+            one_group_per_block(slabbed, indirect);
+        via_texels.set_dispatch(ProjectiveIntegrator::Dispatch::kPersistent);
+        via_storage.set_dispatch(ProjectiveIntegrator::Dispatch::kPersistent);
+        one_group_per_block.set_dispatch(ProjectiveIntegrator::Dispatch::kIndirect);
+        for (const auto& T_W_C : three_views()) {
+          const DepthImage depth = render_depth(ts.scene, K, T_W_C, 0.1, 3.0);
+          via_texels.integrate(texel, depth, K, T_W_C);
+          via_storage.integrate(stored, depth, K, T_W_C);
+          one_group_per_block.integrate(indirect, depth, K, T_W_C);
+        }
+        const VolumeData a = texel.read_all();
+        EXPECT_EQ(count_differing(a, stored.read_all()), 0) << what;
+        EXPECT_EQ(count_differing(a, indirect.read_all()), 0) << what;
+        EXPECT_GT(std::count_if(a.weight.begin(), a.weight.end(), [](float w) { return w > 0; }), 20000) << what;
+      }
+    }
+  }
+  EXPECT_EQ(slabbed.validation_message_count(), 0u);
+}
+
 // A volume whose slabs the host can map (lavapipe) is created by a host clear and read straight
 // from its slabs; unmapped (a discrete GPU's memory, EngineOptions::map_device_memory = false) it
 // is cleared by a device fill and read through a device copy into a staging buffer. Both give the

@@ -19,6 +19,9 @@ inline constexpr uint32_t kDepthTileBasePx = 8;     // level 0: 8 × 8 pixel til
 inline constexpr uint32_t kDepthTileBaseShift = 3;  // log2(kDepthTileBasePx)
 static_assert(kDepthTileBasePx == 1u << kDepthTileBaseShift);
 inline constexpr uint32_t kDepthPyramidMaxLevels = 12;
+/// cull.comp and CpuBlockCuller read the finest level whose kCullTileSpan tiles cover a block's
+/// footprint, so at most (kCullTileSpan + 1)² tiles per block.
+inline constexpr uint32_t kCullTileSpan = 4;
 
 /// Writes depth.width·depth.height values (metres) to depth_out: the pixel's depth where it is
 /// valid (finite, > min_depth_m, ≤ max_depth_m, compared in float as stored), else 0. The

@@ -40,6 +40,12 @@ struct ProjectiveIntegratorOptions {
   /// slot is in flight. 2 lets the host prepare frame k + 1 while the device integrates frame k.
   uint32_t ring_size = 2;
   static constexpr uint32_t kMaxRingSize = 8;
+  /// integrate.comp reads voxels through a uniform texel buffer over each slab (one vector gather
+  /// per access on a CPU driver, where a storage-buffer load is a loop over the lanes) wherever
+  /// every slab fits in one view (maxTexelBufferElements), else through the storage buffer; false
+  /// always uses the storage buffer. Stores go through the storage buffer either way. The result
+  /// is the same bit for bit (IntegrationTest.TexelAndStorageLoadsAndBothLaunchesGiveTheSameVolume).
+  bool texel_voxel_loads = true;
 };
 
 class ProjectiveIntegrator {

@@ -20,6 +20,7 @@ using vk_detail::MemoryUse;
 // and the shaders' (shared_types.h) are one set.
 static_assert(kBlockEdgeVoxels == gpu::kBlockEdge);
 static_assert(kDepthTileBasePx == gpu::kDepthTileBasePx && kDepthTileBaseShift == gpu::kDepthTileBaseShift);
+static_assert(kCullTileSpan == gpu::kCullTileSpan);
 static_assert(kDepthPyramidMaxLevels == gpu::kDepthPyramidMaxLevels);
 static_assert(static_cast<uint32_t>(BlockClass::kSkip) == gpu::kBlockSkip &&
               static_cast<uint32_t>(BlockClass::kFree) == gpu::kBlockFree &&

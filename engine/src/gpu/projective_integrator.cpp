@@ -42,11 +42,22 @@ static_assert(static_cast<uint32_t>(MergeScheme::kAverage) == gpu::kMergeAverage
               "MergeScheme (volume_config.h) and shared_types.h's kMerge* must agree");
 
 // integrate.comp's descriptor set: the layout, the pool sizes and each write's type come from here.
-constexpr std::array<DescriptorBinding, 3> kIntegrateBindings{{
+constexpr std::array<DescriptorBinding, 5> kIntegrateBindings{{
     {gpu::kIntegrateBindingDepth, vk::DescriptorType::eUniformTexelBuffer},
     {gpu::kIntegrateBindingVoxels, vk::DescriptorType::eStorageBuffer},
     {gpu::kIntegrateBindingList, vk::DescriptorType::eStorageBuffer},
+    {gpu::kIntegrateBindingVoxelTexels, vk::DescriptorType::eUniformTexelBuffer},
+    {gpu::kIntegrateBindingArgs, vk::DescriptorType::eStorageBuffer},
 }};
+
+/// The texel format integrate.comp reads a slab's voxels as (kIntegrateBindingVoxelTexels): one
+/// texel per voxel, its bits unchanged.
+vk::Format voxel_texel_format(const VolumeConfig& config) {
+  return config.storage == VoxelStorage::kCompact16 ? vk::Format::eR32Uint : vk::Format::eR32G32Uint;
+}
+uint64_t voxel_texel_bytes(const VolumeConfig& config) {
+  return config.storage == VoxelStorage::kCompact16 ? 4u : 8u;
+}
 
 /// Work lists: a general and a free one per slab.
 uint64_t list_count(const VolumeLayout& layout) {
@@ -60,8 +71,9 @@ std::span<const uint32_t> integrate_spirv(const VolumeConfig& config, const Devi
 }
 
 /// integrate.comp's specialisation constants (shared_types.h), indexed by constant_id.
-std::array<uint32_t, 3> integrate_specialization(const VolumeConfig& config, uint32_t list) {
-  std::array<uint32_t, 3> spec{};
+std::array<uint32_t, 4> integrate_specialization(const VolumeConfig& config, uint32_t list, bool texel_loads) {
+  std::array<uint32_t, 4> spec{};
+  spec[gpu::kIntegrateSpecTexelLoads] = texel_loads ? 1u : 0u;
   spec[gpu::kIntegrateSpecScheme] = static_cast<uint32_t>(config.merge);
   spec[gpu::kIntegrateSpecAligned] = config.dims[2] % gpu::kIntegrateQuad == 0 ? 1u : 0u;
   spec[gpu::kIntegrateSpecList] = list;
@@ -108,11 +120,22 @@ struct ProjectiveIntegrator::Impl {
   BlockCuller culler;                        // one descriptor set per slot
   vk_detail::ComputePipeline pipeline;       // integrate.comp (or its compact16 variant), general lists
   vk_detail::ComputePipeline free_pipeline;  // the same, specialised for the free lists
+  std::vector<vk::raii::BufferView> slab_texels;  // per slab: its voxels as texels (voxel_texel_format)
   vk::raii::DescriptorPool descriptor_pool{nullptr};
   vk::raii::CommandPool command_pool{nullptr};
   std::vector<Slot> slots;  // after the pools: freed first
 
-  Impl(vk_detail::EngineImpl& e, const VolumeConfig& config, const VolumeLayout& layout, uint32_t ring_size)
+  /// Whether every slab fits in one texel-buffer view (maxTexelBufferElements): then integrate.comp
+  /// reads voxels as texels, else through the storage buffer.
+  static bool texel_loads(const vk_detail::EngineImpl& e, const VolumeConfig& config, const TsdfVolume::Impl& volume,
+                          bool requested) {
+    return requested && std::all_of(volume.slabs.begin(), volume.slabs.end(), [&](const Buffer& b) {
+      return b.size() / voxel_texel_bytes(config) <= e.info.limits.max_texel_buffer_elements;
+    });
+  }
+
+  Impl(vk_detail::EngineImpl& e, const VolumeConfig& config, const VolumeLayout& layout,
+       const TsdfVolume::Impl& volume, uint32_t ring_size, bool texel_voxel_loads)
       : engine(e),
         list_capacity(block_list_capacity(config, layout.planes_per_slab)),
         block_lists(e, list_capacity * list_count(layout) * sizeof(uint32_t),
@@ -125,9 +148,18 @@ struct ProjectiveIntegrator::Impl {
         initial_args(static_cast<size_t>(list_count(layout)) * gpu::kDispatchArgsWords, 1u),
         culler(e, config, ring_size),
         pipeline(e, integrate_spirv(config, e.info), kIntegrateBindings, sizeof(gpu::IntegratePush),
-                 integrate_specialization(config, gpu::kListGeneral)),
+                 integrate_specialization(config, gpu::kListGeneral, texel_loads(e, config, volume, texel_voxel_loads))),
         free_pipeline(e, integrate_spirv(config, e.info), kIntegrateBindings, sizeof(gpu::IntegratePush),
-                      integrate_specialization(config, gpu::kListFree)) {
+                      integrate_specialization(config, gpu::kListFree, texel_loads(e, config, volume, texel_voxel_loads))) {
+    vk_detail::vk_call("create the voxel texel views", [&] {
+      const uint64_t texel = voxel_texel_bytes(config);
+      for (const Buffer& slab : volume.slabs) {
+        // A slab past the limit gets a view of its first texels: valid for the set, never read.
+        const uint64_t texels = std::min<uint64_t>(slab.size() / texel, e.info.limits.max_texel_buffer_elements);
+        slab_texels.emplace_back(e.device, vk::BufferViewCreateInfo({}, *slab.buffer(), voxel_texel_format(config), 0,
+                                                                    texels * texel));
+      }
+    });
     for (size_t a = 0; a < initial_args.size(); a += gpu::kDispatchArgsWords) initial_args[a] = 0u;
     vk_detail::vk_call("allocate the integration ring", [&] {
       const auto lists = static_cast<uint32_t>(list_count(layout));
@@ -185,12 +217,18 @@ struct ProjectiveIntegrator::Impl {
       const size_t s = l / gpu::kListsPerSlab;
       const vk::DescriptorBufferInfo slab_info(*volume.slabs[s].buffer(), 0, VK_WHOLE_SIZE);
       const vk::DescriptorBufferInfo list_info(*block_lists.buffer(), l * list_bytes, list_bytes);
+      const vk::DescriptorBufferInfo args_info(*dispatch_args.buffer(), 0, VK_WHOLE_SIZE);
       const std::array writes{vk::WriteDescriptorSet(*slot.sets[l], gpu::kIntegrateBindingDepth, 0,
                                                      type(gpu::kIntegrateBindingDepth), {}, {}, *slot.depth_view),
                               vk::WriteDescriptorSet(*slot.sets[l], gpu::kIntegrateBindingVoxels, 0,
                                                      type(gpu::kIntegrateBindingVoxels), {}, slab_info),
                               vk::WriteDescriptorSet(*slot.sets[l], gpu::kIntegrateBindingList, 0,
-                                                     type(gpu::kIntegrateBindingList), {}, list_info)};
+                                                     type(gpu::kIntegrateBindingList), {}, list_info),
+                              vk::WriteDescriptorSet(*slot.sets[l], gpu::kIntegrateBindingVoxelTexels, 0,
+                                                     type(gpu::kIntegrateBindingVoxelTexels), {}, {},
+                                                     *slab_texels[s]),
+                              vk::WriteDescriptorSet(*slot.sets[l], gpu::kIntegrateBindingArgs, 0,
+                                                     type(gpu::kIntegrateBindingArgs), {}, args_info)};
       engine.device.updateDescriptorSets(writes, {});
     }
     culler.bind(slot_index, *slot.tiles, block_lists, dispatch_args);
@@ -217,7 +255,8 @@ ProjectiveIntegrator::ProjectiveIntegrator(Engine& engine, TsdfVolume& volume,
                                                  std::to_string(ProjectiveIntegratorOptions::kMaxRingSize) + ", got " +
                                                  std::to_string(options.ring_size));
   }
-  impl_ = std::make_unique<Impl>(engine.impl(), volume.config(), volume.layout(), ring_size_);
+  impl_ = std::make_unique<Impl>(engine.impl(), volume.config(), volume.layout(), volume.impl(), ring_size_,
+                                 options.texel_voxel_loads);
   volume.impl().integrators.push_back(this);  // its read/write/reset wait for our frames
 }
 
@@ -358,7 +397,7 @@ void ProjectiveIntegrator::submit(TsdfVolume& volume, const DepthImage& depth, c
         const int64_t planes = std::min(layout.planes_per_slab, config.dims[0] - first_i);
         const size_t list = gpu::kListsPerSlab * s + kind;
         push.dims_first_i = {static_cast<uint32_t>(config.dims[0]), ny, nz, static_cast<uint32_t>(first_i)};
-        push.image_planes_merge = {width, height, static_cast<uint32_t>(planes), 0u};
+        push.image_planes_merge = {width, height, static_cast<uint32_t>(planes), static_cast<uint32_t>(list)};
         cmd.bindDescriptorSets(vk::PipelineBindPoint::eCompute, *pipeline.layout(), 0, *slot.sets[list], {});
         cmd.pushConstants<gpu::IntegratePush>(*pipeline.layout(), vk::ShaderStageFlagBits::eCompute, 0, push);
         // A GPU: one workgroup per listed block. A CPU device: a few workgroups that loop over

@@ -104,7 +104,8 @@ TsdfVolume::Impl::Impl(vk_detail::EngineImpl& e, const VolumeConfig& config, con
     for (int64_t s = 0; s < layout.slab_count; ++s) {
       const int64_t planes = std::min(layout.planes_per_slab, nx - s * layout.planes_per_slab);
       slabs.emplace_back(e, static_cast<uint64_t>(planes) * layout.plane_bytes,
-                         vk::BufferUsageFlagBits::eStorageBuffer | vk::BufferUsageFlagBits::eTransferSrc |
+                         vk::BufferUsageFlagBits::eStorageBuffer | vk::BufferUsageFlagBits::eUniformTexelBuffer |
+                             vk::BufferUsageFlagBits::eTransferSrc |
                              vk::BufferUsageFlagBits::eTransferDst,
                          MemoryUse::kDeviceLocal);
       // On a CPU device (lavapipe) the slab is host memory, mapped: huge pages make its first

@@ -92,7 +92,7 @@ BlockClass classify_block(const Frame& f, const std::array<int64_t, 3>& b, Branc
     return BlockClass::kSkip;
   }
   // 3. The pixels a voxel can read (nearest pixel of any point of the box, widened by one) and
-  // the coarsest pyramid level whose tiles cover them in at most 2 × 2.
+  // the finest pyramid level whose kCullTileSpan tiles cover them: at most (kCullTileSpan + 1)².
   const auto clamp_px = [](int64_t p, double size) {
     return std::clamp<int64_t>(p, 0, static_cast<int64_t>(size) - 1);
   };
@@ -105,7 +105,7 @@ BlockClass classify_block(const Frame& f, const std::array<int64_t, 3>& b, Branc
   uint32_t level = 0;
   uint64_t offset = 0;
   auto tiles = pyramid_level_tiles(w_px, h_px, 0);
-  while (level + 1 < f.pyramid.levels && (uint64_t{kDepthTileBasePx} << level) < extent) {
+  while (level + 1 < f.pyramid.levels && (uint64_t{kDepthTileBasePx} << level) * kCullTileSpan < extent) {
     offset += uint64_t{tiles[0]} * tiles[1];
     ++level;
     tiles = pyramid_level_tiles(w_px, h_px, level);
