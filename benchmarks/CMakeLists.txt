@@ -23,6 +23,7 @@ add_dependencies(bench_service forcefield)
 forcefield_add_benchmark(bench_fusion
   fusion/main.cpp
   fusion/cases.cpp
+  fusion/interleaved.cpp
   fusion/machine.cpp
   fusion/options.cpp
   fusion/ours_cpu_reference.cpp

@@ -196,8 +196,7 @@ void integrate_block(uint entry) {
 
   if (kList == kListFree) {
     // Every voxel here is in the image, sees valid depth and is ≥ μ in front of it: f = +μ.
-    // All the invocation's quads are loaded before any is merged, so their cache misses overlap
-    // (the pass waits on memory: a block's rows are 64-byte lines dims.z · 8 bytes apart).
+    // The invocation's quads are all loaded, then merged and stored (no projection, no depth).
     Quad qd[kIntegratePlanesPerInvocation];
     bool in_slab[kIntegratePlanesPerInvocation];
     uint index[kIntegratePlanesPerInvocation];

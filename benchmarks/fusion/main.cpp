@@ -7,7 +7,7 @@
 // vkCmdCopyBuffer on the device). It writes bench.json (every figure) and bench.md (the tables).
 //
 //   bench_fusion [--out DIR] [--quick] [--sizes 128,256,512] [--frames N] [--cpu-frames N]
-//                [--device SUBSTRING] [--peers LIST] [--validate] [--render-from bench.json]
+//                [--device SUBSTRING] [--peers LIST] [--repeats R] [--validate] [--render-from bench.json]
 //
 // It never asserts a timing. It exits 1 when a volume fails its verification (that engine is then
 // not timed), when a built peer raises an error, when a Vulkan validation message was recorded, or
@@ -31,6 +31,7 @@
 #include "common.h"
 #include "forcefield/engine.h"
 #include "forcefield/error.h"
+#include "interleaved.h"
 #include "machine.h"
 #include "options.h"
 #include "ours.h"
@@ -135,6 +136,20 @@ int run(const Options& o) {
       if (!slot.peer) engines[slot.name]["status"] = slot.status;
     }
     r["cases"].push_back(c);
+  }
+
+  // 5. The interleaved repeats: the same minutes for every engine of a size (interleaved.h).
+  r["interleaved"] = json::array();
+  if (o.repeats > 0) {
+    for (const int64_t n : o.sizes) {
+      try {
+        r["interleaved"].push_back(run_interleaved(engine, o, w, n, r["cases"], peers));
+      } catch (const std::exception& e) {
+        progress("%lld^3 interleaved repeats: error: %s", static_cast<long long>(n), e.what());
+        r["interleaved"].push_back({{"size", n}, {"error", e.what()}});
+        peer_errors = true;
+      }
+    }
   }
 
   r["machine"]["load_average_at_end"] = load_average();

@@ -47,6 +47,10 @@ void usage(FILE* to) {
                "  --storage LIST      voxel layouts of ours: float32,compact16 (default both; compact16\n"
                "                      cases run every scheme, the peers and CPU timing run once per size)\n"
                "  --validate          enable the Khronos validation layer (or FORCEFIELD_VALIDATION=1)\n"
+               "  --repeats R         after the cases, per size: every verified engine (each scheme and\n"
+               "                      storage of ours, each peer) on its own volume, frame by frame in\n"
+               "                      rotating order, R times; the ratios to the peers come from these\n"
+               "                      (default 3, --quick 1; 0 = none)\n"
                "  --render-from FILE  run nothing: write bench.md into --out from an earlier run's bench.json\n",
                kMaxFrames);
 }
@@ -112,6 +116,8 @@ bool parse_options(int argc, char** argv, Options& o) {
           throw ff::Error(ff::ErrorCode::kInvalidArgument, "--peers: unknown peer '" + p + "'");
         }
       }
+    } else if (arg == "--repeats") {
+      o.repeats = parse_int("--repeats", value(), 0, 20);
     } else if (arg == "--render-from") {
       o.render_from = value();
     } else if (arg == "--validate") {
@@ -123,6 +129,7 @@ bool parse_options(int argc, char** argv, Options& o) {
   if (!sizes_given) o.sizes = o.quick ? std::vector<int64_t>{32, 64} : std::vector<int64_t>{128, 256, 512};
   if (!frames_given) o.frames = o.quick ? 2 : 10;
   if (o.cpu_frames == 0 || o.cpu_frames > o.frames) o.cpu_frames = o.frames;
+  if (o.repeats < 0) o.repeats = o.quick ? 1 : 3;
   return true;
 }
 

@@ -22,6 +22,7 @@ struct Options {
   std::set<std::string> peers{kPeerKinfu, kPeerO3dUniform, kPeerO3dScalable};
   std::vector<ff::VoxelStorage> storages{ff::VoxelStorage::kFloat32, ff::VoxelStorage::kCompact16};
   bool validate = false;
+  int repeats = -1;                   // --repeats: interleaved repeats per size (interleaved.h); 0 = none
   std::string workload = "orbit";     // --workload: orbit (the frozen default) or wide (workload.h)
   std::filesystem::path render_from;  // --render-from: only rewrite bench.md from this bench.json
   std::string command_line;

@@ -298,6 +298,42 @@ std::string write_markdown(const json& r) {
   }
   md << "\n";
 
+  if (r.contains("interleaved") && !r["interleaved"].empty()) {
+    md << "## Interleaved repeats (the ratios to quote)\n\n";
+    md << "Every verified engine of a size on its own volume, frame f to all of them before f + 1 to any, "
+          "in an order rotating with the frame and the repeat, so that all see the same minutes of this "
+          "machine; each repeat resets the volumes and fuses the frames again. Per repeat: the median host "
+          "wall ms/frame; shown: the median [min–max] across repeats. Ratio = the repeat's fastest peer ÷ "
+          "ours, within each repeat.\n\n";
+    md << "| size | engine | repeats | ms/frame wall | ms/frame GPU | fastest peer ÷ ours |\n"
+          "|---|---|---:|---:|---:|---:|\n";
+    auto cell = [](const json& s, bool times) {
+      if (s.is_null()) return std::string("–");
+      const double m = s["median"].get<double>(), lo = s["min"].get<double>(), hi = s["max"].get<double>();
+      if (times) return fmt(m, 2) + "× [" + fmt(lo, 2) + "–" + fmt(hi, 2) + "]";
+      return fmt_ms(m) + " [" + fmt_ms(lo) + "–" + fmt_ms(hi) + "]";
+    };
+    for (const auto& iv : r["interleaved"]) {
+      const std::string size = std::to_string(iv["size"].get<int>()) + "³";
+      if (iv.contains("error")) {
+        md << "| " << size << " | error: " << iv["error"].get<std::string>() << " | | | | |\n";
+        continue;
+      }
+      if (!iv.contains("engines")) continue;
+      for (const auto& e : iv["engines"]) {
+        md << "| " << size << " | " << e["engine"].get<std::string>() << " | " << iv["repeats"].get<int>() << " | "
+           << cell(e["ms_per_frame_wall"], false) << " | "
+           << (e.contains("ms_per_frame_gpu") ? cell(e["ms_per_frame_gpu"], false) : std::string("–")) << " | "
+           << (e.contains("fastest_peer_ratio") ? cell(e["fastest_peer_ratio"], true) : std::string("–")) << " |\n";
+      }
+      if (iv.contains("left_out")) {
+        for (const auto& l : iv["left_out"])
+          md << "| " << size << " | left out: " << l.get<std::string>() << " | | | | |\n";
+      }
+    }
+    md << "\n";
+  }
+
   md << "## Engines\n\n";
   for (const std::string& name : engine_order()) {
     if (!r["engines"].contains(name)) continue;

@@ -55,9 +55,7 @@ constexpr std::array<DescriptorBinding, 5> kIntegrateBindings{{
 vk::Format voxel_texel_format(const VolumeConfig& config) {
   return config.storage == VoxelStorage::kCompact16 ? vk::Format::eR32Uint : vk::Format::eR32G32Uint;
 }
-uint64_t voxel_texel_bytes(const VolumeConfig& config) {
-  return config.storage == VoxelStorage::kCompact16 ? 4u : 8u;
-}
+uint64_t voxel_texel_bytes(const VolumeConfig& config) { return config.storage == VoxelStorage::kCompact16 ? 4u : 8u; }
 
 /// Work lists: a general and a free one per slab.
 uint64_t list_count(const VolumeLayout& layout) {
@@ -113,13 +111,13 @@ struct Slot {
 
 struct ProjectiveIntegrator::Impl {
   vk_detail::EngineImpl& engine;
-  uint64_t list_capacity;                    // entries per work list
-  Buffer block_lists;                        // per slab a general and a free list (shared_types.h), by cull.comp
-  Buffer dispatch_args;                      // per list: (blocks listed, 1, 1), integrate's indirect dispatch
-  std::vector<uint32_t> initial_args;        // what dispatch_args starts each frame as: (0, 1, 1) per list
-  BlockCuller culler;                        // one descriptor set per slot
-  vk_detail::ComputePipeline pipeline;       // integrate.comp (or its compact16 variant), general lists
-  vk_detail::ComputePipeline free_pipeline;  // the same, specialised for the free lists
+  uint64_t list_capacity;                         // entries per work list
+  Buffer block_lists;                             // per slab a general and a free list (shared_types.h), by cull.comp
+  Buffer dispatch_args;                           // per list: (blocks listed, 1, 1), integrate's indirect dispatch
+  std::vector<uint32_t> initial_args;             // what dispatch_args starts each frame as: (0, 1, 1) per list
+  BlockCuller culler;                             // one descriptor set per slot
+  vk_detail::ComputePipeline pipeline;            // integrate.comp (or its compact16 variant), general lists
+  vk_detail::ComputePipeline free_pipeline;       // the same, specialised for the free lists
   std::vector<vk::raii::BufferView> slab_texels;  // per slab: its voxels as texels (voxel_texel_format)
   vk::raii::DescriptorPool descriptor_pool{nullptr};
   vk::raii::CommandPool command_pool{nullptr};
@@ -130,12 +128,12 @@ struct ProjectiveIntegrator::Impl {
   static bool texel_loads(const vk_detail::EngineImpl& e, const VolumeConfig& config, const TsdfVolume::Impl& volume,
                           bool requested) {
     return requested && std::all_of(volume.slabs.begin(), volume.slabs.end(), [&](const Buffer& b) {
-      return b.size() / voxel_texel_bytes(config) <= e.info.limits.max_texel_buffer_elements;
-    });
+             return b.size() / voxel_texel_bytes(config) <= e.info.limits.max_texel_buffer_elements;
+           });
   }
 
-  Impl(vk_detail::EngineImpl& e, const VolumeConfig& config, const VolumeLayout& layout,
-       const TsdfVolume::Impl& volume, uint32_t ring_size, bool texel_voxel_loads)
+  Impl(vk_detail::EngineImpl& e, const VolumeConfig& config, const VolumeLayout& layout, const TsdfVolume::Impl& volume,
+       uint32_t ring_size, bool texel_voxel_loads)
       : engine(e),
         list_capacity(block_list_capacity(config, layout.planes_per_slab)),
         block_lists(e, list_capacity * list_count(layout) * sizeof(uint32_t),
@@ -147,17 +145,19 @@ struct ProjectiveIntegrator::Impl {
                       MemoryUse::kDeviceLocal),
         initial_args(static_cast<size_t>(list_count(layout)) * gpu::kDispatchArgsWords, 1u),
         culler(e, config, ring_size),
-        pipeline(e, integrate_spirv(config, e.info), kIntegrateBindings, sizeof(gpu::IntegratePush),
-                 integrate_specialization(config, gpu::kListGeneral, texel_loads(e, config, volume, texel_voxel_loads))),
-        free_pipeline(e, integrate_spirv(config, e.info), kIntegrateBindings, sizeof(gpu::IntegratePush),
-                      integrate_specialization(config, gpu::kListFree, texel_loads(e, config, volume, texel_voxel_loads))) {
+        pipeline(
+            e, integrate_spirv(config, e.info), kIntegrateBindings, sizeof(gpu::IntegratePush),
+            integrate_specialization(config, gpu::kListGeneral, texel_loads(e, config, volume, texel_voxel_loads))),
+        free_pipeline(
+            e, integrate_spirv(config, e.info), kIntegrateBindings, sizeof(gpu::IntegratePush),
+            integrate_specialization(config, gpu::kListFree, texel_loads(e, config, volume, texel_voxel_loads))) {
     vk_detail::vk_call("create the voxel texel views", [&] {
       const uint64_t texel = voxel_texel_bytes(config);
       for (const Buffer& slab : volume.slabs) {
         // A slab past the limit gets a view of its first texels: valid for the set, never read.
         const uint64_t texels = std::min<uint64_t>(slab.size() / texel, e.info.limits.max_texel_buffer_elements);
-        slab_texels.emplace_back(e.device, vk::BufferViewCreateInfo({}, *slab.buffer(), voxel_texel_format(config), 0,
-                                                                    texels * texel));
+        slab_texels.emplace_back(
+            e.device, vk::BufferViewCreateInfo({}, *slab.buffer(), voxel_texel_format(config), 0, texels * texel));
       }
     });
     for (size_t a = 0; a < initial_args.size(); a += gpu::kDispatchArgsWords) initial_args[a] = 0u;
@@ -225,8 +225,7 @@ struct ProjectiveIntegrator::Impl {
                               vk::WriteDescriptorSet(*slot.sets[l], gpu::kIntegrateBindingList, 0,
                                                      type(gpu::kIntegrateBindingList), {}, list_info),
                               vk::WriteDescriptorSet(*slot.sets[l], gpu::kIntegrateBindingVoxelTexels, 0,
-                                                     type(gpu::kIntegrateBindingVoxelTexels), {}, {},
-                                                     *slab_texels[s]),
+                                                     type(gpu::kIntegrateBindingVoxelTexels), {}, {}, *slab_texels[s]),
                               vk::WriteDescriptorSet(*slot.sets[l], gpu::kIntegrateBindingArgs, 0,
                                                      type(gpu::kIntegrateBindingArgs), {}, args_info)};
       engine.device.updateDescriptorSets(writes, {});

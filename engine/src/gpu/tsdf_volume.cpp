@@ -105,8 +105,7 @@ TsdfVolume::Impl::Impl(vk_detail::EngineImpl& e, const VolumeConfig& config, con
       const int64_t planes = std::min(layout.planes_per_slab, nx - s * layout.planes_per_slab);
       slabs.emplace_back(e, static_cast<uint64_t>(planes) * layout.plane_bytes,
                          vk::BufferUsageFlagBits::eStorageBuffer | vk::BufferUsageFlagBits::eUniformTexelBuffer |
-                             vk::BufferUsageFlagBits::eTransferSrc |
-                             vk::BufferUsageFlagBits::eTransferDst,
+                             vk::BufferUsageFlagBits::eTransferSrc | vk::BufferUsageFlagBits::eTransferDst,
                          MemoryUse::kDeviceLocal);
       // On a CPU device (lavapipe) the slab is host memory, mapped: huge pages make its first
       // touch (the clear below) 10-50x cheaper (host_memory.h). A GPU's mapping is not anonymous
