@@ -17,14 +17,7 @@
 namespace bench_fusion {
 namespace {
 
-double median_of(std::vector<double> v) {
-  if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
-  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
-  std::nth_element(v.begin(), mid, v.end());
-  if (v.size() % 2 == 1) return *mid;
-  const double hi = *mid;
-  return 0.5 * (hi + *std::max_element(v.begin(), mid));
-}
+double median_of(const std::vector<double>& v) { return summary(v)["median"].get<double>(); }
 
 json spread(const std::vector<double>& v) {
   if (v.empty()) return nullptr;
