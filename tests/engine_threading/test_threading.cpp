@@ -332,7 +332,7 @@ TEST_F(ThreadingTest, MapStateReadConcurrentlyWithIntegrationAndResetIsNeverTorn
   TsdfVolume volume(*engine, config);
   ProjectiveIntegrator integrator(*engine, volume, ProjectiveIntegratorOptions{2});
   constexpr int64_t kCycles = 8, kFramesPerCycle = 100;
-  std::atomic<int64_t> reads{0};
+  std::atomic<int64_t> reads{0}, fallbacks{0};
   std::atomic<bool> stop{false};
   std::vector<std::string> broken;  // the reader's; read after join
   std::thread reader([&] {
@@ -341,6 +341,16 @@ TEST_F(ThreadingTest, MapStateReadConcurrentlyWithIntegrationAndResetIsNeverTorn
       const MapState s = volume.map_state();
       const int64_t frames_now = volume.frames_integrated();
       const uint64_t generation_now = volume.generation();
+      reads.fetch_add(1, std::memory_order_acq_rel);
+      // map_state()'s documented fallback (tsdf_volume.h): every one of kMapStateTries reads met
+      // the writer mid-update (descheduled there), so it returns the last read with the
+      // generation made odd — one above the even generation() that follows, which a reset in
+      // progress (odd before the snapshot, never lower after it) cannot give. It claims nothing:
+      // no field of it is checked, and it is not the last snapshot.
+      if (s.changing() && generation_now + 1 == s.generation) {
+        fallbacks.fetch_add(1, std::memory_order_relaxed);
+        continue;
+      }
       std::string why;
       // The generation counts 2 per reset(), odd while one runs; cycle c runs after c + 1 resets.
       const int64_t cycle = int64_t((s.generation + 1) / 2) - 1 - (s.changing() ? 1 : 0);
@@ -361,7 +371,6 @@ TEST_F(ThreadingTest, MapStateReadConcurrentlyWithIntegrationAndResetIsNeverTorn
                          " stamp " + std::to_string(s.newest.stamp_ns) + " generation " + std::to_string(s.generation));
       }
       last = s;
-      reads.fetch_add(1, std::memory_order_acq_rel);
     }
   });
   wait_past(reads, 0);
@@ -377,7 +386,8 @@ TEST_F(ThreadingTest, MapStateReadConcurrentlyWithIntegrationAndResetIsNeverTorn
   wait_past(reads, reads.load() + 1);
   stop.store(true, std::memory_order_release);
   reader.join();
-  std::printf("[map state] %lld snapshots\n", (long long)reads.load());
+  std::printf("[map state] %lld snapshots, %lld of them the no-stable-copy fallback\n", (long long)reads.load(),
+              (long long)fallbacks.load());
   for (const auto& b : broken) ADD_FAILURE() << b;
   expect_state(volume.map_state(), kFramesPerCycle, (kCycles - 1) * 1000 + kFramesPerCycle - 1,
                ((kCycles - 1) * 1000 + kFramesPerCycle - 1) * 1000 + 7, 2 * kCycles, "at the end");
