@@ -41,6 +41,8 @@ void usage(FILE* to) {
                "  --cpu-frames N      frames timed for the CPU reference and peers (default: --frames)\n"
                "  --workload NAME     orbit (the frozen default: a small object from an arc) or wide (a\n"
                "                      table with boxes from a full orbit 1.1 m out: half the volume in view)\n"
+               "                      or cluttered (a 5x5 grid of objects from 0.9 m: the truncation band\n"
+               "                      over most of the table)\n"
                "  --device SUBSTRING  Vulkan device whose name contains SUBSTRING\n"
                "  --peers LIST        optional peers: kinfu,open3d-uniform,open3d-scalable, all or none\n"
                "                      (default all; our CPU reference always runs)\n"
@@ -88,9 +90,9 @@ bool parse_options(int argc, char** argv, Options& o) {
       frames_given = true;
     } else if (arg == "--workload") {
       o.workload = value();
-      if (o.workload != "orbit" && o.workload != "wide") {
+      if (o.workload != "orbit" && o.workload != "wide" && o.workload != "cluttered") {
         throw ff::Error(ff::ErrorCode::kInvalidArgument,
-                        "--workload: expected orbit or wide, got '" + o.workload + "'");
+                        "--workload: expected orbit, wide or cluttered, got '" + o.workload + "'");
       }
     } else if (arg == "--cpu-frames") {
       o.cpu_frames = parse_int("--cpu-frames", value(), 1, kMaxFrames);

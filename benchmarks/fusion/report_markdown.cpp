@@ -57,9 +57,11 @@ std::string write_markdown(const json& r) {
      << r["options"]["verify_frames"].get<int>() << " verification frames\n\n";
 
   const json& wl = r["workload"];
-  if (wl.value("name", std::string("orbit")) == "wide") {
-    md << "Workload **wide** (frozen, `--workload wide`): 640×480 depth (render_depth, D435 noise seed 1) of "
-       << wl["scene"].get<std::string>() << ", from a full orbit (" << wl["orbit"].get<std::string>()
+  const std::string wl_name = wl.value("name", std::string("orbit"));
+  if (wl_name == "wide" || wl_name == "cluttered") {
+    md << "Workload **" << wl_name << "** (frozen, `--workload " << wl_name
+       << "`): 640×480 depth (render_depth, D435 noise seed 1) of " << wl["scene"].get<std::string>()
+       << ", from a full orbit (" << wl["orbit"].get<std::string>()
        << "); N³ voxels over a 1.2 m cube, μ = 0.15 m. All figures are medians over frames. Every "
           "figure, per frame, is in bench.json.\n\n";
   } else {

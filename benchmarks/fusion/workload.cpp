@@ -46,36 +46,87 @@ ff::Scene make_wide_scene() {
                     sphere({0.32, -0.18, 0.07}, 0.07), ff::Solid(post)});
 }
 
+ff::Scene make_cluttered_scene() {
+  namespace wc = workload_cluttered;
+  std::vector<ff::Solid> solids{ff::Solid(ff::Plane{})};
+  for (int r = 0; r < wc::kGrid; ++r) {
+    for (int c = 0; c < wc::kGrid; ++c) {
+      const double x = (c - (wc::kGrid - 1) / 2.0) * wc::kSpacing_m, y = (r - (wc::kGrid - 1) / 2.0) * wc::kSpacing_m;
+      switch ((r + c) % 3) {
+        case 0: {
+          ff::Box b;
+          const double h = 0.08 + 0.05 * ((r * wc::kGrid + c) % 5);
+          b.center_W = Eigen::Vector3d(x, y, h / 2);
+          b.size_m = Eigen::Vector3d(0.10, 0.10, h);
+          b.R_W_B = Eigen::AngleAxisd(15.0 * (r + c) * M_PI / 180.0, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+          solids.emplace_back(b);
+          break;
+        }
+        case 1: {
+          ff::Sphere s;
+          s.radius_m = 0.05 + 0.01 * ((r + 2 * c) % 4);
+          s.center_W = Eigen::Vector3d(x, y, s.radius_m);
+          solids.emplace_back(s);
+          break;
+        }
+        default: {
+          ff::Cylinder post;
+          post.base_center_W = Eigen::Vector3d(x, y, 0.0);
+          post.radius_m = 0.035;
+          post.height_m = 0.15 + 0.05 * ((2 * r + c) % 4);
+          solids.emplace_back(post);
+          break;
+        }
+      }
+    }
+  }
+  return ff::Scene(std::move(solids));
+}
+
 }  // namespace
 
 Workload make_workload(int frames, const std::string& name) {
   Workload w;
   w.name = name;
-  if (name != kWorkloadOrbit && name != kWorkloadWide) {
-    throw ff::Error(ff::ErrorCode::kInvalidArgument, "unknown workload '" + name + "' (expected orbit or wide)");
+  if (name != kWorkloadOrbit && name != kWorkloadWide && name != kWorkloadCluttered) {
+    throw ff::Error(ff::ErrorCode::kInvalidArgument,
+                    "unknown workload '" + name + "' (expected orbit, wide or cluttered)");
   }
-  const bool wide = name == kWorkloadWide;
-  w.scene = wide ? make_wide_scene() : make_scene();
+  const bool wide = name == kWorkloadWide, cluttered = name == kWorkloadCluttered;
+  w.scene = wide ? make_wide_scene() : cluttered ? make_cluttered_scene() : make_scene();
   w.scene_text = wide ? "table plane z=0 (solid below); boxes 0.20x0.15x0.20 m at (0.22, 0.15, 0.10) yaw 20 deg, "
                         "0.30x0.12x0.12 m at (-0.25, 0.22, 0.06) yaw -35 deg, 0.16x0.16x0.08 m at (0.05, -0.35, "
                         "0.04); spheres r=0.12 m at (-0.12, -0.22, 0.12), r=0.07 m at (0.32, -0.18, 0.07); post "
                         "r=0.04 m h=0.30 m at the origin"
                       : "table plane z=0 (solid below); cylinder r=0.025 m h=0.10 m at the origin; box "
                         "0.10x0.06x0.05 m at (0.12, 0.06, 0.025) m, yaw 30 deg";
-  w.orbit_text = wide ? "center (0,0,0.1) m, radius 1.1 m, height 0.7 m, azimuth 12*f deg, looking at the center"
-                      : "center (0,0,0.05) m, radius 0.45 m, height 0.30 m, azimuth -165 + 5*f deg, looking at the "
-                        "center";
+  if (cluttered) {
+    w.scene_text =
+        "table plane z=0 (solid below); a 5x5 grid of boxes, spheres and posts 0.22 m apart "
+        "(benchmarks/fusion/workload.h, workload_cluttered)";
+  }
+  w.orbit_text = wide        ? "center (0,0,0.1) m, radius 1.1 m, height 0.7 m, azimuth 12*f deg, looking at the center"
+                 : cluttered ? "center (0,0,0.12) m, radius 0.9 m, height 0.6 m, azimuth 6 + 12*f deg, looking at "
+                               "the center"
+                             : "center (0,0,0.05) m, radius 0.45 m, height 0.30 m, azimuth -165 + 5*f deg, looking "
+                               "at the center";
   w.K = ff::pinhole(workload::kFocal_px, workload::kFocal_px, workload::kCx_px, workload::kCy_px, workload::kWidth_px,
                     workload::kHeight_px);
   w.params = ff::IntegrationParams{workload::kMinDepth_m, workload::kMaxDepth_m};
-  const double* c = wide ? workload_wide::kOrbitCenter_m : workload::kOrbitCenter_m;
+  namespace wc = workload_cluttered;
+  namespace ww = workload_wide;
+  const double* c = wide ? ww::kOrbitCenter_m : cluttered ? wc::kOrbitCenter_m : workload::kOrbitCenter_m;
   const Eigen::Vector3d center(c[0], c[1], c[2]);
-  const double start_deg = wide ? workload_wide::kOrbitStartAzimuth_deg : workload::kOrbitStartAzimuth_deg;
-  const double step_deg = wide ? workload_wide::kOrbitStepAzimuth_deg : workload::kOrbitStepAzimuth_deg;
+  const double start_deg = wide        ? ww::kOrbitStartAzimuth_deg
+                           : cluttered ? wc::kOrbitStartAzimuth_deg
+                                       : workload::kOrbitStartAzimuth_deg;
+  const double step_deg = wide        ? ww::kOrbitStepAzimuth_deg
+                          : cluttered ? wc::kOrbitStepAzimuth_deg
+                                      : workload::kOrbitStepAzimuth_deg;
+  const double radius_m = wide ? ww::kOrbitRadius_m : cluttered ? wc::kOrbitRadius_m : workload::kOrbitRadius_m;
+  const double height_m = wide ? ww::kOrbitHeight_m : cluttered ? wc::kOrbitHeight_m : workload::kOrbitHeight_m;
   const double end_deg = start_deg + step_deg * (frames - 1);
-  const auto poses =
-      ff::orbit_trajectory(center, wide ? workload_wide::kOrbitRadius_m : workload::kOrbitRadius_m,
-                           wide ? workload_wide::kOrbitHeight_m : workload::kOrbitHeight_m, start_deg, end_deg, frames);
+  const auto poses = ff::orbit_trajectory(center, radius_m, height_m, start_deg, end_deg, frames);
   ff::D435NoiseParams noise;
   noise.seed = workload::kNoiseSeed;
   for (int f = 0; f < frames; ++f) {

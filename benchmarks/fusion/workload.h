@@ -72,12 +72,31 @@ constexpr double kOrbitStartAzimuth_deg = 0.0;
 constexpr double kOrbitStepAzimuth_deg = 12.0;
 }  // namespace workload_wide
 
+// A third workload, "cluttered" (--workload cluttered): the surface band fills much of the volume.
+// A 5 × 5 grid of objects 0.22 m apart over the table (row r, column c, centre
+// (−0.44 + 0.22·c, −0.44 + 0.22·r)): by (r + c) mod 3 a box (0.10 m square, 0.08 + 0.05·((r·5 + c)
+// mod 5) m tall, turned 15°·(r + c)), a sphere (radius 0.05 + 0.01·((r + 2c) mod 4) m, resting on
+// the table) or a post (radius 0.035 m, 0.15 + 0.05·((2r + c) mod 4) m tall); seen from a full orbit
+// 0.9 m out and 0.6 m up around (0, 0, 0.12) m, frame f at azimuth 12°·f + 6°, the same camera,
+// noise and volume as the orbit. With μ = 0.15 m the objects' bands overlap over most of the
+// table. FROZEN like the orbit.
+namespace workload_cluttered {
+constexpr int kGrid = 5;
+constexpr double kSpacing_m = 0.22;
+constexpr double kOrbitCenter_m[3] = {0.0, 0.0, 0.12};
+constexpr double kOrbitRadius_m = 0.9;
+constexpr double kOrbitHeight_m = 0.6;
+constexpr double kOrbitStartAzimuth_deg = 6.0;
+constexpr double kOrbitStepAzimuth_deg = 12.0;
+}  // namespace workload_cluttered
+
 /// The workloads --workload names.
 inline constexpr const char* kWorkloadOrbit = "orbit";
 inline constexpr const char* kWorkloadWide = "wide";
+inline constexpr const char* kWorkloadCluttered = "cluttered";
 
 struct Workload {
-  std::string name;        // kWorkloadOrbit or kWorkloadWide
+  std::string name;        // kWorkloadOrbit, kWorkloadWide or kWorkloadCluttered
   std::string scene_text;  // for the report
   std::string orbit_text;  // for the report
   ff::Scene scene;
