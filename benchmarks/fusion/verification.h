@@ -14,7 +14,9 @@
 //    are observed with |Δtsdf| ≤ 1e-4 m and |Δweight| ≤ 1e-4·max(1, w). ≥ 99.8 % of all voxels
 //    must agree (the rest: float vs double at pixel boundaries and at sdf = −μ).
 //  * peers: the surface points they extract (kinfu fetchPointsNormals, Open3D ExtractPointCloud)
-//    must lie on the analytic surface: ≥ 100 points, median |d| ≤ ¼ voxel (half a voxel between
+//    must lie on the analytic surface: ≥ 100 points, median |d| ≤ ¼ voxel beyond the median |d| of
+//    the CPU reference's own zero crossings from the same frames (zero_crossings(); ≈ 0.3 mm on the
+//    orbit, half a voxel on the wide view, whose table lies on voxel faces) (half a voxel between
 //    where a peer samples a voxel and where it reports it fails it; the per-axis offsets in the
 //    JSON say which axis; a self-consistently shifted grid passes it, the voxel check does not).
 //  * Open3D's voxels, read onto our grid (Uniform: all; Scalable: its allocated blocks, when its
