@@ -308,7 +308,12 @@ void main() {
     write_result(point, vec3(0), d_m, g, fraction, status, filled, count);
     return;
   }
-  const vec3 force = clamp_force(d_m, pc.clamp_distance_fill_truncated.x, pc.params.x) * (g / g_norm);
+  // eq. 6: Ψ(1/d) along ĝ; d ≤ 0 pushes out at F_max, or with codec.y = 1 (eq. 6 as printed,
+  // InsideForce::kAsPrinted) d < 0 gives −Ψ(1/|d|)·ĝ.
+  const bool as_printed = pc.codec.y != 0.0 && d_m < 0.0;
+  const vec3 force = (as_printed ? -1.0 : 1.0) *
+                     clamp_force(as_printed ? -d_m : d_m, pc.clamp_distance_fill_truncated.x, pc.params.x) *
+                     (g / g_norm);
   status |= kStatusOk;
   if (d_m <= 0.0) status |= kStatusInsideObject;
   write_result(point, force, d_m, g, fraction, status, filled, count);

@@ -41,6 +41,7 @@ layout(constant_id = kIntegrateSpecScheme) const uint kScheme = kMergeAverage;
 layout(constant_id = kIntegrateSpecAligned) const bool kAligned = true;  // nz % kIntegrateQuad == 0
 layout(constant_id = kIntegrateSpecList) const uint kList = kListGeneral;
 layout(constant_id = kIntegrateSpecTexelLoads) const bool kTexelLoads = false;
+layout(constant_id = kIntegrateSpecReadings) const uint kReadings = 0u;  // kReading* bits (merge.glsl)
 
 #include "voxel_codec.glsl"
 
@@ -209,7 +210,7 @@ void integrate_block(uint entry) {
     for (uint p = 0u; p < kIntegratePlanesPerInvocation; ++p) {
       if (!in_slab[p]) continue;
       for (uint q = 0u; q < kIntegrateQuad; ++q) {
-        quad_set(qd[p], q, ff_merge(quad_get(qd[p], q, mu_m), mu_m, kScheme, mu_m, pc.params.y, pc.params.z, w_free),
+        quad_set(qd[p], q, ff_merge(quad_get(qd[p], q, mu_m), mu_m, kScheme, kReadings, mu_m, pc.params.y, pc.params.z, w_free),
                  mu_m);
       }
       store_quad(index[p], count, qd[p]);
@@ -245,7 +246,7 @@ void integrate_block(uint entry) {
     Quad qd = load_quad(index, count);
     for (uint q = 0u; q < kIntegrateQuad; ++q) {
       if (update[q]) {
-        quad_set(qd, q, ff_merge(quad_get(qd, q, mu_m), f_m[q], kScheme, mu_m, pc.params.y, pc.params.z, w_free),
+        quad_set(qd, q, ff_merge(quad_get(qd, q, mu_m), f_m[q], kScheme, kReadings, mu_m, pc.params.y, pc.params.z, w_free),
                  mu_m);
       }
     }

@@ -76,6 +76,7 @@ FF_CONST kIntegrateSpecScheme = 0;
 FF_CONST kIntegrateSpecAligned = 1;
 FF_CONST kIntegrateSpecList = 2;
 FF_CONST kIntegrateSpecTexelLoads = 3;  // 1: voxels are read through kIntegrateBindingVoxelTexels
+FF_CONST kIntegrateSpecReadings = 4;    // kReading* bits: the paper-literal merge readings (VolumeConfig)
 
 FF_CONST kIntegrateBindingDepth = 0;   // uniform texel buffer, R32_SFLOAT depth (m), 0 = invalid
 FF_CONST kIntegrateBindingVoxels = 1;  // one slab: vec2 (tsdf_m, weight) or uint (compact16)
@@ -93,6 +94,9 @@ FF_CONST kCullBindingArgs = 3;         // uint args[kDispatchArgsWords · lists]
 FF_CONST kMergeAverage = 0;
 FF_CONST kMergeMinimum = 1;
 FF_CONST kMergeExp = 2;
+// Bits of kIntegrateSpecReadings; projective_integrator.cpp maps VolumeConfig's fields onto them.
+FF_CONST kReadingExpAsPrinted = 1;   // eq. 5 with the signed f: exp(−n·f/μ) (> 1 for f < 0)
+FF_CONST kReadingFirstWeightOne = 2;  // eq. 3: the first observation of a voxel is stored with weight 1
 
 struct IntegratePush {
   vec4 T_C_W_row0;  // rows of the world → camera transform (rotation | translation)
@@ -172,7 +176,7 @@ struct ForcePush {
   uvec4 n_step_count_cells;             // n, step s, control points, observed cells needed (ceil(v·n³))
   uvec4 clamp_distance_fill_truncated;  // ForceClamp, DistanceSampling, FillRule, 0/1
   vec4 params;                          // F_max (1/m), truncation test |tsdf| ≥ this (m), min ‖∇C‖, pivot
-  vec4 codec;                           // x: μ (m), to decode compact16 voxels; unused
+  vec4 codec;                           // x: μ (m), to decode compact16 voxels; y: 1 = InsideForce::kAsPrinted
 };
 
 struct ForceResultGpu {

@@ -20,6 +20,8 @@ namespace {
 
 // The most poses --frames accepts (the old limit of this option).
 constexpr int64_t kMaxDemoFrames = 100000;
+/// Most noise seeds of the study: each adds seven box volumes (about 7 s at 512^3 on the 2-core VM).
+constexpr int64_t kMaxDemoSeeds = 1000;
 
 }  // namespace
 
@@ -49,9 +51,17 @@ int cmd_demo(const std::vector<std::string>& argv) {
   add_choice(*app, "--storage", storage, {"float32", "compact16"}, "voxel storage",
              "the volumes' device layout (compact16: 4 B/voxel)");
   add_flag(*app, "--no-datasets", no_datasets, "do not write the rendered datasets DIR/dataset and DIR/dataset_twin");
+  add_flag(*app, "--paper-literal", options.paper_literal,
+           "every documented reading of the paper taken literally (eq. 3, eq. 5, d of the voxel, hard Psi, truncated "
+           "cells filled by the nearest-source wavefront, eq. 6's sign, eq. 16 over all points; docs/paper_literal.md)");
+  std::optional<int64_t> seeds;
+  add_int(*app, "--seeds", seeds, IntRange{1, kMaxDemoSeeds}, "K",
+          "noise seeds of the study (default " + std::to_string(demo::kDefaultSeeds) + ", " +
+              std::to_string(demo::kQuickSeeds) + " with --quick); each adds 7 box volumes");
   EngineOptionValues engine_options;
   add_engine_options(*app, engine_options);
   if (!parse_command_line(*app, argv)) return 0;
+  if (seeds) options.seeds = static_cast<int>(*seeds);
 
   if (frames) options.frames = static_cast<int>(*frames);
   options.noise = !no_noise;
@@ -105,11 +115,15 @@ int cmd_demo(const std::vector<std::string>& argv) {
   std::printf("\nGPU vs CPU forces: max |dF| = %.3g 1/m, max |dd| = %.3g mm, %d status mismatches over %d points\n",
               result.cpu_check_max_force_diff, 1e3 * result.cpu_check_max_distance_diff_m,
               result.cpu_check_status_mismatches, result.cpu_check_points);
-  std::printf("\nagreement with the paper (IV-A):\n");
+  std::printf("\nthe paper's findings (IV-A), over %d seeds x %d valid points (docs/validation.md):\n",
+              result.study.seeds, demo::valid_point_count(result.study));
   for (const demo::Finding& f : demo::compare_with_paper(result)) {
-    std::printf("  - %s: %s\n", f.claim.c_str(), f.verdict.c_str());
+    std::printf("  - %s%s%s: %s%s\n", f.claim.c_str(), f.reference.empty() ? "" : ", against the ",
+                f.reference.c_str(), f.verdict.c_str(), f.implied ? " (implied by the method in advance)" : "");
   }
-  std::printf("\ndemo: %.1f s in all; wrote %s/{report.md,results.csv,fig_slices.png,fig_forces.png}%s%s\n",
+  std::printf(
+      "\ndemo: %.1f s in all; wrote %s/{report.md,results.csv,study.csv,study_points.csv,fig_slices.png,"
+      "fig_forces.png,fig_study.png}%s%s\n",
               result.wall_s, options.out_dir.string().c_str(),
               options.write_datasets ? " and the datasets dataset/, dataset_twin/" : "",
               options.write_volumes ? " and volumes/<scheme>/" : "");

@@ -105,7 +105,7 @@ int cmd_query(const std::vector<std::string>& argv) {
     device = engine->device().name + std::string(" (") + to_string(query.backend()) + " path)";
     fail_on_validation_messages(*engine);
   }
-  const Wrench wrench = combine_wrench(results, points, T_W_R, wrench_max);
+  const Wrench wrench = combine_wrench(results, points, T_W_R, wrench_max, params.wrench_mean);
 
   std::ofstream file_out;
   if (out_file) {

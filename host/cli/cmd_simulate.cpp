@@ -155,8 +155,12 @@ int cmd_simulate(const std::vector<std::string>& argv) {
   double inertia_scale = 1.0;
   add_real(*app, "--inertia-scale", inertia_scale, RealRange::positive(), "S",
            "multiply the simulated joint inertias by S");
-  bool no_noise = false, haptics_only = false;
+  bool no_noise = false, haptics_only = false, paper_literal = false;
   add_flag(*app, "--no-noise", no_noise, "fuse noise-free depth");
+  add_flag(*app, "--paper-literal", paper_literal,
+           "every documented reading of the paper taken literally (docs/paper_literal.md): the volume's eq. 3 and "
+           "eq. 5, the force pass's paper_literal() preset, and eq. 22 with ||f|| a constant, F_max (unless "
+           "--tti-reference is given)");
   CLI::Option* haptics_only_option = add_flag(
       *app, "--haptics-only", haptics_only, "packing: forces on turns on only the haptic force, not the robot's F_ext");
   EngineOptionValues engine_options;
@@ -178,6 +182,10 @@ int cmd_simulate(const std::vector<std::string>& argv) {
   base.opening = static_cast<int>(opening);
   base.aim_error_W_m = Eigen::Vector3d(aim_error_m[0], aim_error_m[1], aim_error_m[2]);
   base.haptics_with_forces = true;
+  if (paper_literal && !given(tti_reference)) {
+    // eq. 22 as written: ||f|| a fixed norm, not the current force's (docs/paper_literal.md).
+    base.tti_reference_inv_m = ForceParams{}.f_max;
+  }
 
   // Every file goes into a new folder (stage) that replaces --out in one step at the end.
   OutputDir output(out_dir, "simulate");
@@ -197,6 +205,11 @@ int cmd_simulate(const std::vector<std::string>& argv) {
       if (name == "packing" && haptics_only) s.sim.robot_forces = false;
       s.sim.force_period_s = std::max(s.sim.dt_s, 1.0 / force_rate_hz);
       s.sim.plant.inertia_kgm2 *= inertia_scale;
+      if (paper_literal) {
+        s.force_params = forcefield::paper_literal(s.force_params);
+        s.volume.exp_weight = ExpWeightReading::kAsPrinted;
+        s.volume.first_weight_one = true;
+      }
       return s;
     };
     const Scenario off = make(false), on = make(true);

@@ -27,6 +27,10 @@ void add_volume_options(CLI::App& app, VolumeOptionValues& values, int64_t defau
            "cap on the accumulated weight (0 = no cap)");
   add_choice(app, "--storage", values.storage, {"float32", "compact16"}, "voxel storage",
              "float32 (8 B/voxel) | compact16 (4 B/voxel: int16 tsdf, binary16 weight)");
+  add_choice(app, "--exp-weight", values.exp_weight, {"magnitude", "as-printed"}, "eq. 5 reading",
+             "exp weight exp(-n|f|/mu), or eq. 5 as printed, exp(-n f/mu) (> 1 inside; docs/paper_literal.md)");
+  add_flag(app, "--first-weight-one", values.first_weight_one,
+           "eq. 3 literally: a voxel's first observation is stored with weight 1 (changes exp merging only)");
 }
 
 VolumeConfig volume_config_from(const CLI::App& app, const VolumeOptionValues& values,
@@ -57,6 +61,8 @@ VolumeConfig volume_config_from(const CLI::App& app, const VolumeOptionValues& v
   }
   c.max_weight = values.max_weight;
   c.storage = parse_voxel_storage(values.storage);
+  c.exp_weight = parse_exp_weight_reading(values.exp_weight);
+  c.first_weight_one = values.first_weight_one;
   if (values.min_corner_m) {
     const std::vector<double>& corner = *values.min_corner_m;
     c.min_corner_m = Eigen::Vector3d(corner[0], corner[1], corner[2]);

@@ -24,13 +24,16 @@ struct VolumeOptionValues {
   double exp_n = 3.0;                               // --exp-n: n of eq. 5 (only with --merge exp)
   double max_weight = 0.0;                          // --max-weight: 0 = no cap
   std::string storage = "float32";                  // --storage
+  std::string exp_weight = "magnitude";             // --exp-weight: eq. 5's reading (as-printed = paper)
+  bool first_weight_one = false;                    // --first-weight-one: eq. 3 literally (paper)
   CLI::Option* resolution_option = nullptr;
   CLI::Option* dims_option = nullptr;
   CLI::Option* exp_n_option = nullptr;
 };
 
 /// Declares --resolution (default `default_resolution`, shown in --help), --dims, --size-m,
-/// --min-corner-m, --truncation-m, --merge, --exp-n, --max-weight, --storage.
+/// --min-corner-m, --truncation-m, --merge, --exp-n, --max-weight, --storage, --exp-weight,
+/// --first-weight-one.
 void add_volume_options(CLI::App& app, VolumeOptionValues& values, int64_t default_resolution);
 
 /// Builds and validates the config. `default_center_W` places the volume when --min-corner-m is

@@ -121,7 +121,7 @@ void write_volume_dir(const fs::path& dir, const VolumeConfig& config, const Vol
   const NpyFileInfo tsdf = write_npy_f32(dir / "tsdf.npy", data.tsdf_m, config.dims);
   const NpyFileInfo weight = write_npy_f32(dir / "weight.npy", data.weight, config.dims);
   const Eigen::Vector3d& c = config.min_corner_m;
-  const nlohmann::json j = {
+  nlohmann::json j = {
       {"format", kFormatName},
       {"format_version", kVolumeFormatVersion},
       {"arrays", {{"tsdf.npy", array_record_json(tsdf)}, {"weight.npy", array_record_json(weight)}}},
@@ -134,6 +134,9 @@ void write_volume_dir(const fs::path& dir, const VolumeConfig& config, const Vol
       {"max_weight", config.max_weight},
       {"storage", to_string(config.storage)},
       {"frames", frames}};
+  // The paper-literal merge readings, written only when set (absent = the defaults).
+  if (config.exp_weight != ExpWeightReading::kMagnitude) j["exp_weight"] = to_string(config.exp_weight);
+  if (config.first_weight_one) j["first_weight_one"] = true;
   io_detail::write_file(dir / "volume.json", {j.dump(2), "\n"});
 }
 
@@ -142,7 +145,8 @@ VolumeFile read_volume_dir(const fs::path& dir) {
   const nlohmann::json j = io_detail::read_json_object(json_path);
   io_detail::json_reject_unknown_keys(j,
                                       {"format", "format_version", "arrays", "dims", "voxel_size_m", "min_corner_m",
-                                       "truncation_m", "merge", "exp_n", "max_weight", "frames", "storage"},
+                                       "truncation_m", "merge", "exp_n", "max_weight", "frames", "storage", "exp_weight",
+                                       "first_weight_one"},
                                       json_path);
   VolumeFile v;
   // The format: absent in volumes written before format 2 (read, but not verified).
@@ -193,9 +197,19 @@ VolumeFile read_volume_dir(const fs::path& dir) {
   if (storage != j.end() && !storage->is_string()) {
     fail(ErrorCode::kDataset, json_path, "key 'storage' must be a string (float32 or compact16)");
   }
+  const auto exp_weight = j.find("exp_weight");  // optional: absent = magnitude
+  if (exp_weight != j.end() && !exp_weight->is_string()) {
+    fail(ErrorCode::kDataset, json_path, "key 'exp_weight' must be a string (magnitude or as-printed)");
+  }
+  const auto first_weight_one = j.find("first_weight_one");  // optional: absent = false
+  if (first_weight_one != j.end()) {
+    if (!first_weight_one->is_boolean()) fail(ErrorCode::kDataset, json_path, "key 'first_weight_one' must be a bool");
+    cfg.first_weight_one = first_weight_one->get<bool>();
+  }
   try {
     cfg.merge = parse_merge_scheme(merge->get<std::string>());
     if (storage != j.end()) cfg.storage = parse_voxel_storage(storage->get<std::string>());
+    if (exp_weight != j.end()) cfg.exp_weight = parse_exp_weight_reading(exp_weight->get<std::string>());
     validate(cfg);
   } catch (const Error& e) {
     fail(ErrorCode::kDataset, json_path, e.what());

@@ -8,7 +8,9 @@
 //                      "voxel_size_m", "min_corner_m": [x, y, z] (world frame, metres),
 //                      "truncation_m" (μ), "merge": "average"|"minimum"|"exp", "exp_n",
 //                      "max_weight", "storage": "float32"|"compact16", "frames" (depth frames
-//                      integrated), "arrays": {"tsdf.npy": {"bytes", "crc32"}, "weight.npy": …}}
+//                      integrated), "arrays": {"tsdf.npy": {"bytes", "crc32"}, "weight.npy": …}};
+//                      optional (written only when not the default): "exp_weight":
+//                      "magnitude"|"as-printed" (eq. 5's reading), "first_weight_one": bool (eq. 3)
 //
 // "arrays" ties the three files together: the size and CRC-32 (zlib's, as Python's zlib.crc32
 // computes it over the whole file) of each .npy as written. Format 1 is the same without

@@ -2,6 +2,7 @@
 // forces. It writes the datasets and volumes it makes; the report, the CSV and the figures are
 // written from its result by report.h's writers (called by `forcefield demo`).
 #include "demo/experiment.h"
+#include "demo/study.h"
 
 #include <algorithm>
 #include <cmath>
@@ -27,6 +28,8 @@
 
 namespace forcefield::demo {
 namespace {
+
+using fs_path = std::filesystem::path;
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 /// The volumes shown in Fig. 2 after the analytic panel, in this order.
@@ -165,7 +168,9 @@ double mean_difference(const Band& band, const VolumeData& data, const std::vect
 /// The frames of the experiment: clean (noise-free) and as the schemes see them.
 struct Frames {
   std::vector<size_t> pose_index;        // into the scene's trajectory
-  std::vector<DepthImage> clean, noisy;  // noisy == clean when there is no noise
+  std::vector<Eigen::Matrix4d> T_W_C;    // each frame's pose as the saved dataset holds it
+  std::vector<DepthImage> clean, noisy;  // as the saved datasets hold them (noisy == clean without noise)
+  std::vector<DepthImage> clean_raw;     // as rendered (the noise of further seeds is applied to these)
 };
 
 void fuse(Engine& engine, TsdfVolume& volume, const std::vector<DepthImage>& depth, const SceneSpec& spec,
@@ -173,7 +178,7 @@ void fuse(Engine& engine, TsdfVolume& volume, const std::vector<DepthImage>& dep
   const IntegrationParams params{spec.min_depth_m, spec.max_depth_m};
   ProjectiveIntegrator integrator(engine, volume);
   for (size_t f = 0; f < depth.size(); ++f) {
-    integrator.integrate(volume, depth[f], spec.K, spec.T_W_C[frames.pose_index[f]], params);
+    integrator.integrate(volume, depth[f], spec.K, frames.T_W_C[f], params);
     progress.update(f + 1);
   }
 }
@@ -239,7 +244,10 @@ SceneSpec paper_scene_spec() {
   cylinder.height_m = 0.10;
   spec.scene.add(table);
   spec.scene.add(cylinder);
-  spec.K = pinhole(615.0, 615.0, 319.5, 239.5, 640, 480);
+  // The D435's depth (IR) stream at 640×480: fx ≈ fy ≈ 385 px (87° × 58° at 1280×800 binned to
+  // 640×480 cropped; Intel's calibration of a typical unit reports 383–390 px). The colour
+  // camera's 615 px, used until 2026-12-21, made the noise ≈ 1.6× too small.
+  spec.K = pinhole(kDepthFocal_px, kDepthFocal_px, 319.5, 239.5, 640, 480);
   spec.min_depth_m = 0.1;
   spec.max_depth_m = 3.0;
   const int frames = 30;
@@ -247,6 +255,9 @@ SceneSpec paper_scene_spec() {
   for (int i = 0; i < frames; ++i) spec.timestamps_s.push_back(i / 30.0);
   spec.noise = NoiseModel::kD435;
   spec.d435 = D435NoiseParams{};  // subpixel 0.08, baseline 0.05 m, seed 1, 1 mm, band and shadows
+  spec.d435.shadow_edge_probability = kShadowEdgeProbability;
+  spec.d435.flying_pixel_probability = kFlyingPixelProbability;
+  spec.d435.flying_min_disparity_px = kFlyingMinDisparity_px;
   return spec;
 }
 
@@ -311,7 +322,7 @@ uint64_t estimate_output_bytes(const DemoOptions& options) {
       options.frames ? static_cast<uint64_t>(std::max(0, *options.frames))
                      : (options.quick ? std::min<uint64_t>(kQuickFrames, spec.T_W_C.size()) : spec.T_W_C.size());
   uint64_t bytes = kFiguresAndReportBytes;
-  if (options.write_datasets) {
+  {  // the datasets are written in every run (fused from as saved), then removed without write_datasets
     const uint64_t frame_bytes = 2 * uint64_t(spec.K.width) * uint64_t(spec.K.height) + uint64_t(spec.K.height) +
                                  kPerFileOverheadBytes;  // 16-bit pixels, a filter byte per row
     bytes += 2 * frames * frame_bytes;                   // dataset/ and dataset_twin/
@@ -338,18 +349,25 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
   const size_t frame_count =
       options.frames ? static_cast<size_t>(std::max(0, *options.frames))
                      : (options.quick ? std::min<size_t>(kQuickFrames, spec.T_W_C.size()) : spec.T_W_C.size());
-  validate(options.force);
+  // --paper-literal: every documented reading of the paper taken literally (docs/paper_literal.md).
+  const ForceParams force = options.paper_literal ? paper_literal(options.force) : options.force;
+  validate(force);
+  result.paper_literal = options.paper_literal;
   Frames frames;
   frames.pose_index = pick_frames(spec.T_W_C.size(), frame_count);
   result.noisy = options.noise && spec.noise == NoiseModel::kD435;
   VolumeConfig base = VolumeConfig::cube(resolution, kVolumeSize_m, kTruncation_m, volume_min_corner_W(resolution));
   base.storage = options.storage;
+  if (options.paper_literal) {
+    base.exp_weight = ExpWeightReading::kAsPrinted;  // eq. 5 as printed
+    base.first_weight_one = true;                    // eq. 3: w₀ = 1
+  }
   validate(base);
   result.resolution = resolution;
   result.voxel_size_m = base.voxel_size_m;
   result.frames = static_cast<int>(frame_count);
   result.points = paper_control_points();
-  result.force = options.force;
+  result.force = force;
   result.scene_lines = describe_scene(spec, frames.pose_index);
   const DeviceInfo& device = engine.device();
   result.device =
@@ -373,17 +391,43 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
       // The frame index of the noise stream is the pose's index, so a subset of the trajectory
       // sees exactly the noise the full run sees on those poses.
       frames.noisy.push_back(result.noisy ? apply_d435_noise(clean, spec.K.fx, spec.d435, pose) : clean);
-      frames.clean.push_back(std::move(clean));
+      frames.clean_raw.push_back(std::move(clean));
       progress.update(f + 1);
     }
+    // Every volume is fused from its dataset as saved (16-bit depth, poses as text), read back,
+    // so that `forcefield fuse --dataset DIR` on a saved dataset rebuilds the volume bit for bit.
+    // The twin's dataset keeps 0.1 mm (kTwinDepthScale), the noisy one the D435's 1 mm steps.
+    std::vector<std::pair<double, Eigen::Matrix4d>> stamped;
+    for (size_t pose : frames.pose_index) stamped.emplace_back(spec.timestamps_s[pose], spec.T_W_C[pose]);
+    const fs_path noisy_dir = options.out_dir / "dataset", twin_dir = options.out_dir / "dataset_twin";
+    // Without noise the schemes' dataset is noise-free too, and kept at the twin's 0.1 mm.
+    const double noisy_scale = result.noisy ? kNoisyDepthScale : kTwinDepthScale;
+    write_tum_dataset(noisy_dir, CameraInfo{spec.K, noisy_scale, spec.min_depth_m, spec.max_depth_m}, stamped,
+                      frames.noisy);
+    write_tum_dataset(twin_dir, CameraInfo{spec.K, kTwinDepthScale, spec.min_depth_m, spec.max_depth_m}, stamped,
+                      frames.clean_raw);
+    frames.noisy.clear();
+    for (const auto& [dir, images] :
+         {std::pair<fs_path, std::vector<DepthImage>*>{noisy_dir, &frames.noisy}, {twin_dir, &frames.clean}}) {
+      const TumDataset saved = load_tum_dataset(dir);
+      if (saved.frames.size() != frame_count) {
+        throw Error(ErrorCode::kDataset, "demo: " + dir.string() + " reads back " +
+                                             std::to_string(saved.frames.size()) + " frames, wrote " +
+                                             std::to_string(frame_count));
+      }
+      std::vector<Eigen::Matrix4d> poses;
+      for (const DatasetFrame& f : saved.frames) {
+        images->push_back(load_depth_png(f.depth_path, saved.camera.depth_scale, &spec.K));
+        poses.push_back(f.T_W_C);
+      }
+      if (frames.T_W_C.empty()) frames.T_W_C = poses;  // both datasets hold the same pose text
+    }
     if (options.write_datasets) {
-      std::vector<std::pair<double, Eigen::Matrix4d>> stamped;
-      for (size_t pose : frames.pose_index) stamped.emplace_back(spec.timestamps_s[pose], spec.T_W_C[pose]);
-      const CameraInfo camera{spec.K, 1000.0, spec.min_depth_m, spec.max_depth_m};
-      write_tum_dataset(options.out_dir / "dataset", camera, stamped, frames.noisy);
-      write_tum_dataset(options.out_dir / "dataset_twin", camera, stamped, frames.clean);
-      result.files.push_back(options.out_dir / "dataset");
-      result.files.push_back(options.out_dir / "dataset_twin");
+      result.files.push_back(noisy_dir);
+      result.files.push_back(twin_dir);
+    } else {
+      std::filesystem::remove_all(noisy_dir);
+      std::filesystem::remove_all(twin_dir);
     }
     result.render_s = now_s() - t0;
   }
@@ -416,11 +460,11 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
     const Eigen::Vector3d g = spec.scene.sdf_gradient(cp.p_W);
     result.true_distance_m.push_back(d);
     result.true_gradient_W.push_back(g);
-    result.analytic_force_W.push_back(clamp_force(d, options.force.clamp, options.force.f_max) * g);
+    result.analytic_force_W.push_back(clamp_force(d, force.clamp, force.f_max) * g);
     // How the trajectory sees the point: the projective distance each frame would store there.
     int within = 0, observing = 0;
     for (size_t f = 0; f < frame_count; ++f) {
-      const Eigen::Matrix4d T_C_W = spec.T_W_C[frames.pose_index[f]].inverse();
+      const Eigen::Matrix4d T_C_W = frames.T_W_C[f].inverse();
       const Observation o =
           observe_voxel(cp.p_W, T_C_W, frames.clean[f], spec.K, IntegrationParams{spec.min_depth_m, spec.max_depth_m},
                         base.truncation_distance_m);
@@ -479,11 +523,11 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
       fuse(engine, volume, depth, spec, frames, progress);
       out.fuse_s = now_s() - t0;
       ForceQuery query(engine, volume, ForceQueryOptions{ForceBackend::kDevice});
-      const std::vector<ForceResult> gpu = query.compute(points_W, options.force);
+      const std::vector<ForceResult> gpu = query.compute(points_W, force);
       data = volume.read_all();
       // Cross-check the GPU forces against the literal eq. 6–15 reference (CpuForceQuery, double
       // precision, the parity tests' oracle) on the same read-back data.
-      const std::vector<ForceResult> cpu = CpuForceQuery(config, data).compute(points_W, options.force);
+      const std::vector<ForceResult> cpu = CpuForceQuery(config, data).compute(points_W, force);
       for (size_t p = 0; p < gpu.size(); ++p) {
         ++result.cpu_check_points;
         if (gpu[p].status != cpu[p].status) ++result.cpu_check_status_mismatches;
@@ -533,7 +577,7 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
                         depth.size(), talk);
       fuse(engine, clean_volume, frames.clean, spec, frames, progress);
       ForceQuery query(engine, clean_volume, ForceQueryOptions{ForceBackend::kDevice});
-      out.noise_free_forces = query.compute(points_W, options.force);
+      out.noise_free_forces = query.compute(points_W, force);
       for (size_t p = 0; p < out.noise_free_forces.size(); ++p) {
         out.noise_free_vs_analytic.push_back(
             compare_forces(out.noise_free_forces[p].force_W, result.analytic_force_W[p]));
@@ -559,6 +603,28 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
   result.schemes = std::move(outcomes);
   for (const char* name : kFig2Panels) {
     if (scheme_slices.count(name)) result.slices.push_back({name, scheme_slices.at(name)});
+  }
+
+  // --- The study: K seeds × the grid of control points, in the detail box ---------------------
+  {
+    StudyInputs in;
+    in.spec = &spec;
+    in.pose_index = &frames.pose_index;
+    in.T_W_C = &frames.T_W_C;
+    in.clean = &frames.clean;
+    in.clean_raw = &frames.clean_raw;
+    in.first_noisy = &frames.noisy;
+    in.noisy_depth_scale = result.noisy ? kNoisyDepthScale : kTwinDepthScale;
+    in.box_config = box_config;
+    in.box_band_index = box_band.index;
+    in.box_band_truth_m = box_band.truth_m;
+    in.schemes = paper_order;
+    in.force = force;
+    in.seeds = options.seeds.value_or(options.quick ? kQuickSeeds : kDefaultSeeds);
+    in.first_seed = spec.d435.seed;
+    in.noisy = result.noisy;
+    in.show_progress = talk;
+    result.study = run_study(engine, in);
   }
   result.wall_s = now_s() - t_start;
   return result;

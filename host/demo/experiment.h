@@ -31,6 +31,7 @@
 #include "forcefield/engine.h"
 #include "forcefield/force.h"
 #include "forcefield/volume_config.h"
+#include "demo/study.h"
 #include "scene/scene_json.h"
 
 namespace forcefield::demo {
@@ -60,11 +61,23 @@ inline constexpr double kNearObjectDistance_m = 0.05;
 /// is small and the error is mostly noise and merging.
 inline constexpr double kSurfaceShell_m = 0.01;
 
+/// Raw units per metre of the saved datasets: the noisy one in the D435's 1 mm steps (its noise
+/// is quantised to 1 mm already), the twin's in 0.1 mm so that the noise-free depth stays so.
+inline constexpr double kNoisyDepthScale = 1000.0;
+inline constexpr double kTwinDepthScale = 10000.0;
+/// The D435's depth-stream focal length at 640×480 (pixels).
+inline constexpr double kDepthFocal_px = 385.0;
+/// The edge artefacts of the demo's noise (d435_noise.h): our choice, documented in docs/validation.md.
+inline constexpr double kShadowEdgeProbability = 0.5;
+inline constexpr double kFlyingPixelProbability = 0.5;
+inline constexpr double kFlyingMinDisparity_px = 1.0;
+
 /// The scene of host/scenes/paper_cylinder.json, built from constants (so the demo runs from any
 /// working directory): table = plane z = 0 (solid below), cylinder base (0, 0, 0), axis +z, radius
-/// 0.025 m, height 0.10 m; D435 640×480, fx = fy = 615 px, depth 0.1 … 3.0 m; an orbit of 30
-/// frames at radius 0.45 m and 0.30 m above the point (0, 0, 0.05), from −165° to −15° (the −y
-/// side), looking at it; D435 noise, subpixel 0.08, baseline 0.05 m, seed 1, 1 mm quantisation.
+/// 0.025 m, height 0.10 m; the D435 depth stream 640×480, fx = fy = 385 px, depth 0.1 … 3.0 m; an
+/// orbit of 30 frames at radius 0.45 m and 0.30 m above the point (0, 0, 0.05), from −165° to −15°
+/// (the −y side), looking at it; D435 noise, subpixel 0.08, baseline 0.05 m, seed 1, 1 mm
+/// quantisation, shadow edges and flying pixels with probability 0.5 each.
 SceneSpec paper_scene_spec();
 
 /// A control point of Fig. 3b: where it is and what the analytic scene says there.
@@ -113,6 +126,8 @@ struct DemoOptions {
   bool show_progress = true;                        // progress lines on stderr
   VoxelStorage storage = VoxelStorage::kFloat32;    // every volume's device layout (--storage)
   ForceParams force;                                // the force query (defaults: n = 3, s = 2, the paper's)
+  bool paper_literal = false;  // --paper-literal: paper_literal(force), eq. 5 as printed, eq. 3's w₀ = 1
+  std::optional<int> seeds;    // --seeds K of the study (default kDefaultSeeds; kQuickSeeds with quick)
 };
 
 /// A force compared with a reference force at the same point.
@@ -175,6 +190,8 @@ struct DemoResult {
   double render_s = 0;                       // rendering and writing the datasets
   double band_s = 0;                         // the analytic distance of every voxel
   double wall_s = 0;                         // everything up to the report (demo::write_outputs adds the figures, CSV)
+  bool paper_literal = false;                // the run took every reading literally
+  StudyResult study;                         // K seeds × the grid of control points
   std::vector<std::filesystem::path> files;  // everything written
 };
 

@@ -13,13 +13,6 @@ namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
-const SchemeOutcome* find_scheme(const DemoResult& r, const std::string& name) {
-  for (const auto& s : r.schemes) {
-    if (s.spec.name == name) return &s;
-  }
-  return nullptr;
-}
-
 const SchemeOutcome* twin_of(const DemoResult& r) {
   for (const auto& s : r.schemes) {
     if (s.spec.noise_free) return &s;
@@ -28,50 +21,6 @@ const SchemeOutcome* twin_of(const DemoResult& r) {
 }
 
 bool has_force(const ForceResult& f) { return (f.status & force_status::kOk) && f.force_W.norm() > 0; }
-
-/// "agrees" when both references give the same verdict, else both named.
-std::string combine_verdicts(const std::string& vs_analytic, const std::string& vs_twin) {
-  if (vs_analytic == vs_twin) return vs_analytic;
-  return vs_analytic + " against the analytic scene, " + vs_twin + " against the twin";
-}
-
-std::vector<const SchemeOutcome*> noisy_schemes(const DemoResult& r) {
-  std::vector<const SchemeOutcome*> out;
-  for (const auto& s : r.schemes) {
-    if (!s.spec.noise_free) out.push_back(&s);
-  }
-  return out;
-}
-
-/// Schemes sorted by key, best first (higher_is_better picks the order); NaN keys last.
-std::vector<const SchemeOutcome*> ranked(std::vector<const SchemeOutcome*> schemes,
-                                         const std::function<double(const SchemeOutcome&)>& key,
-                                         bool higher_is_better) {
-  std::stable_sort(schemes.begin(), schemes.end(), [&](const SchemeOutcome* a, const SchemeOutcome* b) {
-    const double ka = key(*a), kb = key(*b);
-    if (!std::isfinite(ka)) return false;
-    if (!std::isfinite(kb)) return true;
-    return higher_is_better ? ka > kb : ka < kb;
-  });
-  return schemes;
-}
-
-int rank_of(const std::vector<const SchemeOutcome*>& order, const std::string& name) {
-  for (size_t i = 0; i < order.size(); ++i) {
-    if (order[i]->spec.name == name) return static_cast<int>(i) + 1;
-  }
-  return 0;
-}
-
-std::string ranking_text(const std::vector<const SchemeOutcome*>& order,
-                         const std::function<double(const SchemeOutcome&)>& key, int decimals, double scale = 1.0) {
-  std::string out;
-  for (const auto* s : order) {
-    if (!out.empty()) out += ", ";
-    out += s->spec.name + " " + num(scale * key(*s), decimals);
-  }
-  return out;
-}
 
 }  // namespace
 
@@ -113,179 +62,294 @@ Means means(const DemoResult& r, const SchemeOutcome& s, Reference ref) {
   return m;
 }
 
+namespace {
+
+/// "m [lo, hi]" with `decimals` places and a scale.
+std::string iv(const Interval& i, int decimals, double scale = 1.0) {
+  if (i.n < 2) return num(scale * i.mean, decimals) + " [n/a]";
+  return num(scale * i.mean, decimals) + " [" + num(scale * i.low, decimals) + ", " + num(scale * i.high, decimals) +
+         "]";
+}
+
+/// The verdict of "`who` is the best by metric" from the paired intervals against every rival:
+/// each difference (who − rival, sign-adjusted so that > 0 favours `who`) and, when `who` is not the
+/// best, the best's. `better_higher`: larger is better.
+struct Ranked {
+  std::string verdict;
+  std::string text;
+};
+
+Ranked rank_claim(const std::vector<const SchemeStudy*>& schemes, const std::string& who,
+                  const std::function<double(const SchemeStudy&)>& value,
+                  const std::function<Interval(const SchemeStudy&, const SchemeStudy&)>& paired, bool better_higher,
+                  int decimals, double scale, const char* unit) {
+  Ranked out;
+  const SchemeStudy* claimed = nullptr;
+  const SchemeStudy* best = nullptr;
+  for (const auto* s : schemes) {
+    if (s->name == who) claimed = s;
+    const double v = value(*s);
+    if (!std::isfinite(v)) continue;
+    if (!best || (better_higher ? v > value(*best) : v < value(*best))) best = s;
+  }
+  if (!claimed || !best) {
+    out.verdict = kNotDecidable;
+    out.text = "no data.";
+    return out;
+  }
+  std::vector<std::pair<double, const SchemeStudy*>> order;
+  for (const auto* s : schemes) order.emplace_back(value(*s), s);
+  std::stable_sort(order.begin(), order.end(), [&](const auto& a, const auto& b) {
+    if (!std::isfinite(a.first)) return false;
+    if (!std::isfinite(b.first)) return true;
+    return better_higher ? a.first > b.first : a.first < b.first;
+  });
+  out.text = std::string("ranking (") + unit + ", best first): ";
+  for (size_t i = 0; i < order.size(); ++i) {
+    out.text += (i ? ", " : "") + order[i].second->name + " " + num(scale * order[i].first, decimals);
+  }
+  const double sign = better_higher ? 1.0 : -1.0;
+  auto favour = [&](const SchemeStudy& a, const SchemeStudy& b) {  // a − b, > 0 favours a
+    Interval d = paired(a, b);
+    d.mean *= sign;
+    const double lo = d.low * sign, hi = d.high * sign;
+    d.low = std::min(lo, hi);
+    d.high = std::max(lo, hi);
+    return d;
+  };
+  if (best == claimed) {
+    bool separated = true;
+    std::string closest;
+    double closest_low = std::numeric_limits<double>::infinity();
+    for (const auto* s : schemes) {
+      if (s == claimed) continue;
+      const Interval d = favour(*claimed, *s);
+      if (!(d.n >= 2 && d.low > 0)) separated = false;
+      if (d.n >= 2 && d.low < closest_low) {
+        closest_low = d.low;
+        closest = s->name + " by " + iv(d, decimals + 1, scale);
+      }
+    }
+    out.verdict = separated ? kReproduced : kNotDecidable;
+    out.text += ". " + who + " is first; its closest rival: " + closest +
+                (separated ? " (every paired interval excludes 0)." : " (an interval includes 0: not separated).");
+  } else {
+    const Interval d = favour(*best, *claimed);
+    const bool significant = d.n >= 2 && d.low > 0;
+    out.verdict = significant ? kNotReproduced : kNotDecidable;
+    out.text += ". " + best->name + " is first, ahead of " + who + " by " + iv(d, decimals + 1, scale) +
+                (significant ? " (the interval excludes 0)." : " (the interval includes 0: not separated).");
+  }
+  return out;
+}
+
+}  // namespace
+
 std::vector<Finding> compare_with_paper(const DemoResult& r) {
   std::vector<Finding> out;
-  const auto schemes = noisy_schemes(r);
-  const SchemeOutcome* twin = twin_of(r);
-  const SchemeOutcome* minimum = find_scheme(r, "minimum");
-  const SchemeOutcome* exp3 = find_scheme(r, "exp n=3");
-  if (schemes.empty() || !twin || !minimum || !exp3 || r.points.size() < 4) return out;
-  const std::pair<Reference, const char*> references[] = {{Reference::kAnalytic, "the analytic scene"},
-                                                          {Reference::kTwin, "the twin"}};
+  const StudyResult& st = r.study;
+  std::vector<const SchemeStudy*> schemes;
+  for (const auto& s : st.schemes) schemes.push_back(&s);
+  const SchemeStudy* minimum = find_study_scheme(st, "minimum");
+  const SchemeStudy* exp3 = find_study_scheme(st, "exp n=3");
+  if (schemes.empty() || !minimum || !exp3 || st.seeds < 1) return out;
+  const int P = valid_point_count(st);
+  const std::string units = format("%d valid points x %d seeds", P, st.seeds);
+  const std::pair<Metric, const char*> cos_refs[] = {{Metric::kCosAnalytic, "analytic scene"},
+                                                     {Metric::kCosTwin, "twin"}};
+  const Metric absnorm[] = {Metric::kAbsNormDiffAnalytic, Metric::kAbsNormDiffTwin};
+  const Metric norm[] = {Metric::kNormDiffAnalytic, Metric::kNormDiffTwin};
 
-  // 1. exp n = 3 best on average (Fig. 3c/d).
-  {
+  // 1. exp n = 3 best on average: the mean cosine over positions.
+  for (int k = 0; k < 2; ++k) {
+    const Metric m = cos_refs[k].first;
     Finding f;
-    f.claim = "exp merging with n = 3 performs best on average";
-    std::string verdicts[2];
-    for (int k = 0; k < 2; ++k) {
-      const Reference ref = references[k].first;
-      auto cos_key = [&](const SchemeOutcome& s) { return means(r, s, ref).cosine; };
-      auto norm_key = [&](const SchemeOutcome& s) { return means(r, s, ref).abs_norm_diff; };
-      const auto by_cos = ranked(schemes, cos_key, true);
-      const auto by_norm = ranked(schemes, norm_key, false);
-      const int rc = rank_of(by_cos, "exp n=3"), rn = rank_of(by_norm, "exp n=3");
-      verdicts[k] = rc == 1 ? "agrees" : (rn == 1 ? "partly agrees" : "disagrees");
-      f.evidence +=
-          format("Against %s (over the %d positions where it has a force), mean cosine: exp n=3 ranks %d of %zu (",
-                 references[k].second, means(r, *exp3, ref).positions, rc, schemes.size()) +
-          ranking_text(by_cos, cos_key, 4) + "); mean |norm difference| [1/m]: exp n=3 ranks " + std::to_string(rn) +
-          " (" + ranking_text(by_norm, norm_key, 2) + "). ";
-    }
-    f.verdict = combine_verdicts(verdicts[0], verdicts[1]);
+    f.claim = "exp merging with n = 3 performs best on average (mean cosine of the force direction)";
+    f.reference = cos_refs[k].second;
+    const Ranked over_p = rank_claim(
+        schemes, "exp n=3", [&](const SchemeStudy& s) { return over_points(st, s, m).mean; },
+        [&](const SchemeStudy& a, const SchemeStudy& b) { return paired_over_points(st, a, b, m); }, true, 4, 1.0,
+        "mean cosine over positions");
+    const Ranked over_k = rank_claim(
+        schemes, "exp n=3", [&](const SchemeStudy& s) { return over_seeds(st, s, m).mean; },
+        [&](const SchemeStudy& a, const SchemeStudy& b) { return paired_over_seeds(st, a, b, m); }, true, 4, 1.0,
+        "the same, interval over seeds");
+    f.verdict = over_p.verdict;
+    f.evidence = "Over positions (" + units + "), " + over_p.text + " Over seeds (noise only): " + over_k.verdict +
+                 "; " + over_k.text;
     out.push_back(f);
   }
-  // 2. Minimum merging is the most sensitive to noise (Fig. 2's spikes, the low cosine at position 1).
+  // 2. Minimum merging is the most sensitive to noise.
   {
     Finding f;
     f.claim = "minimum merging is the most sensitive to noise";
     if (!r.noisy) {
-      f.verdict = "not tested";
+      f.verdict = kNotDecidable;
       f.evidence = "The run used noise-free depth.";
     } else {
-      auto ns_key = [](const SchemeOutcome& s) { return s.noise_sensitivity_m; };
-      const auto by_ns = ranked(schemes, ns_key, false);  // least sensitive first
-      const bool most = by_ns.back()->spec.name == "minimum";
-      // Position 1 (the flat table), the noisy force against the same scheme without noise.
-      auto own1_key = [&](const SchemeOutcome& s) {
-        const auto ref = reference_force(r, s, 0, Reference::kOwnNoiseFree);
-        if (!ref) return kNaN;
-        const double c = compare_forces(s.points[0].force.force_W, *ref).cosine;
-        return std::isfinite(c) ? c : 0.0;
-      };
-      const auto by_own1 = ranked(schemes, own1_key, true);
-      const bool lowest_at_1 = by_own1.back()->spec.name == "minimum";
-      auto twin1_key = [](const SchemeOutcome& s) {
-        const double c = s.points[0].vs_twin.cosine;
-        return std::isfinite(c) ? c : 0.0;
-      };
-      const auto by_twin1 = ranked(schemes, twin1_key, true);
-      auto own_key = [&](const SchemeOutcome& s) { return means(r, s, Reference::kOwnNoiseFree).cosine; };
-      const auto by_own = ranked(schemes, own_key, true);
-      f.verdict = most && lowest_at_1 ? "agrees" : (most || lowest_at_1 ? "partly agrees" : "disagrees");
-      f.evidence =
-          "TSDF noise sensitivity (mean |TSDF with noise - TSDF without noise| of the same scheme over the "
-          "band voxels of the box around the cylinder) [mm], least first: " +
-          ranking_text(by_ns, ns_key, 3, 1e3) +
-          (most ? " - minimum is the largest. " : " - minimum is not the largest. ") +
-          "Force at position 1 (the table) with noise against the same scheme without noise, cosine, best first: " +
-          ranking_text(by_own1, own1_key, 4) +
-          (lowest_at_1 ? " - minimum is the lowest. " : " - minimum is not the lowest. ") +
-          "The paper's measure, the cosine against the twin at position 1: " + ranking_text(by_twin1, twin1_key, 4) +
-          " (this mixes the scheme's own bias with noise: the twin averages). Not part of the verdict: the mean "
-          "over all four positions of the cosine between each scheme's forces with and without noise, best first: " +
-          ranking_text(by_own, own_key, 4) + ".";
+      const Ranked tsdf = rank_claim(
+          schemes, "minimum", [&](const SchemeStudy& s) { return mean_interval(s.noise_sensitivity_m).mean; },
+          [&](const SchemeStudy& a, const SchemeStudy& b) {
+            return paired_seed_values(a.noise_sensitivity_m, b.noise_sensitivity_m);
+          },
+          true, 3, 1e3, "TSDF noise sensitivity [mm], largest first; interval over seeds");
+      const Ranked force = rank_claim(
+          schemes, "minimum", [&](const SchemeStudy& s) { return over_points(st, s, Metric::kCosOwnNoiseFree).mean; },
+          [&](const SchemeStudy& a, const SchemeStudy& b) {
+            return paired_over_points(st, a, b, Metric::kCosOwnNoiseFree);
+          },
+          false, 4, 1.0, "cosine between the force with and without noise, lowest first; interval over positions");
+      if (tsdf.verdict == kReproduced && force.verdict == kReproduced) {
+        f.verdict = kReproduced;
+      } else if (tsdf.verdict == kNotReproduced || force.verdict == kNotReproduced) {
+        f.verdict = kNotReproduced;
+      } else {
+        f.verdict = kNotDecidable;
+      }
+      f.evidence = "(a) TSDF: mean |TSDF with noise - the same scheme without noise| over the detail box's band: " +
+                   tsdf.verdict + "; " + tsdf.text + " (b) Forces: " + force.verdict + "; " + force.text +
+                   " Reproduced needs both.";
     }
     out.push_back(f);
   }
-  // 3. Minimum merging believes position 4 is inside the cylinder.
+  // 3. Minimum merging places position 4 inside the object.
   {
-    const ForceResult& m4 = minimum->points[3].force;
-    const bool inside = m4.status & force_status::kInsideObject;
-    std::string others;
-    for (const auto* s : schemes) {
-      if (s != minimum && (s->points[3].force.status & force_status::kInsideObject)) {
-        others += (others.empty() ? "" : ", ") + s->spec.name;
-      }
-    }
     Finding f;
     f.claim = "minimum merging wrongly places position 4 (near the top rim) inside the object";
-    f.verdict = inside ? "agrees" : "disagrees";
-    f.evidence =
-        format(
-            "Minimum at position 4: status %s, d = %.1f mm (true %.1f mm), cosine %s against the analytic "
-            "force and %s against the twin's. ",
-            status_text(m4).c_str(), 1e3 * m4.distance_m, 1e3 * r.true_distance_m[3],
-            num(minimum->points[3].vs_analytic.cosine, 3).c_str(), num(minimum->points[3].vs_twin.cosine, 3).c_str()) +
-        (others.empty() ? "No other scheme is inside there." : "Also inside there: " + others + ".");
-    if (minimum->noise_free_forces.size() > 3) {
-      const ForceResult& c4 = minimum->noise_free_forces[3];
-      f.evidence +=
-          format(" Minimum on noise-free depth: status %s, d = %.1f mm.", status_text(c4).c_str(), 1e3 * c4.distance_m);
+    size_t p4 = 0;
+    for (size_t p = 0; p < st.points.size(); ++p) {
+      if (st.points[p].label == "P4") p4 = p;
     }
+    auto inside_count = [&](const SchemeStudy& s) {
+      int n = 0;
+      for (int k = 0; k < st.seeds; ++k) n += (s.status[p4][size_t(k)] & force_status::kInsideObject) != 0;
+      return n;
+    };
+    const int n = inside_count(*minimum), K = st.seeds;
+    // Wilson score interval of the proportion (95 %).
+    const double z = 1.959964, ph = double(n) / K;
+    const double centre = (ph + z * z / (2 * K)) / (1 + z * z / K);
+    const double half = z * std::sqrt(ph * (1 - ph) / K + z * z / (4.0 * K * K)) / (1 + z * z / K);
+    f.verdict = centre - half > 0.5 ? kReproduced : (centre + half < 0.5 ? kNotReproduced : kNotDecidable);
+    std::string others;
+    for (const auto* s : schemes) {
+      if (s != minimum && inside_count(*s) > 0) {
+        others += (others.empty() ? "" : ", ") + s->name + format(" %d of %d", inside_count(*s), K);
+      }
+    }
+    f.evidence = format("Minimum's status is inside at P4 in %d of %d seeds (proportion %.2f, Wilson 95 %% "
+                        "interval [%.2f, %.2f]; reproduced when it lies above 0.5). ",
+                        n, K, ph, centre - half, centre + half) +
+                 (others.empty() ? "No other scheme is inside there in any seed." : "Others inside there: " + others +
+                                                                                     ".") +
+                 (st.validity[p4].valid ? "" : " P4 fails the band-validity check (see the table of points).");
     out.push_back(f);
   }
-  // 4. All schemes underestimate the proximity: weaker forces than the reference's.
-  {
+  // 4. All schemes underestimate the proximity (weaker forces than the reference).
+  for (int k = 0; k < 2; ++k) {
     Finding f;
     f.claim = "all merging schemes underestimate the proximity of the obstacle (a weaker force than the reference)";
-    std::string verdicts[2];
-    for (int k = 0; k < 2; ++k) {
-      int weaker = 0, total = 0;
-      for (const auto* s : schemes) {
-        for (size_t p = 0; p < s->points.size(); ++p) {
-          const auto ref = reference_force(r, *s, p, references[k].first);
-          if (!ref) continue;
-          ++total;
-          weaker += s->points[p].force.force_W.norm() < ref->norm();
-        }
-      }
-      verdicts[k] = total > 0 && weaker == total ? "agrees" : (2 * weaker > total ? "partly agrees" : "disagrees");
-      f.evidence += format("Against %s: %d of %d (scheme, position) pairs have the weaker force. ",
-                           references[k].second, weaker, total);
+    f.reference = cos_refs[k].second;
+    int below = 0, above = 0;
+    std::string text;
+    for (const auto* s : schemes) {
+      const Interval i = over_points(st, *s, norm[k]);
+      below += i.n >= 2 && i.high < 0;
+      above += i.n >= 2 && i.low > 0;
+      text += (text.empty() ? "" : ", ") + s->name + " " + iv(i, 2);
     }
-    f.verdict = combine_verdicts(verdicts[0], verdicts[1]);
+    const int S = static_cast<int>(schemes.size());
+    f.verdict = below == S ? kReproduced : (above > 0 ? kNotReproduced : kNotDecidable);
+    f.evidence = format("Mean ||F|| - ||F_ref|| over positions [1/m] (%s): ", units.c_str()) + text +
+                 format(". %d of %d schemes are significantly weaker, %d significantly stronger.", below, S, above);
+    if (k == 0) {
+      f.implied = true;
+      // The noise-free twin shows the projective bias alone.
+      std::vector<double> twin_diff;
+      for (size_t p = 0; p < st.points.size(); ++p) {
+        if (!st.validity[p].valid) continue;
+        const ForceResult& t = st.twin_forces[p];
+        twin_diff.push_back(((t.status & force_status::kOk) ? t.force_W.norm() : 0.0) -
+                            st.points[p].analytic_force_W.norm());
+      }
+      f.evidence +=
+          " Implied in advance for a noise-free reconstruction: a projective distance is never smaller than the "
+          "Euclidean one (the ray meets the surface no nearer than the closest point), so d reads too large and the "
+          "force too weak whatever the merging; the noise-free twin here: " +
+          iv(mean_interval(twin_diff), 2) +
+          " 1/m. What noise adds is not implied: minimum merging keeps the nearest noisy observation, which can "
+          "overshoot towards the surface.";
+    }
     out.push_back(f);
   }
-  // 5. Minimum merging estimates the proximity marginally better (the smallest norm difference).
-  {
+  // 5. Minimum has the smallest norm difference.
+  for (int k = 0; k < 2; ++k) {
+    const Metric m = absnorm[k];
     Finding f;
-    f.claim = "minimum merging has the smallest norm difference";
-    std::string verdicts[2];
-    for (int k = 0; k < 2; ++k) {
-      const Reference ref = references[k].first;
-      auto norm_key = [&](const SchemeOutcome& s) { return means(r, s, ref).abs_norm_diff; };
-      const auto by_norm = ranked(schemes, norm_key, false);
-      verdicts[k] = by_norm.front()->spec.name == "minimum" ? "agrees" : "disagrees";
-      f.evidence += std::string("Mean |norm difference| against ") + references[k].second +
-                    " [1/m], smallest first: " + ranking_text(by_norm, norm_key, 2) + ". ";
+    f.claim = "minimum merging has the smallest norm difference (estimates the proximity best)";
+    f.reference = cos_refs[k].second;
+    const Ranked rk = rank_claim(
+        schemes, "minimum", [&](const SchemeStudy& s) { return over_points(st, s, m).mean; },
+        [&](const SchemeStudy& a, const SchemeStudy& b) { return paired_over_points(st, a, b, m); }, false, 2, 1.0,
+        "mean |norm difference| over positions [1/m], smallest first");
+    f.verdict = rk.verdict;
+    f.evidence = rk.text;
+    if (k == 0) {
+      f.implied = true;
+      f.evidence +=
+          " Implied in advance: every scheme overestimates d (finding 4's reason), and minimum keeps the smallest "
+          "|f| observed, so it is the least biased against the Euclidean distance by construction.";
     }
-    f.verdict = combine_verdicts(verdicts[0], verdicts[1]);
     out.push_back(f);
   }
   // 6. Fig. 2: minimum merging most closely approximates the ideal TSDF.
-  {
+  for (int k = 0; k < 2; ++k) {
     Finding f;
     f.claim = "minimum merging most closely approximates the ideal TSDF (Fig. 2)";
-    auto mae_key = [](const SchemeOutcome& s) { return s.mae_band_m; };
-    auto twin_key = [](const SchemeOutcome& s) { return s.mae_vs_twin_m; };
-    const auto by_mae = ranked(schemes, mae_key, false);
-    const auto by_twin = ranked(schemes, twin_key, false);
-    f.verdict = combine_verdicts(by_mae.front()->spec.name == "minimum" ? "agrees" : "disagrees",
-                                 by_twin.front()->spec.name == "minimum" ? "agrees" : "disagrees");
-    f.evidence = "MAE against the analytic distance over the band [mm], smallest first: " +
-                 ranking_text(by_mae, mae_key, 2, 1e3) +
-                 ". Mean |tsdf - twin| [mm]: " + ranking_text(by_twin, twin_key, 2, 1e3) + ".";
+    f.reference = cos_refs[k].second;
+    auto values = [k](const SchemeStudy& s) -> const std::vector<double>& {
+      return k == 0 ? s.mae_analytic_m : s.mae_twin_m;
+    };
+    const Ranked rk = rank_claim(
+        schemes, "minimum", [&](const SchemeStudy& s) { return mean_interval(values(s)).mean; },
+        [&](const SchemeStudy& a, const SchemeStudy& b) { return paired_seed_values(values(a), values(b)); }, false,
+        3, 1e3,
+        k == 0 ? "MAE against the analytic distance over the box's band [mm], smallest first; interval over seeds"
+               : "mean |tsdf - twin| over the box's band [mm], smallest first; interval over seeds");
+    f.verdict = rk.verdict;
+    f.evidence = rk.text;
+    if (k == 0) {
+      f.implied = true;
+      f.evidence +=
+          " Implied in advance: the smallest of several projective distances is the closest to the Euclidean one "
+          "when the noise is small against the projective bias (Oleynikova et al.'s argument).";
+    }
     out.push_back(f);
   }
   // 7. Fig. 2: higher n brings exp merging closer to minimum merging.
   {
     Finding f;
     f.claim = "higher n brings exp merging closer to minimum merging (Fig. 2)";
-    std::vector<double> d;
+    f.implied = true;
     std::string text;
+    bool all_falling = true, any_rising = false;
+    const SchemeStudy* previous = nullptr;
     for (const char* name : {"average", "exp n=1", "exp n=2", "exp n=3", "exp n=4", "exp n=5"}) {
-      const SchemeOutcome* s = find_scheme(r, name);
+      const SchemeStudy* s = find_study_scheme(st, name);
       if (!s) continue;
-      d.push_back(s->mae_vs_minimum_m);
-      text += (text.empty() ? "" : ", ") + std::string(name) + " " + num(1e3 * s->mae_vs_minimum_m, 2);
+      text += (text.empty() ? "" : ", ") + std::string(name) + " " + iv(mean_interval(s->mae_minimum_m), 3, 1e3);
+      if (previous) {
+        const Interval d = paired_seed_values(s->mae_minimum_m, previous->mae_minimum_m);
+        all_falling = all_falling && d.n >= 2 && d.high < 0;
+        any_rising = any_rising || (d.n >= 2 && d.low > 0);
+      }
+      previous = s;
     }
-    bool decreasing = d.size() >= 2;
-    for (size_t i = 1; i < d.size(); ++i) decreasing = decreasing && d[i] < d[i - 1];
-    f.verdict = decreasing ? "agrees" : "disagrees";
-    f.evidence =
-        "Mean |tsdf - tsdf_minimum| over band voxels observed in both [mm] (average is exp with n -> 0): " + text +
-        (decreasing ? " - falling with n." : " - not falling with n throughout.");
+    f.verdict = all_falling ? kReproduced : (any_rising ? kNotReproduced : kNotDecidable);
+    f.evidence = "Mean |tsdf - tsdf_minimum| of the same seed over the box's band [mm], interval over seeds: " + text +
+                 ". Reproduced when every step of n lowers it significantly (paired over seeds). Implied in "
+                 "advance: eq. 5 weighs an observation by exp(-n|f|/mu), so as n grows the observation with the "
+                 "smallest |f| dominates the mean, which is minimum merging's rule.";
     out.push_back(f);
   }
   return out;

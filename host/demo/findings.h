@@ -33,18 +33,24 @@ struct Means {
 
 Means means(const DemoResult& r, const SchemeOutcome& s, Reference ref);
 
-/// One of the paper's findings (§IV-A) checked against our numbers.
+/// One of the paper's findings (§IV-A, Fig. 2) judged from the study (demo/study.h).
 struct Finding {
-  std::string claim;     // the paper's statement
-  std::string verdict;   // "agrees", "partly agrees", "disagrees" or "not tested"
-  std::string evidence;  // the numbers behind the verdict, one or more sentences
+  std::string claim;      // the paper's statement
+  std::string reference;  // what it is judged against: "analytic scene", "twin" or "" (none needed)
+  std::string verdict;    // "reproduced", "not reproduced" or "not decidable here"
+  std::string evidence;   // the statistic behind the verdict, with its 95 % interval
+  bool implied = false;   // the method decides it before any experiment (why: in `evidence`)
 };
 
-/// The paper's findings, judged from `result` (the rules are in docs/validation.md): the three of
-/// §IV-A (exp n = 3 best on average; minimum merging most sensitive to noise; minimum merging
-/// wrongly inside at position 4), its two side remarks (all schemes underestimate the proximity;
-/// minimum has the smallest norm difference) and the two of Fig. 2 (minimum merging closest to the
-/// ideal TSDF; higher n closer to minimum). Force findings are judged against both references.
+inline constexpr const char* kReproduced = "reproduced";
+inline constexpr const char* kNotReproduced = "not reproduced";
+inline constexpr const char* kNotDecidable = "not decidable here";
+
+/// The paper's findings, each against the analytic scene and the twin where a reference matters,
+/// judged from result.study by the rules of docs/validation.md ("Findings"): a ranking claim is
+/// reproduced when the paired 95 % interval of the difference to every rival excludes zero in its
+/// favour, not reproduced when a rival's interval excludes zero against it, and not decidable
+/// otherwise. Findings the method implies in advance have `implied` set and are reported apart.
 std::vector<Finding> compare_with_paper(const DemoResult& result);
 
 }  // namespace forcefield::demo

@@ -25,7 +25,8 @@ void write_results_csv(const std::filesystem::path& csv_file, const DemoResult& 
 /// The tables, the settings, the device, the wall time and compare_with_paper()'s findings.
 void write_report_md(const std::filesystem::path& md_file, const DemoResult& result, const DemoOptions& options);
 
-/// All four into options.out_dir: fig_slices.png, fig_forces.png, results.csv, then report.md,
+/// All into options.out_dir: fig_slices.png, fig_forces.png, results.csv, fig_study.png,
+/// study.csv, study_points.csv, then report.md,
 /// each added to result.files. The time taken by the first three is added to result.wall_s, so
 /// that the report's wall time covers everything but writing itself.
 void write_outputs(DemoResult& result, const DemoOptions& options);

@@ -186,10 +186,22 @@ cv::Mat render_bar_chart(const BarChart& chart) {
       fail("bar chart: series '" + s.name + "' has " + std::to_string(s.values.size()) + " values for " +
            std::to_string(chart.groups.size()) + " groups");
     }
+    if ((!s.low.empty() || !s.high.empty()) &&
+        (s.low.size() != chart.groups.size() || s.high.size() != chart.groups.size())) {
+      fail("bar chart: series '" + s.name + "' has error bars for other than its " +
+           std::to_string(chart.groups.size()) + " groups");
+    }
     for (double v : s.values) {
       if (!std::isfinite(v)) continue;
       lo = std::min(lo, v);
       hi = std::max(hi, v);
+    }
+    for (const auto* bounds : {&s.low, &s.high}) {
+      for (double v : *bounds) {
+        if (!std::isfinite(v)) continue;
+        lo = std::min(lo, v);
+        hi = std::max(hi, v);
+      }
     }
     legend.push_back(s.name);
   }
@@ -215,6 +227,14 @@ cv::Mat render_bar_chart(const BarChart& chart) {
       const cv::Rect bar(cv::Point(x0, std::min(yv, base)), cv::Point(std::max(x1, x0 + 1), std::max(yv, base) + 1));
       cv::rectangle(f.image, bar, series_colour(s), cv::FILLED);
       cv::rectangle(f.image, bar, cv::Scalar(60, 60, 60), 1);
+      const BarSeries& series = chart.series[s];
+      if (!series.low.empty() && std::isfinite(series.low[g]) && std::isfinite(series.high[g])) {
+        const int xm = (x0 + std::max(x1, x0 + 1)) / 2, cap = std::max(2, (x1 - x0) / 4);
+        const int ylo = y_px(series.low[g]), yhi = y_px(series.high[g]);
+        cv::line(f.image, {xm, ylo}, {xm, yhi}, figures_detail::kBlack, 1);
+        cv::line(f.image, {xm - cap, ylo}, {xm + cap, ylo}, figures_detail::kBlack, 1);
+        cv::line(f.image, {xm - cap, yhi}, {xm + cap, yhi}, figures_detail::kBlack, 1);
+      }
     }
     const int cx = static_cast<int>(std::lround(gx + 0.5 * group_w));
     cv::line(f.image, {cx, p.y + p.height}, {cx, p.y + p.height + kTickLen}, figures_detail::kBlack, 1);

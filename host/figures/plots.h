@@ -20,6 +20,8 @@ namespace forcefield {
 struct BarSeries {
   std::string name;            // legend entry, e.g. "exp n=3"
   std::vector<double> values;  // one per group (BarChart::groups), in the chart's y units
+  // Optional error bars: empty, or one (low, high) per group; a NaN pair draws none.
+  std::vector<double> low, high;
 };
 
 struct BarChart {

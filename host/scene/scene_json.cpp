@@ -201,7 +201,9 @@ void parse_noise(const json& j, SceneSpec& spec) {
     return;
   }
   if (model != "d435") fail("noise.model", "must be none|d435, got '" + model + "'");
-  check_object(j, path, {"model", "subpixel", "baseline_m", "seed", "quantisation_m", "left_band", "shadows"});
+  check_object(j, path,
+               {"model", "subpixel", "baseline_m", "seed", "quantisation_m", "left_band", "shadows",
+                "shadow_edge_probability", "flying_pixel_probability", "flying_min_disparity_px"});
   spec.noise = NoiseModel::kD435;
   D435NoiseParams& p = spec.d435;
   if (j.contains("subpixel")) {
@@ -223,6 +225,14 @@ void parse_noise(const json& j, SceneSpec& spec) {
     if (!j[key].is_boolean()) fail(child(path, key), "must be true or false");
     (std::string_view(key) == "left_band" ? p.left_band : p.shadows) = j[key].get<bool>();
   }
+  for (const char* key : {"shadow_edge_probability", "flying_pixel_probability"}) {
+    if (!j.contains(key)) continue;
+    const double value = number(j, path, key);
+    if (!(value >= 0 && value <= 1)) fail(child(path, key), "must be in [0, 1]");
+    (std::string_view(key) == "shadow_edge_probability" ? p.shadow_edge_probability : p.flying_pixel_probability) =
+        value;
+  }
+  if (j.contains("flying_min_disparity_px")) p.flying_min_disparity_px = positive(j, path, "flying_min_disparity_px");
 }
 
 }  // namespace

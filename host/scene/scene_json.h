@@ -16,7 +16,9 @@
 //                    "start_deg": 0, "end_deg": 360, "frames": 60},
 //              or   {"type": "poses", "file": "groundtruth.txt"},
 //     "noise": {"model": "d435", "subpixel": 0.08, "baseline_m": 0.05, "seed": 1,
-//               "quantisation_m": 0.001, "left_band": true, "shadows": true}
+//               "quantisation_m": 0.001, "left_band": true, "shadows": true,
+//               "shadow_edge_probability": 0.5, "flying_pixel_probability": 0.5,
+//               "flying_min_disparity_px": 1.0}   (the edge artefacts: d435_noise.h)
 //              or   {"model": "none"}
 //   }
 //

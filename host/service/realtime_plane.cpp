@@ -210,7 +210,7 @@ void RealtimePlane::serve(Context& ctx) {
         }
         if (computed) {
           const Eigen::Isometry3d T_W_R = *T_W_L * set.T_L_R;
-          const Wrench w = combine_wrench(out, points, T_W_R.matrix(), wrench_max);
+          const Wrench w = combine_wrench(out, points, T_W_R.matrix(), wrench_max, params.wrench_mean);
           for (int a = 0; a < 3; ++a) {
             result.force_R[a] = w.force_R[a];
             result.torque_R[a] = w.torque_R[a];

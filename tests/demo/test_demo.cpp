@@ -12,12 +12,14 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "dataset/tum_dataset.h"
+#include "dataset/volume_io.h"
 #include "demo/experiment.h"
 #include "demo/findings.h"
 #include "demo/report.h"
 #include "forcefield/force_query.h"
 #include "forcefield/projective_integrator.h"
 #include "forcefield/tsdf_volume.h"
+#include "scene/d435_noise.h"
 #include "scene/scene_json.h"
 #include "vulkan_test.h"
 
@@ -68,6 +70,9 @@ TEST(DemoScene, BuiltInSceneEqualsThePaperSceneFile) {
   EXPECT_EQ(built.d435.quantisation_m, file.d435.quantisation_m);
   EXPECT_EQ(built.d435.left_band, file.d435.left_band);
   EXPECT_EQ(built.d435.shadows, file.d435.shadows);
+  EXPECT_EQ(built.d435.shadow_edge_probability, file.d435.shadow_edge_probability);
+  EXPECT_EQ(built.d435.flying_pixel_probability, file.d435.flying_pixel_probability);
+  EXPECT_EQ(built.d435.flying_min_disparity_px, file.d435.flying_min_disparity_px);
   ASSERT_EQ(built.T_W_C.size(), file.T_W_C.size());
   for (size_t i = 0; i < built.T_W_C.size(); ++i) {
     EXPECT_LT((built.T_W_C[i] - file.T_W_C[i]).cwiseAbs().maxCoeff(), 1e-12) << "pose " << i;
@@ -79,6 +84,41 @@ TEST(DemoScene, BuiltInSceneEqualsThePaperSceneFile) {
       const Eigen::Vector3d p(x, 0.3 * x, z);
       EXPECT_NEAR(built.scene.signed_distance(p), file.scene.signed_distance(p), 1e-15);
     }
+}
+
+// The demo's camera is the D435's depth stream (≈ 385 px at 640×480), and its noise at 0.5, 1 and
+// 2 m is σ = z²·σ_subpixel/(f·B) with that f within 10 % (measured on a flat wall, quantisation
+// off; the edge artefacts do nothing on a wall). With the colour camera's 615 px the measured σ
+// would be 1.6× the formula's: the check tells the two apart.
+TEST(DemoScene, NoiseMatchesTheStereoFormulaWithTheDepthCamerasFocalLength) {
+  const SceneSpec spec = demo::paper_scene_spec();
+  EXPECT_NEAR(spec.K.fx, 385.0, 10.0);
+  EXPECT_EQ(spec.K.fx, spec.K.fy);
+  D435NoiseParams params = spec.d435;
+  params.quantisation_m = 0;
+  for (float z : {0.5f, 1.0f, 2.0f}) {
+    DepthImage clean;
+    clean.width = spec.K.width;
+    clean.height = spec.K.height;
+    clean.depth_m.assign(size_t(clean.width) * size_t(clean.height), z);
+    const DepthImage noisy = apply_d435_noise(clean, spec.K.fx, params, 0);
+    double sum = 0, sum2 = 0;
+    int n = 0;
+    for (size_t i = 0; i < noisy.depth_m.size(); ++i) {
+      if (noisy.depth_m[i] == 0) continue;
+      const double e = double(noisy.depth_m[i]) - double(z);
+      sum += e;
+      sum2 += e * e;
+      ++n;
+    }
+    const double sd = std::sqrt((sum2 - sum * sum / n) / (n - 1));
+    const double formula = double(z) * z * params.subpixel / (spec.K.fx * params.baseline_m);
+    EXPECT_NEAR(sd, formula, 0.10 * formula) << "z = " << z;
+    const double colour = double(z) * z * params.subpixel / (615.0 * params.baseline_m);
+    EXPECT_GT(std::abs(sd - colour), 0.10 * colour) << "z = " << z;
+  }
+  EXPECT_GT(spec.d435.flying_pixel_probability, 0.0);
+  EXPECT_GT(spec.d435.shadow_edge_probability, 0.0);
 }
 
 TEST(DemoScene, ControlPointsHaveTheStatedDistancesInsideTheUsableBand) {
@@ -185,6 +225,74 @@ TEST_F(DemoPipeline, RecoversTheTableNormalAtPositionOneForEverySchemeWithoutNoi
   }
 }
 
+// Every saved dataset rebuilds its volume: fusing dataset/ (and dataset_twin/) as `forcefield fuse`
+// does — load_tum_dataset, the depth as stored, the poses as written — gives each written volume bit
+// for bit.
+TEST_F(DemoPipeline, SavedDatasetsRebuildTheirVolumesBitForBit) {
+  Scratch scratch;
+  demo::DemoOptions options;
+  options.out_dir = scratch.path() / "demo";
+  options.resolution = 48;
+  options.frames = 5;
+  options.seeds = 1;
+  options.write_volumes = true;
+  options.show_progress = false;
+  const demo::DemoResult result = demo::run_demo(*engine, options);
+  for (const char* slug : {"average", "exp_n3", "minimum", "twin"}) {
+    const VolumeFile saved = read_volume_dir(options.out_dir / "volumes" / slug);
+    const TumDataset dataset =
+        load_tum_dataset(options.out_dir / (std::string(slug) == "twin" ? "dataset_twin" : "dataset"));
+    ASSERT_EQ(dataset.frames.size(), 5u);
+    TsdfVolume volume(*engine, saved.config);
+    ProjectiveIntegrator integrator(*engine, volume);
+    const IntegrationParams params{*dataset.camera.min_depth_m, *dataset.camera.max_depth_m};
+    for (const auto& f : dataset.frames) {
+      integrator.integrate(volume, load_depth_png(f.depth_path, dataset.camera.depth_scale, &dataset.camera.K),
+                           dataset.camera.K, f.T_W_C, params);
+    }
+    const VolumeData rebuilt = volume.read_all();
+    ASSERT_EQ(rebuilt.tsdf_m.size(), saved.data.tsdf_m.size()) << slug;
+    int64_t differing = 0;
+    for (size_t v = 0; v < rebuilt.tsdf_m.size(); ++v) {
+      differing += rebuilt.tsdf_m[v] != saved.data.tsdf_m[v] || rebuilt.weight[v] != saved.data.weight[v];
+    }
+    EXPECT_EQ(differing, 0) << slug << ": the saved dataset does not rebuild the saved volume";
+  }
+  // The twin's dataset keeps 0.1 mm, the noisy one the D435's 1 mm.
+  EXPECT_EQ(load_camera_info(options.out_dir / "dataset_twin" / "camera.json").depth_scale, demo::kTwinDepthScale);
+  EXPECT_EQ(load_camera_info(options.out_dir / "dataset" / "camera.json").depth_scale, demo::kNoisyDepthScale);
+  EXPECT_EQ(result.study.seeds, 1);
+}
+
+// --paper-literal sets every reading at once: the force preset, and eq. 3 and eq. 5 in every volume.
+TEST_F(DemoPipeline, PaperLiteralRunUsesTheLiteralReadings) {
+  Scratch scratch;
+  demo::DemoOptions options;
+  options.out_dir = scratch.path() / "demo";
+  options.resolution = 32;
+  options.frames = 3;
+  options.seeds = 1;
+  options.paper_literal = true;
+  options.write_volumes = true;
+  options.show_progress = false;
+  demo::DemoResult result = demo::run_demo(*engine, options);
+  demo::write_outputs(result, options);
+  EXPECT_TRUE(result.paper_literal);
+  const ForceParams literal = paper_literal(ForceParams{});
+  EXPECT_EQ(result.force.distance, literal.distance);
+  EXPECT_EQ(result.force.clamp, literal.clamp);
+  EXPECT_EQ(result.force.fill, literal.fill);
+  EXPECT_EQ(result.force.truncated_as_unobserved, literal.truncated_as_unobserved);
+  EXPECT_EQ(result.force.inside, literal.inside);
+  EXPECT_EQ(result.force.wrench_mean, literal.wrench_mean);
+  const VolumeFile exp3 = read_volume_dir(options.out_dir / "volumes" / "exp_n3");
+  EXPECT_EQ(exp3.config.exp_weight, ExpWeightReading::kAsPrinted);
+  EXPECT_TRUE(exp3.config.first_weight_one);
+  std::ifstream md_file(options.out_dir / "report.md");
+  const std::string md((std::istreambuf_iterator<char>(md_file)), std::istreambuf_iterator<char>());
+  EXPECT_NE(md.find("**Paper-literal run**"), std::string::npos);
+}
+
 // The --quick demo, called as a library as `forcefield demo` calls it (the experiment, then the
 // writers): every output file exists and is well formed.
 TEST_F(DemoPipeline, QuickDemoWritesEveryOutput) {
@@ -201,8 +309,9 @@ TEST_F(DemoPipeline, QuickDemoWritesEveryOutput) {
   ASSERT_EQ(result.schemes.size(), 8u);
   ASSERT_EQ(result.points.size(), 4u);
 
-  for (const char* name : {"results.csv", "report.md", "fig_slices.png", "fig_forces.png", "dataset/camera.json",
-                           "dataset/depth.txt", "dataset/groundtruth.txt", "dataset_twin/camera.json"}) {
+  for (const char* name : {"results.csv", "report.md", "fig_slices.png", "fig_forces.png", "fig_study.png",
+                           "study.csv", "study_points.csv", "dataset/camera.json", "dataset/depth.txt",
+                           "dataset/groundtruth.txt", "dataset_twin/camera.json"}) {
     EXPECT_TRUE(std::filesystem::is_regular_file(options.out_dir / name)) << name;
   }
   for (const auto& s : result.schemes) {
@@ -211,29 +320,67 @@ TEST_F(DemoPipeline, QuickDemoWritesEveryOutput) {
           << s.spec.slug << "/" << file;
     }
   }
-  for (const char* png : {"fig_slices.png", "fig_forces.png"}) {
+  for (const char* png : {"fig_slices.png", "fig_forces.png", "fig_study.png"}) {
     const cv::Mat image = cv::imread((options.out_dir / png).string(), cv::IMREAD_COLOR);
     ASSERT_FALSE(image.empty()) << png;
     EXPECT_GT(image.cols, 800) << png;
     EXPECT_GT(image.rows, 400) << png;
   }
-  // results.csv: a header, 4 analytic rows and 4 rows per volume, all with the same column count.
+  // results.csv: a header, 4 analytic rows, 4 rows per volume and a grid row per noisy scheme, all
+  // with the same column count.
   std::ifstream csv(options.out_dir / "results.csv");
   std::string line;
   std::vector<std::string> lines;
   while (std::getline(csv, line)) lines.push_back(line);
-  ASSERT_EQ(lines.size(), 1u + 4u + 8u * 4u);
+  ASSERT_EQ(lines.size(), 1u + 4u + 8u * 4u + 7u);
   const auto columns = std::count(lines[0].begin(), lines[0].end(), ',');
   for (const auto& l : lines) EXPECT_EQ(std::count(l.begin(), l.end(), ','), columns) << l;
   // report.md: the tables and the verdicts.
   std::ifstream md_file(options.out_dir / "report.md");
   const std::string md((std::istreambuf_iterator<char>(md_file)), std::istreambuf_iterator<char>());
-  for (const char* heading : {"## Settings", "## TSDF accuracy per scheme", "### Position 4",
-                              "## Do we agree with the paper?", "exp merging with n = 3 performs best on average",
-                              "minimum merging is the most sensitive", "wrongly places position 4"}) {
+  for (const char* heading : {"## Settings", "## TSDF accuracy per scheme", "### Position 4", "## The study",
+                              "## Findings", "### Claims this experiment decides",
+                              "### Findings the method implies in advance",
+                              "exp merging with n = 3 performs best on average", "minimum merging is the most sensitive",
+                              "wrongly places position 4", "Position history"}) {
     EXPECT_NE(md.find(heading), std::string::npos) << heading;
   }
-  EXPECT_EQ(demo::compare_with_paper(result).size(), 7u);
+  // The findings: 11 statements, each with one of the three verdicts; the implied ones flagged.
+  const std::vector<demo::Finding> findings = demo::compare_with_paper(result);
+  ASSERT_EQ(findings.size(), 11u);
+  int implied = 0;
+  for (const auto& f : findings) {
+    EXPECT_TRUE(f.verdict == demo::kReproduced || f.verdict == demo::kNotReproduced ||
+                f.verdict == demo::kNotDecidable)
+        << f.claim << ": " << f.verdict;
+    implied += f.implied;
+  }
+  EXPECT_EQ(implied, 4);
+  // The study: the quick seeds, every noisy scheme, every point checked in every volume (the twin,
+  // 7 noise-free and 7 × seeds noisy), and position 3 as it stands fails the band-validity check
+  // (cells at μ: rays through them pass over the rim).
+  const demo::StudyResult& st = result.study;
+  EXPECT_EQ(st.seeds, demo::kQuickSeeds);
+  ASSERT_EQ(st.schemes.size(), 7u);
+  ASSERT_EQ(st.points.size(), st.validity.size());
+  for (const auto& v : st.validity) EXPECT_EQ(v.volumes_checked, 1 + 7 + 7 * demo::kQuickSeeds);
+  ASSERT_EQ(st.points[2].label, "P3");
+  EXPECT_FALSE(st.validity[2].valid);
+  EXPECT_GT(st.validity[2].max_cells_at_mu, 0);
+  EXPECT_GT(demo::valid_point_count(st), 20);
+  // Seed 1 of the study is the main run's noise: the box volume's forces at the paper's positions
+  // are the full volume's (the same voxel grid; the centres agree to float rounding).
+  for (size_t s = 0; s < st.schemes.size(); ++s) {
+    const demo::SchemeOutcome& full = result.schemes[s];
+    ASSERT_EQ(full.spec.name, st.schemes[s].name);
+    for (size_t p = 0; p < 4; ++p) {
+      const demo::ForceComparison c =
+          demo::compare_forces(full.points[p].force.force_W, result.analytic_force_W[p]);
+      if (std::isnan(c.cosine)) continue;
+      EXPECT_NEAR(st.schemes[s].cos_analytic[p][0], c.cosine, 1e-4) << full.spec.name << " P" << p + 1;
+      EXPECT_NEAR(st.schemes[s].norm_diff_analytic[p][0], c.norm_diff, 1e-2) << full.spec.name << " P" << p + 1;
+    }
+  }
   // The numbers are sane: errors finite and below μ, the GPU matches the CPU reference.
   for (const auto& s : result.schemes) {
     EXPECT_TRUE(std::isfinite(s.mae_band_m)) << s.spec.name;

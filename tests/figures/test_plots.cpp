@@ -18,10 +18,10 @@ BarChart fig3_like() {
   chart.x_label = "position";
   chart.y_label = "cosine similarity";
   chart.groups = {"1", "2", "3", "4"};
-  chart.series = {{"average", {0.99, 0.91, 0.85, 0.70}},
-                  {"minimum", {0.93, 0.88, 0.80, -0.35}},
-                  {"exp n=1", {0.99, 0.92, 0.86, 0.72}},
-                  {"exp n=3", {0.99, 0.95, 0.90, std::nan("")}}};
+  chart.series = {{"average", {0.99, 0.91, 0.85, 0.70}, {}, {}},
+                  {"minimum", {0.93, 0.88, 0.80, -0.35}, {}, {}},
+                  {"exp n=1", {0.99, 0.92, 0.86, 0.72}, {}, {}},
+                  {"exp n=3", {0.99, 0.95, 0.90, std::nan("")}, {}, {}}};
   chart.width_px = 800;
   chart.height_px = 500;
   return chart;
@@ -47,6 +47,37 @@ TEST(Plots, BarChartPngHasRequestedSize) {
   // Bars of the first two series are drawn in their palette colours (orange, sky blue).
   EXPECT_GT(count_colour(image, {0, 159, 230}), 500);
   EXPECT_GT(count_colour(image, {233, 180, 86}), 500);
+}
+
+// Error bars are drawn in black where asked, and only there: the same chart with and without them
+// differs by black pixels, more of them the longer the bars.
+TEST(Plots, BarChartDrawsErrorBars) {
+  const cv::Vec3b black(0, 0, 0);
+  BarChart plain = fig3_like();
+  plain.y_min = -0.5;  // the same axis for every version
+  plain.y_max = 1.0;
+  BarChart short_bars = plain, long_bars = plain;
+  for (auto& s : short_bars.series) {
+    for (double v : s.values) {
+      s.low.push_back(v - 0.02);
+      s.high.push_back(v + 0.02);
+    }
+  }
+  for (auto& s : long_bars.series) {
+    for (double v : s.values) {
+      s.low.push_back(v - 0.2);
+      s.high.push_back(v + 0.2);
+    }
+  }
+  const int n_plain = count_colour(render_bar_chart(plain), black);
+  const int n_short = count_colour(render_bar_chart(short_bars), black);
+  const int n_long = count_colour(render_bar_chart(long_bars), black);
+  EXPECT_GT(n_short, n_plain);
+  EXPECT_GT(n_long, n_short + 100);
+  BarChart bad = plain;
+  bad.series[0].low = {0.1};
+  bad.series[0].high = {0.2};
+  EXPECT_THROW(render_bar_chart(bad), Error);
 }
 
 TEST(Plots, LineChartWithRightAxis) {

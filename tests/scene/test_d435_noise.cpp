@@ -151,6 +151,110 @@ TEST(D435Noise, SlantedSurfacesCastNoShadow) {
   for (float d : apply_d435_noise(clean, kF, params, 0).depth_m) EXPECT_GT(d, 0.0f);
 }
 
+/// The strip scene of OcclusionShadowLiesLeftOfNearerObjects: 0.45 m in columns [300, 400) in
+/// front of a wall at 1 m.
+DepthImage strip_scene() {
+  DepthImage clean = wall(1.0f);
+  for (int v = 0; v < kH; ++v) {
+    for (int u = 300; u < 400; ++u) clean.depth_m[size_t(v) * kW + u] = 0.45f;
+  }
+  return clean;
+}
+
+// Flying pixels: only pixels with a 4-neighbour across a depth edge (≥ 1 px of disparity) change
+// depth, each to a value between its own and the neighbour's; with probability 1 every such pixel
+// that is still valid does, with 0.5 about half of them.
+TEST(D435Noise, FlyingPixelsAppearOnlyAtDepthDiscontinuities) {
+  const DepthImage clean = strip_scene();
+  D435NoiseParams params;
+  params.subpixel = 0;  // no axial noise, no rounding: a changed pixel is a flying one
+  params.quantisation_m = 0;
+  params.left_band = false;
+  params.flying_pixel_probability = 1.0;
+  const DepthImage out = apply_d435_noise(clean, kF, params, 0);
+  auto at_edge = [&](int u, int v) {
+    const float z = clean.at(u, v);
+    const int du[4] = {-1, 1, 0, 0}, dv[4] = {0, 0, -1, 1};
+    for (int n = 0; n < 4; ++n) {
+      const int uu = u + du[n], vv = v + dv[n];
+      if (uu < 0 || uu >= kW || vv < 0 || vv >= kH) continue;
+      if (std::abs(kF * 0.05 / clean.at(uu, vv) - kF * 0.05 / z) >= params.flying_min_disparity_px) return true;
+    }
+    return false;
+  };
+  int flying = 0, edge_valid = 0;
+  for (int v = 0; v < kH; ++v) {
+    for (int u = 0; u < kW; ++u) {
+      const float z = out.at(u, v);
+      if (z == 0.0f) continue;  // the shadow
+      const bool edge = at_edge(u, v);
+      edge_valid += edge;
+      if (z == clean.at(u, v)) continue;
+      ++flying;
+      ASSERT_TRUE(edge) << "a flying pixel away from a depth edge at u " << u << " v " << v;
+      EXPECT_GE(z, 0.45f);
+      EXPECT_LE(z, 1.0f);
+    }
+  }
+  // The edges: column 399 / 400 (strip's right side) and column 300 (left; 299 is shadow). Almost
+  // every candidate moves (t = 0 exactly would keep it, probability 2^-53).
+  EXPECT_EQ(edge_valid, 3 * kH);
+  EXPECT_EQ(flying, edge_valid);
+  params.flying_pixel_probability = 0.5;
+  const DepthImage half = apply_d435_noise(clean, kF, params, 0);
+  int moved = 0;
+  for (size_t i = 0; i < half.depth_m.size(); ++i) moved += half.depth_m[i] != 0 && half.depth_m[i] != clean.depth_m[i];
+  const double n = edge_valid, sd = std::sqrt(n * 0.25);
+  EXPECT_NEAR(moved, 0.5 * n, 5 * sd);  // binomial(n, 0.5), 5 standard deviations
+}
+
+// Shadow edges: with probability 1 exactly the valid pixels beside a shadow pixel are dropped —
+// column 263 (left of the shadow [264, 300)) and column 300 (the strip's first column).
+TEST(D435Noise, ShadowEdgesDropOnlyPixelsBesideAShadow) {
+  const DepthImage clean = strip_scene();
+  D435NoiseParams params;
+  params.subpixel = 0;
+  params.quantisation_m = 0;
+  params.left_band = false;
+  params.shadow_edge_probability = 1.0;
+  const DepthImage out = apply_d435_noise(clean, kF, params, 0);
+  for (int v = 0; v < kH; ++v) {
+    for (int u = 0; u < kW; ++u) {
+      const bool shadow = u >= 264 && u < 300, edge = u == 263 || u == 300;
+      ASSERT_EQ(out.at(u, v) == 0.0f, shadow || edge) << "u " << u << " v " << v;
+    }
+  }
+}
+
+// The edge artefacts draw from their own stream: with them on, every pixel they leave alone has
+// exactly the depth it has with them off (the axial noise is the same normal per pixel).
+TEST(D435Noise, EdgeArtefactsLeaveTheAxialNoiseOfOtherPixelsUnchanged) {
+  const DepthImage clean = strip_scene();
+  const D435NoiseParams off;
+  D435NoiseParams on = off;
+  on.flying_pixel_probability = 0.5;
+  on.shadow_edge_probability = 0.5;
+  const DepthImage a = apply_d435_noise(clean, kF, off, 4), b = apply_d435_noise(clean, kF, on, 4);
+  int differing = 0;
+  for (int v = 0; v < kH; ++v) {
+    for (int u = 0; u < kW; ++u) {
+      if (a.at(u, v) == b.at(u, v)) continue;
+      ++differing;
+      EXPECT_TRUE(u == 263 || u == 300 || u == 399 || u == 400) << "u " << u << " v " << v;
+    }
+  }
+  EXPECT_GT(differing, kH);  // both artefacts happen
+  D435NoiseParams bad;
+  bad.flying_pixel_probability = 1.5;
+  EXPECT_THROW(apply_d435_noise(clean, kF, bad, 0), Error);
+  bad = {};
+  bad.shadow_edge_probability = -0.1;
+  EXPECT_THROW(apply_d435_noise(clean, kF, bad, 0), Error);
+  bad = {};
+  bad.flying_min_disparity_px = 0;
+  EXPECT_THROW(apply_d435_noise(clean, kF, bad, 0), Error);
+}
+
 TEST(D435Noise, InvalidInputStaysInvalidAndBadParametersThrow) {
   DepthImage clean = wall(1.0f);
   clean.depth_m[size_t(10) * kW + 100] = 0.0f;

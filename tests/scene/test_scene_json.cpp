@@ -168,6 +168,9 @@ TEST(SceneJson, ErrorsNameTheKeyPath) {
       {"noise.baseline_m", [](json& j) { j["noise"]["baseline_m"] = 0; }},
       {"noise.left_band", [](json& j) { j["noise"]["left_band"] = 1; }},
       {"noise.model", [](json& j) { j["noise"]["model"] = "kinect"; }},
+      {"noise.flying_pixel_probability", [](json& j) { j["noise"]["flying_pixel_probability"] = 1.5; }},
+      {"noise.shadow_edge_probability", [](json& j) { j["noise"]["shadow_edge_probability"] = -0.5; }},
+      {"noise.flying_min_disparity_px", [](json& j) { j["noise"]["flying_min_disparity_px"] = 0; }},
       {"noise.seed",
        [](json& j) {
          j["noise"] = {{"model", "none"}, {"seed", 1}};

@@ -33,11 +33,14 @@ Observation observe_voxel(const Eigen::Vector3d& p_W, const Eigen::Matrix4d& T_C
                           const Intrinsics& K, const IntegrationParams& params, double truncation_m);
 
 /// Observation weight of one truncated observation f (metres) under a merge scheme:
-/// average and minimum → 1; exp → eq. 5 with the |f| reading, exp(−n·|f|/μ) (docs/merging.md).
-double observation_weight(MergeScheme scheme, double f_m, double truncation_m, double exp_n);
+/// average and minimum → 1; exp → eq. 5 with the |f| reading, exp(−n·|f|/μ) (docs/merging.md), or
+/// as printed, exp(−n·f/μ), with ExpWeightReading::kAsPrinted.
+double observation_weight(MergeScheme scheme, double f_m, double truncation_m, double exp_n,
+                          ExpWeightReading reading = ExpWeightReading::kMagnitude);
 
 /// Merges observation f (metres) into (tsdf_m, weight) in place; the rule of each scheme is
-/// documented in docs/merging.md. max_weight > 0 caps the accumulated weight.
+/// documented in docs/merging.md. max_weight > 0 caps the accumulated weight; config.exp_weight
+/// and config.first_weight_one select the paper-literal readings of eq. 5 and eq. 3.
 void merge_observation(const VolumeConfig& config, double f_m, double& tsdf_m, double& weight);
 
 class CpuProjectiveIntegrator {

@@ -78,6 +78,19 @@ enum class FillRule : uint32_t {
   kPlaneFit = 2,
 };
 
+/// The force at or inside a surface (d ≤ 0), eq. 6.
+enum class InsideForce : uint32_t {
+  kPushOut = 0,    // F = Ψ(1/max(d, 0))·ĝ = F_max·ĝ: out of the obstacle at full strength (default)
+  kAsPrinted = 1,  // eq. 6 as printed, F = Ψ(ĝ/d): for d < 0 the vector ĝ/d points along −ĝ, so
+                   // F = −Ψ(1/|d|)·ĝ, deeper into the obstacle and weaker the deeper; d = 0 → F_max·ĝ
+};
+
+/// Which points eq. 16's 1/n_cp averages over.
+enum class WrenchMean : uint32_t {
+  kContributing = 0,  // the points whose status has kOk (default): missing points do not dilute
+  kAllPoints = 1,     // every control point given, as eq. 16 is printed (a point with no force adds 0)
+};
+
 /// Parameters of the force computation; validate() names the offending field.
 struct ForceParams {
   int32_t n = 3;                       // neighbourhood and kernel size (odd, 3 … kMaxNeighbourhoodSize)
@@ -89,7 +102,15 @@ struct ForceParams {
   DistanceSampling distance = DistanceSampling::kTrilinear;
   FillRule fill = FillRule::kPlaneFit;
   bool truncated_as_unobserved = false;  // cells at ±μ are treated as unobserved (and filled)
+  InsideForce inside = InsideForce::kPushOut;          // eq. 6 for d ≤ 0
+  WrenchMean wrench_mean = WrenchMean::kContributing;  // eq. 16's n_cp (ForceQuery::query, CpuForceQuery::wrench)
 };
+
+/// Every documented deviation from the paper's literal reading switched to the literal one
+/// (docs/paper_literal.md): `d` of the current voxel (kNearest), hard Ψ (kHard), truncated cells
+/// unobserved with the nearest-source wavefront fill, eq. 6's sign for d ≤ 0 (kAsPrinted), eq. 16
+/// over all control points. n, s, σ, v and F_max keep their values (the paper's n = 3, s = 2).
+ForceParams paper_literal(ForceParams params = {});
 
 /// σ that puts the kernel's support [−n/2, n/2] (n unit-wide samples) at ±3σ: σ = n / 6.
 constexpr double default_sigma_samples(int n) { return static_cast<double>(n) / 6.0; }
@@ -118,6 +139,8 @@ std::string names(uint32_t status);
 ForceClamp parse_force_clamp(std::string_view name);              // "hard" | "tanh"
 DistanceSampling parse_distance_sampling(std::string_view name);  // "trilinear" | "nearest"
 FillRule parse_fill_rule(std::string_view name);                  // "nearest" | "arrival" | "plane"
+InsideForce parse_inside_force(std::string_view name);            // "push-out" | "as-printed"
+WrenchMean parse_wrench_mean(std::string_view name);              // "contributing" | "all"
 
 /// Result for one control point.
 struct ForceResult {
@@ -235,11 +258,12 @@ struct Wrench {
 };
 
 /// eq. 16–18: ^R F_i = R_R_W · ^W F_i, ^R T_i = ^R p_i × ^R F_i, both averaged over the n_cp points
-/// whose status has kOk. The wrench is then scaled by one factor α ≤ 1 so that ‖F‖ ≤ f_max and
+/// whose status has kOk (mean = kAllPoints: summed over those and divided by every point given;
+/// Wrench::n_cp still counts the contributing ones). The wrench is then scaled by one factor α ≤ 1 so that ‖F‖ ≤ f_max and
 /// ‖T‖ ≤ f_max · r_max (r_max = the longest lever arm ‖^R p_i‖ among them), keeping its line of
 /// action. f_max is in force units (1/m here). Throws Error{kInvalidArgument} for f_max ≤ 0 /
 /// non-finite, mismatched sizes or a non-finite contributing point; Error{kInvalidPose} for T_W_R.
 Wrench combine_wrench(std::span<const ForceResult> results, std::span<const Eigen::Vector3d> p_cp_W,
-                      const Eigen::Matrix4d& T_W_R, double f_max);
+                      const Eigen::Matrix4d& T_W_R, double f_max, WrenchMean mean = WrenchMean::kContributing);
 
 }  // namespace forcefield

@@ -20,6 +20,16 @@ enum class MergeScheme : uint32_t {
   kExp = 2,      // eq. 1 with the observation weight of eq. 5 (see docs/merging.md)
 };
 
+/// How eq. 5's f is read (docs/merging.md, "Why eq. 5 is read with |f|"; docs/paper_literal.md).
+enum class ExpWeightReading : uint32_t {
+  kMagnitude = 0,  // w = exp(−n·|f|/μ): symmetric about the surface, in [e⁻ⁿ, 1] (default)
+  kAsPrinted = 1,  // w = exp(n·|1 − f/μ|)/exp(n) = exp(−n·f/μ) as printed: up to eⁿ for f < 0
+};
+
+/// "magnitude" | "as-printed"; throws Error{kInvalidArgument} otherwise.
+ExpWeightReading parse_exp_weight_reading(std::string_view name);
+const char* to_string(ExpWeightReading reading) noexcept;
+
 /// How each voxel is stored on the device (see forcefield/voxel_codec.h for the exact encoding).
 enum class VoxelStorage : uint32_t {
   kFloat32 = 0,    // (tsdf_m, weight) as two floats: 8 bytes per voxel
@@ -43,6 +53,13 @@ struct VolumeConfig {
   double exp_n = 3.0;                             // n of eq. 5 (used by kExp), paper's best
   double max_weight = 0.0;                        // cap on the accumulated weight; 0 = no cap
   VoxelStorage storage = VoxelStorage::kFloat32;  // device storage of each voxel
+  // The paper-literal readings of the merge (docs/paper_literal.md); the defaults are ours.
+  ExpWeightReading exp_weight = ExpWeightReading::kMagnitude;  // eq. 5's f (kExp only)
+  // eq. 3 (w₀ = 1) literally: a voxel's first observation is stored with weight 1 whatever its
+  // observation weight. Changes only kExp (average and minimum store 1 anyway). Default false:
+  // the first observation keeps its own weight w_M1, so a first far-from-surface observation
+  // (weight e⁻ⁿ) does not count as much as a surface one.
+  bool first_weight_one = false;
 
   int64_t voxel_count() const { return dims[0] * dims[1] * dims[2]; }
   Eigen::Vector3d voxel_center_m(int64_t i, int64_t j, int64_t k) const {

@@ -40,6 +40,21 @@ const char* to_string(VoxelStorage storage) noexcept {
   return "unknown";
 }
 
+ExpWeightReading parse_exp_weight_reading(std::string_view name) {
+  if (name == "magnitude") return ExpWeightReading::kMagnitude;
+  if (name == "as-printed") return ExpWeightReading::kAsPrinted;
+  throw Error(ErrorCode::kInvalidArgument,
+              "unknown eq. 5 reading '" + std::string(name) + "' (expected magnitude or as-printed)");
+}
+
+const char* to_string(ExpWeightReading reading) noexcept {
+  switch (reading) {
+    case ExpWeightReading::kMagnitude: return "magnitude";
+    case ExpWeightReading::kAsPrinted: return "as-printed";
+  }
+  return "unknown";
+}
+
 VolumeConfig VolumeConfig::cube(int64_t resolution, double size_m, double truncation_m,
                                 const Eigen::Vector3d& min_corner_m) {
   VolumeConfig c;
@@ -88,6 +103,9 @@ void validate(const VolumeConfig& c) {
   }
   if (c.storage != VoxelStorage::kFloat32 && c.storage != VoxelStorage::kCompact16) {
     fail("unknown voxel storage value " + std::to_string(static_cast<uint32_t>(c.storage)));
+  }
+  if (c.exp_weight != ExpWeightReading::kMagnitude && c.exp_weight != ExpWeightReading::kAsPrinted) {
+    fail("unknown eq. 5 reading value " + std::to_string(static_cast<uint32_t>(c.exp_weight)));
   }
 }
 

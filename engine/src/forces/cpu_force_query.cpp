@@ -233,7 +233,13 @@ ForceResult CpuForceQuery::compute_point(const Eigen::Vector3d& p_W, const Force
     if (d_m <= 0.0) r.status |= force_status::kInsideObject;
     return r;
   }
-  r.force_W = clamp_force(d_m, p.clamp, p.f_max) * g.normalized();
+  // eq. 6 as printed is Ψ(ĝ/d): for d < 0 the vector points along −ĝ (InsideForce::kAsPrinted);
+  // by default a point at or inside a surface is pushed out at F_max.
+  if (p.inside == InsideForce::kAsPrinted && d_m < 0.0) {
+    r.force_W = -clamp_force(-d_m, p.clamp, p.f_max) * g.normalized();
+  } else {
+    r.force_W = clamp_force(d_m, p.clamp, p.f_max) * g.normalized();
+  }
   r.status |= force_status::kOk;
   if (d_m <= 0.0) r.status |= force_status::kInsideObject;
   return r;
@@ -257,7 +263,7 @@ CpuForceQueryResult CpuForceQuery::query(std::span<const Eigen::Vector3d> p_cp_W
                                          const Eigen::Matrix4d& T_W_R, double f_max) const {
   CpuForceQueryResult r;
   r.points = compute(p_cp_W, params);
-  r.wrench = combine_wrench(r.points, p_cp_W, T_W_R, f_max);  // eq. 16–18
+  r.wrench = combine_wrench(r.points, p_cp_W, T_W_R, f_max, params.wrench_mean);  // eq. 16–18
   return r;
 }
 

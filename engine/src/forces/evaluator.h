@@ -120,8 +120,13 @@ class Evaluator {
       return r;
     }
     const Eigen::Vector3d g_hat = g / g_norm;  // away from the obstacle: the TSDF grows that way
-    // eq. 6: F = Ψ(∇C / (d ‖∇C‖)); at or inside a surface (d ≤ 0) push out at F_max.
-    r.force_W = clamp_force(d_m, params_.clamp, params_.f_max) * g_hat;
+    // eq. 6: F = Ψ(∇C / (d ‖∇C‖)); at or inside a surface (d ≤ 0) push out at F_max, or, as
+    // printed (InsideForce::kAsPrinted), along ĝ/d: −Ψ(1/|d|)·ĝ for d < 0.
+    if (params_.inside == InsideForce::kAsPrinted && d_m < 0.0) {
+      r.force_W = -clamp_force(-d_m, params_.clamp, params_.f_max) * g_hat;
+    } else {
+      r.force_W = clamp_force(d_m, params_.clamp, params_.f_max) * g_hat;
+    }
     r.status |= force_status::kOk;
     if (d_m <= 0.0) r.status |= force_status::kInsideObject;
     return r;

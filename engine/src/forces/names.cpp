@@ -45,4 +45,18 @@ FillRule parse_fill_rule(std::string_view name) {
               "unknown fill rule '" + std::string(name) + "' (expected nearest, arrival or plane)");
 }
 
+InsideForce parse_inside_force(std::string_view name) {
+  if (name == "push-out") return InsideForce::kPushOut;
+  if (name == "as-printed") return InsideForce::kAsPrinted;
+  throw Error(ErrorCode::kInvalidArgument,
+              "unknown inside force '" + std::string(name) + "' (expected push-out or as-printed)");
+}
+
+WrenchMean parse_wrench_mean(std::string_view name) {
+  if (name == "contributing") return WrenchMean::kContributing;
+  if (name == "all") return WrenchMean::kAllPoints;
+  throw Error(ErrorCode::kInvalidArgument,
+              "unknown wrench mean '" + std::string(name) + "' (expected contributing or all)");
+}
+
 }  // namespace forcefield

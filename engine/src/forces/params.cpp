@@ -61,6 +61,22 @@ void validate(const ForceParams& p) {
   if (p.fill != FillRule::kNearestSource && p.fill != FillRule::kMinArrival && p.fill != FillRule::kPlaneFit) {
     invalid("ForceParams.fill: unknown value " + str(static_cast<uint32_t>(p.fill)));
   }
+  if (p.inside != InsideForce::kPushOut && p.inside != InsideForce::kAsPrinted) {
+    invalid("ForceParams.inside: unknown value " + str(static_cast<uint32_t>(p.inside)));
+  }
+  if (p.wrench_mean != WrenchMean::kContributing && p.wrench_mean != WrenchMean::kAllPoints) {
+    invalid("ForceParams.wrench_mean: unknown value " + str(static_cast<uint32_t>(p.wrench_mean)));
+  }
+}
+
+ForceParams paper_literal(ForceParams p) {
+  p.distance = DistanceSampling::kNearest;  // "the inverse of the current voxel's TSDF value"
+  p.clamp = ForceClamp::kHard;              // Ψ: a clamp of the magnitude, min(1/d, F_max)
+  p.truncated_as_unobserved = true;         // §III-A.3: truncated cells are not "observed points"
+  p.fill = FillRule::kNearestSource;        // the wavefront: closest observed cell + its value
+  p.inside = InsideForce::kAsPrinted;       // eq. 6 with the sign of d
+  p.wrench_mean = WrenchMean::kAllPoints;   // eq. 16: 1/n_cp over every control point
+  return p;
 }
 
 uint32_t min_observed_cells(const ForceParams& p) {

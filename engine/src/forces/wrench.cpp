@@ -12,7 +12,11 @@
 namespace forcefield {
 
 Wrench combine_wrench(std::span<const ForceResult> results, std::span<const Eigen::Vector3d> p_cp_W,
-                      const Eigen::Matrix4d& T_W_R, double f_max) {
+                      const Eigen::Matrix4d& T_W_R, double f_max, WrenchMean mean) {
+  if (mean != WrenchMean::kContributing && mean != WrenchMean::kAllPoints) {
+    throw Error(ErrorCode::kInvalidArgument,
+                "combine_wrench: unknown WrenchMean value " + std::to_string(static_cast<uint32_t>(mean)));
+  }
   if (!std::isfinite(f_max) || f_max <= 0) {
     std::ostringstream os;
     os << "combine_wrench: f_max must be finite and > 0, got " << f_max;
@@ -42,8 +46,10 @@ Wrench combine_wrench(std::span<const ForceResult> results, std::span<const Eige
     ++w.n_cp;
   }
   if (w.n_cp == 0) return w;
-  w.force_R /= double(w.n_cp);  // eq. 16
-  w.torque_R /= double(w.n_cp);
+  // eq. 16: 1/n_cp over the contributing points (ours) or over every point given (as printed).
+  const double divisor = mean == WrenchMean::kAllPoints ? double(results.size()) : double(w.n_cp);
+  w.force_R /= divisor;
+  w.torque_R /= divisor;
 
   // One factor for both parts keeps the wrench's line of action; the torque limit is the torque
   // f_max would exert at the longest lever arm.

@@ -52,7 +52,9 @@ gpu::ForcePush pack_push(const VolumeConfig& config, int64_t planes_per_slab, si
                                         params.truncated_as_unobserved ? 1u : 0u};
   push.params = {float(params.f_max), float(config.truncation_distance_m * (1.0 - kTruncatedRelativeTolerance)),
                  float(kMinGradientNorm), float(kPlaneFitRelativePivot)};
-  push.codec = {float(config.truncation_distance_m), 0.0f, 0.0f, 0.0f};  // μ: the compact16 decode's scale
+  // x: μ, the compact16 decode's scale; y: 1 = eq. 6's sign for d < 0 (InsideForce::kAsPrinted).
+  push.codec = {float(config.truncation_distance_m), params.inside == InsideForce::kAsPrinted ? 1.0f : 0.0f, 0.0f,
+                0.0f};
   return push;
 }
 
@@ -300,7 +302,7 @@ ForceQueryResult ForceQuery::query(std::span<const Eigen::Vector3d> p_cp_W, cons
   ForceQueryResult r;
   r.points.resize(p_cp_W.size());
   const QueriedMap seen = compute(p_cp_W, params, r.points);
-  r.wrench = combine_wrench(r.points, p_cp_W, T_W_R, f_max);
+  r.wrench = combine_wrench(r.points, p_cp_W, T_W_R, f_max, params.wrench_mean);
   r.gpu_ms = last_gpu_ms_;
   r.map_state = seen.state;
   r.consistent = seen.consistent;

@@ -69,8 +69,11 @@ std::span<const uint32_t> integrate_spirv(const VolumeConfig& config, const Devi
 }
 
 /// integrate.comp's specialisation constants (shared_types.h), indexed by constant_id.
-std::array<uint32_t, 4> integrate_specialization(const VolumeConfig& config, uint32_t list, bool texel_loads) {
-  std::array<uint32_t, 4> spec{};
+std::array<uint32_t, 5> integrate_specialization(const VolumeConfig& config, uint32_t list, bool texel_loads) {
+  std::array<uint32_t, 5> spec{};
+  spec[gpu::kIntegrateSpecReadings] =
+      (config.exp_weight == ExpWeightReading::kAsPrinted ? gpu::kReadingExpAsPrinted : 0u) |
+      (config.first_weight_one ? gpu::kReadingFirstWeightOne : 0u);
   spec[gpu::kIntegrateSpecTexelLoads] = texel_loads ? 1u : 0u;
   spec[gpu::kIntegrateSpecScheme] = static_cast<uint32_t>(config.merge);
   spec[gpu::kIntegrateSpecAligned] = config.dims[2] % gpu::kIntegrateQuad == 0 ? 1u : 0u;

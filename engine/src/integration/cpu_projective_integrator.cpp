@@ -28,11 +28,14 @@ Observation observe_voxel(const Eigen::Vector3d& p_W, const Eigen::Matrix4d& T_C
   return obs;
 }
 
-double observation_weight(MergeScheme scheme, double f_m, double truncation_m, double exp_n) {
+double observation_weight(MergeScheme scheme, double f_m, double truncation_m, double exp_n,
+                          ExpWeightReading reading) {
   if (scheme != MergeScheme::kExp) return 1.0;
   // eq. 5, w = exp(n·|1 − f̂|)/exp(n) read with f̂ = |f|/μ ∈ [0, 1]: exp(−n·|f|/μ), 1 at the
   // surface, e^−n at ±μ. See docs/merging.md for why the literal reading fails for f < 0.
-  return std::exp(-exp_n * std::abs(f_m) / truncation_m);
+  // As printed (f̂ = f/μ ∈ [−1, 1]): exp(n·(1 − f/μ))/exp(n) = exp(−n·f/μ), up to eⁿ at f = −μ.
+  const double f_read = reading == ExpWeightReading::kAsPrinted ? f_m : std::abs(f_m);
+  return std::exp(-exp_n * f_read / truncation_m);
 }
 
 void merge_observation(const VolumeConfig& config, double f_m, double& tsdf_m, double& weight) {
@@ -45,7 +48,8 @@ void merge_observation(const VolumeConfig& config, double f_m, double& tsdf_m, d
     return;
   }
   // eq. 1–2: running weighted mean.
-  const double w_obs = observation_weight(config.merge, f_m, config.truncation_distance_m, config.exp_n);
+  double w_obs = observation_weight(config.merge, f_m, config.truncation_distance_m, config.exp_n, config.exp_weight);
+  if (config.first_weight_one && weight <= 0) w_obs = 1.0;  // eq. 3 literally: w₀ = 1
   const double w_sum = weight + w_obs;
   tsdf_m = (weight * tsdf_m + w_obs * f_m) / w_sum;
   weight = std::min(w_sum, cap);
