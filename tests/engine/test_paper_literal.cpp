@@ -29,6 +29,7 @@ using testing::three_views;
 constexpr double kMu = 0.05;      // μ of small_volume(), metres
 constexpr double kExpN = 3.0;     // n of eq. 5
 constexpr double kExact = 1e-12;  // double arithmetic of one formula
+constexpr double kFloatVoxelRel = 1e-6;  // a distance stored as a float voxel, relative
 // GPU float vs CPU double, as test_integration.cpp's parity: 0.1 mm on 1 cm voxels, 1e-4 relative
 // on the weights (float exp()).
 constexpr double kGpuVsCpuToleranceM = 1e-4;
@@ -261,6 +262,58 @@ TEST_F(PaperLiteralGpu, Eq6AsPrintedPointsInsideAlongMinusTheGradientAndChangesN
       }
     }
   }
+}
+
+// The force switches of the preset, one at a time on the literal reference (CpuForceQuery) and the
+// GPU, in the plane volume: each changes its own quantity and nothing else.
+TEST_F(PaperLiteralGpu, ForceSwitchesEachChangeOnlyTheirOwnQuantity) {
+  const VolumeConfig config = VolumeConfig::cube(64, 0.64, 0.15, Eigen::Vector3d::Zero());
+  const VolumeData data = plane_volume(config);
+  TsdfVolume volume(*engine, config);
+  volume.write(data);
+  ForceQuery query(*engine, volume, ForceQueryOptions{ForceBackend::kDevice});
+  const CpuForceQuery reference(config, data);
+  // 3.7 cm above the plane, 2 mm above the centre of its voxel (d there: 3.5 cm); and 13.7 cm
+  // above it, where the neighbourhood's top cells (+2 cm) are truncated at μ.
+  const std::vector<Eigen::Vector3d> points{{0.305, 0.305, 0.357}, {0.305, 0.305, 0.457}};
+  const ForceParams ours;
+  auto both = [&](const ForceParams& p) {
+    const std::vector<ForceResult> gpu = query.compute(points, p), cpu = reference.compute(points, p);
+    for (size_t i = 0; i < points.size(); ++i) {
+      EXPECT_LT((gpu[i].force_W - cpu[i].force_W).norm(), 1e-3 * std::max(1.0, cpu[i].force_W.norm())) << i;
+      EXPECT_NEAR(gpu[i].distance_m, cpu[i].distance_m, 1e-5) << i;
+      EXPECT_EQ(gpu[i].status, cpu[i].status) << i;
+    }
+    return cpu;
+  };
+  const std::vector<ForceResult> base = both(ours);
+  // d of the current voxel (the paper's "current voxel's TSDF value"): d only.
+  ForceParams nearest = ours;
+  nearest.distance = DistanceSampling::kNearest;
+  const std::vector<ForceResult> n = both(nearest);
+  EXPECT_NEAR(base[0].distance_m, 0.037, 1e-6);  // trilinear: exact for a plane
+  EXPECT_NEAR(n[0].distance_m, 0.035, 1e-6);     // the voxel centre's value
+  EXPECT_EQ(n[0].gradient_W, base[0].gradient_W);
+  EXPECT_NEAR(n[0].force_W.norm(), clamp_force(0.035, ours.clamp, ours.f_max), kFloatVoxelRel * 30);
+  // Hard Ψ = min(1/d, F_max): the magnitude only.
+  ForceParams hard = ours;
+  hard.clamp = ForceClamp::kHard;
+  const std::vector<ForceResult> h = both(hard);
+  EXPECT_EQ(h[0].distance_m, base[0].distance_m);
+  EXPECT_EQ(h[0].gradient_W, base[0].gradient_W);
+  EXPECT_NEAR(h[0].force_W.norm(), 1.0 / 0.037, kFloatVoxelRel * 30);
+  EXPECT_GT(std::abs(h[0].force_W.norm() - base[0].force_W.norm()), 1e-3);  // tanh differs
+  // Truncated cells unobserved, filled by the nearest-source wavefront: nothing changes where no
+  // cell is at μ; where some are, they are filled.
+  ForceParams truncated = ours;
+  truncated.truncated_as_unobserved = true;
+  truncated.fill = FillRule::kNearestSource;
+  const std::vector<ForceResult> t = both(truncated);
+  EXPECT_EQ(t[0].force_W, base[0].force_W);
+  EXPECT_EQ(t[0].filled, 0u);
+  EXPECT_EQ(base[1].filled, 0u);
+  EXPECT_EQ(t[1].filled, 1u);
+  EXPECT_LT(t[1].observed_count, base[1].observed_count);
 }
 
 TEST(PaperLiteralWrench, Eq16AllPointsDividesByEveryControlPoint) {
