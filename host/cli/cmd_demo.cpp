@@ -9,6 +9,7 @@
 #include "cli/commands.h"
 #include "cli/engine_options.h"
 #include "cli/option_types.h"
+#include "cli/force_options.h"
 #include "demo/experiment.h"
 #include "demo/findings.h"
 #include "demo/report.h"
@@ -51,9 +52,17 @@ int cmd_demo(const std::vector<std::string>& argv) {
   add_choice(*app, "--storage", storage, {"float32", "compact16"}, "voxel storage",
              "the volumes' device layout (compact16: 4 B/voxel)");
   add_flag(*app, "--no-datasets", no_datasets, "do not write the rendered datasets DIR/dataset and DIR/dataset_twin");
-  add_flag(*app, "--paper-literal", options.paper_literal,
-           "every documented reading of the paper taken literally (eq. 3, eq. 5, d of the voxel, hard Psi, truncated "
-           "cells filled by the nearest-source wavefront, eq. 6's sign, eq. 16 over all points; docs/paper_literal.md)");
+  // The force query's options (query's and serve's, with --paper-literal: docs/paper_literal.md)
+  // and the merge readings of the volumes.
+  ForceOptionValues force_options;
+  add_force_options(*app, force_options);
+  std::string exp_weight = "magnitude";
+  CLI::Option* exp_weight_option =
+      add_choice(*app, "--exp-weight", exp_weight, {"magnitude", "as-printed"}, "eq. 5 reading",
+                 "exp weight exp(-n|f|/mu), or eq. 5 as printed, exp(-n f/mu) (paper-literal: as-printed)");
+  bool first_weight_one = false;
+  CLI::Option* first_weight_option = add_flag(*app, "--first-weight-one", first_weight_one,
+                                              "eq. 3 literally: a voxel's first observation has weight 1 (paper-literal)");
   std::optional<int64_t> seeds;
   add_int(*app, "--seeds", seeds, IntRange{1, kMaxDemoSeeds}, "K",
           "noise seeds of the study (default " + std::to_string(demo::kDefaultSeeds) + ", " +
@@ -62,6 +71,14 @@ int cmd_demo(const std::vector<std::string>& argv) {
   add_engine_options(*app, engine_options);
   if (!parse_command_line(*app, argv)) return 0;
   if (seeds) options.seeds = static_cast<int>(*seeds);
+  options.force = force_params_from(force_options);  // --paper-literal's preset, then explicit options
+  options.paper_literal = force_options.paper_literal;
+  options.exp_weight = parse_exp_weight_reading(exp_weight);
+  options.first_weight_one = first_weight_one;
+  if (force_options.paper_literal) {
+    if (!given(exp_weight_option)) options.exp_weight = ExpWeightReading::kAsPrinted;
+    if (!given(first_weight_option)) options.first_weight_one = true;
+  }
 
   if (frames) options.frames = static_cast<int>(*frames);
   options.noise = !no_noise;

@@ -155,6 +155,10 @@ int cmd_simulate(const std::vector<std::string>& argv) {
   double inertia_scale = 1.0;
   add_real(*app, "--inertia-scale", inertia_scale, RealRange::positive(), "S",
            "multiply the simulated joint inertias by S");
+  std::string wrench_mean = "contributing";
+  CLI::Option* wrench_mean_option =
+      add_choice(*app, "--wrench-mean", wrench_mean, {"contributing", "all"}, "wrench mean",
+                 "eq. 16 averages over the control points with a force, or over all of them (all = paper)");
   bool no_noise = false, haptics_only = false, paper_literal = false;
   add_flag(*app, "--no-noise", no_noise, "fuse noise-free depth");
   add_flag(*app, "--paper-literal", paper_literal,
@@ -207,9 +211,9 @@ int cmd_simulate(const std::vector<std::string>& argv) {
       s.sim.plant.inertia_kgm2 *= inertia_scale;
       if (paper_literal) {
         s.force_params = forcefield::paper_literal(s.force_params);
-        s.volume.exp_weight = ExpWeightReading::kAsPrinted;
-        s.volume.first_weight_one = true;
+        s.volume = forcefield::paper_literal(s.volume);
       }
+      if (given(wrench_mean_option) || !paper_literal) s.force_params.wrench_mean = parse_wrench_mean(wrench_mean);
       return s;
     };
     const Scenario off = make(false), on = make(true);

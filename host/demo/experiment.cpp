@@ -349,8 +349,8 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
   const size_t frame_count =
       options.frames ? static_cast<size_t>(std::max(0, *options.frames))
                      : (options.quick ? std::min<size_t>(kQuickFrames, spec.T_W_C.size()) : spec.T_W_C.size());
-  // --paper-literal: every documented reading of the paper taken literally (docs/paper_literal.md).
-  const ForceParams force = options.paper_literal ? paper_literal(options.force) : options.force;
+  // The readings (docs/paper_literal.md) come in options: force, exp_weight, first_weight_one.
+  const ForceParams force = options.force;
   validate(force);
   result.paper_literal = options.paper_literal;
   Frames frames;
@@ -358,10 +358,8 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
   result.noisy = options.noise && spec.noise == NoiseModel::kD435;
   VolumeConfig base = VolumeConfig::cube(resolution, kVolumeSize_m, kTruncation_m, volume_min_corner_W(resolution));
   base.storage = options.storage;
-  if (options.paper_literal) {
-    base.exp_weight = ExpWeightReading::kAsPrinted;  // eq. 5 as printed
-    base.first_weight_one = true;                    // eq. 3: w₀ = 1
-  }
+  base.exp_weight = options.exp_weight;              // eq. 5's reading
+  base.first_weight_one = options.first_weight_one;  // eq. 3's
   validate(base);
   result.resolution = resolution;
   result.voxel_size_m = base.voxel_size_m;

@@ -126,8 +126,22 @@ struct DemoOptions {
   bool show_progress = true;                        // progress lines on stderr
   VoxelStorage storage = VoxelStorage::kFloat32;    // every volume's device layout (--storage)
   ForceParams force;                                // the force query (defaults: n = 3, s = 2, the paper's)
-  bool paper_literal = false;  // --paper-literal: paper_literal(force), eq. 5 as printed, eq. 3's w₀ = 1
+  // The merge readings of every volume (docs/paper_literal.md): --exp-weight, --first-weight-one.
+  ExpWeightReading exp_weight = ExpWeightReading::kMagnitude;
+  bool first_weight_one = false;
+  bool paper_literal = false;  // a label for the report: set_paper_literal() (or --paper-literal) made the run
   std::optional<int> seeds;    // --seeds K of the study (default kDefaultSeeds; kQuickSeeds with quick)
+
+  /// Every documented reading taken literally: force = paper_literal(force), eq. 5 as printed,
+  /// eq. 3's w₀ = 1, and the label.
+  void set_paper_literal() {
+    force = forcefield::paper_literal(force);
+    VolumeConfig readings;
+    readings = forcefield::paper_literal(readings);
+    exp_weight = readings.exp_weight;
+    first_weight_one = readings.first_weight_one;
+    paper_literal = true;
+  }
 };
 
 /// A force compared with a reference force at the same point.
@@ -190,7 +204,7 @@ struct DemoResult {
   double render_s = 0;                       // rendering and writing the datasets
   double band_s = 0;                         // the analytic distance of every voxel
   double wall_s = 0;                         // everything up to the report (demo::write_outputs adds the figures, CSV)
-  bool paper_literal = false;                // the run took every reading literally
+  bool paper_literal = false;                // the run was labelled paper-literal (DemoOptions::set_paper_literal)
   StudyResult study;                         // K seeds × the grid of control points
   std::vector<std::filesystem::path> files;  // everything written
 };

@@ -219,7 +219,8 @@ void write_study_points_csv(const std::filesystem::path& csv_file, const DemoRes
   const StudyResult& st = r.study;
   std::ofstream out(csv_file);
   if (!out) throw Error(ErrorCode::kIo, "cannot write " + csv_file.string());
-  out << "point,group,x_m,y_m,z_m,d_true_m,band_valid,volumes_failing,max_cells_at_mu,max_cells_unobserved,scheme,"
+  out << "point,group,x_m,y_m,z_m,d_true_m,band_valid,volumes_failing,max_cells_at_mu,max_cells_unobserved,"
+         "twin_cells_behind,scheme,"
          "seed,status,d_m,cos_vs_analytic,norm_diff_vs_analytic_per_m,cos_vs_twin,norm_diff_vs_twin_per_m,"
          "cos_vs_own_noise_free\n";
   for (size_t p = 0; p < st.points.size(); ++p) {
@@ -231,7 +232,8 @@ void write_study_points_csv(const std::filesystem::path& csv_file, const DemoRes
         fr.status = s.status[p][k];
         out << '"' << sp.label << "\"," << sp.group << ',' << csv_num(sp.p_W.x()) << ',' << csv_num(sp.p_W.y()) << ','
             << csv_num(sp.p_W.z()) << ',' << csv_num(sp.true_distance_m) << ',' << (v.valid ? 1 : 0) << ','
-            << v.volumes_failing << ',' << v.max_cells_at_mu << ',' << v.max_cells_unobserved << ',' << s.name << ','
+            << v.volumes_failing << ',' << v.max_cells_at_mu << ',' << v.max_cells_unobserved << ','
+            << v.twin_cells_behind << ',' << s.name << ','
             << st.seed_values[k] << ',' << status_text(fr) << ',' << csv_num(s.distance_m[p][k]) << ','
             << csv_num(s.cos_analytic[p][k]) << ',' << csv_num(s.norm_diff_analytic[p][k]) << ','
             << csv_num(s.cos_twin[p][k]) << ',' << csv_num(s.norm_diff_twin[p][k]) << ','
@@ -354,11 +356,11 @@ void write_report_md(const std::filesystem::path& md_file, const DemoResult& r, 
              "(the paper's 512 voxels, 1.2 m, μ = 0.15 m).",
              (long long)r.resolution, 1e3 * r.voxel_size_m, kVolumeSize_m, corner_W.x(), corner_W.y(), corner_W.z(),
              kTruncation_m));
-  line(r.paper_literal
-           ? "* Merge schemes (docs/merging.md): average, minimum, exp with n = 1 … 5, eq. 5 as printed, w = "
-             "exp(n·|1 − f/μ|)/exp(n) = exp(−n·f/μ), and eq. 3's w₀ = 1 for a voxel's first observation; no weight cap."
-           : "* Merge schemes (docs/merging.md): average, minimum, exp with n = 1 … 5 (eq. 5 read as w = exp(−n·|f|/μ)); "
-             "no weight cap.");
+  line(std::string("* Merge schemes (docs/merging.md): average, minimum, exp with n = 1 … 5, ") +
+       (r.volume.exp_weight == ExpWeightReading::kAsPrinted
+            ? "eq. 5 as printed, w = exp(n·|1 − f/μ|)/exp(n) = exp(−n·f/μ)"
+            : "eq. 5 read as w = exp(−n·|f|/μ)") +
+       (r.volume.first_weight_one ? ", eq. 3's w₀ = 1 for a voxel's first observation" : "") + "; no weight cap.");
   line(
       "* Twin (the paper's Gazebo digital twin): the same pipeline, average merging, on the noise-free rendering of "
       "the same trajectory.");
@@ -402,9 +404,10 @@ void write_report_md(const std::filesystem::path& md_file, const DemoResult& r, 
       const PointValidity& v = st.validity[p];
       verdicts += format("%s%d %s", verdicts.empty() ? "" : "; ", r.points[p].number,
                          v.valid ? "passes"
-                                 : format("fails (in %d of %d volumes; up to %d of the %d cells at μ, %d unobserved)",
+                                 : format("fails (in %d of %d volumes; up to %d of the %d cells at μ, %d unobserved, "
+                                          "%d behind a surface in the twin)",
                                           v.volumes_failing, v.volumes_checked, v.max_cells_at_mu, fp.n * fp.n * fp.n,
-                                          v.max_cells_unobserved)
+                                          v.max_cells_unobserved, v.twin_cells_behind)
                                        .c_str());
     }
     line(format(
@@ -561,10 +564,12 @@ void write_report_md(const std::filesystem::path& md_file, const DemoResult& r, 
         "in the %lld³-voxel detail box (the full volume's voxel grid, so the same voxels and forces), and queried at "
         "the paper's four positions and a grid around the cylinder at 1.5, 3 and 5 cm: its side (12 azimuths, z = 6 "
         "and 8 cm), its top (the axis and 6 azimuths at r = 1.25 cm) and its rim (12 azimuths, 45° up and out, 1.5 and "
-        "3 cm). A point counts only if it passes the band-validity check in every volume of the study (%d per point). "
-        "Valid: named %d of %d, side %d of %d, top %d of %d, rim %d of %d (the camera arc sees the −y side only: on "
-        "the far side, and above the top face, the rays through a point's cells meet no surface within μ, so the "
-        "cells hold μ).",
+        "3 cm). A point counts only if it passes the band-validity check in every volume of the study (%d per point: "
+        "every cell observed and |tsdf| < μ; in the noise-free twin also tsdf > 0, so that no cell lies in an "
+        "occlusion shadow, the region behind the seen surface that a projective TSDF stores as inside). "
+        "Valid: named %d of %d, side %d of %d, top %d of %d, rim %d of %d (the camera arc sees the −y side only: above "
+        "the top face and on the far side's upper part the rays through a point's cells meet no surface within μ, "
+        "so the cells hold μ; lower on the far side they lie in the cylinder's occlusion shadow).",
         st.seeds, st.seed_values.empty() ? 0ull : (unsigned long long)st.seed_values.front(),
         st.seed_values.empty() ? 0ull : (unsigned long long)st.seed_values.back(),
         st.seed_values.empty() ? 0ull : (unsigned long long)st.seed_values.front(), (long long)st.box_dims[0],
@@ -626,9 +631,9 @@ void write_report_md(const std::filesystem::path& md_file, const DemoResult& r, 
     for (size_t p = 0; p < st.points.size(); ++p) {
       const PointValidity& v = st.validity[p];
       if (v.valid) continue;
-      failing += format("%s%s (%d/%d volumes, ≤ %d at μ, ≤ %d unobserved)", failing.empty() ? "" : "; ",
-                        st.points[p].label.c_str(), v.volumes_failing, v.volumes_checked, v.max_cells_at_mu,
-                        v.max_cells_unobserved);
+      failing += format("%s%s (%d/%d volumes, ≤ %d at μ, ≤ %d unobserved, %d behind in the twin)",
+                        failing.empty() ? "" : "; ", st.points[p].label.c_str(), v.volumes_failing, v.volumes_checked,
+                        v.max_cells_at_mu, v.max_cells_unobserved, v.twin_cells_behind);
     }
     line("Points that fail the band-validity check (left out of every statistic): " +
          (failing.empty() ? std::string("none") : failing) + ".");

@@ -71,14 +71,15 @@ double mean_abs_error(const std::vector<float>& a, std::span<const float> truth)
 
 /// Checks every point's neighbourhood in one box volume and folds it into `validity`.
 void check_validity(const VolumeConfig& box, const VolumeData& data, const std::vector<StudyPoint>& points,
-                    const ForceParams& force, std::vector<PointValidity>& validity) {
+                    const ForceParams& force, bool free_side, std::vector<PointValidity>& validity) {
   for (size_t p = 0; p < points.size(); ++p) {
     const CellCheck c = check_point_cells(box, data, points[p].p_W, force);
     PointValidity& pv = validity[p];
     ++pv.volumes_checked;
     pv.max_cells_at_mu = std::max(pv.max_cells_at_mu, c.at_mu);
     pv.max_cells_unobserved = std::max(pv.max_cells_unobserved, c.unobserved);
-    if (!c.valid()) {
+    if (free_side) pv.twin_cells_behind = c.behind;
+    if (!c.valid() || (free_side && c.behind > 0)) {
       ++pv.volumes_failing;
       pv.valid = false;
     }
@@ -112,8 +113,9 @@ CellCheck check_point_cells(const VolumeConfig& box, const VolumeData& data, con
         const size_t v = static_cast<size_t>(box.linear_index(i, j, k));
         if (!(data.weight[v] > 0) || !std::isfinite(data.tsdf_m[v])) {
           ++out.unobserved;
-        } else if (std::abs(double(data.tsdf_m[v])) >= mu_limit) {
-          ++out.at_mu;
+        } else {
+          if (std::abs(double(data.tsdf_m[v])) >= mu_limit) ++out.at_mu;
+          if (!(data.tsdf_m[v] > 0)) ++out.behind;
         }
       }
     }
@@ -341,7 +343,7 @@ StudyResult run_study(Engine& engine, const StudyInputs& in) {
     std::vector<ForceResult> forces;
     std::vector<float> band;
   };
-  auto fuse_box = [&](const SchemeSpec& s, const std::vector<DepthImage>& depth) {
+  auto fuse_box = [&](const SchemeSpec& s, const std::vector<DepthImage>& depth, bool is_twin = false) {
     const VolumeConfig c = config_for(s);
     TsdfVolume volume(engine, c);
     fuse_all(engine, volume, depth, in);
@@ -349,7 +351,7 @@ StudyResult run_study(Engine& engine, const StudyInputs& in) {
     Fused out;
     out.forces = query.compute(points_W, in.force);
     const VolumeData data = volume.read_all();
-    check_validity(c, data, study.points, in.force, study.validity);
+    check_validity(c, data, study.points, in.force, is_twin, study.validity);
     out.band = band_values(in, data);
     return out;
   };
@@ -371,7 +373,7 @@ StudyResult run_study(Engine& engine, const StudyInputs& in) {
                         "^3 box), volume",
                     work, in.show_progress);
   size_t done = 0;
-  const Fused twin_fused = fuse_box(*twin, *in.clean);
+  const Fused twin_fused = fuse_box(*twin, *in.clean, true);
   progress.update(++done);
   study.twin_forces = twin_fused.forces;
   std::vector<std::vector<ForceResult>> own_clean(noisy.size());

@@ -13,8 +13,12 @@
 // A point enters the statistics only if it passes the band-validity check in every volume of the
 // study (every seed of every scheme, each scheme's noise-free volume and the twin): each of its n³
 // neighbourhood cells (step s, around the voxel holding it) lies inside the volume, is observed,
-// and holds |tsdf| < μ·(1 − kTruncatedRelativeTolerance). A point whose cells touch μ gets its
-// direction from the truncation edge, not from the surface: it is reported, not kept.
+// and holds |tsdf| < μ·(1 − kTruncatedRelativeTolerance); and in the twin (noise-free) each holds
+// tsdf > 0. A point whose cells touch μ gets its direction from the truncation edge, not from the
+// surface; one whose cells the noise-free twin puts at or behind a surface lies in an occlusion
+// shadow (the region up to μ behind what the cameras saw, which a projective TSDF stores as
+// inside): neither measures the merging near a seen surface, so they are reported, not kept. The
+// free-side test is made on the twin only: a noisy scheme reading a cell as inside is a result.
 //
 // Intervals (docs/validation.md, "Statistics"): over positions — each valid point's value averaged
 // over the seeds, then a Student-t interval over the points (what "on average over positions"
@@ -66,9 +70,10 @@ std::vector<StudyPoint> study_points();
 struct PointValidity {
   bool valid = true;
   int volumes_checked = 0;
-  int volumes_failing = 0;     // volumes in which some cell is unobserved, outside or at μ
-  int max_cells_at_mu = 0;     // the most cells at |tsdf| ≥ μ(1 − tol) in one volume
+  int volumes_failing = 0;       // volumes in which some cell is unobserved, outside or at μ
+  int max_cells_at_mu = 0;       // the most cells at |tsdf| ≥ μ(1 − tol) in one volume
   int max_cells_unobserved = 0;  // the most unobserved or outside cells in one volume
+  int twin_cells_behind = 0;     // cells the noise-free twin holds at tsdf ≤ 0 (any fails the point)
 };
 
 /// The band-validity check of one point in one volume (`data` covers the whole of `config`):
@@ -78,6 +83,7 @@ struct PointValidity {
 struct CellCheck {
   int unobserved = 0;  // outside the volume, weight 0 or not finite
   int at_mu = 0;       // observed but truncated
+  int behind = 0;      // observed with tsdf ≤ 0: the volume puts the cell inside or behind a surface
   bool valid() const { return unobserved == 0 && at_mu == 0; }
 };
 CellCheck check_point_cells(const VolumeConfig& config, const VolumeData& data, const Eigen::Vector3d& p_W,

@@ -272,7 +272,7 @@ TEST_F(DemoPipeline, PaperLiteralRunUsesTheLiteralReadings) {
   options.resolution = 32;
   options.frames = 3;
   options.seeds = 1;
-  options.paper_literal = true;
+  options.set_paper_literal();
   options.write_volumes = true;
   options.show_progress = false;
   demo::DemoResult result = demo::run_demo(*engine, options);

@@ -79,6 +79,13 @@ TEST(StudyValidity, RejectsANeighbourhoodThatTouchesMuOrIsUnobserved) {
   EXPECT_EQ(demo::check_point_cells(box.config, box.data, p_W, force).at_mu, 1);
   box.tsdf(18, 16, 14) = 0.0999f;  // just inside μ(1 − 1e-5)? 0.0999 < 0.099999: inside
   EXPECT_TRUE(demo::check_point_cells(box.config, box.data, p_W, force).valid());
+  // A cell at or behind a surface (tsdf ≤ 0) is counted, not failed here: the study fails the
+  // point for it only in the noise-free twin (an occlusion shadow).
+  box.tsdf(14, 16, 18) = -0.02f;
+  box.tsdf(16, 18, 16) = 0.0f;
+  c = demo::check_point_cells(box.config, box.data, p_W, force);
+  EXPECT_TRUE(c.valid());
+  EXPECT_EQ(c.behind, 2);
   // An unobserved cell.
   box.weight(14, 14, 14) = 0.0f;
   c = demo::check_point_cells(box.config, box.data, p_W, force);

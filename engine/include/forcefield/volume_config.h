@@ -71,6 +71,14 @@ struct VolumeConfig {
   static VolumeConfig cube(int64_t resolution, double size_m, double truncation_m, const Eigen::Vector3d& min_corner_m);
 };
 
+/// The merge readings taken literally (docs/paper_literal.md): eq. 5 as printed and eq. 3's w₀ = 1;
+/// everything else of `config` unchanged. ForceParams has its own preset (force.h).
+inline VolumeConfig paper_literal(VolumeConfig config) {
+  config.exp_weight = ExpWeightReading::kAsPrinted;
+  config.first_weight_one = true;
+  return config;
+}
+
 /// Throws Error{kInvalidArgument} for dims ≤ 0, voxel size ≤ 0 or non-finite, a non-finite
 /// corner, μ ≤ 0, μ < voxel size, exp_n ≤ 0 / non-finite (for kExp), max_weight < 0 / non-finite;
 /// Error{kUnknownMergeScheme} for a scheme value outside the enum.
