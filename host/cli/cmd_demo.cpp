@@ -8,8 +8,8 @@
 
 #include "cli/commands.h"
 #include "cli/engine_options.h"
-#include "cli/option_types.h"
 #include "cli/force_options.h"
+#include "cli/option_types.h"
 #include "demo/experiment.h"
 #include "demo/findings.h"
 #include "demo/report.h"
@@ -61,8 +61,9 @@ int cmd_demo(const std::vector<std::string>& argv) {
       add_choice(*app, "--exp-weight", exp_weight, {"magnitude", "as-printed"}, "eq. 5 reading",
                  "exp weight exp(-n|f|/mu), or eq. 5 as printed, exp(-n f/mu) (paper-literal: as-printed)");
   bool first_weight_one = false;
-  CLI::Option* first_weight_option = add_flag(*app, "--first-weight-one", first_weight_one,
-                                              "eq. 3 literally: a voxel's first observation has weight 1 (paper-literal)");
+  CLI::Option* first_weight_option =
+      add_flag(*app, "--first-weight-one", first_weight_one,
+               "eq. 3 literally: a voxel's first observation has weight 1 (paper-literal)");
   std::optional<int64_t> seeds;
   add_int(*app, "--seeds", seeds, IntRange{1, kMaxDemoSeeds}, "K",
           "noise seeds of the study (default " + std::to_string(demo::kDefaultSeeds) + ", " +
@@ -135,15 +136,15 @@ int cmd_demo(const std::vector<std::string>& argv) {
   std::printf("\nthe paper's findings (IV-A), over %d seeds x %d valid points (docs/validation.md):\n",
               result.study.seeds, demo::valid_point_count(result.study));
   for (const demo::Finding& f : demo::compare_with_paper(result)) {
-    std::printf("  - %s%s%s: %s%s\n", f.claim.c_str(), f.reference.empty() ? "" : ", against the ",
-                f.reference.c_str(), f.verdict.c_str(), f.implied ? " (implied by the method in advance)" : "");
+    std::printf("  - %s%s%s: %s%s\n", f.claim.c_str(), f.reference.empty() ? "" : ", against the ", f.reference.c_str(),
+                f.verdict.c_str(), f.implied ? " (implied by the method in advance)" : "");
   }
   std::printf(
       "\ndemo: %.1f s in all; wrote %s/{report.md,results.csv,study.csv,study_points.csv,fig_slices.png,"
       "fig_forces.png,fig_study.png}%s%s\n",
-              result.wall_s, options.out_dir.string().c_str(),
-              options.write_datasets ? " and the datasets dataset/, dataset_twin/" : "",
-              options.write_volumes ? " and volumes/<scheme>/" : "");
+      result.wall_s, options.out_dir.string().c_str(),
+      options.write_datasets ? " and the datasets dataset/, dataset_twin/" : "",
+      options.write_volumes ? " and volumes/<scheme>/" : "");
   return 0;
 }
 

@@ -20,8 +20,7 @@ struct ForceOptionValues {
   int64_t n = ForceParams{}.n;
   int64_t step = ForceParams{}.step;
   std::optional<double> sigma_samples;  // default n/6
-  std::string clamp = "tanh", distance = "trilinear", fill = "plane", inside = "push-out",
-              wrench_mean = "contributing";
+  std::string clamp = "tanh", distance = "trilinear", fill = "plane", inside = "push-out", wrench_mean = "contributing";
   double wrench_max = 100.0;  // f_max of eq. 18, force units (1/m)
   bool paper_literal = false;
   CLI::Option* sigma_option = nullptr;

@@ -121,19 +121,18 @@ void write_volume_dir(const fs::path& dir, const VolumeConfig& config, const Vol
   const NpyFileInfo tsdf = write_npy_f32(dir / "tsdf.npy", data.tsdf_m, config.dims);
   const NpyFileInfo weight = write_npy_f32(dir / "weight.npy", data.weight, config.dims);
   const Eigen::Vector3d& c = config.min_corner_m;
-  nlohmann::json j = {
-      {"format", kFormatName},
-      {"format_version", kVolumeFormatVersion},
-      {"arrays", {{"tsdf.npy", array_record_json(tsdf)}, {"weight.npy", array_record_json(weight)}}},
-      {"dims", config.dims},
-      {"voxel_size_m", config.voxel_size_m},
-      {"min_corner_m", {c.x(), c.y(), c.z()}},
-      {"truncation_m", config.truncation_distance_m},
-      {"merge", to_string(config.merge)},
-      {"exp_n", config.exp_n},
-      {"max_weight", config.max_weight},
-      {"storage", to_string(config.storage)},
-      {"frames", frames}};
+  nlohmann::json j = {{"format", kFormatName},
+                      {"format_version", kVolumeFormatVersion},
+                      {"arrays", {{"tsdf.npy", array_record_json(tsdf)}, {"weight.npy", array_record_json(weight)}}},
+                      {"dims", config.dims},
+                      {"voxel_size_m", config.voxel_size_m},
+                      {"min_corner_m", {c.x(), c.y(), c.z()}},
+                      {"truncation_m", config.truncation_distance_m},
+                      {"merge", to_string(config.merge)},
+                      {"exp_n", config.exp_n},
+                      {"max_weight", config.max_weight},
+                      {"storage", to_string(config.storage)},
+                      {"frames", frames}};
   // The paper-literal merge readings, written only when set (absent = the defaults).
   if (config.exp_weight != ExpWeightReading::kMagnitude) j["exp_weight"] = to_string(config.exp_weight);
   if (config.first_weight_one) j["first_weight_one"] = true;
@@ -143,11 +142,11 @@ void write_volume_dir(const fs::path& dir, const VolumeConfig& config, const Vol
 VolumeFile read_volume_dir(const fs::path& dir) {
   const fs::path json_path = dir / "volume.json";
   const nlohmann::json j = io_detail::read_json_object(json_path);
-  io_detail::json_reject_unknown_keys(j,
-                                      {"format", "format_version", "arrays", "dims", "voxel_size_m", "min_corner_m",
-                                       "truncation_m", "merge", "exp_n", "max_weight", "frames", "storage", "exp_weight",
-                                       "first_weight_one"},
-                                      json_path);
+  io_detail::json_reject_unknown_keys(
+      j,
+      {"format", "format_version", "arrays", "dims", "voxel_size_m", "min_corner_m", "truncation_m", "merge", "exp_n",
+       "max_weight", "frames", "storage", "exp_weight", "first_weight_one"},
+      json_path);
   VolumeFile v;
   // The format: absent in volumes written before format 2 (read, but not verified).
   std::optional<ArrayRecord> tsdf_record, weight_record;

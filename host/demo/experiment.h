@@ -27,11 +27,11 @@
 
 #include <Eigen/Core>
 
+#include "demo/study.h"
 #include "figures/slices.h"
 #include "forcefield/engine.h"
 #include "forcefield/force.h"
 #include "forcefield/volume_config.h"
-#include "demo/study.h"
 #include "scene/scene_json.h"
 
 namespace forcefield::demo {

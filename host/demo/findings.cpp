@@ -237,12 +237,13 @@ std::vector<Finding> compare_with_paper(const DemoResult& r) {
         others += (others.empty() ? "" : ", ") + s->name + format(" %d of %d", inside_count(*s), K);
       }
     }
-    f.evidence = format("Minimum's status is inside at P4 in %d of %d seeds (proportion %.2f, Wilson 95 %% "
-                        "interval [%.2f, %.2f]; reproduced when it lies above 0.5). ",
-                        n, K, ph, centre - half, centre + half) +
-                 (others.empty() ? "No other scheme is inside there in any seed." : "Others inside there: " + others +
-                                                                                     ".") +
-                 (st.validity[p4].valid ? "" : " P4 fails the band-validity check (see the table of points).");
+    f.evidence =
+        format(
+            "Minimum's status is inside at P4 in %d of %d seeds (proportion %.2f, Wilson 95 %% "
+            "interval [%.2f, %.2f]; reproduced when it lies above 0.5). ",
+            n, K, ph, centre - half, centre + half) +
+        (others.empty() ? "No other scheme is inside there in any seed." : "Others inside there: " + others + ".") +
+        (st.validity[p4].valid ? "" : " P4 fails the band-validity check (see the table of points).");
     out.push_back(f);
   }
   // 4. All schemes underestimate the proximity (weaker forces than the reference).
@@ -312,8 +313,8 @@ std::vector<Finding> compare_with_paper(const DemoResult& r) {
     };
     const Ranked rk = rank_claim(
         schemes, "minimum", [&](const SchemeStudy& s) { return mean_interval(values(s)).mean; },
-        [&](const SchemeStudy& a, const SchemeStudy& b) { return paired_seed_values(values(a), values(b)); }, false,
-        3, 1e3,
+        [&](const SchemeStudy& a, const SchemeStudy& b) { return paired_seed_values(values(a), values(b)); }, false, 3,
+        1e3,
         k == 0 ? "MAE against the analytic distance over the box's band [mm], smallest first; interval over seeds"
                : "mean |tsdf - twin| over the box's band [mm], smallest first; interval over seeds");
     f.verdict = rk.verdict;

@@ -150,11 +150,12 @@ void write_study_figure(const std::filesystem::path& png_file, const DemoResult&
   const std::vector<std::string> refs{"vs analytic", "vs twin"};
   const Metric cos_m[] = {Metric::kCosAnalytic, Metric::kCosTwin};
   const Metric norm_m[] = {Metric::kNormDiffAnalytic, Metric::kNormDiffTwin};
-  const cv::Mat a = bars(format("Mean cosine over %d valid points, 95%% interval over positions", valid_point_count(st)),
-                         "cosine similarity", refs,
-                         [&](const SchemeStudy& s, size_t g) { return over_points(st, s, cos_m[g]); }, 1.0);
-  const cv::Mat b = bars("Mean ||F|| - ||F_ref||, 95% interval over positions", "norm difference [1/m]", refs,
-                         [&](const SchemeStudy& s, size_t g) { return over_points(st, s, norm_m[g]); }, 1.0);
+  const cv::Mat a = bars(
+      format("Mean cosine over %d valid points, 95%% interval over positions", valid_point_count(st)),
+      "cosine similarity", refs, [&](const SchemeStudy& s, size_t g) { return over_points(st, s, cos_m[g]); }, 1.0);
+  const cv::Mat b = bars(
+      "Mean ||F|| - ||F_ref||, 95% interval over positions", "norm difference [1/m]", refs,
+      [&](const SchemeStudy& s, size_t g) { return over_points(st, s, norm_m[g]); }, 1.0);
   std::vector<std::string> named;
   std::vector<size_t> named_index;
   for (size_t p = 0; p < st.points.size(); ++p) {
@@ -163,19 +164,15 @@ void write_study_figure(const std::filesystem::path& png_file, const DemoResult&
       named_index.push_back(p);
     }
   }
-  const cv::Mat c = bars(format("The paper's positions, cosine vs the twin (Fig. 3c), 95%% interval over %d seeds",
-                                st.seeds),
-                         "cosine similarity", named,
-                         [&](const SchemeStudy& s, size_t g) {
-                           return mean_interval(s.cos_twin[named_index[g]]);
-                         },
-                         1.0);
-  const cv::Mat d = bars(format("TSDF over the box's band, 95%% interval over %d seeds", st.seeds), "[mm]",
-                         {"noise sensitivity", "|tsdf - twin|"},
-                         [&](const SchemeStudy& s, size_t g) {
-                           return mean_interval(g == 0 ? s.noise_sensitivity_m : s.mae_twin_m);
-                         },
-                         1e3);
+  const cv::Mat c = bars(
+      format("The paper's positions, cosine vs the twin (Fig. 3c), 95%% interval over %d seeds", st.seeds),
+      "cosine similarity", named,
+      [&](const SchemeStudy& s, size_t g) { return mean_interval(s.cos_twin[named_index[g]]); }, 1.0);
+  const cv::Mat d = bars(
+      format("TSDF over the box's band, 95%% interval over %d seeds", st.seeds), "[mm]",
+      {"noise sensitivity", "|tsdf - twin|"},
+      [&](const SchemeStudy& s, size_t g) { return mean_interval(g == 0 ? s.noise_sensitivity_m : s.mae_twin_m); },
+      1e3);
   cv::Mat top, bottom, all;
   cv::hconcat(a, b, top);
   cv::hconcat(c, d, bottom);
@@ -233,11 +230,10 @@ void write_study_points_csv(const std::filesystem::path& csv_file, const DemoRes
         out << '"' << sp.label << "\"," << sp.group << ',' << csv_num(sp.p_W.x()) << ',' << csv_num(sp.p_W.y()) << ','
             << csv_num(sp.p_W.z()) << ',' << csv_num(sp.true_distance_m) << ',' << (v.valid ? 1 : 0) << ','
             << v.volumes_failing << ',' << v.max_cells_at_mu << ',' << v.max_cells_unobserved << ','
-            << v.twin_cells_behind << ',' << s.name << ','
-            << st.seed_values[k] << ',' << status_text(fr) << ',' << csv_num(s.distance_m[p][k]) << ','
-            << csv_num(s.cos_analytic[p][k]) << ',' << csv_num(s.norm_diff_analytic[p][k]) << ','
-            << csv_num(s.cos_twin[p][k]) << ',' << csv_num(s.norm_diff_twin[p][k]) << ','
-            << csv_num(s.cos_own_noise_free[p][k]) << '\n';
+            << v.twin_cells_behind << ',' << s.name << ',' << st.seed_values[k] << ',' << status_text(fr) << ','
+            << csv_num(s.distance_m[p][k]) << ',' << csv_num(s.cos_analytic[p][k]) << ','
+            << csv_num(s.norm_diff_analytic[p][k]) << ',' << csv_num(s.cos_twin[p][k]) << ','
+            << csv_num(s.norm_diff_twin[p][k]) << ',' << csv_num(s.cos_own_noise_free[p][k]) << '\n';
       }
     }
   }
@@ -336,8 +332,7 @@ void write_report_md(const std::filesystem::path& md_file, const DemoResult& r, 
              "Wall time %.1f s (rendering and writing the datasets %.1f s, the study %.1f s).",
              options.quick ? " --quick" : "", options.storage == VoxelStorage::kCompact16 ? " --storage compact16" : "",
              r.paper_literal ? " --paper-literal" : "", (long long)r.resolution, to_string(options.storage), r.frames,
-             r.noisy ? "D435 noise" : "noise-free depth", st.seeds, r.device.c_str(), r.wall_s, r.render_s,
-             st.wall_s));
+             r.noisy ? "D435 noise" : "noise-free depth", st.seeds, r.device.c_str(), r.wall_s, r.render_s, st.wall_s));
   line();
   if (r.paper_literal) {
     line(
@@ -364,17 +359,18 @@ void write_report_md(const std::filesystem::path& md_file, const DemoResult& r, 
   line(
       "* Twin (the paper's Gazebo digital twin): the same pipeline, average merging, on the noise-free rendering of "
       "the same trajectory.");
-  line(format("* Force query (docs/forces.md), on the device (ForceQuery, backend kDevice: shaders/force.comp): n = %d, "
-              "step s = %d (the paper's), σ = %.3g samples, v = %.2f, Ψ %s with F_max = %.0f 1/m, d %s, missing cells "
-              "by %s%s, d ≤ 0 %s.",
-              fp.n, fp.step, fp.sigma_samples, fp.min_observed_fraction,
-              fp.clamp == ForceClamp::kHard ? "= min(1/d, F_max) (hard)" : "= F_max·tanh((1/d)/F_max)", fp.f_max,
-              fp.distance == DistanceSampling::kNearest ? "of the voxel holding the point" : "trilinear",
-              fp.fill == FillRule::kPlaneFit        ? "the plane fit"
-              : fp.fill == FillRule::kNearestSource ? "the nearest-source wavefront (the paper's)"
-                                                    : "the first-arrival wavefront",
-              fp.truncated_as_unobserved ? ", cells at ±μ counted unobserved" : "",
-              fp.inside == InsideForce::kAsPrinted ? "as eq. 6 prints it (−Ψ(1/|d|) along ∇C)" : "pushes out at F_max"));
+  line(
+      format("* Force query (docs/forces.md), on the device (ForceQuery, backend kDevice: shaders/force.comp): n = %d, "
+             "step s = %d (the paper's), σ = %.3g samples, v = %.2f, Ψ %s with F_max = %.0f 1/m, d %s, missing cells "
+             "by %s%s, d ≤ 0 %s.",
+             fp.n, fp.step, fp.sigma_samples, fp.min_observed_fraction,
+             fp.clamp == ForceClamp::kHard ? "= min(1/d, F_max) (hard)" : "= F_max·tanh((1/d)/F_max)", fp.f_max,
+             fp.distance == DistanceSampling::kNearest ? "of the voxel holding the point" : "trilinear",
+             fp.fill == FillRule::kPlaneFit        ? "the plane fit"
+             : fp.fill == FillRule::kNearestSource ? "the nearest-source wavefront (the paper's)"
+                                                   : "the first-arrival wavefront",
+             fp.truncated_as_unobserved ? ", cells at ±μ counted unobserved" : "",
+             fp.inside == InsideForce::kAsPrinted ? "as eq. 6 prints it (−Ψ(1/|d|) along ∇C)" : "pushes out at F_max"));
   line("* Scene: " + r.scene_source + ".");
   for (const auto& s : r.scene_lines) line("  * " + s);
   line(
@@ -415,7 +411,8 @@ void write_report_md(const std::filesystem::path& md_file, const DemoResult& r, 
         "1.5 … 5 cm on the free side of the surface, but whether a cell holds a distance below μ depends on the "
         "rays: a cell that no frame sees within μ of a surface stores μ, and a direction computed there comes from the "
         "truncation edge, not from the surface. The band-validity check (every cell observed and |tsdf| < μ in every "
-        "volume of the study) says: %s. \"Frames seeing it within μ\": frames whose ray through the point meets a "
+        "volume of the study, and > 0 in the noise-free twin) says: %s. \"Frames seeing it within μ\": frames whose "
+        "ray through the point meets a "
         "surface less than μ behind it (noise-free); the other observing frames see free space beyond μ and store μ "
         "there. Position history: position 3 was first 2 cm above the centre of the top face; after the first run "
         "(no frame saw it within μ, every scheme read d = μ) it was moved to its place here. Nothing else was moved.",
@@ -705,7 +702,9 @@ void write_report_md(const std::filesystem::path& md_file, const DemoResult& r, 
       "interval over positions; distances in metres, forces in 1/m.");
   line("* `study.csv`: every measure of the study per scheme with its interval over positions and over seeds.");
   line("* `study_points.csv`: every (point, scheme, seed) of the study, with the point's band validity.");
-  line("* `fig_slices.png`, `fig_forces.png` (seed 1), `fig_study.png` (the study, error bars: 95 % intervals), this report.");
+  line(
+      "* `fig_slices.png`, `fig_forces.png` (seed 1), `fig_study.png` (the study, error bars: 95 % intervals), this "
+      "report.");
   if (options.write_datasets) {
     line(
         "* `dataset/` (noisy) and `dataset_twin/` (noise-free): the rendered frames in the layout `forcefield fuse` "

@@ -303,8 +303,8 @@ Interval paired_over_seeds(const StudyResult& study, const SchemeStudy& a, const
 }
 
 int valid_point_count(const StudyResult& study) {
-  return static_cast<int>(std::count_if(study.validity.begin(), study.validity.end(),
-                                        [](const PointValidity& v) { return v.valid; }));
+  return static_cast<int>(
+      std::count_if(study.validity.begin(), study.validity.end(), [](const PointValidity& v) { return v.valid; }));
 }
 
 const SchemeStudy* find_study_scheme(const StudyResult& study, const std::string& name) {
@@ -398,8 +398,7 @@ StudyResult run_study(Engine& engine, const StudyInputs& in) {
   // Minimum merging first in each seed: the others are compared with its values.
   std::vector<size_t> order(noisy.size());
   for (size_t s = 0; s < order.size(); ++s) order[s] = s;
-  std::stable_partition(order.begin(), order.end(),
-                        [&](size_t s) { return noisy[s]->merge == MergeScheme::kMinimum; });
+  std::stable_partition(order.begin(), order.end(), [&](size_t s) { return noisy[s]->merge == MergeScheme::kMinimum; });
 
   for (int k = 0; k < in.seeds; ++k) {
     const uint64_t seed = in.first_seed + uint64_t(k);
@@ -413,9 +412,8 @@ StudyResult run_study(Engine& engine, const StudyInputs& in) {
       D435NoiseParams noise = in.spec->d435;
       noise.seed = seed;
       for (size_t f = 0; f < in.clean_raw->size(); ++f) {
-        depth.push_back(
-            as_saved(apply_d435_noise((*in.clean_raw)[f], in.spec->K.fx, noise, (*in.pose_index)[f]),
-                     in.noisy_depth_scale));
+        depth.push_back(as_saved(apply_d435_noise((*in.clean_raw)[f], in.spec->K.fx, noise, (*in.pose_index)[f]),
+                                 in.noisy_depth_scale));
       }
     }
     std::vector<float> minimum_band;

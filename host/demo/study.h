@@ -94,9 +94,9 @@ struct SchemeStudy {
   std::string name;
   std::vector<std::vector<double>> cos_analytic, cos_twin;  // a missing force scores 0; NaN: no reference force
   std::vector<std::vector<double>> norm_diff_analytic, norm_diff_twin;  // ‖F‖ − ‖F_ref‖, 1/m
-  std::vector<std::vector<double>> cos_own_noise_free;  // against the same scheme on noise-free depth
-  std::vector<std::vector<uint32_t>> status;            // force_status bits
-  std::vector<std::vector<double>> distance_m;          // d at the point
+  std::vector<std::vector<double>> cos_own_noise_free;                  // against the same scheme on noise-free depth
+  std::vector<std::vector<uint32_t>> status;                            // force_status bits
+  std::vector<std::vector<double>> distance_m;                          // d at the point
   // Per seed, over the band voxels |sdf_true| < μ of the detail box observed in both volumes:
   std::vector<double> noise_sensitivity_m;  // mean |tsdf − tsdf of the same scheme, noise-free|
   std::vector<double> mae_analytic_m;       // mean |tsdf − sdf_true|
@@ -108,8 +108,8 @@ struct StudyResult {
   int seeds = 0;
   std::vector<uint64_t> seed_values;  // the D435 noise seeds used
   std::vector<StudyPoint> points;
-  std::vector<PointValidity> validity;  // per point
-  std::vector<SchemeStudy> schemes;     // the noisy schemes, paper_schemes() order
+  std::vector<PointValidity> validity;   // per point
+  std::vector<SchemeStudy> schemes;      // the noisy schemes, paper_schemes() order
   std::vector<ForceResult> twin_forces;  // per point
   std::array<int64_t, 3> box_dims{0, 0, 0};
   double wall_s = 0;
@@ -162,10 +162,10 @@ const SchemeStudy* find_study_scheme(const StudyResult& study, const std::string
 /// What run_study needs from the experiment.
 struct StudyInputs {
   const SceneSpec* spec = nullptr;
-  const std::vector<size_t>* pose_index = nullptr;      // the fused poses' indices (the noise's frame index)
-  const std::vector<Eigen::Matrix4d>* T_W_C = nullptr;  // their poses, as the saved dataset holds them
-  const std::vector<DepthImage>* clean = nullptr;       // noise-free frames as saved (the twin's input)
-  const std::vector<DepthImage>* clean_raw = nullptr;   // noise-free frames as rendered (the noise's input)
+  const std::vector<size_t>* pose_index = nullptr;       // the fused poses' indices (the noise's frame index)
+  const std::vector<Eigen::Matrix4d>* T_W_C = nullptr;   // their poses, as the saved dataset holds them
+  const std::vector<DepthImage>* clean = nullptr;        // noise-free frames as saved (the twin's input)
+  const std::vector<DepthImage>* clean_raw = nullptr;    // noise-free frames as rendered (the noise's input)
   const std::vector<DepthImage>* first_noisy = nullptr;  // the main run's noisy frames as saved (seed first_seed)
   double noisy_depth_scale = 1000.0;                     // the noisy dataset's raw units per metre
   VolumeConfig box_config;                               // the detail box (merge fields set per scheme)

@@ -1,10 +1,10 @@
 #include "scene/d435_noise.h"
 
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <numbers>
 #include <random>
-#include <cstdint>
 #include <vector>
 
 #include "forcefield/error.h"

@@ -238,10 +238,10 @@ TEST_F(DemoPipeline, SavedDatasetsRebuildTheirVolumesBitForBit) {
   options.write_volumes = true;
   options.show_progress = false;
   const demo::DemoResult result = demo::run_demo(*engine, options);
-  for (const char* slug : {"average", "exp_n3", "minimum", "twin"}) {
+  for (const demo::SchemeSpec& scheme : demo::paper_schemes()) {
+    const std::string& slug = scheme.slug;
     const VolumeFile saved = read_volume_dir(options.out_dir / "volumes" / slug);
-    const TumDataset dataset =
-        load_tum_dataset(options.out_dir / (std::string(slug) == "twin" ? "dataset_twin" : "dataset"));
+    const TumDataset dataset = load_tum_dataset(options.out_dir / (scheme.noise_free ? "dataset_twin" : "dataset"));
     ASSERT_EQ(dataset.frames.size(), 5u);
     TsdfVolume volume(*engine, saved.config);
     ProjectiveIntegrator integrator(*engine, volume);
@@ -309,9 +309,9 @@ TEST_F(DemoPipeline, QuickDemoWritesEveryOutput) {
   ASSERT_EQ(result.schemes.size(), 8u);
   ASSERT_EQ(result.points.size(), 4u);
 
-  for (const char* name : {"results.csv", "report.md", "fig_slices.png", "fig_forces.png", "fig_study.png",
-                           "study.csv", "study_points.csv", "dataset/camera.json", "dataset/depth.txt",
-                           "dataset/groundtruth.txt", "dataset_twin/camera.json"}) {
+  for (const char* name : {"results.csv", "report.md", "fig_slices.png", "fig_forces.png", "fig_study.png", "study.csv",
+                           "study_points.csv", "dataset/camera.json", "dataset/depth.txt", "dataset/groundtruth.txt",
+                           "dataset_twin/camera.json"}) {
     EXPECT_TRUE(std::filesystem::is_regular_file(options.out_dir / name)) << name;
   }
   for (const auto& s : result.schemes) {
@@ -338,11 +338,11 @@ TEST_F(DemoPipeline, QuickDemoWritesEveryOutput) {
   // report.md: the tables and the verdicts.
   std::ifstream md_file(options.out_dir / "report.md");
   const std::string md((std::istreambuf_iterator<char>(md_file)), std::istreambuf_iterator<char>());
-  for (const char* heading : {"## Settings", "## TSDF accuracy per scheme", "### Position 4", "## The study",
-                              "## Findings", "### Claims this experiment decides",
-                              "### Findings the method implies in advance",
-                              "exp merging with n = 3 performs best on average", "minimum merging is the most sensitive",
-                              "wrongly places position 4", "Position history"}) {
+  for (const char* heading :
+       {"## Settings", "## TSDF accuracy per scheme", "### Position 4", "## The study", "## Findings",
+        "### Claims this experiment decides", "### Findings the method implies in advance",
+        "exp merging with n = 3 performs best on average", "minimum merging is the most sensitive",
+        "wrongly places position 4", "Position history"}) {
     EXPECT_NE(md.find(heading), std::string::npos) << heading;
   }
   // The findings: 11 statements, each with one of the three verdicts; the implied ones flagged.
@@ -350,8 +350,7 @@ TEST_F(DemoPipeline, QuickDemoWritesEveryOutput) {
   ASSERT_EQ(findings.size(), 11u);
   int implied = 0;
   for (const auto& f : findings) {
-    EXPECT_TRUE(f.verdict == demo::kReproduced || f.verdict == demo::kNotReproduced ||
-                f.verdict == demo::kNotDecidable)
+    EXPECT_TRUE(f.verdict == demo::kReproduced || f.verdict == demo::kNotReproduced || f.verdict == demo::kNotDecidable)
         << f.claim << ": " << f.verdict;
     implied += f.implied;
   }
@@ -374,8 +373,7 @@ TEST_F(DemoPipeline, QuickDemoWritesEveryOutput) {
     const demo::SchemeOutcome& full = result.schemes[s];
     ASSERT_EQ(full.spec.name, st.schemes[s].name);
     for (size_t p = 0; p < 4; ++p) {
-      const demo::ForceComparison c =
-          demo::compare_forces(full.points[p].force.force_W, result.analytic_force_W[p]);
+      const demo::ForceComparison c = demo::compare_forces(full.points[p].force.force_W, result.analytic_force_W[p]);
       if (std::isnan(c.cosine)) continue;
       EXPECT_NEAR(st.schemes[s].cos_analytic[p][0], c.cosine, 1e-4) << full.spec.name << " P" << p + 1;
       EXPECT_NEAR(st.schemes[s].norm_diff_analytic[p][0], c.norm_diff, 1e-2) << full.spec.name << " P" << p + 1;

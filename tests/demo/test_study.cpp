@@ -63,7 +63,7 @@ struct Box {
 };
 
 TEST(StudyValidity, RejectsANeighbourhoodThatTouchesMuOrIsUnobserved) {
-  ForceParams force;  // n = 3, s = 2: cells at the holding voxel ± 2
+  ForceParams force;                               // n = 3, s = 2: cells at the holding voxel ± 2
   const Eigen::Vector3d p_W(0.165, 0.165, 0.165);  // inside voxel (16, 16, 16)
   Box box;
   EXPECT_TRUE(demo::check_point_cells(box.config, box.data, p_W, force).valid());
@@ -118,8 +118,8 @@ TEST(StudyPoints, TheGridLiesAtItsNominalDistancesInsideTheDetailBox) {
 }
 
 TEST(StudyDatasets, AsSavedEqualsWritingAndReadingTheDataset) {
-  const auto dir = std::filesystem::temp_directory_path() /
-                   ("forcefield_test_study_as_saved_" + std::to_string(::getpid()));
+  const auto dir =
+      std::filesystem::temp_directory_path() / ("forcefield_test_study_as_saved_" + std::to_string(::getpid()));
   std::filesystem::remove_all(dir);
   DepthImage depth;
   depth.width = 8;

@@ -26,9 +26,9 @@ using testing::small_camera;
 using testing::small_volume;
 using testing::three_views;
 
-constexpr double kMu = 0.05;      // μ of small_volume(), metres
-constexpr double kExpN = 3.0;     // n of eq. 5
-constexpr double kExact = 1e-12;  // double arithmetic of one formula
+constexpr double kMu = 0.05;             // μ of small_volume(), metres
+constexpr double kExpN = 3.0;            // n of eq. 5
+constexpr double kExact = 1e-12;         // double arithmetic of one formula
 constexpr double kFloatVoxelRel = 1e-6;  // a distance stored as a float voxel, relative
 // GPU float vs CPU double, as test_integration.cpp's parity: 0.1 mm on 1 cm voxels, 1e-4 relative
 // on the weights (float exp()).
@@ -70,7 +70,7 @@ TEST(PaperLiteralMerge, Eq3GivesTheFirstObservationWeightOneAndChangesNothingAft
   merge_observation(ours, f1, t_ours, w_ours);
   EXPECT_EQ(t_lit, f1);
   EXPECT_NEAR(t_ours, f1, kExact);  // (0·μ + w·f)/w
-  EXPECT_EQ(w_lit, 1.0);  // eq. 3: w₀ = 1
+  EXPECT_EQ(w_lit, 1.0);            // eq. 3: w₀ = 1
   EXPECT_NEAR(w_ours, std::exp(-kExpN * f1 / kMu), kExact);
   // The second observation merges by eq. 1–2 in both readings, from the stored weight.
   merge_observation(literal, f2, t_lit, w_lit);
@@ -230,8 +230,8 @@ TEST_F(PaperLiteralGpu, Eq6AsPrintedPointsInsideAlongMinusTheGradientAndChangesN
   volume.write(data);
   // Voxel centres (so that d is exact under both samplings): 2.5 cm and 0.5 cm inside, 1.5 cm and
   // 4.5 cm outside.
-  const std::vector<Eigen::Vector3d> points{{0.305, 0.305, 0.295}, {0.305, 0.305, 0.315}, {0.305, 0.305, 0.335},
-                                            {0.305, 0.305, 0.365}};
+  const std::vector<Eigen::Vector3d> points{
+      {0.305, 0.305, 0.295}, {0.305, 0.305, 0.315}, {0.305, 0.305, 0.335}, {0.305, 0.305, 0.365}};
   ForceParams ours;
   ours.clamp = ForceClamp::kHard;
   ForceParams printed = ours;
@@ -330,8 +330,8 @@ TEST(PaperLiteralWrench, Eq16AllPointsDividesByEveryControlPoint) {
   const Wrench printed = combine_wrench(results, p_W, I, 1e3, WrenchMean::kAllPoints);
   EXPECT_EQ(ours.n_cp, 2u);
   EXPECT_EQ(printed.n_cp, 2u);
-  EXPECT_LT((ours.force_R - Eigen::Vector3d(1.5, 0, 3)).norm(), kExact);     // (6 z + 3 x) / 2
-  EXPECT_LT((printed.force_R - Eigen::Vector3d(1, 0, 2)).norm(), kExact);    // (6 z + 3 x) / 3, eq. 16
+  EXPECT_LT((ours.force_R - Eigen::Vector3d(1.5, 0, 3)).norm(), kExact);       // (6 z + 3 x) / 2
+  EXPECT_LT((printed.force_R - Eigen::Vector3d(1, 0, 2)).norm(), kExact);      // (6 z + 3 x) / 3, eq. 16
   EXPECT_LT((printed.torque_R - ours.torque_R * (2.0 / 3.0)).norm(), kExact);  // the same sum, divided by 3
   EXPECT_THROW(combine_wrench(results, p_W, I, 1e3, static_cast<WrenchMean>(7)), Error);
 }

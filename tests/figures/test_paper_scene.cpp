@@ -22,8 +22,8 @@ TEST(PaperScene, ParsesWithThirtyPosesLookingAtTheCylinder) {
   EXPECT_EQ(spec.scene.solids().size(), 2u);
   EXPECT_EQ(spec.K.width, 640);
   EXPECT_EQ(spec.K.height, 480);
-  EXPECT_EQ(spec.K.fx, 615.0);
-  EXPECT_EQ(spec.K.fy, 615.0);
+  EXPECT_EQ(spec.K.fx, 385.0);  // the D435 depth stream at 640×480
+  EXPECT_EQ(spec.K.fy, 385.0);
   EXPECT_EQ(spec.K.cx, 319.5);
   EXPECT_EQ(spec.K.cy, 239.5);
   EXPECT_EQ(spec.min_depth_m, 0.1);

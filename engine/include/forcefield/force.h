@@ -101,7 +101,7 @@ struct ForceParams {
   ForceClamp clamp = ForceClamp::kTanh;
   DistanceSampling distance = DistanceSampling::kTrilinear;
   FillRule fill = FillRule::kPlaneFit;
-  bool truncated_as_unobserved = false;  // cells at ±μ are treated as unobserved (and filled)
+  bool truncated_as_unobserved = false;                // cells at ±μ are treated as unobserved (and filled)
   InsideForce inside = InsideForce::kPushOut;          // eq. 6 for d ≤ 0
   WrenchMean wrench_mean = WrenchMean::kContributing;  // eq. 16's n_cp (ForceQuery::query, CpuForceQuery::wrench)
 };
@@ -259,10 +259,10 @@ struct Wrench {
 
 /// eq. 16–18: ^R F_i = R_R_W · ^W F_i, ^R T_i = ^R p_i × ^R F_i, both averaged over the n_cp points
 /// whose status has kOk (mean = kAllPoints: summed over those and divided by every point given;
-/// Wrench::n_cp still counts the contributing ones). The wrench is then scaled by one factor α ≤ 1 so that ‖F‖ ≤ f_max and
-/// ‖T‖ ≤ f_max · r_max (r_max = the longest lever arm ‖^R p_i‖ among them), keeping its line of
-/// action. f_max is in force units (1/m here). Throws Error{kInvalidArgument} for f_max ≤ 0 /
-/// non-finite, mismatched sizes or a non-finite contributing point; Error{kInvalidPose} for T_W_R.
+/// Wrench::n_cp still counts the contributing ones). The wrench is then scaled by one factor α ≤ 1 so that ‖F‖ ≤ f_max
+/// and ‖T‖ ≤ f_max · r_max (r_max = the longest lever arm ‖^R p_i‖ among them), keeping its line of action. f_max is in
+/// force units (1/m here). Throws Error{kInvalidArgument} for f_max ≤ 0 / non-finite, mismatched sizes or a non-finite
+/// contributing point; Error{kInvalidPose} for T_W_R.
 Wrench combine_wrench(std::span<const ForceResult> results, std::span<const Eigen::Vector3d> p_cp_W,
                       const Eigen::Matrix4d& T_W_R, double f_max, WrenchMean mean = WrenchMean::kContributing);
 

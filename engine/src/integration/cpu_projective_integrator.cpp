@@ -28,8 +28,7 @@ Observation observe_voxel(const Eigen::Vector3d& p_W, const Eigen::Matrix4d& T_C
   return obs;
 }
 
-double observation_weight(MergeScheme scheme, double f_m, double truncation_m, double exp_n,
-                          ExpWeightReading reading) {
+double observation_weight(MergeScheme scheme, double f_m, double truncation_m, double exp_n, ExpWeightReading reading) {
   if (scheme != MergeScheme::kExp) return 1.0;
   // eq. 5, w = exp(n·|1 − f̂|)/exp(n) read with f̂ = |f|/μ ∈ [0, 1]: exp(−n·|f|/μ), 1 at the
   // surface, e^−n at ±μ. See docs/merging.md for why the literal reading fails for f < 0.
