@@ -728,25 +728,19 @@ void write_report_md(const std::filesystem::path& md_file, const DemoResult& r, 
 void write_outputs(DemoResult& result, const DemoOptions& options) {
   progress_message(options.show_progress, "demo: writing figures and the report");
   const double t0 = now_s();
-  const auto slices_png = options.out_dir / "fig_slices.png";
-  write_slice_figure(slices_png, result);
-  result.files.push_back(slices_png);
-  const auto forces_png = options.out_dir / "fig_forces.png";
-  write_force_figure(forces_png, result);
-  result.files.push_back(forces_png);
-  const auto csv = options.out_dir / "results.csv";
-  write_results_csv(csv, result);
-  result.files.push_back(csv);
+  using Writer = void (*)(const std::filesystem::path&, const DemoResult&);
+  auto write = [&](const char* name, Writer writer) {
+    const auto file = options.out_dir / name;
+    writer(file, result);
+    result.files.push_back(file);
+  };
+  write("fig_slices.png", write_slice_figure);
+  write("fig_forces.png", write_force_figure);
+  write("results.csv", write_results_csv);
   if (!result.study.schemes.empty()) {
-    const auto study_png = options.out_dir / "fig_study.png";
-    write_study_figure(study_png, result);
-    result.files.push_back(study_png);
-    const auto study_csv = options.out_dir / "study.csv";
-    write_study_csv(study_csv, result);
-    result.files.push_back(study_csv);
-    const auto points_csv = options.out_dir / "study_points.csv";
-    write_study_points_csv(points_csv, result);
-    result.files.push_back(points_csv);
+    write("fig_study.png", write_study_figure);
+    write("study.csv", write_study_csv);
+    write("study_points.csv", write_study_points_csv);
   }
   result.wall_s += now_s() - t0;
   const auto report = options.out_dir / "report.md";

@@ -249,19 +249,27 @@ double metric_value(const SchemeStudy& s, Metric m, size_t p, size_t k) {
   return kNaN;
 }
 
+namespace {
+/// Mean of the finite values of f(i) for i in [0, n) (NaN when none is).
+template <typename F>
+double finite_mean(size_t n, F&& f) {
+  double sum = 0;
+  int count = 0;
+  for (size_t i = 0; i < n; ++i) {
+    const double v = f(i);
+    if (!std::isfinite(v)) continue;
+    sum += v;
+    ++count;
+  }
+  return count > 0 ? sum / count : kNaN;
+}
+}  // namespace
+
 std::vector<double> point_means(const StudyResult& study, const SchemeStudy& s, Metric m) {
   std::vector<double> out;
   for (size_t p = 0; p < study.points.size(); ++p) {
     if (!study.validity[p].valid) continue;
-    double sum = 0;
-    int n = 0;
-    for (size_t k = 0; k < size_t(study.seeds); ++k) {
-      const double v = metric_value(s, m, p, k);
-      if (!std::isfinite(v)) continue;
-      sum += v;
-      ++n;
-    }
-    out.push_back(n > 0 ? sum / n : kNaN);
+    out.push_back(finite_mean(size_t(study.seeds), [&](size_t k) { return metric_value(s, m, p, k); }));
   }
   return out;
 }
@@ -269,16 +277,8 @@ std::vector<double> point_means(const StudyResult& study, const SchemeStudy& s, 
 std::vector<double> seed_means(const StudyResult& study, const SchemeStudy& s, Metric m) {
   std::vector<double> out;
   for (size_t k = 0; k < size_t(study.seeds); ++k) {
-    double sum = 0;
-    int n = 0;
-    for (size_t p = 0; p < study.points.size(); ++p) {
-      if (!study.validity[p].valid) continue;
-      const double v = metric_value(s, m, p, k);
-      if (!std::isfinite(v)) continue;
-      sum += v;
-      ++n;
-    }
-    out.push_back(n > 0 ? sum / n : kNaN);
+    out.push_back(finite_mean(study.points.size(),
+                              [&](size_t p) { return study.validity[p].valid ? metric_value(s, m, p, k) : kNaN; }));
   }
   return out;
 }
