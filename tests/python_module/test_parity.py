@@ -17,9 +17,10 @@ CSV_RELATIVE_TOLERANCE = 5e-9
 CSV_ABSOLUTE_TOLERANCE = 1e-12
 
 
-def fuse_cli(dataset_dir, out_dir, merge, storage="float32"):
+def fuse_cli(dataset_dir, out_dir, merge, storage="float32", extra=()):
     args = ["fuse", "--dataset", dataset_dir, "--out", out_dir, "--resolution", RESOLUTION, "--min-corner-m",
-            corner_text(), "--truncation-m", TRUNCATION_M, "--merge", merge, "--storage", storage, "--validate"]
+            corner_text(), "--truncation-m", TRUNCATION_M, "--merge", merge, "--storage", storage, "--validate",
+            *extra]
     if merge == "exp":
         args += ["--exp-n", 3]
     run_cli(*args)
@@ -38,6 +39,22 @@ def test_python_fusion_equals_fuse_voxel_for_voxel(engine, dataset, dataset_dir,
     # Bit for bit: the same floats (NaN never occurs: unobserved voxels hold mu).
     assert np.array_equal(tsdf.view(np.uint32), tsdf_cli.view(np.uint32))
     assert np.array_equal(weight.view(np.uint32), weight_cli.view(np.uint32))
+
+
+def test_paper_literal_merge_readings_equal_fuse(engine, dataset, dataset_dir, tmp_path):
+    """eq. 5 as printed and eq. 3's w0 = 1 (docs/paper_literal.md) from Python equal fuse's options, bit for
+    bit, and differ from the default reading (the switch does something); the config reports them."""
+    tsdf_cli, weight_cli = fuse_cli(dataset_dir, tmp_path / "cli", "exp",
+                                    extra=["--exp-weight", "as-printed", "--first-weight-one"])
+    volume = fuse_python(engine, dataset, merge="exp", exp_weight="as-printed", first_weight_one=True)
+    tsdf, weight = volume.read()
+    assert np.array_equal(tsdf.view(np.uint32), tsdf_cli.view(np.uint32))
+    assert np.array_equal(weight.view(np.uint32), weight_cli.view(np.uint32))
+    assert volume.config["exp_weight"] == "as-printed" and volume.config["first_weight_one"] is True
+    default = fuse_python(engine, dataset, merge="exp")
+    assert not np.array_equal(default.weight(), weight)
+    with pytest.raises(ValueError, match="^exp_weight"):
+        make_volume(engine, exp_weight="literal")
 
 
 def test_uint16_depth_with_scale_equals_metres(engine, dataset, dataset_dir, fused):
@@ -70,13 +87,16 @@ def read_query_csv(path):
     ("auto", {}),
     ("host", {"n": 5, "step": 1, "fill": "nearest", "clamp": "hard", "distance": "nearest"}),
     ("device", {"n": 7, "step": 2, "sigma": 1.5, "min_observed": 0.3, "f_max": 50.0, "truncated_unobserved": True}),
+    ("host", {"clamp": "hard", "distance": "nearest", "fill": "nearest", "truncated_unobserved": True,
+              "inside": "as-printed", "wrench_mean": "all"}),  # the paper-literal force readings
 ])
 def test_forces_equal_query_on_the_saved_volume(engine, fused, tmp_path, backend, options):
     fused.save(tmp_path / "volume")
     points_csv = tmp_path / "points.csv"
     np.savetxt(points_csv, POINTS_W, delimiter=",", header="x,y,z", comments="", fmt="%.17g")
     cli_flags = {"n": "--n", "step": "--step", "sigma": "--sigma", "min_observed": "--min-observed",
-                 "f_max": "--f-max", "clamp": "--clamp", "distance": "--distance", "fill": "--fill"}
+                 "f_max": "--f-max", "clamp": "--clamp", "distance": "--distance", "fill": "--fill",
+                 "inside": "--inside", "wrench_mean": "--wrench-mean"}
     args = ["query", "--volume", tmp_path / "volume", "--points", points_csv, "--out", tmp_path / "forces.csv",
             "--backend", backend, "--validate"]
     for key, value in options.items():
@@ -87,7 +107,8 @@ def test_forces_equal_query_on_the_saved_volume(engine, fused, tmp_path, backend
     run_cli(*args)
     rows, wrench_cli = read_query_csv(tmp_path / "forces.csv")
 
-    ours = fused.forces(POINTS_W, backend=backend, **options)
+    force_options = {k: v for k, v in options.items() if k != "wrench_mean"}  # wrench() only
+    ours = fused.forces(POINTS_W, backend=backend, **force_options)
     assert ours.dtype == ff.FORCE_ROW_DTYPE and len(ours) == len(rows) == len(POINTS_W)
     statuses = set()
     for mine, theirs in zip(ours, rows):

@@ -16,6 +16,9 @@ _Clamp = Literal["tanh", "hard"]
 _Distance = Literal["trilinear", "nearest"]
 _Fill = Literal["plane", "nearest", "arrival"]
 _Backend = Literal["auto", "device", "host"]
+_Inside = Literal["push-out", "as-printed"]
+_WrenchMean = Literal["contributing", "all"]
+_ExpWeight = Literal["magnitude", "as-printed"]
 
 MAX_CONTROL_POINTS: int
 """Most control points one forces()/wrench() call takes (1024)."""
@@ -92,6 +95,8 @@ class VolumeConfig(TypedDict):
     exp_n: float
     max_weight: float
     storage: str
+    exp_weight: str
+    first_weight_one: bool
 
 class MapState(TypedDict):
     frames: int
@@ -197,6 +202,8 @@ class Volume:
         exp_n: float = 3.0,
         max_weight: float = 0.0,
         storage: _Storage = "float32",
+        exp_weight: _ExpWeight = "magnitude",
+        first_weight_one: bool = False,
     ) -> None: ...
     def integrate(
         self,
@@ -241,6 +248,7 @@ class Volume:
         distance: _Distance = "trilinear",
         fill: _Fill = "plane",
         truncated_unobserved: bool = False,
+        inside: _Inside = "push-out",
         backend: _Backend = "auto",
     ) -> npt.NDArray[np.void]:
         """Force vectors (eq. 6-15) at (N, 3) control points, world frame, metres."""
@@ -259,6 +267,8 @@ class Volume:
         distance: _Distance = "trilinear",
         fill: _Fill = "plane",
         truncated_unobserved: bool = False,
+        inside: _Inside = "push-out",
+        wrench_mean: _WrenchMean = "contributing",
         backend: _Backend = "auto",
     ) -> WrenchResult:
         """forces() plus their wrench (eq. 16-18) about R, clamped to wrench_max."""

@@ -145,7 +145,8 @@ std::vector<Eigen::Vector3d> parse_points(const py::handle& obj) {
 /// each error names the Python parameter.
 ForceParams parse_force_params(int n, int step, std::optional<double> sigma, double min_observed, double f_max,
                                const std::string& clamp, const std::string& distance, const std::string& fill,
-                               bool truncated_unobserved) {
+                               bool truncated_unobserved, const std::string& inside = "push-out",
+                               const std::string& wrench_mean = "contributing") {
   ForceParams p;
   if (n < 3 || n > kMaxNeighbourhoodSize || n % 2 == 0) {
     invalid("n", "must be odd and in [3, " + std::to_string(kMaxNeighbourhoodSize) + "], got " + std::to_string(n));
@@ -177,6 +178,16 @@ ForceParams parse_force_params(int n, int step, std::optional<double> sigma, dou
     invalid("fill", "expected 'plane', 'nearest' or 'arrival', got '" + fill + "'");
   }
   p.truncated_as_unobserved = truncated_unobserved;
+  try {
+    p.inside = parse_inside_force(inside);
+  } catch (const Error&) {
+    invalid("inside", "expected 'push-out' or 'as-printed', got '" + inside + "'");
+  }
+  try {
+    p.wrench_mean = parse_wrench_mean(wrench_mean);
+  } catch (const Error&) {
+    invalid("wrench_mean", "expected 'contributing' or 'all', got '" + wrench_mean + "'");
+  }
   validate(p);
   return p;
 }
@@ -190,7 +201,8 @@ ForceBackend parse_backend(const std::string& name) {
 
 VolumeConfig parse_volume_config(const py::handle& dims, double voxel_size_m, const py::handle& min_corner_m,
                                  double truncation_m, const std::string& merge, double exp_n, double max_weight,
-                                 const std::string& storage) {
+                                 const std::string& storage, const std::string& exp_weight = "magnitude",
+                                 bool first_weight_one = false) {
   VolumeConfig c;
   c.dims = as_index3(dims, "dims", true, 1);
   if (!std::isfinite(voxel_size_m) || voxel_size_m <= 0) invalid("voxel_size_m", "must be finite and > 0 (metres)");
@@ -211,6 +223,12 @@ VolumeConfig parse_volume_config(const py::handle& dims, double voxel_size_m, co
   c.exp_n = exp_n;
   if (!std::isfinite(max_weight) || max_weight < 0) invalid("max_weight", "must be finite and >= 0 (0 = no cap)");
   c.max_weight = max_weight;
+  try {
+    c.exp_weight = parse_exp_weight_reading(exp_weight);
+  } catch (const Error&) {
+    invalid("exp_weight", "expected 'magnitude' or 'as-printed', got '" + exp_weight + "'");
+  }
+  c.first_weight_one = first_weight_one;
   try {
     c.storage = parse_voxel_storage(storage);
   } catch (const Error&) {
@@ -268,7 +286,8 @@ py::dict config_dict(const VolumeConfig& c) {
   return py::dict("dims"_a = py::make_tuple(c.dims[0], c.dims[1], c.dims[2]), "voxel_size_m"_a = c.voxel_size_m,
                   "min_corner_m"_a = py::make_tuple(c.min_corner_m.x(), c.min_corner_m.y(), c.min_corner_m.z()),
                   "truncation_m"_a = c.truncation_distance_m, "merge"_a = to_string(c.merge), "exp_n"_a = c.exp_n,
-                  "max_weight"_a = c.max_weight, "storage"_a = to_string(c.storage));
+                  "max_weight"_a = c.max_weight, "storage"_a = to_string(c.storage),
+                  "exp_weight"_a = to_string(c.exp_weight), "first_weight_one"_a = c.first_weight_one);
 }
 
 py::dict map_state_dict(const MapState& s) {
@@ -531,19 +550,23 @@ PYBIND11_MODULE(_forcefield, m) {
                      "are (nx, ny, nz), C order. Any Python thread may call any method (docs/python.md: threading).")
       .def(py::init([](std::shared_ptr<Engine> engine, const py::object& dims, double voxel_size_m,
                        const py::object& min_corner_m, double truncation_m, const std::string& merge, double exp_n,
-                       double max_weight, const std::string& storage) {
+                       double max_weight, const std::string& storage, const std::string& exp_weight,
+                       bool first_weight_one) {
              if (!engine) throw py::type_error("engine: expected a forcefield.Engine");
-             const VolumeConfig config =
-                 parse_volume_config(dims, voxel_size_m, min_corner_m, truncation_m, merge, exp_n, max_weight, storage);
+             const VolumeConfig config = parse_volume_config(dims, voxel_size_m, min_corner_m, truncation_m, merge,
+                                                             exp_n, max_weight, storage, exp_weight, first_weight_one);
              py::gil_scoped_release release;
              return std::make_unique<Volume>(std::move(engine), config);
            }),
            "engine"_a, "dims"_a, "voxel_size_m"_a, "min_corner_m"_a, "truncation_m"_a, py::kw_only(),
            "merge"_a = "average", "exp_n"_a = 3.0, "max_weight"_a = 0.0, "storage"_a = "float32",
+           "exp_weight"_a = "magnitude", "first_weight_one"_a = false,
            "dims: voxels along x, y, z (an int for a cube); voxel_size_m: voxel edge, m; min_corner_m: world corner "
            "of voxel [0, 0, 0], m; truncation_m: mu, m (>= one voxel); merge: 'average' | 'minimum' | 'exp' (eq. 5 "
            "with exp_n); max_weight: cap on the accumulated weight (0 = none); storage: 'float32' (8 bytes/voxel) | "
-           "'compact16' (4). Raises DeviceLimitError before allocating when the volume does not fit the device.")
+           "'compact16' (4); exp_weight: eq. 5 read with |f| ('magnitude') or 'as-printed'; first_weight_one: eq. 3 "
+           "literally (docs/paper_literal.md). Raises DeviceLimitError before allocating when the volume does not fit "
+           "the device.")
       .def(
           "integrate",
           [](Volume& v, const py::object& depth, const py::object& K, const py::object& T_W_C,
@@ -666,10 +689,10 @@ PYBIND11_MODULE(_forcefield, m) {
           "forces",
           [](Volume& v, const py::object& points, int n, int step, std::optional<double> sigma, double min_observed,
              double f_max, const std::string& clamp, const std::string& distance, const std::string& fill,
-             bool truncated_unobserved, const std::string& backend) {
+             bool truncated_unobserved, const std::string& inside, const std::string& backend) {
             const std::vector<Eigen::Vector3d> p = parse_points(points);
-            const ForceParams params =
-                parse_force_params(n, step, sigma, min_observed, f_max, clamp, distance, fill, truncated_unobserved);
+            const ForceParams params = parse_force_params(n, step, sigma, min_observed, f_max, clamp, distance, fill,
+                                                          truncated_unobserved, inside);
             const ForceBackend b = parse_backend(backend);
             ForceCall call;
             {
@@ -680,7 +703,7 @@ PYBIND11_MODULE(_forcefield, m) {
           },
           "points"_a, py::kw_only(), "n"_a = 3, "step"_a = 2, "sigma"_a = py::none(), "min_observed"_a = 0.5,
           "f_max"_a = 100.0, "clamp"_a = "tanh", "distance"_a = "trilinear", "fill"_a = "plane",
-          "truncated_unobserved"_a = false, "backend"_a = "auto",
+          "truncated_unobserved"_a = false, "inside"_a = "push-out", "backend"_a = "auto",
           "Force vectors (eq. 6–15) at control points, with `forcefield query`'s options and defaults. points: "
           "(N, 3) x, y, z, world frame, metres, N <= MAX_CONTROL_POINTS. Returns a structured array with fields x, "
           "y, z, fx, fy, fz (1/m, world axes), d (m), gx, gy, gz (m/m), observed_fraction, filled, status "
@@ -690,21 +713,21 @@ PYBIND11_MODULE(_forcefield, m) {
           "wrench",
           [](Volume& v, const py::object& points, const py::object& T_W_R, double wrench_max, int n, int step,
              std::optional<double> sigma, double min_observed, double f_max, const std::string& clamp,
-             const std::string& distance, const std::string& fill, bool truncated_unobserved,
-             const std::string& backend) {
+             const std::string& distance, const std::string& fill, bool truncated_unobserved, const std::string& inside,
+             const std::string& wrench_mean, const std::string& backend) {
             const std::vector<Eigen::Vector3d> p = parse_points(points);
             const Eigen::Matrix4d T =
                 T_W_R.is_none() ? Eigen::Matrix4d::Identity() : parse_pose(T_W_R, "T_W_R", "reference frame to world");
             if (!std::isfinite(wrench_max) || wrench_max <= 0) invalid("wrench_max", "must be finite and > 0");
-            const ForceParams params =
-                parse_force_params(n, step, sigma, min_observed, f_max, clamp, distance, fill, truncated_unobserved);
+            const ForceParams params = parse_force_params(n, step, sigma, min_observed, f_max, clamp, distance, fill,
+                                                          truncated_unobserved, inside, wrench_mean);
             const ForceBackend b = parse_backend(backend);
             ForceCall call;
             Wrench w;
             {
               py::gil_scoped_release release;
               call = v.forces(p, params, b);
-              w = combine_wrench(call.results, p, T, wrench_max);
+              w = combine_wrench(call.results, p, T, wrench_max, params.wrench_mean);
             }
             WrenchResult out;
             out.force_R = vector3_array(w.force_R);
@@ -718,7 +741,8 @@ PYBIND11_MODULE(_forcefield, m) {
           },
           "points"_a, "T_W_R"_a = py::none(), "wrench_max"_a = 100.0, py::kw_only(), "n"_a = 3, "step"_a = 2,
           "sigma"_a = py::none(), "min_observed"_a = 0.5, "f_max"_a = 100.0, "clamp"_a = "tanh",
-          "distance"_a = "trilinear", "fill"_a = "plane", "truncated_unobserved"_a = false, "backend"_a = "auto",
+          "distance"_a = "trilinear", "fill"_a = "plane", "truncated_unobserved"_a = false, "inside"_a = "push-out",
+          "wrench_mean"_a = "contributing", "backend"_a = "auto",
           "forces() plus their wrench (eq. 16–18) about the frame R at pose T_W_R (4x4, R to world; None = "
           "identity), clamped to wrench_max (query's --wrench-max; f_max is Psi's saturation, as in query). "
           "Returns a WrenchResult that unpacks as (force_R, torque_R, points).")
