@@ -12,6 +12,7 @@
 #include "forcefield/projective_integrator.h"
 #include "forcefield/tsdf_volume.h"
 #include "forcefield/voxel_codec.h"
+#include "integration_parity.h"
 #include "test_scenes.h"
 #include "vulkan_test.h"
 
@@ -19,51 +20,15 @@ namespace forcefield {
 namespace {
 
 using testing::analytic_scenes;
+using testing::compare;
+using testing::Comparison;
+using testing::fuse_three_views;
+using testing::kAllowedDisagreementFraction;
+using testing::kGpuVsCpuToleranceM;
+using testing::kGpuVsCpuWeightRelTolerance;
 using testing::small_camera;
 using testing::small_volume;
 using testing::three_views;
-
-// GPU float vs CPU double for one voxel's merged distance: float projection, ray length and
-// running mean keep well under a tenth of a millimetre on these 1 cm voxels.
-constexpr double kGpuVsCpuToleranceM = 1e-4;          // 0.1 mm
-constexpr double kGpuVsCpuWeightRelTolerance = 1e-4;  // exp weights are float exp() on the GPU
-// Voxels whose projection lands within float rounding of a pixel boundary, or whose sdf is
-// within rounding of −μ, may pick a different pixel / validity on the two sides.
-constexpr double kAllowedDisagreementFraction = 2e-3;  // 0.2 % of voxels
-
-struct Comparison {
-  int64_t voxels = 0, observed = 0, disagreements = 0;
-  double max_diff_m = 0;
-};
-
-Comparison compare(const VolumeData& gpu, const VolumeData& cpu,
-                   double weight_rel_tolerance = kGpuVsCpuWeightRelTolerance) {
-  Comparison c;
-  c.voxels = static_cast<int64_t>(gpu.tsdf_m.size());
-  for (size_t v = 0; v < gpu.tsdf_m.size(); ++v) {
-    const bool gpu_obs = gpu.weight[v] > 0, cpu_obs = cpu.weight[v] > 0;
-    c.observed += cpu_obs;
-    const double diff = std::abs(double(gpu.tsdf_m[v]) - double(cpu.tsdf_m[v]));
-    const double wdiff = std::abs(double(gpu.weight[v]) - double(cpu.weight[v]));
-    const bool agree = gpu_obs == cpu_obs && diff <= kGpuVsCpuToleranceM &&
-                       wdiff <= weight_rel_tolerance * std::max(1.0, double(cpu.weight[v]));
-    if (!agree) ++c.disagreements;
-    if (gpu_obs && cpu_obs) c.max_diff_m = std::max(c.max_diff_m, diff);
-  }
-  return c;
-}
-
-// Renders the three test views of `scene` (small camera, 0.1–3 m) and fuses each into both volumes.
-void fuse_three_views(Engine& engine, const Scene& scene, TsdfVolume& gpu, CpuTsdfVolume& cpu) {
-  const Intrinsics K = small_camera();
-  ProjectiveIntegrator integrator(engine, gpu);
-  const CpuProjectiveIntegrator cpu_twin;
-  for (const auto& T_W_C : three_views()) {
-    const DepthImage depth = render_depth(scene, K, T_W_C, 0.1, 3.0);
-    integrator.integrate(gpu, depth, K, T_W_C);
-    cpu_twin.integrate(cpu, depth, K, T_W_C);
-  }
-}
 
 // Voxels whose stored bits differ between two readbacks of the same box.
 int64_t count_differing(const VolumeData& a, const VolumeData& b) {

@@ -15,6 +15,7 @@
 #include "forcefield/force_query.h"
 #include "forcefield/projective_integrator.h"
 #include "forcefield/tsdf_volume.h"
+#include "integration_parity.h"
 #include "test_scenes.h"
 #include "vulkan_test.h"
 
@@ -22,6 +23,7 @@ namespace forcefield {
 namespace {
 
 using testing::analytic_scenes;
+using testing::kAllowedDisagreementFraction;
 using testing::small_camera;
 using testing::small_volume;
 using testing::three_views;
@@ -30,12 +32,6 @@ constexpr double kMu = 0.05;             // μ of small_volume(), metres
 constexpr double kExpN = 3.0;            // n of eq. 5
 constexpr double kExact = 1e-12;         // double arithmetic of one formula
 constexpr double kFloatVoxelRel = 1e-6;  // a distance stored as a float voxel, relative
-// GPU float vs CPU double, as test_integration.cpp's parity: 0.1 mm on 1 cm voxels, 1e-4 relative
-// on the weights (float exp()).
-constexpr double kGpuVsCpuToleranceM = 1e-4;
-constexpr double kGpuVsCpuWeightRelTolerance = 1e-4;
-constexpr double kAllowedDisagreementFraction = 2e-3;
-
 // ---------------------------------------------------------------------------------------------
 // eq. 5 and eq. 3 on the CPU reference: the formulas as printed.
 
@@ -106,28 +102,11 @@ struct Fused {
 Fused fuse_both(Engine& engine, const Scene& scene, const VolumeConfig& config) {
   TsdfVolume gpu(engine, config);
   CpuTsdfVolume cpu(config);
-  const Intrinsics K = small_camera();
-  ProjectiveIntegrator integrator(engine, gpu);
-  const CpuProjectiveIntegrator reference;
-  for (const auto& T_W_C : three_views()) {
-    const DepthImage depth = render_depth(scene, K, T_W_C, 0.1, 3.0);
-    integrator.integrate(gpu, depth, K, T_W_C);
-    reference.integrate(cpu, depth, K, T_W_C);
-  }
+  testing::fuse_three_views(engine, scene, gpu, cpu);
   return {gpu.read_all(), cpu.read_all()};
 }
 
-int64_t disagreements(const VolumeData& gpu, const VolumeData& cpu) {
-  int64_t n = 0;
-  for (size_t v = 0; v < gpu.tsdf_m.size(); ++v) {
-    const bool agree = (gpu.weight[v] > 0) == (cpu.weight[v] > 0) &&
-                       std::abs(double(gpu.tsdf_m[v]) - double(cpu.tsdf_m[v])) <= kGpuVsCpuToleranceM &&
-                       std::abs(double(gpu.weight[v]) - double(cpu.weight[v])) <=
-                           kGpuVsCpuWeightRelTolerance * std::max(1.0, double(cpu.weight[v]));
-    n += !agree;
-  }
-  return n;
-}
+int64_t disagreements(const VolumeData& gpu, const VolumeData& cpu) { return testing::compare(gpu, cpu).disagreements; }
 
 /// Per voxel of `config`: did any of the three views observe it with f < kBehindMarginM (behind a
 /// surface, or so close to it that float rounding on the GPU may put it behind)?
