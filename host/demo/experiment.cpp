@@ -244,9 +244,8 @@ SceneSpec paper_scene_spec() {
   cylinder.height_m = 0.10;
   spec.scene.add(table);
   spec.scene.add(cylinder);
-  // The D435's depth (IR) stream at 640×480: fx ≈ fy ≈ 385 px (87° × 58° at 1280×800 binned to
-  // 640×480 cropped; Intel's calibration of a typical unit reports 383–390 px). The colour
-  // camera's 615 px, used until 2026-12-21, made the noise ≈ 1.6× too small.
+  // The D435's depth (IR) stream at 640×480 has fx ≈ fy ≈ 385 px (issue 17). The colour camera's
+  // 615 px, used until 2026-12-21, made the noise ≈ 1.6× too small.
   spec.K = pinhole(kDepthFocal_px, kDepthFocal_px, 319.5, 239.5, 640, 480);
   spec.min_depth_m = 0.1;
   spec.max_depth_m = 3.0;
