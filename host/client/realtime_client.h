@@ -181,7 +181,7 @@ class RealtimeSet {
   ReadStatus health(int64_t now_ns) const noexcept {
     if (slot_ == nullptr) return ReadStatus::kSetGone;
     if (load_atomic(header_->service_state) != static_cast<uint32_t>(ServiceState::kServing) ||
-        now_ns - load_atomic(header_->heartbeat_ns) > kServiceGoneAfterNs) {
+        elapsed_ns(now_ns, load_atomic(header_->heartbeat_ns)) > kServiceGoneAfterNs) {
       return ReadStatus::kServiceGone;
     }
     return registered() ? ReadStatus::kOk : ReadStatus::kSetGone;
@@ -225,7 +225,7 @@ class RealtimeSet {
       q.status = p.status;
       q.observed_count = p.observed_count;
     }
-    if (now_ns - payload.pose_stamp_ns > load_atomic(header_->stale_after_ns, std::memory_order_relaxed)) {
+    if (elapsed_ns(now_ns, payload.pose_stamp_ns) > load_atomic(header_->stale_after_ns, std::memory_order_relaxed)) {
       out.status = ReadStatus::kStale;
       out.zero_forces();
     }

@@ -20,6 +20,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <ctime>
+#include <limits>
 #include <type_traits>
 
 #include "client/seqlock.h"
@@ -52,6 +53,17 @@ inline constexpr int64_t kHeartbeatPeriodNs = 100'000'000;
 /// The longest wait the segment's calls take (a day, µs): longer timeouts are cut to it, so that
 /// timeout_us · 1000 cannot overflow.
 inline constexpr int64_t kMaxWaitUs = int64_t{86'400} * 1'000'000;
+
+/// now_ns − then_ns without overflow: the stamps come from shared memory that another process
+/// may fill with any value, so the difference saturates at the int64 limits instead of being
+/// undefined behaviour.
+constexpr int64_t elapsed_ns(int64_t now_ns, int64_t then_ns) noexcept {
+  int64_t d = 0;
+  if (__builtin_sub_overflow(now_ns, then_ns, &d)) {
+    return then_ns < 0 ? std::numeric_limits<int64_t>::max() : std::numeric_limits<int64_t>::min();
+  }
+  return d;
+}
 
 enum class ServiceState : uint32_t { kStarting = 0, kServing = 1, kStopped = 2 };
 enum class SetState : uint32_t { kFree = 0, kActive = 1 };

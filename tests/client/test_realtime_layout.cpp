@@ -5,6 +5,7 @@
 #include <array>
 #include <bit>
 #include <cstring>
+#include <limits>
 #include <memory>
 
 #include <gtest/gtest.h>
@@ -196,6 +197,18 @@ TEST(RealtimeLayout, ThePublishedRecordLandsInTheSlotTheDocumentNames) {
   EXPECT_TRUE(bytes_at(base, 0, uint64_t{2}));
   EXPECT_TRUE(bytes_at(base, 16, uint64_t{4}));
   EXPECT_TRUE(bytes_at(base, 24, uint64_t{2}));
+}
+
+TEST(RealtimeLayout, ElapsedSaturatesInsteadOfOverflowing) {
+  constexpr int64_t kMin = std::numeric_limits<int64_t>::min();
+  constexpr int64_t kMax = std::numeric_limits<int64_t>::max();
+  EXPECT_EQ(elapsed_ns(10, 3), 7);
+  EXPECT_EQ(elapsed_ns(3, 10), -7);
+  EXPECT_EQ(elapsed_ns(0, kMin), kMax) << "0 − INT64_MIN does not fit: saturates";
+  EXPECT_EQ(elapsed_ns(kMax, -1), kMax);
+  EXPECT_EQ(elapsed_ns(-2, kMax), kMin);
+  EXPECT_EQ(elapsed_ns(kMin, 1), kMin);
+  EXPECT_EQ(elapsed_ns(kMax, kMax), 0);
 }
 
 }  // namespace

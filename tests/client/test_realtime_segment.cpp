@@ -537,6 +537,18 @@ TEST_F(RealtimeResults, AStaleResultKeepsItsRecordWithZeroForces) {
   EXPECT_EQ(r.points[0].distance_m, 0.02);
 }
 
+TEST_F(RealtimeResults, AnyStampInTheChannelIsReadWithoutOverflow) {
+  // The result channel lives in memory a client can write, so its stamp can be anything: the age
+  // now − stamp saturates (elapsed_ns) instead of overflowing — a fuzzer found the overflow.
+  const uint64_t seq = view_.write_pose(t_of(1), q_of(1), monotonic_now_ns());
+  Result r;
+  ASSERT_TRUE(svc_.publish_result(set_.set, result_for(set_, seq, std::numeric_limits<int64_t>::min())));
+  EXPECT_EQ(view_.read_latest(r), ReadStatus::kStale) << "a stamp in the far past is stale";
+  EXPECT_TRUE(forces_zero(r));
+  ASSERT_TRUE(svc_.publish_result(set_.set, result_for(set_, seq, std::numeric_limits<int64_t>::max())));
+  EXPECT_EQ(view_.read_latest(r), ReadStatus::kOk) << "a stamp in the future is not stale";
+}
+
 TEST_F(RealtimeResults, AServiceThatStoppedOrStopsBeatingIsGoneWithZeroForces) {
   const int64_t stamp_ns = monotonic_now_ns();
   const uint64_t seq = view_.write_pose(t_of(1), q_of(1), stamp_ns);
