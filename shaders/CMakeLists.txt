@@ -19,11 +19,11 @@ forcefield_compile_shader(SOURCE "${CMAKE_CURRENT_SOURCE_DIR}/integrate.comp" NA
                           BASE "integrate_int64" DEFINES FF_QUAD_INT64 OUT_HEADER header)
 list(APPEND FORCEFIELD_SHADER_HEADERS "${header}")
 # The std430 layout glslang gives each pass's blocks, as C++ constants that
-# engine/src/gpu/layout_check.cpp asserts the shared_types.h structs against (the GLSL side of the
+# engine/src/gpu/layout_check.cpp (depth_masker.cpp for depth_mask) asserts the structs against (the GLSL side of the
 # contract; the C++ side is the offsetof lists in shared_types.h).
 file(GLOB FORCEFIELD_SHADER_INCLUDES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.glsl
      ${CMAKE_CURRENT_SOURCE_DIR}/*.h)
-foreach(base integrate cull force)
+foreach(base integrate cull force depth_mask)
   set(layout_header "${CMAKE_BINARY_DIR}/generated/layout/${base}_layout.h")
   add_custom_command(
     OUTPUT "${layout_header}"

@@ -205,6 +205,10 @@ std::vector<std::string> describe_scene(const SceneSpec& spec, const std::vector
       out.push_back(text);
     } else if (const auto* b = std::get_if<Box>(&solid)) {
       out.push_back("box: centre " + v3(b->center_W) + " m, size " + v3(b->size_m) + " m");
+    } else if (const auto* k = std::get_if<Capsule>(&solid)) {
+      std::snprintf(text, sizeof text, "capsule: %s m to %s m, radius %.3f m", v3(k->p0_W).c_str(), v3(k->p1_W).c_str(),
+                    k->radius_m);
+      out.push_back(text);
     }
   }
   std::snprintf(text, sizeof text, "camera: %dx%d px, fx %.1f, fy %.1f, cx %.1f, cy %.1f px, depth %.2f ... %.2f m",

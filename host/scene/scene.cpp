@@ -124,6 +124,13 @@ Plane normalized(const Plane& plane) {
   return p;
 }
 
+Capsule normalized(const Capsule& capsule) {
+  require_finite(capsule.p0_W, "p0");
+  require_finite(capsule.p1_W, "p1");
+  require_positive(capsule.radius_m, "radius");
+  return capsule;
+}
+
 Solid normalized(const Solid& solid) {
   return std::visit([](const auto& s) -> Solid { return normalized(s); }, solid);
 }
@@ -237,6 +244,63 @@ std::optional<double> intersect_ray(const Plane& plane, const Eigen::Vector3d& o
   // s(t) = s0 + t·ds ≤ 0 is a slab with only an upper bound.
   clip_slab(iv, signed_distance(plane, origin_W), dir_W.dot(plane.normal_W), -kInf, 0.0);
   return entry(iv);
+}
+
+// ------------------------------------------------------------------------------------------
+// Capsule: the distance to the segment minus the radius. The closest segment point is
+// p0 + t·(p1 − p0) with t = clamp((p − p0)·(p1 − p0) / |p1 − p0|², 0, 1) (t = 0 for p0 == p1).
+namespace {
+Eigen::Vector3d capsule_closest_point(const Capsule& capsule, const Eigen::Vector3d& p_W) {
+  const Eigen::Vector3d axis = capsule.p1_W - capsule.p0_W;
+  const double length2 = axis.squaredNorm();
+  const double t = length2 > 0 ? std::clamp((p_W - capsule.p0_W).dot(axis) / length2, 0.0, 1.0) : 0.0;
+  return capsule.p0_W + t * axis;
+}
+}  // namespace
+
+double signed_distance(const Capsule& capsule, const Eigen::Vector3d& p_W) {
+  return (p_W - capsule_closest_point(capsule, p_W)).norm() - capsule.radius_m;
+}
+
+// (p − closest segment point)/distance off the segment. On it (within 1e-12 m, where rounding
+// of the closest point leaves only noise) the gradient is undefined: a unit vector perpendicular
+// to the axis is returned (+z for p0 == p1).
+Eigen::Vector3d sdf_gradient(const Capsule& capsule, const Eigen::Vector3d& p_W) {
+  const Eigen::Vector3d v = p_W - capsule_closest_point(capsule, p_W);
+  const double n = v.norm();
+  if (n > 1e-12) return v / n;
+  const Eigen::Vector3d axis = capsule.p1_W - capsule.p0_W;
+  return axis.norm() > 0 ? Eigen::Vector3d(axis.unitOrthogonal()) : Eigen::Vector3d::UnitZ();
+}
+
+// The capsule is the union of its two end balls and the cylinder between them, each convex; the
+// ray's first point in the union is the smallest of the first points in each part.
+std::optional<double> intersect_ray(const Capsule& capsule, const Eigen::Vector3d& origin_W,
+                                    const Eigen::Vector3d& dir_W) {
+  const double r2 = capsule.radius_m * capsule.radius_m;
+  std::optional<double> best;
+  const auto keep = [&](const std::optional<double>& t) {
+    if (t && (!best || *t < *best)) best = t;
+  };
+  for (const Eigen::Vector3d* end : {&capsule.p0_W, &capsule.p1_W}) {
+    const Eigen::Vector3d oc = origin_W - *end;
+    Interval iv;
+    clip_quadratic(iv, dir_W.squaredNorm(), dir_W.dot(oc), oc.squaredNorm() - r2);
+    keep(entry(iv));
+  }
+  const Eigen::Vector3d axis = capsule.p1_W - capsule.p0_W;
+  const double length = axis.norm();
+  if (length > 0) {
+    const Eigen::Vector3d a = axis / length;
+    const Eigen::Vector3d v = origin_W - capsule.p0_W;
+    const double o_a = v.dot(a), d_a = dir_W.dot(a);
+    const Eigen::Vector3d o_r = v - o_a * a, d_r = dir_W - d_a * a;
+    Interval iv;
+    clip_slab(iv, o_a, d_a, 0.0, length);
+    clip_quadratic(iv, d_r.squaredNorm(), d_r.dot(o_r), o_r.squaredNorm() - r2);
+    keep(entry(iv));
+  }
+  return best;
 }
 
 // ------------------------------------------------------------------------------------------

@@ -47,7 +47,15 @@ struct Plane {
   Eigen::Vector3d normal_W = Eigen::Vector3d::UnitZ();
 };
 
-using Solid = std::variant<Box, Sphere, Cylinder, Plane>;
+/// Capsule: every point within `radius_m` of the segment p0_W–p1_W (a cylinder with
+/// hemispherical caps). p0_W == p1_W is allowed and is a sphere.
+struct Capsule {
+  Eigen::Vector3d p0_W = Eigen::Vector3d::Zero();
+  Eigen::Vector3d p1_W = Eigen::Vector3d::UnitZ();
+  double radius_m = 1.0;
+};
+
+using Solid = std::variant<Box, Sphere, Cylinder, Plane, Capsule>;
 
 /// Returns the solid with its axis/normal normalised. Throws Error{kInvalidArgument} with a
 /// message "<field>: <problem>" (e.g. "radius: must be finite and > 0") for non-finite values,
@@ -57,6 +65,8 @@ Box normalized(const Box& box);
 Sphere normalized(const Sphere& sphere);
 Cylinder normalized(const Cylinder& cylinder);
 Plane normalized(const Plane& plane);
+/// Capsule fields: "p0", "p1" (finite), "radius" (finite and > 0).
+Capsule normalized(const Capsule& capsule);
 Solid normalized(const Solid& solid);
 
 // Exact Euclidean signed distance in metres: positive outside, negative inside, 0 on the
@@ -65,6 +75,7 @@ double signed_distance(const Box& box, const Eigen::Vector3d& p_W);
 double signed_distance(const Sphere& sphere, const Eigen::Vector3d& p_W);
 double signed_distance(const Cylinder& cylinder, const Eigen::Vector3d& p_W);
 double signed_distance(const Plane& plane, const Eigen::Vector3d& p_W);
+double signed_distance(const Capsule& capsule, const Eigen::Vector3d& p_W);
 double signed_distance(const Solid& solid, const Eigen::Vector3d& p_W);
 
 // Unit gradient of the signed distance, all analytic (no finite differences). Where the SDF is
@@ -75,6 +86,7 @@ Eigen::Vector3d sdf_gradient(const Box& box, const Eigen::Vector3d& p_W);
 Eigen::Vector3d sdf_gradient(const Sphere& sphere, const Eigen::Vector3d& p_W);
 Eigen::Vector3d sdf_gradient(const Cylinder& cylinder, const Eigen::Vector3d& p_W);
 Eigen::Vector3d sdf_gradient(const Plane& plane, const Eigen::Vector3d& p_W);
+Eigen::Vector3d sdf_gradient(const Capsule& capsule, const Eigen::Vector3d& p_W);
 Eigen::Vector3d sdf_gradient(const Solid& solid, const Eigen::Vector3d& p_W);
 
 // Ray intersection: the smallest t ≥ 0 such that origin_W + t·dir_W lies in the (closed) solid,
@@ -88,6 +100,8 @@ std::optional<double> intersect_ray(const Sphere& sphere, const Eigen::Vector3d&
 std::optional<double> intersect_ray(const Cylinder& cylinder, const Eigen::Vector3d& origin_W,
                                     const Eigen::Vector3d& dir_W);
 std::optional<double> intersect_ray(const Plane& plane, const Eigen::Vector3d& origin_W, const Eigen::Vector3d& dir_W);
+std::optional<double> intersect_ray(const Capsule& capsule, const Eigen::Vector3d& origin_W,
+                                    const Eigen::Vector3d& dir_W);
 std::optional<double> intersect_ray(const Solid& solid, const Eigen::Vector3d& origin_W, const Eigen::Vector3d& dir_W);
 
 /// Union of solids. The scene distance is the min over the solids' exact SDFs: that is exact

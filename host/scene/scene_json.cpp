@@ -114,8 +114,11 @@ Solid parse_solid(const json& j, const std::string& path) {
   } else if (type == "plane") {
     check_object(j, path, {"type", "point", "normal"});
     solid = Plane{vec3(j, path, "point"), vec3(j, path, "normal")};
+  } else if (type == "capsule") {
+    check_object(j, path, {"type", "p0", "p1", "radius"});
+    solid = Capsule{vec3(j, path, "p0"), vec3(j, path, "p1"), number(j, path, "radius")};
   } else {
-    fail(child(path, "type"), "must be box|sphere|cylinder|plane, got '" + type + "'");
+    fail(child(path, "type"), "must be box|sphere|cylinder|plane|capsule, got '" + type + "'");
   }
   try {
     return normalized(solid);  // messages are "<field>: <problem>" with the JSON key names

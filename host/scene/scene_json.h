@@ -8,7 +8,8 @@
 //                            "rpy_deg": [0, 0, 30]},                       // rpy_deg optional
 //       {"type": "sphere",   "center": [0.3, 0, 0.1], "radius": 0.1},
 //       {"type": "cylinder", "base_center": [0, 0.3, 0], "axis": [0, 0, 1],
-//                            "radius": 0.025, "height": 0.1}
+//                            "radius": 0.025, "height": 0.1},
+//       {"type": "capsule",  "p0": [0, 0, 0.1], "p1": [0, 0, 0.4], "radius": 0.06}
 //     ],
 //     "camera": {"width": 640, "height": 480, "fx": 600, "fy": 600, "cx": 319.5, "cy": 239.5,
 //                "min_depth_m": 0.1, "max_depth_m": 3.0},
@@ -26,7 +27,8 @@
 // its type). Optional: noise (default {"model": "none"}); of the d435 keys only "model" is
 // required, the rest default to D435NoiseParams. Box rotation: optional "rpy_deg" = [roll,
 // pitch, yaw] in degrees, R_W_B = Rz(yaw)·Ry(pitch)·Rx(roll) (rotations about the fixed world
-// x, then y, then z axes); absent = identity. Vectors are arrays of 3 numbers; width, height,
+// x, then y, then z axes); absent = identity. Capsule: every point within "radius" of the
+// segment p0–p1 (p0 == p1 is a sphere). Vectors are arrays of 3 numbers; width, height,
 // frames and seed must be JSON integers. Poses files are TUM groundtruth text
 // ("timestamp tx ty tz qx qy qz qw" per line, '#' comments and blank lines skipped), relative
 // to the scene file's directory unless absolute; each line gives T_W_C via pose_from_tum.
