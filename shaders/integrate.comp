@@ -69,9 +69,42 @@ layout(set = 0, binding = kIntegrateBindingList, std430) readonly buffer BlockLi
   uint block_list[];  // cull.comp's entries, then kBlockEntryNone
 };
 layout(set = 0, binding = kIntegrateBindingArgs, std430) readonly buffer Args {
-  uint dispatch_args[];  // cull.comp's (count, 1, 1) per list; this list's at kDispatchArgsWords · pc.image_planes_merge.w
+  uint dispatch_args[];  // cull.comp's (count, 1, 1) per list; this list's at kDispatchArgsWords · (image_planes_merge.w's list index)
+};
+layout(set = 0, binding = kIntegrateBindingTiles, std430) readonly buffer DepthTiles {
+  vec2 tiles[];  // cull.comp's pyramid: per level, row-major tiles (max depth, min depth; invalid = 0)
 };
 layout(push_constant, std430) uniform Push { IntegratePush pc; };
+
+// Twin of confidently_free() (depth_pyramid.h), for forgetting (merge.glsl): the pixel square
+// [uv − r, uv + r], r = δ·max(fx, fy)/z, lies in the image, is all valid, and all of it at least δ
+// beyond the voxel — the minimum over the pyramid tiles covering it, on the finest level where it
+// spans at most kFreeDiscTileSpan + 1 tiles per axis.
+bool ff_confidently_free(vec2 uv, float z_m, float delta_m) {
+  const uint width = pc.image_planes_merge.x, height = pc.image_planes_merge.y;
+  if (!(z_m > 0.0)) return false;
+  const float r_px = delta_m * max(pc.intrinsics.x, pc.intrinsics.y) / z_m;
+  const vec2 lo = floor(uv - r_px + 0.5), hi = floor(uv + r_px + 0.5);
+  if (lo.x < 0.0 || lo.y < 0.0 || hi.x >= float(width) || hi.y >= float(height)) return false;
+  const uvec2 lo_px = uvec2(lo), hi_px = uvec2(hi);
+  const uint extent = max(hi_px.x - lo_px.x, hi_px.y - lo_px.y) + 1u;
+  // The pyramid's level count, as pyramid_level_count() gives it.
+  uint levels = 1u;
+  while (levels < kDepthPyramidMaxLevels && (kDepthTileBasePx << (levels - 1u)) < max(width, height)) ++levels;
+  uint level = 0u, offset = 0u;
+  uvec2 level_tiles = (uvec2(width, height) + (kDepthTileBasePx - 1u)) >> kDepthTileBaseShift;
+  while (level + 1u < levels && (kDepthTileBasePx << level) * kFreeDiscTileSpan < extent) {
+    offset += level_tiles.x * level_tiles.y;
+    ++level;
+    level_tiles = (uvec2(width, height) + ((kDepthTileBasePx << level) - 1u)) >> (kDepthTileBaseShift + level);
+  }
+  const uint shift = kDepthTileBaseShift + level;
+  float d_min = 3.0e38;
+  for (uint ty = lo_px.y >> shift; ty <= hi_px.y >> shift; ++ty) {
+    for (uint tx = lo_px.x >> shift; tx <= hi_px.x >> shift; ++tx) d_min = min(d_min, tiles[offset + ty * level_tiles.x + tx].y);
+  }
+  return d_min >= z_m + delta_m;
+}
 
 #include "merge.glsl"
 
@@ -186,6 +219,10 @@ void integrate_block(uint entry) {
   const float voxel_m = pc.min_corner_voxel.w;
   const vec4 K = pc.intrinsics;  // fx, fy, cx, cy
   const float w_free = pc.params.w;  // eq. 5 weight at f = μ, exp(−n) (see merge.glsl)
+  // Forgetting (merge.glsl, shared_types.h): the rate λ and the threshold δ = μ·(δ/μ).
+  const uint forget_q = (pc.image_planes_merge.w >> kForgetRateShift) & kForgetFieldMask;
+  const float forget_delta_m =
+      mu_m * (float((pc.image_planes_merge.w >> kForgetThresholdShift) & kForgetFieldMask) * (1.0 / float(kForgetThresholdOne)));
 
   const mat3x4 T_C_W = mat3x4(pc.T_C_W_row0, pc.T_C_W_row1, pc.T_C_W_row2);  // rows as columns
   // One step along +x / +z in the world is the rotation's first / third column times the voxel size.
@@ -210,7 +247,13 @@ void integrate_block(uint entry) {
     for (uint p = 0u; p < kIntegratePlanesPerInvocation; ++p) {
       if (!in_slab[p]) continue;
       for (uint q = 0u; q < kIntegrateQuad; ++q) {
-        quad_set(qd[p], q, ff_merge(quad_get(qd[p], q, mu_m), mu_m, kScheme, kReadings, mu_m, pc.params.y, pc.params.z, w_free),
+        const vec2 voxel = quad_get(qd[p], q, mu_m);
+        bool free_around = false;
+        if (forget_q != 0u && voxel.y > 0.0 && voxel.x < min(forget_delta_m, ff_forget_free_m(mu_m))) {  // evidence (merge.glsl)
+          const vec3 p_C = p0_C + float(p) * dx_C + float(q) * dz_C;
+          free_around = ff_confidently_free(ff_project(K, p_C), p_C.z, forget_delta_m);
+        }
+        quad_set(qd[p], q, ff_merge(voxel, mu_m, kScheme, kReadings, mu_m, pc.params.y, pc.params.z, w_free, forget_q, forget_delta_m, free_around),
                  mu_m);
       }
       store_quad(index[p], count, qd[p]);
@@ -225,15 +268,19 @@ void integrate_block(uint entry) {
     // The truncated observation of each voxel of the quad, or "unchanged".
     bool update[kIntegrateQuad];
     float f_m[kIntegrateQuad];
+    vec3 uvz[kIntegrateQuad];  // pixel and camera z, for forgetting's evidence
     for (uint q = 0u; q < kIntegrateQuad; ++q) {
       update[q] = false;
       f_m[q] = 0.0;
+      uvz[q] = vec3(0.0);
       const vec3 p_C = p0_C + float(p) * dx_C + float(q) * dz_C;
       if (q >= count || p_C.z <= 0.0) continue;  // outside the volume / behind the camera
       // camera → pixel, nearest pixel with centres at integer coordinates.
       const float inv_z = 1.0 / p_C.z;
       uvec2 px;
-      if (!ff_nearest_pixel(ff_project_inv_z(K, p_C, inv_z), uvec2(width, height), px)) continue;
+      const vec2 uv = ff_project_inv_z(K, p_C, inv_z);
+      uvz[q] = vec3(uv, p_C.z);
+      if (!ff_nearest_pixel(uv, uvec2(width, height), px)) continue;
       const float d_m = texelFetch(depth_m, int(px.y * width + px.x)).x;
       if (!(d_m > 0.0)) continue;  // invalid pixel (the host maps every invalid depth to 0)
       // Projective signed distance along the ray through the voxel centre.
@@ -246,7 +293,12 @@ void integrate_block(uint entry) {
     Quad qd = load_quad(index, count);
     for (uint q = 0u; q < kIntegrateQuad; ++q) {
       if (update[q]) {
-        quad_set(qd, q, ff_merge(quad_get(qd, q, mu_m), f_m[q], kScheme, kReadings, mu_m, pc.params.y, pc.params.z, w_free),
+        const vec2 voxel = quad_get(qd, q, mu_m);
+        bool free_around = false;
+        if (forget_q != 0u && f_m[q] >= mu_m && voxel.y > 0.0 && voxel.x < min(forget_delta_m, ff_forget_free_m(mu_m))) {
+          free_around = ff_confidently_free(uvz[q].xy, uvz[q].z, forget_delta_m);
+        }
+        quad_set(qd, q, ff_merge(voxel, f_m[q], kScheme, kReadings, mu_m, pc.params.y, pc.params.z, w_free, forget_q, forget_delta_m, free_around),
                  mu_m);
       }
     }
@@ -262,7 +314,7 @@ void main() {
   // another in memory: on a CPU device one thread then walks memory forwards, which its hardware
   // prefetcher follows, where a stride of `groups` entries made every block a cold start (the
   // pass waits on memory: docs/merging.md measures 1.2-2.9x).
-  const uint count = min(dispatch_args[kDispatchArgsWords * pc.image_planes_merge.w], block_list.length());
+  const uint count = min(dispatch_args[kDispatchArgsWords * (pc.image_planes_merge.w & kForgetListMask)], block_list.length());
   const uint groups = gl_NumWorkGroups.x;
   const uint chunk = (count + groups - 1u) / groups;
   const uint begin = gl_WorkGroupID.x * chunk;

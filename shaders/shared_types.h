@@ -85,6 +85,7 @@ FF_CONST kIntegrateBindingList = 2;    // the work list this dispatch runs on
 // (float32: tsdf and weight bits) or R32_UINT (compact16), one texel per voxel.
 FF_CONST kIntegrateBindingVoxelTexels = 3;
 FF_CONST kIntegrateBindingArgs = 4;  // every list's dispatch arguments (cull.comp's counts)
+FF_CONST kIntegrateBindingTiles = 5;  // the frame's depth pyramid (cull.comp's), read by forgetting
 FF_CONST kCullBindingTiles = 0;        // vec2 (max depth, min depth with invalid = 0) per tile
 FF_CONST kCullBindingBlocks = 1;       // uint class[] per block (ProjectiveIntegrator::last_block_classes)
 FF_CONST kCullBindingLists = 2;        // every work list, list capacity entries each
@@ -94,6 +95,21 @@ FF_CONST kCullBindingArgs = 3;         // uint args[kDispatchArgsWords · lists]
 FF_CONST kMergeAverage = 0;
 FF_CONST kMergeMinimum = 1;
 FF_CONST kMergeExp = 2;
+// Forgetting (docs/merging.md, "Forgetting"; IntegrationParams::forget_rate and
+// forget_threshold_mu) travels in IntegratePush::image_planes_merge.w above the list index:
+// bits 0–7 the list, bits 8–19 the rate λ as round(λ·kForgetRateOne) (0 = off, bit-identical to
+// no forgetting), bits 20–31 the threshold δ/μ as round(δ/μ·kForgetThresholdOne). keep = 1 − λ =
+// (kForgetRateOne − q)/kForgetRateOne is exact in float and double alike. A decayed weight below
+// kForgetClearWeight drops the voxel's history.
+FF_CONST kForgetListMask = 0xFFu;
+FF_CONST kForgetRateShift = 8;
+FF_CONST kForgetRateOne = 4096;  // 12 bits: λ ∈ [0, 4095/4096]
+FF_CONST kForgetThresholdShift = 20;
+FF_CONST kForgetThresholdOne = 2048;  // 12 bits: δ/μ ∈ [0, 4095/2048]
+FF_CONST kForgetFieldMask = 0xFFFu;
+FF_CONST kForgetClearWeight = 1;
+FF_CONST kForgetFreeDivisor = 1024;  // free-only voxel: tsdf ≥ μ·(1 − 1/1024) (kForgetFreeFraction)
+FF_CONST kFreeDiscTileSpan = 4;      // depth_pyramid.h's confidently_free()
 // Bits of kIntegrateSpecReadings; projective_integrator.cpp maps VolumeConfig's fields onto them.
 FF_CONST kReadingExpAsPrinted = 1;   // eq. 5 with the signed f: exp(−n·f/μ) (> 1 for f < 0)
 FF_CONST kReadingFirstWeightOne = 2;  // eq. 3: the first observation of a voxel is stored with weight 1
@@ -105,9 +121,9 @@ struct IntegratePush {
   vec4 intrinsics;           // fx, fy, cx, cy in pixels
   vec4 min_corner_voxel;     // xyz: world min corner of voxel [0,0,0] (m); w: voxel size (m)
   uvec4 dims_first_i;        // nx, ny, nz, first x-plane of this slab
-  uvec4 image_planes_merge;  // width, height, x-planes in this slab, the list's index (the merge scheme is a
-                             // specialisation constant, kIntegrateSpecScheme)
-  vec4 params;               // μ (m), exp n, max weight (0 = none), unused
+  uvec4 image_planes_merge;  // width, height, x-planes in this slab, the list's index | forgetting
+                             // (kForget* above; the merge scheme is a specialisation constant)
+  vec4 params;               // μ (m), exp n, max weight (0 = none), exp(−n) (the free-space exp weight)
 };
 
 struct CullPush {

@@ -72,6 +72,10 @@ forcefield_program_test(cli options cli/test_cli_options.sh)
 forcefield_program_test(cli outputs cli/test_cli_outputs.sh)
 # Input files: bad points, dataset paths, poses, camera overrides, scenes.
 forcefield_program_test(cli inputs cli/test_cli_inputs.sh)
+# Several cameras into one volume (fuse --dataset A --dataset B) and forgetting's options (issue 15).
+forcefield_program_test(cli multicam cli/test_cli_multicam.sh)
+# The robot's own body: render --robot, fuse --robot (docs/self_filter.md).
+forcefield_program_test(cli robot cli/test_cli_robot.sh)
 # forcefield client without a service: the clear "no service answers" error, argument errors.
 forcefield_program_test(client cli client/test_cli_client.sh)
 # Peer cross-check with Open3D's TSDF volume (Debian python3-open3d), average merging.

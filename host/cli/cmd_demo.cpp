@@ -64,6 +64,10 @@ int cmd_demo(const std::vector<std::string>& argv) {
   CLI::Option* first_weight_option =
       add_flag(*app, "--first-weight-one", first_weight_one,
                "eq. 3 literally: a voxel's first observation has weight 1 (paper-literal)");
+  add_real(*app, "--forget-rate", options.forget_rate, RealRange{0.0, 1.0, false, true}, "LAMBDA",
+           "forgetting (as fuse's; default 0 = off here: the paper's scene is static)");
+  add_real(*app, "--forget-threshold-mu", options.forget_threshold_mu, RealRange{0.0, 2.0, false, true}, "FRACTION",
+           "forgetting: the radius of 'all around', in units of mu (as fuse's)");
   std::optional<int64_t> seeds;
   add_int(*app, "--seeds", seeds, IntRange{1, kMaxDemoSeeds}, "K",
           "noise seeds of the study (default " + std::to_string(demo::kDefaultSeeds) + ", " +

@@ -1,18 +1,25 @@
 // forcefield fuse: a TUM-layout depth dataset → TSDF volume (tsdf.npy, weight.npy, volume.json),
 // optionally with colour-mapped slice PNGs (--slices, --slices-csv) and a binary PLY mesh of the
 // zero crossing (--mesh), both from host/figures and checked before anything is fused.
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <utility>
+#include <vector>
 
 #include "cli/commands.h"
 #include "cli/engine_options.h"
 #include "cli/option_types.h"
 #include "cli/volume_options.h"
+#include "control/panda.h"
+#include "control/robot_body.h"
+#include "dataset/joints.h"
 #include "dataset/tum_dataset.h"
 #include "dataset/volume_io.h"
 #include "figures/mesh.h"
 #include "figures/slices.h"
+#include "forcefield/depth_mask.h"
 #include "forcefield/error.h"
 #include "forcefield/projective_integrator.h"
 #include "forcefield/tsdf_volume.h"
@@ -21,6 +28,12 @@
 
 namespace forcefield::cli {
 namespace {
+
+// The most --dataset (cameras) one fuse takes; the service's limit is kMaxCameras.
+constexpr size_t kMaxFuseCameras = 16;
+// --robot-margin-m's default: about 3 σ of the D435's depth noise at 1 m plus the body model's
+// slack (docs/self_filter.md measured 3 cm ≈ 2σ leaving 105 arm voxels, 6 cm ≈ 4σ 2).
+constexpr double kDefaultRobotMargin_m = 0.04;
 
 // Where to centre the volume when --min-corner-m is not given: the median of the first frame's
 // back-projected valid pixels (in the world frame), i.e. what the camera looks at.
@@ -50,9 +63,15 @@ Eigen::Vector3d first_frame_center_W(const DepthImage& depth, const Intrinsics& 
 int cmd_fuse(const std::vector<std::string>& argv) {
   auto app = make_command_app("fuse",
                               "Fuse a depth dataset in the TUM RGB-D layout (depth.txt, depth/*.png, groundtruth.txt,\n"
-                              "camera.json) into a TSDF volume; writes tsdf.npy, weight.npy and volume.json to --out.");
-  std::filesystem::path dataset_dir, out_dir;
-  add_path(*app, "--dataset", dataset_dir, "DIR", "dataset directory")->required();
+                              "camera.json) into a TSDF volume; writes tsdf.npy, weight.npy and volume.json to --out.\n"
+                              "Several --dataset (one per camera, each with its own camera.json and poses) are fused\n"
+                              "into one volume, their frames interleaved by timestamp.");
+  std::vector<std::filesystem::path> dataset_dirs;
+  std::filesystem::path out_dir;
+  add_path_list(*app, "--dataset", dataset_dirs, "DIR",
+                "dataset directory; repeat it for several cameras (frames interleaved by timestamp, ties in the order "
+                "given)")
+      ->required();
   add_path(*app, "--out", out_dir, "DIR", "output directory")->required();
   VolumeOptionValues volume_options;
   add_volume_options(*app, volume_options, 256);
@@ -85,12 +104,47 @@ int cmd_fuse(const std::vector<std::string>& argv) {
                "with --slices, also write each slice as CSV (i,j,tsdf_m,weight) next to its PNG");
   add_flag(*app, "--allow-outside-paths", read_options.allow_outside_paths,
            "accept depth.txt paths that are absolute or lead outside --dataset");
+  // The robot's own body (docs/self_filter.md): masked out of every frame before it is fused.
+  std::optional<std::string> robot;
+  add_text(*app, "--robot", robot, "BODY",
+           "filter the robot's own body out of the depth: 'panda' (the default Panda model) or a robot body JSON\n"
+           "file; every --dataset then needs a joints.txt (timestamp q1..q7) with a state for each frame");
+  std::optional<std::vector<double>> robot_base;
+  add_real_list(*app, "--robot-base", robot_base, 7, RealRange::finite(), "TX,TY,TZ,QX,QY,QZ,QW",
+                "with --robot: the robot base pose in the world (groundtruth) frame, metres and a unit quaternion\n"
+                "(default: the identity)");
+  double robot_margin_m = kDefaultRobotMargin_m;
+  CLI::Option* margin_option =
+      add_real(*app, "--robot-margin-m", robot_margin_m, RealRange::non_negative(), "METRES",
+               "with --robot: pixels within this distance of the body are masked too (cover the depth noise and the\n"
+               "model's error; docs/self_filter.md)");
   add_flag(*app, "--mesh", write_mesh,
            "also write <out>/mesh.ply: binary PLY triangle mesh of the zero crossing (unobserved voxels skipped)");
   if (!parse_command_line(*app, argv)) return 0;
   // Checked before the dataset is read: an unusable --out fails at once, not after every frame.
   OutputDir output(out_dir, "fuse");
-  output.protect_input(dataset_dir, "--dataset");
+  for (const auto& dir : dataset_dirs) output.protect_input(dir, "--dataset");
+  if (dataset_dirs.size() > kMaxFuseCameras) {
+    throw Error(ErrorCode::kInvalidArgument, "--dataset: " + std::to_string(dataset_dirs.size()) +
+                                                 " datasets; at most " + std::to_string(kMaxFuseCameras) + " cameras");
+  }
+  if (dataset_dirs.size() > 1) {
+    // An intrinsics override names one camera's value; several cameras each have their camera.json.
+    for (const auto& [given_value, option] :
+         {std::pair{overrides.fx.has_value(), "--fx"}, std::pair{overrides.fy.has_value(), "--fy"},
+          std::pair{overrides.cx.has_value(), "--cx"}, std::pair{overrides.cy.has_value(), "--cy"},
+          std::pair{overrides.depth_scale.has_value(), "--depth-scale"}}) {
+      if (given_value) {
+        throw Error(ErrorCode::kInvalidArgument, std::string(option) +
+                                                     " overrides one camera's camera.json; with several --dataset "
+                                                     "give each dataset its own camera.json");
+      }
+    }
+  }
+  if (!robot) {
+    if (robot_base) warn_ignored(*app, "--robot-base", "does nothing without --robot");
+    if (given(margin_option)) warn_ignored(*app, "--robot-margin-m", "does nothing without --robot");
+  }
   if (given(slices_csv_option) && !given(slices_option)) {
     warn_ignored(*app, "--slices-csv", "does nothing without --slices");
   }
@@ -100,25 +154,88 @@ int cmd_fuse(const std::vector<std::string>& argv) {
                                                  format_real(*overrides.max_depth_m));
   }
 
-  const TumDataset dataset = load_tum_dataset(dataset_dir, read_options);
-  for (const std::string& warning : dataset.warnings) std::fprintf(stderr, "fuse: warning: %s\n", warning.c_str());
-  const Intrinsics& K = dataset.camera.K;
-  IntegrationParams params;
-  params.min_depth_m = dataset.camera.min_depth_m.value_or(0.0);
-  params.max_depth_m = dataset.camera.max_depth_m.value_or(10.0);
-  if (!(params.min_depth_m < params.max_depth_m)) {
-    throw Error(ErrorCode::kInvalidArgument, "the depth range is empty: min " + format_real(params.min_depth_m) +
-                                                 " m >= max " + format_real(params.max_depth_m) +
-                                                 " m (from --min-depth-m, --max-depth-m or camera.json)");
+  // Every camera: its dataset, intrinsics, depth encoding and valid range (one IntegrationParams each).
+  std::vector<TumDataset> datasets;
+  std::vector<IntegrationParams> camera_params;
+  for (const auto& dir : dataset_dirs) {
+    datasets.push_back(load_tum_dataset(dir, read_options));
+    const TumDataset& dataset = datasets.back();
+    for (const std::string& warning : dataset.warnings) std::fprintf(stderr, "fuse: warning: %s\n", warning.c_str());
+    IntegrationParams params;
+    params.min_depth_m = dataset.camera.min_depth_m.value_or(0.0);
+    params.max_depth_m = dataset.camera.max_depth_m.value_or(10.0);
+    if (!(params.min_depth_m < params.max_depth_m)) {
+      throw Error(ErrorCode::kInvalidArgument, "the depth range of " + dir.string() + " is empty: min " +
+                                                   format_real(params.min_depth_m) + " m >= max " +
+                                                   format_real(params.max_depth_m) +
+                                                   " m (from --min-depth-m, --max-depth-m or camera.json)");
+    }
+    params.forget_rate = volume_options.forget_rate;
+    params.forget_threshold_mu = volume_options.forget_threshold_mu;
+    validate(params);
+    camera_params.push_back(params);
   }
-  validate(params);
-  std::vector<const DatasetFrame*> frames;
-  for (size_t f = 0; f < dataset.frames.size(); f += static_cast<size_t>(stride)) frames.push_back(&dataset.frames[f]);
+  // The frames of every camera in timestamp order (stable: ties keep the order of --dataset).
+  struct CameraFrame {
+    const DatasetFrame* frame;
+    size_t camera;
+  };
+  std::vector<CameraFrame> all_frames;
+  for (size_t c = 0; c < datasets.size(); ++c) {
+    for (const DatasetFrame& f : datasets[c].frames) all_frames.push_back({&f, c});
+  }
+  std::stable_sort(all_frames.begin(), all_frames.end(), [](const CameraFrame& a, const CameraFrame& b) {
+    return a.frame->timestamp_s < b.frame->timestamp_s;
+  });
+  std::vector<CameraFrame> frames;
+  for (size_t f = 0; f < all_frames.size(); f += static_cast<size_t>(stride)) frames.push_back(all_frames[f]);
   if (max_frames && frames.size() > static_cast<size_t>(*max_frames)) frames.resize(static_cast<size_t>(*max_frames));
+  // The self-filter: the body, its base, and each dataset's joint states by frame.
+  std::optional<control::RobotBody> body;
+  const control::PandaKinematics kinematics;
+  Eigen::Isometry3d T_W_B = Eigen::Isometry3d::Identity();
+  std::vector<std::vector<std::optional<size_t>>> joint_of_frame;  // per camera, per dataset frame
+  std::vector<JointStates> joint_states;
+  if (robot) {
+    body = *robot == "panda" ? control::default_panda_body() : control::load_robot_body(*robot);
+    if (robot_base) {
+      const auto& b = *robot_base;
+      try {
+        T_W_B = Eigen::Isometry3d(pose_from_tum(Eigen::Vector3d(b[0], b[1], b[2]), b[3], b[4], b[5], b[6]));
+      } catch (const Error& e) {
+        throw Error(ErrorCode::kInvalidArgument, std::string("--robot-base: ") + e.what());
+      }
+    }
+    for (size_t c = 0; c < datasets.size(); ++c) {
+      std::optional<JointStates> states = load_optional_joint_states(dataset_dirs[c]);
+      if (!states) {
+        throw Error(ErrorCode::kDataset, "--robot: " + (dataset_dirs[c] / "joints.txt").string() +
+                                             " does not exist (the joint state of every frame is needed)");
+      }
+      std::vector<double> stamps;
+      for (const DatasetFrame& f : datasets[c].frames) stamps.push_back(f.timestamp_s);
+      joint_of_frame.push_back(associate_joint_states(stamps, *states));
+      joint_states.push_back(std::move(*states));
+    }
+    // Every fused frame needs its joint state: an unfiltered frame would fuse the arm.
+    for (const CameraFrame& f : frames) {
+      const size_t index = size_t(f.frame - datasets[f.camera].frames.data());
+      if (!joint_of_frame[f.camera][index]) {
+        throw Error(ErrorCode::kDataset, "--robot: no joint state within 20 ms of the depth frame at " +
+                                             format_real(f.frame->timestamp_s) + " s in " +
+                                             joint_states[f.camera].file.string());
+      }
+    }
+  }
+  auto load_frame = [&](const CameraFrame& f) {
+    const CameraInfo& camera = datasets[f.camera].camera;
+    return load_depth_png(f.frame->depth_path, camera.depth_scale, &camera.K);
+  };
 
-  const DepthImage first = load_depth_png(frames.front()->depth_path, dataset.camera.depth_scale, &K);
+  const DepthImage first = load_frame(frames.front());
+  const Intrinsics& first_K = datasets[frames.front().camera].camera.K;
   const VolumeConfig config =
-      volume_config_from(*app, volume_options, first_frame_center_W(first, K, frames.front()->T_W_C));
+      volume_config_from(*app, volume_options, first_frame_center_W(first, first_K, frames.front().frame->T_W_C));
   // The outputs asked for besides the volume, validated against the volume before fusing.
   std::vector<SliceSpec> slices;
   if (slices_text) {
@@ -129,12 +246,30 @@ int cmd_fuse(const std::vector<std::string>& argv) {
     }
   }
   Engine engine(engine_options_from(engine_options));
+  std::optional<DepthMasker> masker;
+  if (body) masker.emplace(engine);
+  uint64_t masked_pixels = 0;
   TsdfVolume volume(engine, config);
   ProjectiveIntegrator integrator(engine, volume);
   // The arrays dominate what is written (slices and the mesh are a small fraction of them).
   output.require_free_space(volume_dir_bytes(config), "the volume");
-  std::printf("fuse: %zu frames from %s (%zu without a pose within 20 ms dropped)\n", frames.size(),
-              dataset_dir.string().c_str(), dataset.dropped_unassociated);
+  for (size_t c = 0; c < datasets.size(); ++c) {
+    size_t used = 0;
+    for (const CameraFrame& f : frames) used += f.camera == c;
+    std::printf("fuse: %zu frames from %s%s (%zu without a pose within 20 ms dropped)\n", used,
+                dataset_dirs[c].string().c_str(),
+                datasets.size() > 1 ? (" (camera " + std::to_string(c) + ")").c_str() : "",
+                datasets[c].dropped_unassociated);
+  }
+  if (body) {
+    std::printf("fuse: the robot's body (%zu capsules, margin %s m) is masked out of every frame\n",
+                body->capsules.size(), format_real(robot_margin_m).c_str());
+  }
+  if (volume_options.forget_rate > 0) {
+    std::printf("fuse: forgetting on: rate %s, threshold %s mu (--forget-rate 0 turns it off)\n",
+                format_real(volume_options.forget_rate).c_str(),
+                format_real(volume_options.forget_threshold_mu).c_str());
+  }
   std::printf(
       "fuse: volume %lldx%lldx%lld, voxel %.4f m, min corner (%.3f, %.3f, %.3f) m, mu %.3f m, merge %s%s, "
       "%.0f MiB on %s\n",
@@ -147,9 +282,19 @@ int cmd_fuse(const std::vector<std::string>& argv) {
   double integrate_s = 0;
   const double t0 = now_s();
   for (size_t f = 0; f < frames.size(); ++f) {
-    const DepthImage depth = f == 0 ? first : load_depth_png(frames[f]->depth_path, dataset.camera.depth_scale, &K);
+    DepthImage depth = f == 0 ? first : load_frame(frames[f]);
+    const size_t c = frames[f].camera;
+    if (masker) {
+      const size_t index = size_t(frames[f].frame - datasets[c].frames.data());
+      const Eigen::VectorXd q_rad = joint_states[c].q_rad[*joint_of_frame[c][index]];
+      const std::vector<MaskCapsule> capsules_C =
+          control::body_mask_capsules_C(control::posed_body_W(*body, kinematics, q_rad, T_W_B), frames[f].frame->T_W_C);
+      DepthMaskResult masked = masker->mask(depth, datasets[c].camera.K, capsules_C, robot_margin_m);
+      masked_pixels += masked.masked_pixels;
+      depth = std::move(masked.depth);
+    }
     const double t = now_s();
-    integrator.integrate(volume, depth, K, frames[f]->T_W_C, params);
+    integrator.integrate(volume, depth, datasets[c].camera.K, frames[f].frame->T_W_C, camera_params[c]);
     integrate_s += now_s() - t;
     progress.update(f + 1);
   }
@@ -177,6 +322,7 @@ int cmd_fuse(const std::vector<std::string>& argv) {
   for (const std::string& line : written) std::printf("fuse: wrote %s\n", line.c_str());
   int64_t observed = 0;
   for (float w : data.weight) observed += w > 0;
+  if (masker) std::printf("fuse: %llu pixels on or near the robot masked\n", (unsigned long long)masked_pixels);
   std::printf(
       "fuse: %lld frames in %.2f s: %.2f frames/s overall (reading PNGs included), %.2f frames/s integration "
       "alone (%.1f ms/frame)\n",

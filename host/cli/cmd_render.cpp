@@ -7,12 +7,15 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <optional>
 #include <utility>
 #include <vector>
 
 #include "cli/commands.h"
 #include "cli/option_types.h"
+#include "control/panda.h"
+#include "control/robot_body.h"
 #include "dataset/tum_dataset.h"
 #include "forcefield/error.h"
 #include "scene/d435_noise.h"
@@ -37,13 +40,40 @@ int cmd_render(const std::vector<std::string>& argv) {
       add_flag(*app, "--no-noise", no_noise, "write noise-free depth even if the scene asks for a noise model");
   std::optional<int64_t> max_frames;
   add_int(*app, "--max-frames", max_frames, IntRange{1, kMaxCount}, "N", "render at most the first N poses");
+  // The robot arm as a posed solid (docs/self_filter.md): its capsules join the scene, and the
+  // dataset gets a joints.txt with its (constant) joint state at every frame, for fuse --robot.
+  std::optional<std::string> robot;
+  add_text(*app, "--robot", robot, "BODY", "add the robot arm: 'panda' (the default Panda model) or a robot body JSON");
+  std::optional<std::vector<double>> robot_q, robot_base;
+  add_real_list(*app, "--robot-q", robot_q, 7, RealRange::finite(), "Q1,...,Q7",
+                "with --robot: the joint angles, radians (default: the ready pose)");
+  add_real_list(*app, "--robot-base", robot_base, 7, RealRange::finite(), "TX,TY,TZ,QX,QY,QZ,QW",
+                "with --robot: the base pose in the world frame (default: the identity)");
   if (!parse_command_line(*app, argv)) return 0;
+  if (!robot && (robot_q || robot_base))
+    warn_ignored(*app, robot_q ? "--robot-q" : "--robot-base", "does nothing without --robot");
   if (std::filesystem::is_directory(scene_file)) {
     throw Error(ErrorCode::kInvalidArgument, "--scene: " + scene_file.string() + " is a directory, not a scene file");
   }
   OutputDir output(out_dir, "render");  // checked before anything is rendered
   output.protect_input(scene_file, "--scene");
-  const SceneSpec spec = load_scene_spec(scene_file);
+  SceneSpec spec = load_scene_spec(scene_file);
+  Eigen::VectorXd q_rad = control::panda_ready_q();
+  if (robot) {
+    const control::RobotBody body =
+        *robot == "panda" ? control::default_panda_body() : control::load_robot_body(*robot);
+    if (robot_q) q_rad = Eigen::Map<const Eigen::VectorXd>(robot_q->data(), 7);
+    Eigen::Isometry3d T_W_B = Eigen::Isometry3d::Identity();
+    if (robot_base) {
+      const auto& b = *robot_base;
+      try {
+        T_W_B = Eigen::Isometry3d(pose_from_tum(Eigen::Vector3d(b[0], b[1], b[2]), b[3], b[4], b[5], b[6]));
+      } catch (const Error& e) {
+        throw Error(ErrorCode::kInvalidArgument, std::string("--robot-base: ") + e.what());
+      }
+    }
+    control::add_posed_body(spec.scene, body, control::PandaKinematics(), q_rad, T_W_B);
+  }
   size_t frames = spec.T_W_C.size();
   if (max_frames) frames = std::min(frames, static_cast<size_t>(*max_frames));
   if (frames == 0) throw Error(ErrorCode::kInvalidArgument, scene_file.string() + ": the trajectory has no poses");
@@ -78,7 +108,20 @@ int cmd_render(const std::vector<std::string>& argv) {
     progress.update(f + 1);
   }
   const CameraInfo camera{spec.K, 1000.0, spec.min_depth_m, spec.max_depth_m};
-  output.write([&](const std::filesystem::path& dir) { write_tum_dataset(dir, camera, stamped, depth); });
+  output.write([&](const std::filesystem::path& dir) {
+    write_tum_dataset(dir, camera, stamped, depth);
+    if (robot) {
+      std::ofstream joints(dir / "joints.txt");
+      joints << "# joint states (radians), written by forcefield render\n# timestamp q1 q2 q3 q4 q5 q6 q7\n";
+      char line[256];
+      for (const auto& [t, pose] : stamped) {
+        std::snprintf(line, sizeof line, "%.6f %.9f %.9f %.9f %.9f %.9f %.9f %.9f\n", t, q_rad[0], q_rad[1], q_rad[2],
+                      q_rad[3], q_rad[4], q_rad[5], q_rad[6]);
+        joints << line;
+      }
+      if (!joints) throw Error(ErrorCode::kIo, (dir / "joints.txt").string() + ": cannot write");
+    }
+  });
   const double total_pixels = double(frames) * double(spec.K.width) * double(spec.K.height);
   std::printf("render: %.1f %% of pixels have depth; wrote %s/{depth/,depth.txt,groundtruth.txt,camera.json}\n",
               100.0 * double(valid_pixels) / total_pixels, out_dir.string().c_str());

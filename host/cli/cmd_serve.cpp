@@ -85,6 +85,7 @@ int cmd_serve(const std::vector<std::string>& argv) {
            "allow endpoints other than ipc:// and loopback TCP (prints a warning: anyone who reaches them can "
            "send frames and control the service)");
   VolumeOptionValues volume_options;
+  volume_options.forget_rate = kDefaultForgetRate;  // a live camera among things that move
   add_volume_options(*app, volume_options, 256);
   ForceOptionValues force_options;
   add_force_options(*app, force_options);
@@ -156,6 +157,8 @@ int cmd_serve(const std::vector<std::string>& argv) {
   options.load_dir = load_dir;
   options.force = force_params_from(force_options);
   options.wrench_max = force_options.wrench_max;
+  options.forget_rate = volume_options.forget_rate;
+  options.forget_threshold_mu = volume_options.forget_threshold_mu;
   options.max_frame_pixels = static_cast<uint64_t>(max_frame_pixels);
   options.save_on_exit = save_on_exit;
   if (replay) options.replay = service::ReplayOptions{*replay, rate_hz, loop};

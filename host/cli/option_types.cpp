@@ -271,6 +271,23 @@ CLI::Option* add_path(CLI::App& app, const std::string& name, std::optional<std:
                    [&target, name](const std::string& text) { target = parse_text(name, text); });
 }
 
+CLI::Option* add_path_list(CLI::App& app, const std::string& name, std::vector<std::filesystem::path>& target,
+                           const std::string& value_name, const std::string& help) {
+  CLI::Option* option = app.add_option(
+      name,
+      [&target, name](const CLI::results_t& results) {
+        target.clear();
+        for (const std::string& text : results) target.emplace_back(parse_text(name, text));
+        return true;
+      },
+      help);
+  option->type_name(value_name);
+  option->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
+  option->expected(1);
+  option->allow_extra_args(false);
+  return option;
+}
+
 CLI::Option* add_flag(CLI::App& app, const std::string& name, bool& target, const std::string& help) {
   CLI::Option* option = app.add_flag(name, target, help);
   option->disable_flag_override();

@@ -122,6 +122,10 @@ CLI::Option* add_path(CLI::App& app, const std::string& name, std::filesystem::p
                       const std::string& value_name, const std::string& help);
 CLI::Option* add_path(CLI::App& app, const std::string& name, std::optional<std::filesystem::path>& target,
                       const std::string& value_name, const std::string& help);
+/// A path option that may be given several times (`--dataset A --dataset B`), in order; each
+/// value is checked like add_path's.
+CLI::Option* add_path_list(CLI::App& app, const std::string& name, std::vector<std::filesystem::path>& target,
+                           const std::string& value_name, const std::string& help);
 /// A flag without a value (`--mesh`; `--mesh=VALUE` is an error).
 CLI::Option* add_flag(CLI::App& app, const std::string& name, bool& target, const std::string& help);
 

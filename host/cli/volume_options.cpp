@@ -31,6 +31,11 @@ void add_volume_options(CLI::App& app, VolumeOptionValues& values, int64_t defau
              "exp weight exp(-n|f|/mu), or eq. 5 as printed, exp(-n f/mu) (> 1 inside; docs/paper_literal.md)");
   add_flag(app, "--first-weight-one", values.first_weight_one,
            "eq. 3 literally: a voxel's first observation is stored with weight 1 (changes exp merging only)");
+  add_real(app, "--forget-rate", values.forget_rate, RealRange{0.0, 1.0, false, true}, "LAMBDA",
+           "forgetting, for scenes that change: the fraction of a voxel's weight each frame that sees free space all\n"
+           "around it removes (a surface in free space replaces it at once); 0 = off (docs/merging.md)");
+  add_real(app, "--forget-threshold-mu", values.forget_threshold_mu, RealRange{0.0, 2.0, false, true}, "FRACTION",
+           "forgetting: the radius of 'all around', in units of mu (surfaces nearer than it are forgotten)");
 }
 
 VolumeConfig volume_config_from(const CLI::App& app, const VolumeOptionValues& values,

@@ -12,6 +12,13 @@
 
 namespace forcefield::cli {
 
+/// Forgetting's defaults (docs/merging.md, docs/dynamic.md): `serve`, which fuses a live camera
+/// among things that move, forgets by default at kDefaultForgetRate; `fuse` (recorded datasets,
+/// compared with the peers and with earlier runs) and the engine do not (rate 0) unless asked.
+/// The values were chosen from docs/dynamic.md's measurements.
+inline constexpr double kDefaultForgetRate = 0.5;
+inline constexpr double kDefaultForgetThresholdMu = 0.5;
+
 /// What the volume options set (defaults: the paper's settings). Value type of one command line:
 /// owned and read by the thread that parses it.
 struct VolumeOptionValues {
@@ -26,6 +33,8 @@ struct VolumeOptionValues {
   std::string storage = "float32";                  // --storage
   std::string exp_weight = "magnitude";             // --exp-weight: eq. 5's reading (as-printed = paper)
   bool first_weight_one = false;                    // --first-weight-one: eq. 3 literally (paper)
+  double forget_rate = 0.0;  // --forget-rate: IntegrationParams::forget_rate (serve sets kDefaultForgetRate)
+  double forget_threshold_mu = kDefaultForgetThresholdMu;  // --forget-threshold-mu: δ/μ
   CLI::Option* resolution_option = nullptr;
   CLI::Option* dims_option = nullptr;
   CLI::Option* exp_n_option = nullptr;
@@ -33,7 +42,8 @@ struct VolumeOptionValues {
 
 /// Declares --resolution (default `default_resolution`, shown in --help), --dims, --size-m,
 /// --min-corner-m, --truncation-m, --merge, --exp-n, --max-weight, --storage, --exp-weight,
-/// --first-weight-one.
+/// --first-weight-one, --forget-rate and --forget-threshold-mu (integration parameters, not stored
+/// with the volume).
 void add_volume_options(CLI::App& app, VolumeOptionValues& values, int64_t default_resolution);
 
 /// Builds and validates the config. `default_center_W` places the volume when --min-corner-m is

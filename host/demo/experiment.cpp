@@ -174,8 +174,8 @@ struct Frames {
 };
 
 void fuse(Engine& engine, TsdfVolume& volume, const std::vector<DepthImage>& depth, const SceneSpec& spec,
-          const Frames& frames, Progress& progress) {
-  const IntegrationParams params{spec.min_depth_m, spec.max_depth_m};
+          const Frames& frames, const DemoOptions& options, Progress& progress) {
+  const IntegrationParams params{spec.min_depth_m, spec.max_depth_m, options.forget_rate, options.forget_threshold_mu};
   ProjectiveIntegrator integrator(engine, volume);
   for (size_t f = 0; f < depth.size(); ++f) {
     integrator.integrate(volume, depth[f], spec.K, frames.T_W_C[f], params);
@@ -521,7 +521,7 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
                             scheme.name + (clean_input ? " (noise-free)" : " (D435 noise)") + ", frame",
                         depth.size(), talk);
       const double t0 = now_s();
-      fuse(engine, volume, depth, spec, frames, progress);
+      fuse(engine, volume, depth, spec, frames, options, progress);
       out.fuse_s = now_s() - t0;
       ForceQuery query(engine, volume, ForceQueryOptions{ForceBackend::kDevice});
       const std::vector<ForceResult> gpu = query.compute(points_W, force);
@@ -576,7 +576,7 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
       TsdfVolume clean_volume(engine, clean_config);
       Progress progress("demo:       and noise-free in the " + std::to_string(box_dims[0]) + "^3 box, frame",
                         depth.size(), talk);
-      fuse(engine, clean_volume, frames.clean, spec, frames, progress);
+      fuse(engine, clean_volume, frames.clean, spec, frames, options, progress);
       ForceQuery query(engine, clean_volume, ForceQueryOptions{ForceBackend::kDevice});
       out.noise_free_forces = query.compute(points_W, force);
       for (size_t p = 0; p < out.noise_free_forces.size(); ++p) {
@@ -621,6 +621,8 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
     in.box_band_truth_m = box_band.truth_m;
     in.schemes = paper_order;
     in.force = force;
+    in.forget_rate = options.forget_rate;
+    in.forget_threshold_mu = options.forget_threshold_mu;
     in.seeds = options.seeds.value_or(options.quick ? kQuickSeeds : kDefaultSeeds);
     in.first_seed = spec.d435.seed;
     in.noisy = result.noisy;

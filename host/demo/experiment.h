@@ -131,6 +131,10 @@ struct DemoOptions {
   bool first_weight_one = false;
   bool paper_literal = false;  // a label for the report: set_paper_literal() (or --paper-literal) made the run
   std::optional<int> seeds;    // --seeds K of the study (default kDefaultSeeds; kQuickSeeds with quick)
+  // Forgetting (IntegrationParams; docs/merging.md): off by default, as the paper's static scene
+  // is; --forget-rate / --forget-threshold-mu measure what it costs there (docs/dynamic.md).
+  double forget_rate = 0.0;
+  double forget_threshold_mu = 0.5;
 
   /// Every documented reading taken literally: force = paper_literal(force), eq. 5 as printed,
   /// eq. 3's w₀ = 1, and the label.

@@ -342,6 +342,13 @@ void write_report_md(const std::filesystem::path& md_file, const DemoResult& r, 
         "points.");
     line();
   }
+  if (options.forget_rate > 0) {
+    line(
+        format("**Forgetting on** (`--forget-rate %g --forget-threshold-mu %g`, docs/merging.md): every volume "
+               "of this run forgets; the paper's experiment does not.",
+               options.forget_rate, options.forget_threshold_mu));
+    line();
+  }
   line("## Settings");
   line();
   const Eigen::Vector3d corner_W = volume_min_corner_W(r.resolution);

@@ -173,6 +173,7 @@ struct StudyInputs {
   std::span<const float> box_band_truth_m;               // their analytic distance
   std::vector<SchemeSpec> schemes;                       // paper_schemes() (the twin among them)
   ForceParams force;
+  double forget_rate = 0.0, forget_threshold_mu = 0.5;  // IntegrationParams' forgetting (DemoOptions)
   int seeds = kDefaultSeeds;
   uint64_t first_seed = 1;
   bool noisy = true;

@@ -310,6 +310,10 @@ struct Service::Impl {
     force_params = options.force;
     wrench_max = options.wrench_max;
     validate(force_params);
+    IntegrationParams forgetting;
+    forgetting.forget_rate = options.forget_rate;
+    forgetting.forget_threshold_mu = options.forget_threshold_mu;
+    validate(forgetting);  // throws Error{kInvalidArgument} naming forget_rate before anything starts
     int64_t frames = 0;
     if (options.load_dir) {
       VolumeFile file = read_volume_dir(*options.load_dir);
@@ -374,6 +378,8 @@ struct Service::Impl {
       frame.T_W_C = protocol::pose_of(h);
       frame.params.min_depth_m = h.min_depth_m;
       frame.params.max_depth_m = h.max_depth_m;
+      frame.params.forget_rate = options.forget_rate;
+      frame.params.forget_threshold_mu = options.forget_threshold_mu;
       hand_over();
     }
   }
@@ -429,6 +435,8 @@ struct Service::Impl {
         frame.T_W_C = f.T_W_C;
         frame.params.min_depth_m = camera.min_depth_m.value_or(0.0);
         frame.params.max_depth_m = camera.max_depth_m.value_or(10.0);
+        frame.params.forget_rate = options.forget_rate;
+        frame.params.forget_threshold_mu = options.forget_threshold_mu;
         frames_received.fetch_add(1, std::memory_order_relaxed);
         hand_over();
         next += period;
@@ -665,6 +673,7 @@ struct Service::Impl {
           {"newest_stamp_ns", m.frames > 0 ? json(m.newest.stamp_ns) : json(nullptr)},
           {"age_s", map_updated_ns.load() == 0 ? json(nullptr) : json(double(now - map_updated_ns.load()) * 1e-9)}}},
         {"volume", volume_json(options.volume)},
+        {"integration", {{"forget_rate", options.forget_rate}, {"forget_threshold_mu", options.forget_threshold_mu}}},
         {"force_params", force_params_json(p, f_max)},
         {"sets", realtime->sets_json()},
         {"control", {{"requests", control_requests.load()}, {"rejected", control_rejected.load()}}},

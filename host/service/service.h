@@ -49,6 +49,8 @@ struct ServiceOptions {
   std::optional<std::filesystem::path> load_dir;  // start from a saved volume (fuse format)
   ForceParams force;                              // the force options (as `query`)
   double wrench_max = 100.0;                      // f_max of eq. 18, 1/m
+  double forget_rate = 0.0;                       // IntegrationParams::forget_rate of every frame
+  double forget_threshold_mu = 0.5;               // IntegrationParams::forget_threshold_mu
   uint64_t max_frame_pixels = 1920ull * 1200ull;  // a larger frame is refused (bad_dimensions)
   std::optional<ReplayOptions> replay;
   std::optional<std::filesystem::path> save_on_exit;

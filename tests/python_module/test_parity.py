@@ -57,6 +57,25 @@ def test_paper_literal_merge_readings_equal_fuse(engine, dataset, dataset_dir, t
         make_volume(engine, exp_weight="literal")
 
 
+@pytest.mark.parametrize("merge", ["average", "minimum", "exp"])
+def test_forgetting_equals_fuse_and_rate_zero_is_off(engine, dataset, dataset_dir, tmp_path, merge):
+    """Forgetting (docs/merging.md) from Python equals fuse's --forget-rate, bit for bit; rate 0 is the
+    volume without forgetting; bad values raise ValueError naming the argument."""
+    tsdf_cli, weight_cli = fuse_cli(dataset_dir, tmp_path / "cli", merge,
+                                    extra=["--forget-rate", 0.5, "--forget-threshold-mu", 0.5])
+    volume = fuse_python(engine, dataset, merge=merge, forget_rate=0.5, forget_threshold_mu=0.5)
+    tsdf, weight = volume.read()
+    assert np.array_equal(tsdf.view(np.uint32), tsdf_cli.view(np.uint32))
+    assert np.array_equal(weight.view(np.uint32), weight_cli.view(np.uint32))
+    off = fuse_python(engine, dataset, merge=merge, forget_rate=0.0, forget_threshold_mu=0.5)
+    plain = fuse_python(engine, dataset, merge=merge)
+    assert np.array_equal(off.tsdf().view(np.uint32), plain.tsdf().view(np.uint32))
+    for bad in (dict(forget_rate=1.0), dict(forget_rate=-0.1), dict(forget_threshold_mu=2.0)):
+        with pytest.raises(ValueError, match="^" + next(iter(bad))):
+            volume.integrate(dataset["depth"][0], dataset["K"], dataset["T_W_C"][0], **bad)
+    assert volume.frames_integrated == FRAMES, "a refused frame changes nothing"
+
+
 def test_uint16_depth_with_scale_equals_metres(engine, dataset, dataset_dir, fused):
     """The uint16 path (raw PNG values + depth_scale, decoded here by Pillow, not by forcefield)
     gives the same volume as float32 metres."""

@@ -24,7 +24,8 @@ class ServiceOptions : public ::testing::Test {
 TEST_F(ServiceOptions, AJsonConfigFileSetsOptionsAndFlagsOverrideIt) {
   const fs::path config = work_.path() / "serve.json";
   std::ofstream(config) << R"({"resolution": 48, "size-m": 0.24, "min-corner-m": [-0.12, -0.12, 0.0],
-                               "merge": "average", "n": 5, "step": 1, "truncated-unobserved": true})";
+                               "merge": "average", "n": 5, "step": 1, "truncated-unobserved": true,
+                               "forget-rate": 0.25})";
   ServiceProcess service(runtime_.path(), name_of("cfg"), {"--config", config.string(), "--n", "9"},
                          work_.path() / "serve.log");
   service.wait_ready();
@@ -36,6 +37,7 @@ TEST_F(ServiceOptions, AJsonConfigFileSetsOptionsAndFlagsOverrideIt) {
   EXPECT_EQ(s["force_params"]["n"], 9) << "the flag overrides the file";
   EXPECT_EQ(s["force_params"]["step"], 1);
   EXPECT_EQ(s["force_params"]["truncated_unobserved"], true);
+  EXPECT_EQ(s["integration"]["forget_rate"], 0.25) << "forgetting (docs/merging.md) from the file";
   c.stop();
   EXPECT_EQ(service.wait_for_exit().value_or(-1), 0);
 

@@ -9,6 +9,8 @@
 // one writer at a time, cpu_tsdf_volume.h). Tested in tests/engine/test_threading.cpp
 // (ThreadingCpu.*).
 
+#include <cstdint>
+
 #include <Eigen/Core>
 
 #include "forcefield/camera.h"
@@ -41,7 +43,18 @@ double observation_weight(MergeScheme scheme, double f_m, double truncation_m, d
 /// Merges observation f (metres) into (tsdf_m, weight) in place; the rule of each scheme is
 /// documented in docs/merging.md. max_weight > 0 caps the accumulated weight; config.exp_weight
 /// and config.first_weight_one select the paper-literal readings of eq. 5 and eq. 3.
-void merge_observation(const VolumeConfig& config, double f_m, double& tsdf_m, double& weight);
+/// `forget`: IntegrationParams' forgetting in fixed point (forget_fixed_point; rate_q = 0 = off),
+/// the rule of docs/merging.md ("Forgetting") as shaders/merge.glsl applies it. `free_around`:
+/// whether confidently_free() holds for this voxel in this frame with radius δ (the caller may
+/// pass false without evaluating it unless f ≥ μ and 0 < weight and tsdf_m < δ).
+void merge_observation(const VolumeConfig& config, double f_m, double& tsdf_m, double& weight,
+                       const ForgetFixedPoint& forget = {}, bool free_around = false);
+
+/// A decayed weight below this drops the voxel's history (shared_types.h's kForgetClearWeight).
+inline constexpr double kForgetClearWeight = 1.0;
+/// A voxel holds only free space when tsdf ≥ μ·(1 − kForgetFreeFraction) (kForgetFreeDivisor): a
+/// running mean of +μ observations can round a few ulps below μ.
+inline constexpr double kForgetFreeFraction = 1.0 / 1024.0;
 
 class CpuProjectiveIntegrator {
  public:

@@ -42,6 +42,16 @@ uint64_t pyramid_tile_count(uint32_t width_px, uint32_t height_px);
 /// wherever it is built.
 void build_depth_pyramid(const float* depth_m, uint32_t width_px, uint32_t height_px, float* tiles);
 
+/// Forgetting's evidence that the scene is free around a voxel (docs/merging.md, "Forgetting"),
+/// twin of ff_confidently_free in shaders/integrate.comp: the square of pixels [uv − r, uv + r]
+/// with r = radius_m · max(fx, fy) / z_m (rays passing within about radius_m of the voxel at its
+/// depth) lies inside the image, holds only valid depth, and all of it is at least radius_m beyond
+/// the voxel (depth ≥ z_m + radius_m) — read conservatively from the pyramid: the finest level on
+/// which the square spans at most kFreeDiscTileSpan + 1 tiles per axis, the minimum over them.
+inline constexpr uint32_t kFreeDiscTileSpan = 4;
+bool confidently_free(const float* tiles, uint32_t width_px, uint32_t height_px, uint32_t levels, double fx_px,
+                      double fy_px, double u_px, double v_px, double z_m, double radius_m);
+
 /// A masked depth image and its pyramid, as the CPU twins use them.
 struct DepthPyramid {
   uint32_t width_px = 0, height_px = 0, levels = 0;

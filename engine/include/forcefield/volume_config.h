@@ -88,8 +88,34 @@ void validate(const VolumeConfig& config);
 struct IntegrationParams {
   double min_depth_m = 0.0;   // pixels with depth ≤ this are invalid
   double max_depth_m = 10.0;  // pixels with depth > this are invalid (beyond max range)
+  // Forgetting, for scenes that change (docs/merging.md, "Forgetting"). Evidence of change is
+  //   gone: the frame sees free space all around a voxel (every pixel within δ = forget_threshold_mu·μ
+  //     of its pixel valid and ≥ δ beyond it: confidently_free(), depth_pyramid.h) that holds a
+  //     surface nearer than δ — the observation is not merged, the weight decays by 1 − forget_rate,
+  //     and once it falls below one observation's (kForgetClearWeight) the history is dropped and
+  //     the observation becomes the voxel's first;
+  //   came: a surface seen in a voxel that has seen only free space — it becomes the first.
+  // Everything else merges as without forgetting. forget_rate = 0: off, every voxel bit for bit as
+  // without forgetting. Both travel in fixed point (ForgetFixedPoint): λ in steps of 1/4096, δ/μ of
+  // 1/2048.
+  double forget_rate = 0.0;          // λ ∈ [0, 1): the weight fraction one piece of evidence removes
+  double forget_threshold_mu = 0.5;  // δ/μ ∈ [0, 2): the evidence radius δ = this·μ
 };
+/// Throws Error{kInvalidArgument} for a depth range that is not 0 ≤ min < max, a forget_rate
+/// that is not finite in [0, 1) or a forget_threshold_mu not finite in [0, 2).
 void validate(const IntegrationParams& params);
+
+/// The forgetting parameters as the device carries them (shaders/shared_types.h, kForget*).
+struct ForgetFixedPoint {
+  uint32_t rate_q = 0;       // round(λ·4096) ∈ [0, 4095]; 0 = forgetting off
+  uint32_t threshold_q = 0;  // round(δ/μ·2048) ∈ [0, 4095]
+  /// 1 − λ = (4096 − rate_q)/4096, exact in float and double.
+  double keep() const { return double(4096u - rate_q) / 4096.0; }
+  /// δ in metres for truncation μ.
+  double threshold_m(double truncation_m) const { return truncation_m * (double(threshold_q) / 2048.0); }
+};
+/// Rounds (a λ > 0 that rounds to 0 is off; values are clamped to the fields' ranges).
+ForgetFixedPoint forget_fixed_point(const IntegrationParams& params);
 
 /// Host copy of a box of the volume (or all of it): tsdf in metres, truncated to ±μ and equal to
 /// μ where unobserved; weight 0 where unobserved. C order over the box, k fastest.

@@ -1,5 +1,6 @@
 #include "forcefield/volume_config.h"
 
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 
@@ -114,6 +115,24 @@ void validate(const IntegrationParams& p) {
       p.max_depth_m <= p.min_depth_m) {
     throw Error(ErrorCode::kInvalidArgument, "integration depth range must satisfy 0 <= min_depth_m < max_depth_m");
   }
+  if (!std::isfinite(p.forget_rate) || p.forget_rate < 0 || p.forget_rate >= 1) {
+    throw Error(ErrorCode::kInvalidArgument,
+                "forget_rate must be finite in [0, 1) (the fraction of a voxel's weight a contradiction removes)");
+  }
+  if (!std::isfinite(p.forget_threshold_mu) || p.forget_threshold_mu < 0 || p.forget_threshold_mu >= 2) {
+    throw Error(ErrorCode::kInvalidArgument,
+                "forget_threshold_mu must be finite in [0, 2) (how far, in units of mu, an observation must "
+                "disagree with a voxel to contradict it)");
+  }
+}
+
+ForgetFixedPoint forget_fixed_point(const IntegrationParams& p) {
+  ForgetFixedPoint q;
+  if (p.forget_rate > 0) q.rate_q = static_cast<uint32_t>(std::clamp(std::round(p.forget_rate * 4096.0), 0.0, 4095.0));
+  if (p.forget_threshold_mu > 0) {
+    q.threshold_q = static_cast<uint32_t>(std::clamp(std::round(p.forget_threshold_mu * 2048.0), 0.0, 4095.0));
+  }
+  return q;
 }
 
 VolumeData VolumeData::box(const std::array<int64_t, 3>& origin, const std::array<int64_t, 3>& dims) {

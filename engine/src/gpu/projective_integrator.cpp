@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cassert>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -42,12 +43,13 @@ static_assert(static_cast<uint32_t>(MergeScheme::kAverage) == gpu::kMergeAverage
               "MergeScheme (volume_config.h) and shared_types.h's kMerge* must agree");
 
 // integrate.comp's descriptor set: the layout, the pool sizes and each write's type come from here.
-constexpr std::array<DescriptorBinding, 5> kIntegrateBindings{{
+constexpr std::array<DescriptorBinding, 6> kIntegrateBindings{{
     {gpu::kIntegrateBindingDepth, vk::DescriptorType::eUniformTexelBuffer},
     {gpu::kIntegrateBindingVoxels, vk::DescriptorType::eStorageBuffer},
     {gpu::kIntegrateBindingList, vk::DescriptorType::eStorageBuffer},
     {gpu::kIntegrateBindingVoxelTexels, vk::DescriptorType::eUniformTexelBuffer},
     {gpu::kIntegrateBindingArgs, vk::DescriptorType::eStorageBuffer},
+    {gpu::kIntegrateBindingTiles, vk::DescriptorType::eStorageBuffer},
 }};
 
 /// The texel format integrate.comp reads a slab's voxels as (kIntegrateBindingVoxelTexels): one
@@ -221,6 +223,7 @@ struct ProjectiveIntegrator::Impl {
       const vk::DescriptorBufferInfo slab_info(*volume.slabs[s].buffer(), 0, VK_WHOLE_SIZE);
       const vk::DescriptorBufferInfo list_info(*block_lists.buffer(), l * list_bytes, list_bytes);
       const vk::DescriptorBufferInfo args_info(*dispatch_args.buffer(), 0, VK_WHOLE_SIZE);
+      const vk::DescriptorBufferInfo tiles_info(*slot.tiles->buffer(), 0, VK_WHOLE_SIZE);
       const std::array writes{vk::WriteDescriptorSet(*slot.sets[l], gpu::kIntegrateBindingDepth, 0,
                                                      type(gpu::kIntegrateBindingDepth), {}, {}, *slot.depth_view),
                               vk::WriteDescriptorSet(*slot.sets[l], gpu::kIntegrateBindingVoxels, 0,
@@ -230,7 +233,9 @@ struct ProjectiveIntegrator::Impl {
                               vk::WriteDescriptorSet(*slot.sets[l], gpu::kIntegrateBindingVoxelTexels, 0,
                                                      type(gpu::kIntegrateBindingVoxelTexels), {}, {}, *slab_texels[s]),
                               vk::WriteDescriptorSet(*slot.sets[l], gpu::kIntegrateBindingArgs, 0,
-                                                     type(gpu::kIntegrateBindingArgs), {}, args_info)};
+                                                     type(gpu::kIntegrateBindingArgs), {}, args_info),
+                              vk::WriteDescriptorSet(*slot.sets[l], gpu::kIntegrateBindingTiles, 0,
+                                                     type(gpu::kIntegrateBindingTiles), {}, tiles_info)};
       engine.device.updateDescriptorSets(writes, {});
     }
     culler.bind(slot_index, *slot.tiles, block_lists, dispatch_args);
@@ -354,6 +359,15 @@ void ProjectiveIntegrator::submit(TsdfVolume& volume, const DepthImage& depth, c
   push.min_corner_voxel = cull.min_corner_voxel;
   push.params = {float(config.truncation_distance_m), float(config.exp_n), float(config.max_weight),
                  std::exp(-float(config.exp_n))};
+  // Forgetting (merge.glsl): the rate and the threshold in fixed point above the list index.
+  static_assert(gpu::kForgetRateOne == 4096 && gpu::kForgetThresholdOne == 2048 && gpu::kForgetClearWeight == 1 &&
+                    gpu::kForgetFieldMask == 4095 && gpu::kForgetFreeDivisor == 1024 &&
+                    gpu::kFreeDiscTileSpan == kFreeDiscTileSpan,
+                "the forgetting constants of shared_types.h and ForgetFixedPoint / cpu_projective_integrator.h");
+  const ForgetFixedPoint forget = forget_fixed_point(params);
+  const uint32_t forget_bits =
+      (forget.rate_q << gpu::kForgetRateShift) | (forget.threshold_q << gpu::kForgetThresholdShift);
+  assert(gpu::kListsPerSlab * volume.impl().slabs.size() <= gpu::kForgetListMask);
   const auto ny = static_cast<uint32_t>(config.dims[1]);
   const auto nz = static_cast<uint32_t>(config.dims[2]);
   const size_t slab_count = volume.impl().slabs.size();
@@ -399,7 +413,8 @@ void ProjectiveIntegrator::submit(TsdfVolume& volume, const DepthImage& depth, c
         const int64_t planes = std::min(layout.planes_per_slab, config.dims[0] - first_i);
         const size_t list = gpu::kListsPerSlab * s + kind;
         push.dims_first_i = {static_cast<uint32_t>(config.dims[0]), ny, nz, static_cast<uint32_t>(first_i)};
-        push.image_planes_merge = {width, height, static_cast<uint32_t>(planes), static_cast<uint32_t>(list)};
+        push.image_planes_merge = {width, height, static_cast<uint32_t>(planes),
+                                   static_cast<uint32_t>(list) | forget_bits};
         cmd.bindDescriptorSets(vk::PipelineBindPoint::eCompute, *pipeline.layout(), 0, *slot.sets[list], {});
         cmd.pushConstants<gpu::IntegratePush>(*pipeline.layout(), vk::ShaderStageFlagBits::eCompute, 0, push);
         // A GPU: one workgroup per listed block. A CPU device: a few workgroups that loop over

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "forcefield/depth_pyramid.h"
 #include "forcefield/validation.h"
 #include "forcefield/voxel_codec.h"
 
@@ -37,8 +38,29 @@ double observation_weight(MergeScheme scheme, double f_m, double truncation_m, d
   return std::exp(-exp_n * f_read / truncation_m);
 }
 
-void merge_observation(const VolumeConfig& config, double f_m, double& tsdf_m, double& weight) {
+void merge_observation(const VolumeConfig& config, double f_m, double& tsdf_m, double& weight,
+                       const ForgetFixedPoint& forget, bool free_around) {
   const double cap = config.max_weight > 0 ? config.max_weight : INFINITY;
+  // Forgetting (docs/merging.md, "Forgetting"; twin of shaders/merge.glsl).
+  if (forget.rate_q != 0 && weight > 0) {
+    const double mu = config.truncation_distance_m;
+    const double free_m = mu - mu * kForgetFreeFraction;  // at or above: free space only
+    if (f_m >= mu && tsdf_m < std::min(forget.threshold_m(mu), free_m) && free_around) {
+      // Gone: free space all around a voxel that holds a surface nearer than δ. The evidence
+      // decays the weight and is not merged until the weight falls below one observation's.
+      const double decayed = weight * forget.keep();
+      if (decayed >= kForgetClearWeight) {
+        weight = decayed;
+        return;
+      }
+      tsdf_m = 0;
+      weight = 0;
+    } else if (f_m < free_m && tsdf_m >= free_m) {
+      // Came: a surface seen in a voxel that has seen only free space: its first observation.
+      tsdf_m = 0;
+      weight = 0;
+    }
+  }
   if (config.merge == MergeScheme::kMinimum) {
     // Keep the observation nearest the surface: replace when unobserved or |f| < |stored|.
     // The weight counts observations (capped), so observed voxels have weight ≥ 1.
@@ -62,14 +84,27 @@ void CpuProjectiveIntegrator::integrate(CpuTsdfVolume& volume, const DepthImage&
   const double mu = config.truncation_distance_m;
   const bool compact = config.storage == VoxelStorage::kCompact16;
   const auto mu_f = static_cast<float>(mu);
+  const ForgetFixedPoint forget = forget_fixed_point(params);
+  const double delta = forget.threshold_m(mu);
+  // Forgetting reads the frame's depth pyramid (confidently_free), as the shader does.
+  const DepthPyramid pyramid = forget.rate_q != 0 ? DepthPyramid::build(depth, params) : DepthPyramid{};
   for (int64_t i = 0; i < config.dims[0]; ++i) {
     for (int64_t j = 0; j < config.dims[1]; ++j) {
       for (int64_t k = 0; k < config.dims[2]; ++k) {
-        const Observation obs = observe_voxel(config.voxel_center_m(i, j, k), T_C_W, depth, K, params, mu);
+        const Eigen::Vector3d p_W = config.voxel_center_m(i, j, k);
+        const Observation obs = observe_voxel(p_W, T_C_W, depth, K, params, mu);
         if (!obs.valid) continue;
         double& tsdf = volume.tsdf_m(i, j, k);
         double& weight = volume.weight(i, j, k);
-        merge_observation(config, obs.sdf_m, tsdf, weight);
+        bool free_around = false;
+        if (forget.rate_q != 0 && obs.sdf_m >= mu && weight > 0 &&
+            tsdf < std::min(delta, mu - mu * kForgetFreeFraction)) {
+          const Eigen::Vector3d p_C = T_C_W.topLeftCorner<3, 3>() * p_W + T_C_W.topRightCorner<3, 1>();
+          const Eigen::Vector2d uv = project(K, p_C);
+          free_around = confidently_free(pyramid.tiles.data(), pyramid.width_px, pyramid.height_px, pyramid.levels,
+                                         K.fx, K.fy, uv.x(), uv.y(), p_C.z(), delta);
+        }
+        merge_observation(config, obs.sdf_m, tsdf, weight, forget, free_around);
         if (compact) {
           // The device stores the merged voxel in 4 bytes (voxel_codec.h): keep exactly what it
           // keeps, so the next merge starts from the same stored values on both sides.

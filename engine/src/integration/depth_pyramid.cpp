@@ -95,4 +95,32 @@ DepthPyramid DepthPyramid::build(const DepthImage& depth, const IntegrationParam
   return out;
 }
 
+bool confidently_free(const float* tiles, uint32_t width_px, uint32_t height_px, uint32_t levels, double fx_px,
+                      double fy_px, double u_px, double v_px, double z_m, double radius_m) {
+  if (!(z_m > 0)) return false;
+  const double r_px = radius_m * std::max(fx_px, fy_px) / z_m;
+  const double lo_u = std::floor(u_px - r_px + 0.5), lo_v = std::floor(v_px - r_px + 0.5);
+  const double hi_u = std::floor(u_px + r_px + 0.5), hi_v = std::floor(v_px + r_px + 0.5);
+  if (lo_u < 0 || lo_v < 0 || hi_u >= double(width_px) || hi_v >= double(height_px)) return false;  // leaves the image
+  const auto lo_x = static_cast<uint32_t>(lo_u), lo_y = static_cast<uint32_t>(lo_v);
+  const auto hi_x = static_cast<uint32_t>(hi_u), hi_y = static_cast<uint32_t>(hi_v);
+  const uint32_t extent = std::max(hi_x - lo_x, hi_y - lo_y) + 1;
+  uint32_t level = 0;
+  uint64_t offset = 0;
+  while (level + 1 < levels && (kDepthTileBasePx << level) * kFreeDiscTileSpan < extent) {
+    const auto t = pyramid_level_tiles(width_px, height_px, level);
+    offset += uint64_t{t[0]} * t[1];
+    ++level;
+  }
+  const auto tiles_x = pyramid_level_tiles(width_px, height_px, level)[0];
+  const uint32_t shift = kDepthTileBaseShift + level;
+  float d_min = INFINITY;
+  for (uint32_t ty = lo_y >> shift; ty <= hi_y >> shift; ++ty) {
+    for (uint32_t tx = lo_x >> shift; tx <= hi_x >> shift; ++tx) {
+      d_min = std::min(d_min, tiles[2 * (offset + uint64_t{ty} * tiles_x + tx) + 1]);
+    }
+  }
+  return double(d_min) >= z_m + radius_m;  // an invalid pixel makes the minimum 0
+}
+
 }  // namespace forcefield

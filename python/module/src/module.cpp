@@ -571,7 +571,7 @@ PYBIND11_MODULE(_forcefield, m) {
           "integrate",
           [](Volume& v, const py::object& depth, const py::object& K, const py::object& T_W_C,
              std::optional<double> depth_scale, double min_depth_m, double max_depth_m, int64_t frame_id,
-             int64_t stamp_ns) {
+             int64_t stamp_ns, double forget_rate, double forget_threshold_mu) {
             const DepthImage image = parse_depth(depth, depth_scale);
             const Intrinsics intrinsics = parse_intrinsics(K, image.width, image.height);
             const Eigen::Matrix4d pose = parse_pose(T_W_C, "T_W_C", "camera to world");
@@ -582,17 +582,27 @@ PYBIND11_MODULE(_forcefield, m) {
             if (std::isnan(max_depth_m) || !(max_depth_m > min_depth_m)) {
               invalid("max_depth_m", "must be > min_depth_m (" + std::to_string(min_depth_m) + " m)");
             }
+            if (!std::isfinite(forget_rate) || forget_rate < 0 || forget_rate >= 1) {
+              invalid("forget_rate", "must be finite in [0, 1)");
+            }
+            if (!std::isfinite(forget_threshold_mu) || forget_threshold_mu < 0 || forget_threshold_mu >= 2) {
+              invalid("forget_threshold_mu", "must be finite in [0, 2)");
+            }
+            params.forget_rate = forget_rate;
+            params.forget_threshold_mu = forget_threshold_mu;
             py::gil_scoped_release release;
             v.integrate(image, intrinsics, pose, params, FrameStamp{frame_id, stamp_ns});
           },
           "depth"_a, "K"_a, "T_W_C"_a, py::kw_only(), "depth_scale"_a = py::none(), "min_depth_m"_a = 0.0,
-          "max_depth_m"_a = 10.0, "frame_id"_a = -1, "stamp_ns"_a = -1,
+          "max_depth_m"_a = 10.0, "frame_id"_a = -1, "stamp_ns"_a = -1, "forget_rate"_a = 0.0,
+          "forget_threshold_mu"_a = 0.5,
           "Fuses one depth image into the volume and returns when it is fused (the GIL is released meanwhile). "
           "depth: (H, W) float32 metres (NaN, 0 = invalid) or uint16 raw with depth_scale (raw units per metre); "
           "C order. K: 3x3 [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] or (fx, fy, cx, cy), pixels, pixel centres at "
           "integers. T_W_C: 4x4 camera-to-world pose, metres (camera: x right, y down, z forward). Pixels with "
           "depth <= min_depth_m or > max_depth_m are invalid. frame_id, stamp_ns: the frame's name in map_state. "
-          "Bad input raises and changes nothing.")
+          "forget_rate, forget_threshold_mu: forgetting for scenes that change (as fuse's --forget-rate, "
+          "--forget-threshold-mu; docs/merging.md), 0 = off. Bad input raises and changes nothing.")
       .def(
           "read",
           [](const Volume& v, const py::object& origin, const py::object& dims) {

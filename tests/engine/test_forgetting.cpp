@@ -1,0 +1,324 @@
+// Forgetting (IntegrationParams::forget_rate, docs/merging.md "Forgetting"): the rule on the CPU
+// reference against its definition; the GPU (shaders/merge.glsl) against the reference for every
+// scheme and storage; a ghost that stays without forgetting and clears with it; a static, noisy
+// scene that keeps its accuracy with forgetting on; and forget_rate = 0 bit for bit as before.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <vector>
+
+#include "forcefield/cpu_projective_integrator.h"
+#include "forcefield/cpu_tsdf_volume.h"
+#include "forcefield/depth_pyramid.h"
+#include "forcefield/error.h"
+#include "forcefield/projective_integrator.h"
+#include "forcefield/tsdf_volume.h"
+#include "integration_parity.h"
+#include "scene/d435_noise.h"
+#include "test_scenes.h"
+#include "vulkan_test.h"
+
+namespace forcefield {
+namespace {
+
+using testing::kAllowedDisagreementFraction;
+using testing::small_camera;
+using testing::small_volume;
+using testing::three_views;
+
+constexpr double kMu = 0.05;          // μ of small_volume(), metres
+constexpr double kRate = 0.5;         // the forgetting rate the tests use (exact in fixed point)
+constexpr double kThresholdMu = 0.5;  // δ/μ, the default: δ = μ/2
+constexpr int kFramesWithBox = 12;    // the obstacle is seen this many frames, then leaves
+constexpr int kFramesAfterBox = 12;   // frames fused after it has left
+// With weight ≤ kFramesWithBox (one per frame; exp weights are ≤ 1) and keep = ½, a voxel clears
+// after ⌈log2(12)⌉ = 4 contradictions; the three views each see the box's place, so 4 frames — the
+// bound allows one more round of the three views.
+constexpr int kClearWithinFrames = 7;
+// A ghost voxel: observed, tsdf < this, and more than kGhostFloorMarginM from the floor (the only
+// solid left), so nothing but the departed box can explain it. Forgetting's evidence is free space
+// all around within δ (= μ/2 here), read conservatively from the depth pyramid, so near the floor a
+// departed surface can only be told from the floor farther than about 1.5 δ from it (closer,
+// average and exp merge the ghost away at their own pace and minimum keeps it: docs/merging.md).
+constexpr double kGhostTsdfM = 0.5 * kMu;
+constexpr double kGhostFloorMarginM = 2 * kMu;
+// The static scene's mean |tsdf − analytic| over band voxels may grow by at most this with
+// forgetting on (measured: see StaticNoisySceneKeepsItsAccuracy's output).
+constexpr double kStaticAccuracyToleranceM = 0.5e-3;  // 0.5 mm
+
+Plane floor_plane() {
+  Plane floor;
+  floor.point_W = Eigen::Vector3d(0, 0, -0.06);
+  floor.normal_W = Eigen::Vector3d::UnitZ();
+  return floor;
+}
+
+Box obstacle() {
+  Box box;
+  box.center_W = Eigen::Vector3d(0.0, 0.02, 0.0);
+  box.size_m = Eigen::Vector3d(0.20, 0.16, 0.12);
+  return box;
+}
+
+Scene with_box() { return Scene({Solid(floor_plane()), Solid(obstacle())}); }
+Scene floor_only() { return Scene({Solid(floor_plane())}); }
+
+Eigen::Matrix4d view(int frame) { return three_views()[size_t(frame) % 3]; }
+
+int64_t ghost_voxels(const VolumeConfig& config, const VolumeData& data) {
+  const Scene floor = floor_only();
+  int64_t ghosts = 0;
+  for (int64_t i = 0; i < config.dims[0]; ++i) {
+    for (int64_t j = 0; j < config.dims[1]; ++j) {
+      for (int64_t k = 0; k < config.dims[2]; ++k) {
+        const size_t v = size_t(config.linear_index(i, j, k));
+        if (data.weight[v] <= 0 || data.tsdf_m[v] >= kGhostTsdfM) continue;
+        if (floor.signed_distance(config.voxel_center_m(i, j, k)) > kGhostFloorMarginM) ++ghosts;
+      }
+    }
+  }
+  return ghosts;
+}
+
+// ---------------------------------------------------------------------------------------------
+// The rule on the CPU reference.
+
+ForgetFixedPoint forgetting(double rate, double threshold_mu = kThresholdMu) {
+  IntegrationParams p;
+  p.forget_rate = rate;
+  p.forget_threshold_mu = threshold_mu;
+  return forget_fixed_point(p);
+}
+
+TEST(ForgettingRule, FixedPointIsExactForDyadicValuesAndZeroIsOff) {
+  EXPECT_EQ(forgetting(0.0).rate_q, 0u);
+  EXPECT_EQ(forgetting(1e-6).rate_q, 0u) << "a rate that rounds to 0 is off";
+  EXPECT_EQ(forgetting(0.5).rate_q, 2048u);
+  EXPECT_EQ(forgetting(0.5).keep(), 0.5);
+  EXPECT_EQ(forgetting(0.25).keep(), 0.75);
+  EXPECT_EQ(forgetting(0.9999999).rate_q, 4095u) << "clamped below 1";
+  EXPECT_EQ(forgetting(0.5, 0.25).threshold_q, 512u);
+  EXPECT_EQ(forgetting(0.5, 0.25).threshold_m(kMu), 0.25 * kMu);
+  for (double bad : {-0.1, 1.0, 2.0, double(NAN), double(INFINITY)}) {
+    IntegrationParams p;
+    p.forget_rate = bad;
+    EXPECT_THROW(validate(p), Error) << bad;
+  }
+  for (double bad : {-0.1, 2.0, double(NAN)}) {
+    IntegrationParams p;
+    p.forget_threshold_mu = bad;
+    EXPECT_THROW(validate(p), Error) << bad;
+  }
+}
+
+TEST(ForgettingRule, FreeSpaceAllAroundASurfaceVoxelDecaysItsWeightUntilItClears) {
+  const ForgetFixedPoint q = forgetting(kRate);  // δ = μ/2
+  for (MergeScheme scheme : {MergeScheme::kAverage, MergeScheme::kMinimum, MergeScheme::kExp}) {
+    const VolumeConfig config = small_volume(scheme);
+    double tsdf = 0.01, weight = 10.0;
+    // tsdf < δ and free all around: the evidence is not merged; the value stays, the weight halves.
+    for (double expected : {5.0, 2.5, 1.25}) {
+      merge_observation(config, kMu, tsdf, weight, q, true);
+      EXPECT_EQ(tsdf, 0.01) << to_string(scheme);
+      EXPECT_EQ(weight, expected) << to_string(scheme);
+    }
+    // 1.25 · ½ < 1: the history is dropped and the free observation is the voxel's first.
+    merge_observation(config, kMu, tsdf, weight, q, true);
+    EXPECT_DOUBLE_EQ(tsdf, kMu) << to_string(scheme);  // exp: (w·μ)/w
+    EXPECT_EQ(weight, observation_weight(scheme, kMu, kMu, config.exp_n)) << to_string(scheme);
+    // Without forgetting the same observations never clear a minimum voxel.
+    double t0 = 0.01, w0 = 10.0;
+    for (int f = 0; f < 100; ++f) merge_observation(config, kMu, t0, w0, {}, true);
+    if (scheme == MergeScheme::kMinimum) EXPECT_EQ(t0, 0.01) << "the ghost of minimum merging";
+  }
+}
+
+TEST(ForgettingRule, AFreeRayIsNoEvidenceUnlessFreeSpaceIsAllAroundAndTheVoxelIsNearerThanDelta) {
+  const ForgetFixedPoint q = forgetting(kRate, 0.25);  // δ = 1.25 cm
+  for (MergeScheme scheme : {MergeScheme::kAverage, MergeScheme::kMinimum, MergeScheme::kExp}) {
+    const VolumeConfig config = small_volume(scheme);
+    // (stored tsdf, free all around): a ray that passes a surface voxel (a static edge seen at a
+    // grazing angle) or a voxel farther than δ merges exactly as without forgetting.
+    for (const auto& [t_start, around] : {std::pair{0.01, false}, std::pair{0.02, true}, std::pair{-0.01, false}}) {
+      double t1 = t_start, w1 = 4.0, t2 = t_start, w2 = 4.0;
+      merge_observation(config, kMu, t1, w1, q, around);
+      merge_observation(config, kMu, t2, w2, {}, around);
+      EXPECT_EQ(t1, t2) << to_string(scheme) << " " << t_start;
+      EXPECT_EQ(w1, w2) << to_string(scheme) << " " << t_start;
+    }
+  }
+}
+
+TEST(ForgettingRule, ASurfaceInAVoxelThatHasSeenOnlyFreeSpaceIsItsFirstObservation) {
+  const ForgetFixedPoint q = forgetting(kRate);
+  for (MergeScheme scheme : {MergeScheme::kAverage, MergeScheme::kMinimum, MergeScheme::kExp}) {
+    const VolumeConfig config = small_volume(scheme);
+    double tsdf = kMu * (1 - 1e-7), weight = 30.0;  // a running mean of +μ, a few ulps below μ
+    merge_observation(config, 0.004, tsdf, weight, q);
+    EXPECT_DOUBLE_EQ(tsdf, 0.004) << to_string(scheme);
+    EXPECT_EQ(weight, observation_weight(scheme, 0.004, kMu, config.exp_n)) << to_string(scheme);
+    // Without forgetting average keeps 30 frames of +μ in the mean.
+    double t0 = kMu, w0 = 30.0;
+    merge_observation(config, 0.004, t0, w0, {});
+    if (scheme == MergeScheme::kAverage) EXPECT_NEAR(t0, (30 * kMu + 0.004) / 31, 1e-12);
+  }
+  // Observations of voxels that hold a surface merge exactly as without forgetting.
+  for (MergeScheme scheme : {MergeScheme::kAverage, MergeScheme::kMinimum, MergeScheme::kExp}) {
+    const VolumeConfig config = small_volume(scheme);
+    for (const auto& [t_start, f] : {std::pair{0.02, 0.015}, std::pair{kMu, kMu}, std::pair{-0.03, -0.04},
+                                     std::pair{0.03, -0.04}, std::pair{0.04, 0.0}}) {
+      double t1 = t_start, w1 = 4.0, t2 = t_start, w2 = 4.0;
+      merge_observation(config, f, t1, w1, q);
+      merge_observation(config, f, t2, w2, {});
+      EXPECT_EQ(t1, t2) << to_string(scheme) << " " << t_start << " " << f;
+      EXPECT_EQ(w1, w2) << to_string(scheme) << " " << t_start << " " << f;
+    }
+  }
+}
+
+TEST(ForgettingRule, FreeAllAroundNeedsTheWholeSquareValidAndDeltaBeyondTheVoxel) {
+  // 160×120 camera, every pixel at 2 m: a voxel at 1 m with δ = 0.1 m is free all around.
+  const Intrinsics K = small_camera();
+  DepthImage depth;
+  depth.width = K.width;
+  depth.height = K.height;
+  depth.depth_m.assign(size_t(K.width) * size_t(K.height), 2.0f);
+  auto free_at = [&](const DepthImage& d, double u, double v, double z, double delta) {
+    const DepthPyramid p = DepthPyramid::build(d, IntegrationParams{0.1, 3.0});
+    return confidently_free(p.tiles.data(), p.width_px, p.height_px, p.levels, K.fx, K.fy, u, v, z, delta);
+  };
+  EXPECT_TRUE(free_at(depth, 80, 60, 1.0, 0.1));
+  EXPECT_FALSE(free_at(depth, 80, 60, 1.95, 0.1)) << "the surface is only 5 cm beyond";
+  EXPECT_FALSE(free_at(depth, 5, 60, 1.0, 0.1)) << "the square (r = 14 px) leaves the image";
+  // One pixel 10 px from the voxel's, nearer than z + δ, or invalid: not free all around.
+  for (float bad : {1.05f, 0.0f}) {
+    DepthImage d = depth;
+    d.depth_m[size_t(60) * size_t(K.width) + 90] = bad;
+    EXPECT_FALSE(free_at(d, 80, 60, 1.0, 0.1)) << bad;
+  }
+  // The same pixel 40 px away is outside the square.
+  DepthImage far = depth;
+  far.depth_m[size_t(60) * size_t(K.width) + 120] = 1.05f;
+  EXPECT_TRUE(free_at(far, 80, 60, 1.0, 0.1));
+}
+
+// ---------------------------------------------------------------------------------------------
+// The GPU against the reference, and the effect.
+
+class ForgettingGpu : public testing::VulkanTest {};
+
+struct BoxRun {
+  VolumeData gpu, cpu;
+  std::vector<int64_t> ghosts_gpu;  // after each frame without the box
+};
+
+BoxRun run_box_leaves(Engine& engine, VolumeConfig config, double forget_rate) {
+  TsdfVolume gpu(engine, config);
+  CpuTsdfVolume cpu(config);
+  ProjectiveIntegrator integrator(engine, gpu);
+  const CpuProjectiveIntegrator twin;
+  const Intrinsics K = small_camera();
+  IntegrationParams params{0.1, 3.0, forget_rate, kThresholdMu};
+  BoxRun run;
+  const Scene before = with_box(), after = floor_only();
+  for (int f = 0; f < kFramesWithBox + kFramesAfterBox; ++f) {
+    const bool box = f < kFramesWithBox;
+    const DepthImage depth = render_depth(box ? before : after, K, view(f), 0.1, 3.0);
+    integrator.integrate(gpu, depth, K, view(f), params);
+    twin.integrate(cpu, depth, K, view(f), params);
+    if (!box) run.ghosts_gpu.push_back(ghost_voxels(config, gpu.read_all()));
+  }
+  run.gpu = gpu.read_all();
+  run.cpu = cpu.read_all();
+  return run;
+}
+
+TEST_F(ForgettingGpu, TheGhostOfADepartedBoxStaysWithoutForgettingAndClearsWithIt) {
+  for (VoxelStorage storage : {VoxelStorage::kFloat32, VoxelStorage::kCompact16}) {
+    for (MergeScheme scheme : {MergeScheme::kAverage, MergeScheme::kMinimum, MergeScheme::kExp}) {
+      VolumeConfig config = small_volume(scheme);
+      config.storage = storage;
+      const std::string label = std::string(to_string(scheme)) + "/" + to_string(storage);
+      const BoxRun off = run_box_leaves(*engine, config, 0.0);
+      const BoxRun on = run_box_leaves(*engine, config, kRate);
+      const double allowed = kAllowedDisagreementFraction * double(on.gpu.tsdf_m.size());
+      EXPECT_LE(double(testing::compare(on.gpu, on.cpu).disagreements), allowed) << label << ": GPU vs reference";
+      EXPECT_LE(double(testing::compare(off.gpu, off.cpu).disagreements), allowed) << label;
+      std::printf(
+          "[forgetting %s] ghost voxels after 1, 4, %d, %d frames: off %lld %lld %lld %lld, on %lld %lld %lld %lld\n",
+          label.c_str(), kClearWithinFrames, kFramesAfterBox, (long long)off.ghosts_gpu[0],
+          (long long)off.ghosts_gpu[3], (long long)off.ghosts_gpu[kClearWithinFrames - 1],
+          (long long)off.ghosts_gpu.back(), (long long)on.ghosts_gpu[0], (long long)on.ghosts_gpu[3],
+          (long long)on.ghosts_gpu[kClearWithinFrames - 1], (long long)on.ghosts_gpu.back());
+      ASSERT_GT(off.ghosts_gpu[0], 500) << label << ": the box must leave a ghost to clear";
+      if (scheme == MergeScheme::kMinimum) {
+        EXPECT_EQ(off.ghosts_gpu.back(), off.ghosts_gpu[0]) << label << ": without forgetting minimum never clears";
+      }
+      EXPECT_EQ(on.ghosts_gpu[kClearWithinFrames - 1], 0) << label << ": cleared within " << kClearWithinFrames;
+      EXPECT_EQ(on.ghosts_gpu.back(), 0) << label;
+    }
+  }
+}
+
+TEST_F(ForgettingGpu, RateZeroIsBitForBitTheVolumeWithoutForgetting) {
+  for (MergeScheme scheme : {MergeScheme::kAverage, MergeScheme::kMinimum, MergeScheme::kExp}) {
+    const VolumeConfig config = small_volume(scheme);
+    TsdfVolume plain(*engine, config), zero(*engine, config);
+    ProjectiveIntegrator a(*engine, plain), b(*engine, zero);
+    const Intrinsics K = small_camera();
+    for (int f = 0; f < 6; ++f) {
+      const DepthImage depth = render_depth(f < 3 ? with_box() : floor_only(), K, view(f), 0.1, 3.0);
+      a.integrate(plain, depth, K, view(f), IntegrationParams{0.1, 3.0});
+      b.integrate(zero, depth, K, view(f), IntegrationParams{0.1, 3.0, 1e-6});  // rounds to 0
+    }
+    const VolumeData x = plain.read_all(), y = zero.read_all();
+    EXPECT_EQ(x.tsdf_m, y.tsdf_m) << to_string(scheme);
+    EXPECT_EQ(x.weight, y.weight) << to_string(scheme);
+  }
+}
+
+TEST_F(ForgettingGpu, StaticNoisySceneKeepsItsAccuracy) {
+  // The box on the floor seen 24 times from the three views through the D435 model (σ ≈ 5 mm at
+  // 0.7 m with this camera's 140 px, a tenth of μ): mean |tsdf − analytic sdf| over voxels observed
+  // within the inner half of the band, forgetting off and on with the default threshold δ = μ/2.
+  const Scene scene = with_box();
+  const Intrinsics K = small_camera();
+  D435NoiseParams noise;
+  noise.seed = 7;
+  for (MergeScheme scheme : {MergeScheme::kAverage, MergeScheme::kMinimum, MergeScheme::kExp}) {
+    const VolumeConfig config = small_volume(scheme);
+    double mean_error[2] = {0, 0};
+    for (int mode = 0; mode < 2; ++mode) {
+      TsdfVolume volume(*engine, config);
+      ProjectiveIntegrator integrator(*engine, volume);
+      for (int f = 0; f < 24; ++f) {
+        const DepthImage depth = apply_d435_noise(render_depth(scene, K, view(f), 0.1, 3.0), K.fx, noise, uint64_t(f));
+        // Forgetting with the default threshold (δ = μ/2).
+        integrator.integrate(volume, depth, K, view(f), IntegrationParams{0.1, 3.0, mode == 1 ? kRate : 0.0});
+      }
+      const VolumeData data = volume.read_all();
+      double sum = 0;
+      int64_t count = 0;
+      for (int64_t i = 0; i < config.dims[0]; ++i) {
+        for (int64_t j = 0; j < config.dims[1]; ++j) {
+          for (int64_t k = 0; k < config.dims[2]; ++k) {
+            const size_t v = size_t(config.linear_index(i, j, k));
+            const double sdf = scene.signed_distance(config.voxel_center_m(i, j, k));
+            if (data.weight[v] <= 0 || std::abs(sdf) > 0.5 * kMu) continue;  // the inner band
+            sum += std::abs(double(data.tsdf_m[v]) - sdf);
+            ++count;
+          }
+        }
+      }
+      ASSERT_GT(count, 1000);
+      mean_error[mode] = sum / double(count);
+    }
+    std::printf("[forgetting static %s] mean |tsdf - sdf| in the inner band: off %.3f mm, on %.3f mm\n",
+                to_string(scheme), mean_error[0] * 1e3, mean_error[1] * 1e3);
+    EXPECT_LE(mean_error[1], mean_error[0] + kStaticAccuracyToleranceM) << to_string(scheme);
+  }
+}
+
+}  // namespace
+}  // namespace forcefield
