@@ -160,7 +160,8 @@ int main(int argc, char** argv) {
                                            defaults,
                                            {"rate 0.25", 0.25, ff::cli::kDefaultForgetThresholdMu},
                                            {"rate 0.75", 0.75, ff::cli::kDefaultForgetThresholdMu},
-                                           {"delta 0.5 mu", ff::cli::kDefaultForgetRate, 0.5}};
+                                           {"delta 0.25 mu", ff::cli::kDefaultForgetRate, 0.25},
+                                           {"delta 1 mu", ff::cli::kDefaultForgetRate, 1.0}};
     const std::vector<std::pair<std::string, ff::MergeScheme>> schemes = {{"average", ff::MergeScheme::kAverage},
                                                                           {"minimum", ff::MergeScheme::kMinimum},
                                                                           {"exp n=3", ff::MergeScheme::kExp}};

@@ -81,11 +81,13 @@ int cmd_render(const std::vector<std::string>& argv) {
     warn_ignored(*app, "--no-noise", "does nothing: the scene " + scene_file.string() + " has no noise model");
   }
   const bool noisy = spec.noise == NoiseModel::kD435 && !no_noise;
+  const bool moving = has_motion(spec);
   char noise_text[160] = "noise-free";
   if (noisy) {
     std::snprintf(noise_text, sizeof noise_text, "D435 noise (subpixel %g px, baseline %g m, seed %llu)",
                   spec.d435.subpixel, spec.d435.baseline_m, static_cast<unsigned long long>(spec.d435.seed));
   }
+  if (moving) std::printf("render: the scene has moving solids: each frame is rendered at its timestamp\n");
   std::printf("render: %zu frames of %zu solid(s), %dx%d, fx %.1f, depth %.2f … %.2f m, %s\n", frames,
               spec.scene.solids().size(), spec.K.width, spec.K.height, spec.K.fx, spec.min_depth_m, spec.max_depth_m,
               noise_text);
@@ -101,7 +103,10 @@ int cmd_render(const std::vector<std::string>& argv) {
   size_t valid_pixels = 0;
   Progress progress("render: frame", frames);
   for (size_t f = 0; f < frames; ++f) {
-    DepthImage clean = render_depth(spec.scene, spec.K, spec.T_W_C[f], spec.min_depth_m, spec.max_depth_m);
+    // Moving solids (scene_json.h's "motion") at the frame's timestamp; the static scene otherwise.
+    const Scene scene = moving ? scene_at(spec, spec.timestamps_s[f]) : Scene();
+    DepthImage clean =
+        render_depth(moving ? scene : spec.scene, spec.K, spec.T_W_C[f], spec.min_depth_m, spec.max_depth_m);
     depth.push_back(noisy ? apply_d435_noise(clean, spec.K.fx, spec.d435, f) : std::move(clean));
     for (float d : depth.back().depth_m) valid_pixels += std::isfinite(d) && d > 0;
     stamped.emplace_back(spec.timestamps_s[f], spec.T_W_C[f]);

@@ -343,6 +343,10 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
 
   // --- Settings --------------------------------------------------------------------------------
   const SceneSpec spec = options.scene_file ? load_scene_spec(*options.scene_file) : paper_scene_spec();
+  if (has_motion(spec)) {
+    throw Error(ErrorCode::kInvalidArgument, "demo: --scene " + options.scene_file->string() +
+                                                 " has moving solids; the paper's experiment is a static scene");
+  }
   result.scene_source = options.scene_file ? options.scene_file->string()
                                            : std::string("built-in (the same as host/scenes/paper_cylinder.json)");
   const int64_t resolution = options.resolution.value_or(options.quick ? kQuickResolution : kPaperResolution);

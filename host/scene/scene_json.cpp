@@ -9,6 +9,8 @@
 #include <sstream>
 #include <string>
 #include <system_error>
+#include <type_traits>
+#include <variant>
 
 #include <Eigen/Geometry>
 #include <nlohmann/json.hpp>
@@ -93,29 +95,54 @@ Eigen::Matrix3d rotation_from_rpy_deg(const Eigen::Vector3d& rpy_deg) {
       .toRotationMatrix();
 }
 
-Solid parse_solid(const json& j, const std::string& path) {
+SolidMotion parse_motion(const json& j, const std::string& path) {
+  check_object(j, path, {"keys", "from_s", "until_s"});
+  SolidMotion m;
+  if (j.contains("keys")) {
+    const json& keys = j["keys"];
+    const std::string kp = child(path, "keys");
+    if (!keys.is_array() || keys.empty()) fail(kp, "must be a non-empty array of {\"t\", \"offset\"}");
+    if (keys.size() > 100000) fail(kp, "has more than 100000 keys");
+    for (size_t i = 0; i < keys.size(); ++i) {
+      const std::string p = element(kp, i);
+      check_object(keys[i], p, {"t", "offset"});
+      const double t = number(keys[i], p, "t");
+      if (!m.key_t_s.empty() && !(t > m.key_t_s.back()))
+        fail(child(p, "t"), "must be greater than the previous key's t");
+      m.key_t_s.push_back(t);
+      m.key_offset_W.push_back(vec3(keys[i], p, "offset"));
+    }
+  }
+  if (j.contains("from_s")) m.from_s = number(j, path, "from_s");
+  if (j.contains("until_s")) m.until_s = number(j, path, "until_s");
+  if (!(m.from_s < m.until_s)) fail(child(path, "until_s"), "must be greater than from_s");
+  return m;
+}
+
+Solid parse_solid(const json& j, const std::string& path, SolidMotion& motion) {
   if (!j.is_object()) fail(path, "must be an object");
   const std::string type = string_at(j, path, "type");
+  motion = j.contains("motion") ? parse_motion(j["motion"], child(path, "motion")) : SolidMotion{};
   Solid solid;
   if (type == "box") {
-    check_object(j, path, {"type", "center", "size", "rpy_deg"});
+    check_object(j, path, {"type", "center", "size", "rpy_deg", "motion"});
     Box b;
     b.center_W = vec3(j, path, "center");
     b.size_m = vec3(j, path, "size");
     if (j.contains("rpy_deg")) b.R_W_B = rotation_from_rpy_deg(vec3(j, path, "rpy_deg"));
     solid = b;
   } else if (type == "sphere") {
-    check_object(j, path, {"type", "center", "radius"});
+    check_object(j, path, {"type", "center", "radius", "motion"});
     solid = Sphere{vec3(j, path, "center"), number(j, path, "radius")};
   } else if (type == "cylinder") {
-    check_object(j, path, {"type", "base_center", "axis", "radius", "height"});
+    check_object(j, path, {"type", "base_center", "axis", "radius", "height", "motion"});
     solid = Cylinder{vec3(j, path, "base_center"), vec3(j, path, "axis"), number(j, path, "radius"),
                      number(j, path, "height")};
   } else if (type == "plane") {
-    check_object(j, path, {"type", "point", "normal"});
+    check_object(j, path, {"type", "point", "normal", "motion"});
     solid = Plane{vec3(j, path, "point"), vec3(j, path, "normal")};
   } else if (type == "capsule") {
-    check_object(j, path, {"type", "p0", "p1", "radius"});
+    check_object(j, path, {"type", "p0", "p1", "radius", "motion"});
     solid = Capsule{vec3(j, path, "p0"), vec3(j, path, "p1"), number(j, path, "radius")};
   } else {
     fail(child(path, "type"), "must be box|sphere|cylinder|plane|capsule, got '" + type + "'");
@@ -238,7 +265,51 @@ void parse_noise(const json& j, SceneSpec& spec) {
   if (j.contains("flying_min_disparity_px")) p.flying_min_disparity_px = positive(j, path, "flying_min_disparity_px");
 }
 
+Solid translated(const Solid& solid, const Eigen::Vector3d& d) {
+  return std::visit(
+      [&](auto s) -> Solid {
+        using T = std::decay_t<decltype(s)>;
+        if constexpr (std::is_same_v<T, Box> || std::is_same_v<T, Sphere>) {
+          s.center_W += d;
+        } else if constexpr (std::is_same_v<T, Cylinder>) {
+          s.base_center_W += d;
+        } else if constexpr (std::is_same_v<T, Plane>) {
+          s.point_W += d;
+        } else {
+          s.p0_W += d;
+          s.p1_W += d;
+        }
+        return s;
+      },
+      solid);
+}
+
 }  // namespace
+
+Eigen::Vector3d SolidMotion::offset_at(double t_s) const {
+  if (key_t_s.empty()) return Eigen::Vector3d::Zero();
+  if (t_s <= key_t_s.front()) return key_offset_W.front();
+  if (t_s >= key_t_s.back()) return key_offset_W.back();
+  const size_t i = size_t(std::upper_bound(key_t_s.begin(), key_t_s.end(), t_s) - key_t_s.begin());  // t in [i−1, i)
+  const double a = (t_s - key_t_s[i - 1]) / (key_t_s[i] - key_t_s[i - 1]);
+  return (1 - a) * key_offset_W[i - 1] + a * key_offset_W[i];
+}
+
+bool has_motion(const SceneSpec& spec) {
+  return std::any_of(spec.motions.begin(), spec.motions.end(), [](const SolidMotion& m) { return m.moves(); });
+}
+
+Scene scene_at(const SceneSpec& spec, double t_s) {
+  if (!has_motion(spec)) return spec.scene;
+  Scene out;
+  const auto& solids = spec.scene.solids();
+  for (size_t i = 0; i < solids.size(); ++i) {
+    const SolidMotion& m = i < spec.motions.size() ? spec.motions[i] : SolidMotion{};
+    if (!(t_s >= m.from_s && t_s < m.until_s)) continue;
+    out.add(translated(solids[i], m.offset_at(t_s)));
+  }
+  return out;
+}
 
 SceneSpec parse_scene_spec(std::string_view json_text, const std::filesystem::path& base_dir) {
   json root;
@@ -256,7 +327,11 @@ SceneSpec parse_scene_spec(std::string_view json_text, const std::filesystem::pa
   SceneSpec spec;
   const json& solids = required(root, "", "solids");
   if (!solids.is_array()) fail("solids", "must be an array");
-  for (size_t i = 0; i < solids.size(); ++i) spec.scene.add(parse_solid(solids[i], element("solids", i)));
+  for (size_t i = 0; i < solids.size(); ++i) {
+    SolidMotion motion;
+    spec.scene.add(parse_solid(solids[i], element("solids", i), motion));
+    spec.motions.push_back(std::move(motion));
+  }
   parse_camera(required(root, "", "camera"), spec);
   parse_trajectory(required(root, "", "trajectory"), base_dir, spec);
   if (root.contains("noise")) parse_noise(root["noise"], spec);

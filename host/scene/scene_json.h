@@ -23,6 +23,13 @@
 //              or   {"model": "none"}
 //   }
 //
+// Moving solids (issue 15): any solid may carry "motion": {"keys": [{"t": 0.0, "offset": [0, 0.5,
+// 0]}, {"t": 1.0, "offset": [0, 0, 0]}], "from_s": 0.5, "until_s": 3.0} — a translation
+// interpolated linearly between keys (seconds on the trajectory's clock: i/30 s for an orbit, the
+// poses file's timestamps otherwise; strictly increasing t; held before the first and after the
+// last key) and the time interval in which the solid exists (both optional; from_s < until_s).
+// `render` renders each frame at its timestamp (scene_at).
+//
 // Required: solids (an array, may be empty), camera (all eight keys), trajectory (all keys of
 // its type). Optional: noise (default {"model": "none"}); of the d435 keys only "model" is
 // required, the rest default to D435NoiseParams. Box rotation: optional "rpy_deg" = [roll,
@@ -41,6 +48,7 @@
 // unreadable or directory scene file is Error{kIo} naming it; a missing or malformed poses file
 // Error{kDataset} naming the file and line.
 
+#include <cmath>
 #include <filesystem>
 #include <string_view>
 #include <vector>
@@ -55,8 +63,21 @@ namespace forcefield {
 
 enum class NoiseModel { kNone, kD435 };
 
+/// How a solid moves (optional "motion" of a solid, issue 15): piecewise-linear translation
+/// between keys {"t": seconds, "offset": [x, y, z] metres} (strictly increasing t; before the first
+/// key the first offset, after the last the last), and presence in [from_s, until_s).
+struct SolidMotion {
+  std::vector<double> key_t_s;                    // empty: no translation
+  std::vector<Eigen::Vector3d> key_offset_W;      // one per key
+  double from_s = -INFINITY, until_s = INFINITY;  // the solid exists for from_s <= t < until_s
+  bool moves() const { return !key_t_s.empty() || std::isfinite(from_s) || std::isfinite(until_s); }
+  /// The translation at time t (zero without keys).
+  Eigen::Vector3d offset_at(double t_s) const;
+};
+
 struct SceneSpec {
-  Scene scene;
+  Scene scene;                       // the solids at rest (offset zero), all present
+  std::vector<SolidMotion> motions;  // one per solid of `scene`, in its order
   Intrinsics K;
   double min_depth_m = 0.0, max_depth_m = 0.0;
   std::vector<Eigen::Matrix4d> T_W_C;  // one pose per frame
@@ -64,6 +85,12 @@ struct SceneSpec {
   NoiseModel noise = NoiseModel::kNone;
   D435NoiseParams d435;  // used when noise == kD435
 };
+
+/// The scene at time t_s (seconds, the trajectory's clock): every solid translated by its motion's
+/// offset_at(t_s), those outside [from_s, until_s) left out. The scene itself for a static spec.
+Scene scene_at(const SceneSpec& spec, double t_s);
+/// Whether any solid moves or appears/disappears.
+bool has_motion(const SceneSpec& spec);
 
 /// Parses JSON text; `base_dir` resolves a relative poses file.
 SceneSpec parse_scene_spec(std::string_view json_text, const std::filesystem::path& base_dir);

@@ -5,7 +5,8 @@
 #   - the interleaved fusion equals, bit for bit, one dataset holding the same frames in timestamp
 #     order fused through the single-camera path;
 #   - an intrinsics override with several datasets, too many datasets and bad forgetting values are
-#     refused with a message naming the option.
+#     refused with a message naming the option;
+#   - render draws a scene's moving solids at each frame's timestamp.
 set -euo pipefail
 ff="$1"
 work=$(mktemp -d)
@@ -103,4 +104,22 @@ expect_error "--forget-rate" fuse --dataset "$work/A" --out "$work/x" --forget-r
 expect_error "--forget-rate" fuse --dataset "$work/A" --out "$work/x" --forget-rate -0.1
 expect_error "--forget-threshold-mu" fuse --dataset "$work/A" --out "$work/x" --forget-threshold-mu 2
 [[ ! -e "$work/x" ]] || { echo "FAIL: a refused run wrote its output"; exit 1; }
+# A solid that moves (scene_json.h's "motion"): render draws each frame at its timestamp. A fixed
+# camera, a sphere that exists from frame 2 (t = 2/30 s): frames 0 and 1 are the same, frame 2 not.
+cat > "$work/moving.json" <<'EOF'
+{
+  "solids": [{"type": "plane", "point": [0, 0, 0], "normal": [0, 0, 1]},
+             {"type": "sphere", "center": [0, 0, 0.1], "radius": 0.1, "motion": {"from_s": 0.05}}],
+  "camera": {"width": 64, "height": 48, "fx": 50, "fy": 50, "cx": 31.5, "cy": 23.5,
+             "min_depth_m": 0.1, "max_depth_m": 3.0},
+  "trajectory": {"type": "orbit", "center": [0, 0, 0], "radius_m": 0.8, "height_m": 0.5,
+                 "start_deg": 0, "end_deg": 0, "frames": 3},
+  "noise": {"model": "none"}
+}
+EOF
+"$ff" render --scene "$work/moving.json" --out "$work/M" > "$work/render.log" 2>&1
+grep -q "moving solids" "$work/render.log" || { cat "$work/render.log"; exit 1; }
+pngs=("$work"/M/depth/*.png)
+cmp -s "${pngs[0]}" "${pngs[1]}" || { echo "FAIL: frames 0 and 1 of a static stretch differ"; exit 1; }
+if cmp -s "${pngs[1]}" "${pngs[2]}"; then echo "FAIL: the sphere that appears at frame 2 is not rendered"; exit 1; fi
 echo "multicam: ok"

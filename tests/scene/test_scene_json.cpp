@@ -208,6 +208,56 @@ std::string error_text(const std::function<void()>& f, ErrorCode code) {
   return "";
 }
 
+TEST(SceneJson, MovingSolidsFollowTheirKeysAndExistOnlyInTheirInterval) {
+  json j = valid_scene();
+  j["solids"][2]["motion"] = json::parse(R"({"keys": [{"t": 1.0, "offset": [0, 0.4, 0]},
+                                                     {"t": 2.0, "offset": [0, 0, 0]}],
+                                            "from_s": 0.5, "until_s": 3.0})");
+  const SceneSpec spec = parse(j);
+  ASSERT_TRUE(has_motion(spec));
+  EXPECT_FALSE(has_motion(parse(valid_scene())));
+  ASSERT_EQ(spec.motions.size(), 4u);
+  EXPECT_EQ(scene_at(spec, 0.2).solids().size(), 3u) << "before from_s the sphere does not exist";
+  EXPECT_EQ(scene_at(spec, 3.0).solids().size(), 3u) << "until_s is exclusive";
+  const auto sphere_at = [&](double t) { return std::get<Sphere>(scene_at(spec, t).solids()[2]).center_W; };
+  EXPECT_TRUE(sphere_at(0.5).isApprox(Eigen::Vector3d(0.3, 0.4, 0.1))) << "held before the first key";
+  EXPECT_TRUE(sphere_at(1.5).isApprox(Eigen::Vector3d(0.3, 0.2, 0.1))) << "linear between keys";
+  EXPECT_TRUE(sphere_at(2.5).isApprox(Eigen::Vector3d(0.3, 0.0, 0.1))) << "held after the last key";
+  // The other solids do not move; the scene at rest is the parsed one.
+  EXPECT_TRUE(std::get<Box>(scene_at(spec, 1.5).solids()[1]).center_W.isApprox(Eigen::Vector3d(0, 0, 0.1)));
+  EXPECT_TRUE(std::get<Sphere>(spec.scene.solids()[2]).center_W.isApprox(Eigen::Vector3d(0.3, 0, 0.1)));
+  // The committed scenario (a) of issue 15: the box is there from 1.0 s to 2.6 s, at rest 1.13–2.47 s.
+  const SceneSpec dynamic_box =
+      load_scene_spec(std::filesystem::path(FORCEFIELD_SOURCE_DIR) / "host/scenes/dynamic_box.json");
+  EXPECT_EQ(scene_at(dynamic_box, 0.5).solids().size(), 2u);
+  ASSERT_EQ(scene_at(dynamic_box, 2.0).solids().size(), 3u);
+  EXPECT_TRUE(std::get<Box>(scene_at(dynamic_box, 2.0).solids()[2]).center_W.isApprox(Eigen::Vector3d(0, 0, 0.15)));
+  EXPECT_EQ(scene_at(dynamic_box, 2.7).solids().size(), 2u);
+}
+
+TEST(SceneJson, BadMotionsNameTheKeyPath) {
+  const std::vector<std::pair<std::string, std::string>> cases{
+      {"solids[1].motion.keys[1].t", R"({"keys": [{"t": 1, "offset": [0, 0, 0]}, {"t": 1, "offset": [0, 1, 0]}]})"},
+      {"solids[1].motion.keys[0].t", R"({"keys": [{"offset": [0, 0, 0]}]})"},
+      {"solids[1].motion.keys[0].offset", R"({"keys": [{"t": 0, "offset": [0, 0]}]})"},
+      {"solids[1].motion.keys", R"({"keys": []})"},
+      {"solids[1].motion.until_s", R"({"from_s": 2, "until_s": 1})"},
+      {"solids[1].motion.speed", R"({"speed": 1})"},
+      {"solids[1].motion.from_s", R"({"from_s": "soon"})"},
+  };
+  for (const auto& [key_path, motion] : cases) {
+    json j = valid_scene();
+    j["solids"][1]["motion"] = json::parse(motion);
+    try {
+      parse(j);
+      ADD_FAILURE() << key_path << ": no error";
+    } catch (const Error& e) {
+      EXPECT_EQ(e.code(), ErrorCode::kInvalidArgument);
+      EXPECT_NE(std::string(e.what()).find("scene: " + key_path + ":"), std::string::npos) << e.what();
+    }
+  }
+}
+
 TEST(SceneJson, FileErrorsNameTheFileAndShowNoLibraryInternals) {
   const std::filesystem::path dir = scratch_dir();
   // A directory given as the scene file says so.
