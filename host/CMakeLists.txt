@@ -21,6 +21,9 @@ forcefield_host_lib(forcefield_figures figures)
 # Robot and operator side (Panda kinematics, impedance control, TTI haptics, closed-loop simulation).
 forcefield_host_lib(forcefield_control control)
 target_link_libraries(forcefield_control PUBLIC forcefield_scene)
+# A changing world during a simulate run (simulate/live_world.h): render, self-filter, fuse live.
+forcefield_host_lib(forcefield_simulate simulate)
+target_link_libraries(forcefield_simulate PUBLIC forcefield_engine forcefield_control forcefield_scene forcefield_util)
 # The paper's experiment (forcefield demo): uses the GPU engine and every host library.
 forcefield_host_lib(forcefield_demo demo)
 target_link_libraries(forcefield_demo PUBLIC forcefield_engine forcefield_io forcefield_scene forcefield_figures
@@ -45,7 +48,7 @@ target_link_libraries(forcefield_client PUBLIC forcefield_protocol forcefield_co
 
 add_library(forcefield_host INTERFACE)
 target_link_libraries(forcefield_host INTERFACE forcefield_io forcefield_scene forcefield_figures forcefield_demo
-                      forcefield_control forcefield_util)
+                      forcefield_control forcefield_simulate forcefield_util)
 
 # The strict typed option values and their CLI11 options (host/cli/option_types.h), a library of
 # its own so that tests/cli links it without the commands.

@@ -2,6 +2,9 @@
 // rendered from a ring of views with D435-like noise and fused into a TSDF on the GPU; then the
 // impedance-controlled Panda (host/control) runs the task twice, forces off and on, with the GPU
 // force pass at the control points and the analytic scene as ground truth for the clearance.
+// The crossing scenario's world changes during the run: a fixed camera streams depth (the arm in
+// view and masked out), fused with forgetting while the arm moves; it runs a third time with
+// forces on and forgetting off, to show what the forgetting is for (docs/dynamic.md).
 // Writes per run a CSV of the time series, per scenario a PNG of clearance and force over time,
 // and summary.csv; prints the table.
 #include <algorithm>
@@ -9,6 +12,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 
 #include "cli/commands.h"
 #include "cli/engine_options.h"
@@ -22,6 +26,7 @@
 #include "forcefield/tsdf_volume.h"
 #include "scene/d435_noise.h"
 #include "scene/scene.h"
+#include "simulate/live_world.h"
 #include "util/output_dir.h"
 #include "util/progress.h"
 
@@ -32,6 +37,7 @@ namespace {
 using control::Scenario;
 using control::SimResult;
 using control::SimSummary;
+using simulate::LiveWorld;
 
 // The most depth views --frames accepts: each is rendered and fused, so more only costs time.
 constexpr int64_t kMaxSimulateFrames = 100000;
@@ -84,11 +90,19 @@ void print_summary(const SimSummary& r) {
               r.rate_limit_steps, r.torque_limit_steps, r.peak_haptic_force_N);
 }
 
-void plot(const std::filesystem::path& png, const Scenario& s, const SimResult& off, const SimResult& on) {
+// One run of a scenario: what it was called in the files and the figure, and its result.
+struct RunResult {
+  std::string label;  // "off", "on", "on_noforget"
+  std::string legend;
+  SimResult result;
+};
+
+void plot(const std::filesystem::path& png, const Scenario& s, const std::vector<RunResult>& runs) {
   LineChart chart;
-  chart.title = s.name + ": clearance to the analytic scene and force, forces off vs on";
+  chart.title = s.changing() ? s.name + ": clearance to the moving box, distance to the goal and force"
+                             : s.name + ": clearance to the analytic scene and force, forces off vs on";
   chart.x_label = "time [s]";
-  chart.y_label = "clearance [m]";
+  chart.y_label = s.changing() ? "clearance, distance to goal [m]" : "clearance [m]";
   chart.y2_label = "force [N]";
   chart.markers = false;
   auto series = [](const std::string& name, const SimResult& r, auto get, bool right) {
@@ -101,17 +115,30 @@ void plot(const std::filesystem::path& png, const Scenario& s, const SimResult& 
     }
     return l;
   };
-  chart.series.push_back(series(
-      "clearance, forces off", off, [](const control::SimSample& r) { return r.clearance_m; }, false));
-  chart.series.push_back(series(
-      "clearance, forces on", on, [](const control::SimSample& r) { return r.clearance_m; }, false));
-  if (on.summary.robot_forces) {
+  for (const RunResult& run : runs) {
     chart.series.push_back(series(
-        "|F_ext| robot, on [N]", on, [](const control::SimSample& r) { return r.ext_force_N; }, true));
+        "clearance, " + run.legend, run.result, [](const control::SimSample& r) { return r.clearance_m; }, false));
   }
-  if (on.summary.haptics) {
-    chart.series.push_back(series(
-        "|F_omega| haptic, on [N]", on, [](const control::SimSample& r) { return r.haptic_force_N; }, true));
+  if (s.changing()) {
+    const Eigen::Vector3d goal_W = s.sim.goal_W_m;
+    for (const RunResult& run : runs) {
+      if (!run.result.summary.robot_forces) continue;
+      chart.series.push_back(series(
+          "|TCP - goal|, " + run.legend, run.result,
+          [goal_W](const control::SimSample& r) { return (r.tcp_W_m - goal_W).norm(); }, false));
+    }
+  }
+  for (const RunResult& run : runs) {
+    if (run.result.summary.robot_forces) {
+      chart.series.push_back(series(
+          "|F_ext| robot, " + run.legend + " [N]", run.result,
+          [](const control::SimSample& r) { return r.ext_force_N; }, true));
+    }
+    if (run.result.summary.haptics) {
+      chart.series.push_back(series(
+          "|F_omega| haptic, " + run.legend + " [N]", run.result,
+          [](const control::SimSample& r) { return r.haptic_force_N; }, true));
+    }
   }
   chart.y2_min = 0.0;
   write_line_chart_png(png, chart);
@@ -125,11 +152,13 @@ int cmd_simulate(const std::vector<std::string>& argv) {
       "Closed-loop simulation of the Panda under the Cartesian impedance controller of eq. 19-21 in a scene\n"
       "fused from rendered D435-like depth: (a) 'reach', a straight-line move whose path grazes a cylinder;\n"
       "(b) 'packing', a scripted operator on a simulated haptic device (TTI force, eq. 22-23) putting a cube\n"
-      "into one of three openings of a box. Each runs with forces off and on. See docs/control.md.");
+      "into one of three openings of a box; (c) 'crossing', a box that slides into the held hand and away again,\n"
+      "seen by a live camera fused with forgetting during the run. Each runs with forces off and on (crossing\n"
+      "also with forces on and forgetting off). See docs/control.md and docs/dynamic.md.");
   std::filesystem::path out_dir = "out/simulate";
   add_path(*app, "--out", out_dir, "DIR", "output directory");
-  std::string scenarios = "reach,packing";
-  add_text(*app, "--scenarios", scenarios, "LIST", "comma-separated, each once: reach, packing");
+  std::string scenarios = "reach,packing,crossing";
+  add_text(*app, "--scenarios", scenarios, "LIST", "comma-separated, each once: reach, packing, crossing");
   control::ScenarioOptions base;
   add_int(*app, "--resolution", base.resolution, IntRange{1, kMaxVoxelsPerAxis}, "N",
           "N^3 voxels over the 0.8 m volume");
@@ -149,6 +178,21 @@ int cmd_simulate(const std::vector<std::string>& argv) {
   std::vector<double> aim_error_m{base.aim_error_W_m.x(), base.aim_error_W_m.y(), base.aim_error_W_m.z()};
   CLI::Option* aim_error = add_real_list(*app, "--aim-error-m", aim_error_m, RealRange::finite(), "X,Y,Z",
                                          "packing: the operator's misjudgement of the opening's place, metres");
+  CLI::Option* crossing_overlap =
+      add_real(*app, "--crossing-overlap-m", base.crossing_overlap_m, RealRange::between(0.0, 0.15), "M",
+               "crossing: how far the resting box would cut into the held hand's body, metres");
+  CLI::Option* forget_rate =
+      add_real(*app, "--forget-rate", base.forget_rate, RealRange{0.0, 1.0, false, true}, "LAMBDA",
+               "crossing: IntegrationParams::forget_rate of the live frames (docs/merging.md)");
+  CLI::Option* forget_threshold =
+      add_real(*app, "--forget-threshold-mu", base.forget_threshold_mu, RealRange{0.0, 2.0, false, true}, "FRACTION",
+               "crossing: the evidence radius delta as a fraction of mu (IntegrationParams::forget_threshold_mu)");
+  CLI::Option* live_rate = add_real(*app, "--live-rate-hz", base.live_rate_hz, RealRange::between(0.0, 1000.0, true),
+                                    "HZ", "crossing: the live camera's frame rate");
+  bool no_self_filter = false;
+  CLI::Option* no_self_filter_option =
+      add_flag(*app, "--no-self-filter", no_self_filter,
+               "crossing: fuse the live frames with the arm in them (no mask; the arm then pushes itself away)");
   double force_rate_hz = 100.0;
   add_real(*app, "--force-rate-hz", force_rate_hz, RealRange::between(0.0, 1000.0, true), "HZ",
            "how often the force pass runs; the 1 kHz loop holds its result");
@@ -171,8 +215,8 @@ int cmd_simulate(const std::vector<std::string>& argv) {
   add_engine_options(*app, engine_options);
   if (!parse_command_line(*app, argv)) return 0;
 
-  const std::vector<std::string> names =
-      parse_choice_list("--scenarios", scenarios, std::vector<std::string_view>{"reach", "packing"}, "scenario");
+  const std::vector<std::string> names = parse_choice_list(
+      "--scenarios", scenarios, std::vector<std::string_view>{"reach", "packing", "crossing"}, "scenario");
   const auto selected = [&](const std::string& name) {
     return std::find(names.begin(), names.end(), name) != names.end();
   };
@@ -182,6 +226,12 @@ int cmd_simulate(const std::vector<std::string>& argv) {
       if (given(o)) warn_ignored(*app, o->get_name(), "applies only to the packing scenario");
     }
   }
+  if (!selected("crossing")) {
+    for (const CLI::Option* o : {crossing_overlap, forget_rate, forget_threshold, live_rate, no_self_filter_option}) {
+      if (given(o)) warn_ignored(*app, o->get_name(), "applies only to the crossing scenario");
+    }
+  }
+  base.self_filter = !no_self_filter;
   base.frames = static_cast<int>(frames);
   base.opening = static_cast<int>(opening);
   base.aim_error_W_m = Eigen::Vector3d(aim_error_m[0], aim_error_m[1], aim_error_m[2]);
@@ -205,7 +255,9 @@ int cmd_simulate(const std::vector<std::string>& argv) {
     auto make = [&](bool forces) {
       control::ScenarioOptions o = base;
       o.forces = forces;
-      Scenario s = name == "reach" ? control::reach_scenario(o) : control::packing_scenario(o);
+      Scenario s = name == "reach"     ? control::reach_scenario(o)
+                   : name == "packing" ? control::packing_scenario(o)
+                                       : control::crossing_scenario(o);
       if (name == "packing" && haptics_only) s.sim.robot_forces = false;
       s.sim.force_period_s = std::max(s.sim.dt_s, 1.0 / force_rate_hz);
       s.sim.plant.inertia_kgm2 *= inertia_scale;
@@ -221,36 +273,87 @@ int cmd_simulate(const std::vector<std::string>& argv) {
     std::printf("simulate: fusing %zu views into %lld^3 voxels of %.2f mm (mu = %.0f mm, %s)\n",
                 on.camera_poses_W.size(), static_cast<long long>(on.volume.dims[0]), 1e3 * on.volume.voxel_size_m,
                 1e3 * on.volume.truncation_distance_m, no_noise ? "noise-free" : "D435 noise");
-    TsdfVolume volume(engine, on.volume);
-    const double t0 = now_s();
-    fuse(engine, volume, on, !no_noise, 1);
-    std::printf("simulate: fused in %.1f s\n", now_s() - t0);
-    ForceQuery query(engine, volume);
-    const control::ForceFieldFn field = [&](std::span<const Eigen::Vector3d> p_cp_W, const Eigen::Isometry3d& T_W_R) {
-      ForceQueryResult r = query.query(p_cp_W, on.force_params, T_W_R.matrix(), on.wrench_f_max_inv_m);
-      return control::FieldSample{std::move(r.points), r.wrench};
-    };
-    const control::DistanceFn distance = [&](const Eigen::Vector3d& p_W) { return on.scene.signed_distance(p_W); };
-
-    std::vector<SimResult> results;
-    for (const Scenario* s : {&off, &on}) {
-      const bool forces = s == &on;
-      Progress progress(forces ? "simulate: forces on,  t" : "simulate: forces off, t",
-                        static_cast<size_t>(std::llround(s->sim.duration_s * 10)));
-      size_t reported = 0;
-      SimResult r = control::run_simulation(s->sim, field, distance, [&](double t) {
-        const auto done = static_cast<size_t>(std::llround(t * 10));
-        if (done > reported) progress.update(reported = done);
-      });
-      r.summary.name = name;
-      control::write_samples_csv((stage / (name + (forces ? "_on.csv" : "_off.csv"))).string(), r);
-      summary_csv << summary_row(r.summary) << "\n";
-      std::printf("simulate: %s forces %s: %d force passes, %.2f ms each\n", name.c_str(), forces ? "on" : "off",
-                  r.summary.force_queries, r.summary.force_pass_ms_mean);
-      all.push_back(r.summary);
-      results.push_back(std::move(r));
+    if (on.changing()) {
+      std::printf(
+          "simulate: a live camera at %.0f Hz during the run, the arm in view and %s, forgetting rate %s "
+          "(delta = %s mu)\n",
+          on.live_rate_hz, on.self_filter ? "masked out" : "NOT masked out", format_real(on.forget_rate).c_str(),
+          format_real(on.forget_threshold_mu).c_str());
     }
-    plot(stage / (name + ".png"), on, results[0], results[1]);
+    // A static scene is fused once and serves every run; a changing one gets a fresh volume per
+    // run with forces, fused from the same views before the run and then live during it.
+    std::optional<TsdfVolume> static_volume;
+    if (!on.changing()) {
+      static_volume.emplace(engine, on.volume);
+      const double t0 = now_s();
+      fuse(engine, *static_volume, on, !no_noise, 1);
+      std::printf("simulate: fused in %.1f s\n", now_s() - t0);
+    }
+    struct RunSpec {
+      const Scenario* s;
+      std::string label, legend;
+      double forget_rate;
+    };
+    std::vector<RunSpec> specs = {{&off, "off", "forces off", on.forget_rate},
+                                  {&on, "on", on.changing() ? "forces on, forgetting" : "forces on", on.forget_rate}};
+    if (on.changing() && on.forget_rate > 0) specs.push_back({&on, "on_noforget", "forces on, no forgetting", 0.0});
+
+    std::vector<RunResult> results;
+    for (const RunSpec& spec : specs) {
+      const Scenario& s = *spec.s;
+      const bool forces = spec.s == &on;
+      std::optional<TsdfVolume> own_volume;
+      TsdfVolume* volume = static_volume ? &*static_volume : nullptr;
+      std::optional<LiveWorld> live;
+      if (s.changing()) {
+        if (forces) volume = &own_volume.emplace(engine, s.volume);
+        live.emplace(engine, forces ? volume : nullptr, s, spec.forget_rate, !no_noise);
+        if (forces) {
+          const double t0 = now_s();
+          live->prefuse(s.sim.q_start_rad);
+          std::printf("simulate: fused the first views in %.1f s\n", now_s() - t0);
+        }
+      }
+      std::optional<ForceQuery> query;
+      if (forces) query.emplace(engine, *volume);
+      control::ForceFieldFn field;
+      if (query) {
+        field = [&](std::span<const Eigen::Vector3d> p_cp_W, const Eigen::Isometry3d& T_W_R) {
+          ForceQueryResult r = query->query(p_cp_W, s.force_params, T_W_R.matrix(), s.wrench_f_max_inv_m);
+          return control::FieldSample{std::move(r.points), r.wrench};
+        };
+      }
+      const control::DistanceFn distance = [&](const Eigen::Vector3d& p_W) {
+        return live ? live->scene().signed_distance(p_W) : s.scene.signed_distance(p_W);
+      };
+      control::WorldStepFn world;
+      if (live) world = [&](double t_s, const control::JointVector& q_rad) { live->step(t_s, q_rad); };
+
+      Progress progress("simulate: " + spec.legend + ", t", static_cast<size_t>(std::llround(s.sim.duration_s * 10)));
+      size_t reported = 0;
+      SimResult r = control::run_simulation(
+          s.sim, field, distance,
+          [&](double t) {
+            const auto done = static_cast<size_t>(std::llround(t * 10));
+            if (done > reported) progress.update(reported = done);
+          },
+          world);
+      r.summary.name = spec.label == "on_noforget" ? name + "_noforget" : name;
+      control::write_samples_csv((stage / (name + "_" + spec.label + ".csv")).string(), r);
+      summary_csv << summary_row(r.summary) << "\n";
+      std::printf("simulate: %s %s: %d force passes, %.2f ms each\n", name.c_str(), spec.legend.c_str(),
+                  r.summary.force_queries, r.summary.force_pass_ms_mean);
+      if (live && forces) {
+        std::printf(
+            "simulate: %s %s: %d live frames fused, %.1f ms each (render, noise, mask, integrate), %llu "
+            "arm pixels masked\n",
+            name.c_str(), spec.legend.c_str(), live->live_frames(), live->fuse_ms_per_frame(),
+            static_cast<unsigned long long>(live->masked_pixels()));
+      }
+      all.push_back(r.summary);
+      results.push_back({spec.label, spec.legend, std::move(r)});
+    }
+    plot(stage / (name + ".png"), on, results);
   }
   fail_on_validation_messages(engine);
   summary_csv.close();
@@ -260,8 +363,10 @@ int cmd_simulate(const std::vector<std::string>& argv) {
   std::printf("\n%-8s %-4s %9s %5s %9s %6s %5s %8s %8s %8s %8s %6s %6s %8s\n", "scenario", "F", "clear mm", "pen",
               "depth mm", "pen s", "goal", "err mm", "F_ext N", "M_ext Nm", "tau Nm", "rate", "tauLim", "F_hap N");
   for (const auto& r : all) print_summary(r);
-  std::printf("\nsimulate: wrote %s/{summary.csv, <scenario>_{off,on}.csv, <scenario>.png}\n",
-              out_dir.string().c_str());
+  std::printf(
+      "\nsimulate: wrote %s/{summary.csv, <scenario>_{off,on}.csv, <scenario>.png} (crossing: also "
+      "crossing_on_noforget.csv)\n",
+      out_dir.string().c_str());
   return 0;
 }
 

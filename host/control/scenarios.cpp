@@ -190,4 +190,74 @@ Scenario packing_scenario(const ScenarioOptions& o) {
   return s;
 }
 
+std::optional<Box> CrossingBox::at(double t_s) const {
+  if (!(enter_s < arrive_s && arrive_s <= leave_s && leave_s < gone_s)) {
+    throw Error(ErrorCode::kInvalidArgument, "crossing box: needs enter_s < arrive_s <= leave_s < gone_s");
+  }
+  if (!(t_s >= enter_s && t_s <= gone_s)) return std::nullopt;
+  const double in = minimum_jerk(t_s - enter_s, arrive_s - enter_s);
+  const double out = t_s > leave_s ? minimum_jerk(t_s - leave_s, gone_s - leave_s) : 0.0;
+  const double y = y_out_m + (in - out) * (y_in_m - y_out_m);
+  Box b;
+  b.size_m = size_m;
+  b.center_W = Eigen::Vector3d(x_m, y, 0.5 * size_m.z());
+  return b;
+}
+
+Scenario crossing_scenario(const ScenarioOptions& o) {
+  Scenario s;
+  s.name = "crossing";
+  const HandGeometry hand;
+  // The hand holds still at goal_W, pointing down. The box slides along +y at x = 0 until its +y
+  // face would cut crossing_overlap_m into the hand body's −y end (y = −body_half_y_m); its top
+  // (0.42 m) is above the hand body (0.345 … 0.403 m), so the whole side of the body is in its way.
+  const Eigen::Vector3d goal_W(0.0, 0.0, 0.30);
+  CrossingBox box;
+  box.y_in_m = goal_W.y() - hand.body_half_y_m + o.crossing_overlap_m - 0.5 * box.size_m.y();
+  if (!std::isfinite(o.crossing_overlap_m) || o.crossing_overlap_m < 0 || o.crossing_overlap_m > 0.15) {
+    throw Error(ErrorCode::kInvalidArgument, "crossing: the overlap must be in 0 … 0.15 m");
+  }
+  if (!std::isfinite(o.live_rate_hz) || o.live_rate_hz <= 0 || o.live_rate_hz > 1000) {
+    throw Error(ErrorCode::kInvalidArgument, "crossing: the live camera's rate must be in (0, 1000] Hz");
+  }
+  (void)box.at(0.0);     // validates the timing
+  s.scene.add(Plane{});  // the table; the box is not there at t = 0
+  s.world_at = [box](double t_s) {
+    Scene scene;
+    scene.add(Plane{});
+    if (const std::optional<Box> b = box.at(t_s)) scene.add(*b);
+    return scene;
+  };
+  s.description = "the hand holds still while a box (30 x 10 x 42 cm) slides into it (" +
+                  std::to_string(o.crossing_overlap_m * 1e3).substr(0, 4) +
+                  " mm into the hand body) from t = " + std::to_string(box.enter_s).substr(0, 3) +
+                  " s, rests, and has gone at t = " + std::to_string(box.gone_s).substr(0, 3) + " s";
+  s.K = d435_depth_640();
+  // One fixed camera in front of and above the scene, seeing the box's +x face and the hand.
+  s.live_T_W_C = look_at_T_W_C({0.80, 0.60, 0.70}, {0.05, -0.10, 0.30}, Eigen::Vector3d::UnitZ());
+  s.camera_poses_W.assign(static_cast<size_t>(std::max(1, o.frames)), s.live_T_W_C);
+  s.live_rate_hz = o.live_rate_hz;
+  s.forget_rate = o.forget_rate;
+  s.forget_threshold_mu = o.forget_threshold_mu;
+  s.self_filter = o.self_filter;
+  s.volume = scene_volume(o.resolution, {0.0, 0.0, 0.25});
+
+  SimConfig& c = s.sim;
+  c.name = "crossing";
+  c.T_W_B = base_pose_W();
+  c.reach.start_B_m = c.T_W_B.inverse() * goal_W;
+  c.reach.goal_B_m = c.reach.start_B_m;  // hold
+  c.reach.R_B_EE = hand_down();
+  c.reach.move_s = 1.0;
+  c.duration_s = 10.0;
+  c.q_start_rad = start_configuration(c.reach.start_B_m, c.reach.R_B_EE);
+  c.control_points = gripper_control_points(hand);
+  c.probe_points = gripper_probe_points(hand);
+  c.robot_forces = o.forces;
+  c.robot_force_gain_Nm = o.robot_force_gain_Nm;
+  c.goal_W_m = goal_W;
+  c.goal_tolerance_m = Eigen::Vector3d::Constant(0.01);
+  return s;
+}
+
 }  // namespace forcefield::control

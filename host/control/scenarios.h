@@ -9,10 +9,18 @@
 //      into one of three square openings in the lid of a box (the paper's user study); the
 //      operator misjudges where the opening is by `aim_error_W_m`, so the fingers would land on
 //      the lid's edge.
+//  (c) crossing: the hand holds a pose over the table while a box slides along +y into it (so
+//      that the box would cut `crossing_overlap_m` into the hand body), rests, and slides away
+//      again. A fixed camera streams depth at `live_rate_hz` during the run; each frame is
+//      rendered with the posed arm in view, the arm masked out (the self-filter) and fused with
+//      forgetting, so the arm has to move aside while the box is there and may come back only
+//      once the volume has forgotten it (docs/dynamic.md).
 //
 // World W: the table top is z = 0 (solid below), the scene around the origin; the robot base
 // stands on the table at (−0.5, 0, 0), axes aligned with W.
 
+#include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -26,16 +34,25 @@
 namespace forcefield::control {
 
 struct Scenario {
-  std::string name;  // "reach" | "packing"
+  std::string name;  // "reach" | "packing" | "crossing"
   std::string description;
-  Scene scene;   // analytic, world frame
-  Intrinsics K;  // the depth camera (a D435 depth stream at 640×480)
-  std::vector<Eigen::Matrix4d> camera_poses_W;
+  Scene scene;                                  // analytic, world frame (for a changing world: the scene at t = 0)
+  Intrinsics K;                                 // the depth camera (a D435 depth stream at 640×480)
+  std::vector<Eigen::Matrix4d> camera_poses_W;  // fused before the run starts
   double min_depth_m = 0.1, max_depth_m = 3.0;
   VolumeConfig volume;
   ForceParams force_params;
   double wrench_f_max_inv_m = 100.0;  // combine_wrench's clamp (1/m)
   SimConfig sim;                      // robot_forces / haptics as asked
+
+  // A world that changes during the run (crossing); empty for the static scenarios.
+  std::function<Scene(double t_s)> world_at;                 // the analytic scene at simulated time t
+  Eigen::Matrix4d live_T_W_C = Eigen::Matrix4d::Identity();  // the fixed camera streaming depth
+  double live_rate_hz = 30.0;                                // its frame rate
+  double forget_rate = 0.0, forget_threshold_mu = 0.5;       // IntegrationParams of every fused frame
+  bool self_filter = true;       // render the posed arm into the live frames and mask it out
+  double robot_margin_m = 0.02;  // the mask's margin around the arm's capsules
+  bool changing() const { return static_cast<bool>(world_at); }
 };
 
 struct ScenarioOptions {
@@ -49,10 +66,28 @@ struct ScenarioOptions {
   int opening = 2;                   // (b) which opening, 0 … 2 (along +y)
   Eigen::Vector3d aim_error_W_m = Eigen::Vector3d(0.02, 0.035, 0.0);  // (b) operator's misjudgement
   bool haptics_with_forces = true;                                    // (b) forces on also turns the haptic force on
+  double crossing_overlap_m = 0.03;  // (c) how far the resting box would cut into the hand body
+  double forget_rate = 0.5;          // (c) IntegrationParams::forget_rate of the fused frames
+  double forget_threshold_mu = 0.5;  // (c) IntegrationParams::forget_threshold_mu
+  bool self_filter = true;           // (c) the arm rendered into the live frames and masked out
+  double live_rate_hz = 30.0;        // (c) the live camera's frame rate
 };
 
 Scenario reach_scenario(const ScenarioOptions& options);
 Scenario packing_scenario(const ScenarioOptions& options);
+Scenario crossing_scenario(const ScenarioOptions& options);
+
+/// Scenario (c)'s obstacle: a box standing on the table at x = x_m that slides along +y from
+/// y_out_m (outside the 0.8 m volume) to y_in_m between enter_s and arrive_s (minimum jerk),
+/// rests until leave_s and slides back out by gone_s. Outside [enter_s, gone_s] it is not in the
+/// scene. Throws Error{kInvalidArgument} unless enter_s < arrive_s ≤ leave_s < gone_s.
+struct CrossingBox {
+  Eigen::Vector3d size_m = Eigen::Vector3d(0.30, 0.10, 0.42);
+  double x_m = 0.0;
+  double y_out_m = -0.55, y_in_m = -0.12;
+  double enter_s = 1.0, arrive_s = 4.0, leave_s = 5.0, gone_s = 7.0;
+  std::optional<Box> at(double t_s) const;
+};
 
 /// The box with three openings of scenario (b): lid top at z = lid_top_m, openings
 /// opening_m × opening_m centred at (0, y_i) with y_i = (i − 1)·pitch_m.

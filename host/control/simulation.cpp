@@ -128,7 +128,7 @@ Eigen::Vector3d ScriptedOperator::hand_force_D_N(const DeviceMapping& mapping, c
 }
 
 SimResult run_simulation(const SimConfig& c, const ForceFieldFn& field, const DistanceFn& distance,
-                         const std::function<void(double t_s)>& progress) {
+                         const std::function<void(double t_s)>& progress, const WorldStepFn& world) {
   validate(c);
   require(static_cast<bool>(field) || !c.robot_forces, "run_simulation: robot forces need a force field");
   require(static_cast<bool>(distance), "run_simulation: a distance function is needed");
@@ -175,6 +175,7 @@ SimResult run_simulation(const SimConfig& c, const ForceFieldFn& field, const Di
     const JointVector q = plant.q_rad(), dq = plant.dq_radps();
     const PandaPoses T_B = robot.forward_kinematics(q);
     const Eigen::Isometry3d& T_B_EE = T_B[static_cast<size_t>(PandaFrame::kEndEffector)];
+    if (world) world(t, q);
 
     // Desired pose.
     Eigen::Isometry3d T_B_EEd = Eigen::Isometry3d::Identity();

@@ -187,10 +187,17 @@ struct SimResult {
   std::vector<SimSample> samples;
 };
 
+/// A world that changes while the arm moves: called once per control step, before that step's
+/// force pass and clearance, with the simulated time and the arm's joint state. The caller moves
+/// its obstacles (what `distance` measures against) and feeds new depth frames into the volume
+/// behind `field` here (scenario "crossing", docs/dynamic.md).
+using WorldStepFn = std::function<void(double t_s, const JointVector& q_rad)>;
+
 /// Runs one closed-loop simulation. `progress` (optional) is called with the simulated time now
-/// and then. Throws Error{kInvalidArgument} for an invalid config.
+/// and then; `world` (optional) as WorldStepFn says. Throws Error{kInvalidArgument} for an
+/// invalid config.
 SimResult run_simulation(const SimConfig& config, const ForceFieldFn& field, const DistanceFn& distance,
-                         const std::function<void(double t_s)>& progress = {});
+                         const std::function<void(double t_s)>& progress = {}, const WorldStepFn& world = {});
 
 /// Writes the samples as CSV (header line, one row per sample, SI units in the column names).
 void write_samples_csv(const std::string& path, const SimResult& result);

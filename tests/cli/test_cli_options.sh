@@ -136,6 +136,11 @@ expect_bad "--force-rate-hz" "${sim[@]}" --force-rate-hz 0
 expect_bad "--force-rate-hz" "${sim[@]}" --force-rate-hz 1001
 expect_bad "--inertia-scale" "${sim[@]}" --inertia-scale -1
 expect_bad "--robot-gain" "${sim[@]}" --robot-gain nan
+expect_bad "--forget-rate" "${sim[@]}" --forget-rate 1
+expect_bad "--forget-rate" "${sim[@]}" --forget-rate -0.1
+expect_bad "--forget-threshold-mu" "${sim[@]}" --forget-threshold-mu 2
+expect_bad "--crossing-overlap-m" "${sim[@]}" --crossing-overlap-m 0.2
+expect_bad "--live-rate-hz" "${sim[@]}" --live-rate-hz 0
 [[ ! -e "$work/sim" ]] || { echo "FAIL: a refused simulate wrote $work/sim"; exit 1; }
 
 expect_bad "--max-frames" render --scene "$scene" --out "$work/ds2" --max-frames 1e30

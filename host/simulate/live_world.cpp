@@ -1,0 +1,81 @@
+// The live camera of a changing simulate scenario (see live_world.h).
+#include "simulate/live_world.h"
+
+#include <chrono>
+#include <utility>
+#include <vector>
+
+#include "forcefield/error.h"
+#include "scene/d435_noise.h"
+#include "util/progress.h"
+
+namespace forcefield::simulate {
+
+namespace {
+
+double now_ms() {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+}  // namespace
+
+LiveWorld::LiveWorld(Engine& engine, TsdfVolume* volume, const control::Scenario& s, double forget_rate, bool noise)
+    : s_(s), volume_(volume), noise_(noise), body_(control::default_panda_body()) {
+  if (!s.changing()) throw Error(ErrorCode::kInvalidArgument, "LiveWorld: the scenario's world does not change");
+  scene_ = s.world_at(0.0);
+  params_ = IntegrationParams{s.min_depth_m, s.max_depth_m, forget_rate, s.forget_threshold_mu};
+  validate(params_);
+  if (volume_) {
+    integrator_.emplace(engine, *volume_);
+    if (s.self_filter) masker_.emplace(engine);
+  }
+}
+
+LiveWorld::~LiveWorld() = default;
+
+void LiveWorld::prefuse(const control::JointVector& q_rad) {
+  if (!volume_) return;
+  Progress progress("simulate: fuse frame", s_.camera_poses_W.size());
+  for (size_t f = 0; f < s_.camera_poses_W.size(); ++f) {
+    fuse_frame(0.0, q_rad, s_.camera_poses_W[f]);
+    progress.update(f + 1);
+  }
+  live_frames_ = 0;
+  fuse_ms_ = 0;
+  masked_pixels_ = 0;
+}
+
+void LiveWorld::step(double t_s, const control::JointVector& q_rad) {
+  scene_ = s_.world_at(t_s);
+  // A small slack so that a frame due at k / rate is not missed by the step clock's rounding.
+  constexpr double kFrameClockSlack_s = 1e-9;
+  if (!volume_ || t_s + kFrameClockSlack_s < next_frame_s_) return;
+  fuse_frame(t_s, q_rad, s_.live_T_W_C);
+  next_frame_s_ = double(++frame_index_) / s_.live_rate_hz;
+}
+
+void LiveWorld::fuse_frame(double t_s, const control::JointVector& q_rad, const Eigen::Matrix4d& T_W_C) {
+  const double t0 = now_ms();
+  // The camera sees the world and the arm; the clearance (scene_) is measured to the world only.
+  Scene view = s_.world_at(t_s);
+  control::add_posed_body(view, body_, kinematics_, q_rad, s_.sim.T_W_B);
+  DepthImage depth = render_depth(view, s_.K, T_W_C, s_.min_depth_m, s_.max_depth_m);
+  if (noise_) {
+    D435NoiseParams np;
+    np.seed = 1;
+    depth = apply_d435_noise(depth, s_.K.fx, np, seed_index_);
+  }
+  ++seed_index_;
+  if (masker_) {
+    const std::vector<MaskCapsule> capsules_C =
+        control::body_mask_capsules_C(control::posed_body_W(body_, kinematics_, q_rad, s_.sim.T_W_B), T_W_C);
+    DepthMaskResult masked = masker_->mask(depth, s_.K, capsules_C, s_.robot_margin_m);
+    masked_pixels_ += masked.masked_pixels;
+    depth = std::move(masked.depth);
+  }
+  integrator_->integrate(*volume_, depth, s_.K, T_W_C, params_);
+  fuse_ms_ += now_ms() - t0;
+  ++live_frames_;
+}
+
+}  // namespace forcefield::simulate
