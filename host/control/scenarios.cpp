@@ -41,6 +41,28 @@ JointVector start_configuration(const Eigen::Vector3d& p_B, const Eigen::Matrix3
   return q;
 }
 
+// A hand-down straight-line reach from start_W to goal_W (world) in move_s, the run lasting
+// duration_s, with the gripper's control and probe points; the goal counts within 1 cm per axis.
+SimConfig hand_down_reach(const std::string& name, const Eigen::Vector3d& start_W, const Eigen::Vector3d& goal_W,
+                          double move_s, double duration_s, const HandGeometry& hand, const ScenarioOptions& o) {
+  SimConfig c;
+  c.name = name;
+  c.T_W_B = base_pose_W();
+  c.reach.start_B_m = c.T_W_B.inverse() * start_W;
+  c.reach.goal_B_m = c.T_W_B.inverse() * goal_W;
+  c.reach.R_B_EE = hand_down();
+  c.reach.move_s = move_s;
+  c.duration_s = duration_s;
+  c.q_start_rad = start_configuration(c.reach.start_B_m, c.reach.R_B_EE);
+  c.control_points = gripper_control_points(hand);
+  c.probe_points = gripper_probe_points(hand);
+  c.robot_forces = o.forces;
+  c.robot_force_gain_Nm = o.robot_force_gain_Nm;
+  c.goal_W_m = goal_W;
+  c.goal_tolerance_m = Eigen::Vector3d::Constant(0.01);
+  return c;
+}
+
 VolumeConfig scene_volume(int64_t resolution, const Eigen::Vector3d& center_W) {
   if (resolution < 16 || resolution > 512) {
     throw Error(ErrorCode::kInvalidArgument, "scenario: resolution must be in 16 … 512");
@@ -97,22 +119,7 @@ Scenario reach_scenario(const ScenarioOptions& o) {
   s.camera_poses_W = orbit_trajectory({0.0, 0.0, 0.15}, 0.55, 0.40, 0.0, 345.0, std::max(1, o.frames));
   s.volume = scene_volume(o.resolution, {0.0, 0.0, 0.25});
 
-  SimConfig& c = s.sim;
-  c.name = "reach";
-  c.T_W_B = base_pose_W();
-  const Eigen::Vector3d start_W(0.0, -0.25, 0.30), goal_W(0.0, 0.25, 0.30);
-  c.reach.start_B_m = c.T_W_B.inverse() * start_W;
-  c.reach.goal_B_m = c.T_W_B.inverse() * goal_W;
-  c.reach.R_B_EE = hand_down();
-  c.reach.move_s = 4.0;
-  c.duration_s = 6.0;
-  c.q_start_rad = start_configuration(c.reach.start_B_m, c.reach.R_B_EE);
-  c.control_points = gripper_control_points(hand);
-  c.probe_points = gripper_probe_points(hand);
-  c.robot_forces = o.forces;
-  c.robot_force_gain_Nm = o.robot_force_gain_Nm;
-  c.goal_W_m = goal_W;
-  c.goal_tolerance_m = Eigen::Vector3d::Constant(0.01);
+  s.sim = hand_down_reach("reach", {0.0, -0.25, 0.30}, {0.0, 0.25, 0.30}, 4.0, 6.0, hand, o);
   return s;
 }
 
@@ -242,21 +249,7 @@ Scenario crossing_scenario(const ScenarioOptions& o) {
   s.self_filter = o.self_filter;
   s.volume = scene_volume(o.resolution, {0.0, 0.0, 0.25});
 
-  SimConfig& c = s.sim;
-  c.name = "crossing";
-  c.T_W_B = base_pose_W();
-  c.reach.start_B_m = c.T_W_B.inverse() * goal_W;
-  c.reach.goal_B_m = c.reach.start_B_m;  // hold
-  c.reach.R_B_EE = hand_down();
-  c.reach.move_s = 1.0;
-  c.duration_s = 10.0;
-  c.q_start_rad = start_configuration(c.reach.start_B_m, c.reach.R_B_EE);
-  c.control_points = gripper_control_points(hand);
-  c.probe_points = gripper_probe_points(hand);
-  c.robot_forces = o.forces;
-  c.robot_force_gain_Nm = o.robot_force_gain_Nm;
-  c.goal_W_m = goal_W;
-  c.goal_tolerance_m = Eigen::Vector3d::Constant(0.01);
+  s.sim = hand_down_reach("crossing", goal_W, goal_W, 1.0, 10.0, hand, o);  // start = goal: hold
   return s;
 }
 
