@@ -1,7 +1,6 @@
 // The live camera of a changing simulate scenario (see live_world.h).
 #include "simulate/live_world.h"
 
-#include <chrono>
 #include <utility>
 #include <vector>
 
@@ -10,14 +9,6 @@
 #include "util/progress.h"
 
 namespace forcefield::simulate {
-
-namespace {
-
-double now_ms() {
-  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now().time_since_epoch()).count();
-}
-
-}  // namespace
 
 LiveWorld::LiveWorld(Engine& engine, TsdfVolume* volume, const control::Scenario& s, double forget_rate, bool noise)
     : s_(s), volume_(volume), noise_(noise), body_(control::default_panda_body()) {
@@ -35,9 +26,10 @@ LiveWorld::~LiveWorld() = default;
 
 void LiveWorld::prefuse(const control::JointVector& q_rad) {
   if (!volume_) return;
+  scene_ = s_.world_at(0.0);
   Progress progress("simulate: fuse frame", s_.camera_poses_W.size());
   for (size_t f = 0; f < s_.camera_poses_W.size(); ++f) {
-    fuse_frame(0.0, q_rad, s_.camera_poses_W[f]);
+    fuse_frame(q_rad, s_.camera_poses_W[f]);
     progress.update(f + 1);
   }
   live_frames_ = 0;
@@ -50,14 +42,15 @@ void LiveWorld::step(double t_s, const control::JointVector& q_rad) {
   // A small slack so that a frame due at k / rate is not missed by the step clock's rounding.
   constexpr double kFrameClockSlack_s = 1e-9;
   if (!volume_ || t_s + kFrameClockSlack_s < next_frame_s_) return;
-  fuse_frame(t_s, q_rad, s_.live_T_W_C);
+  fuse_frame(q_rad, s_.live_T_W_C);
   next_frame_s_ = double(++frame_index_) / s_.live_rate_hz;
 }
 
-void LiveWorld::fuse_frame(double t_s, const control::JointVector& q_rad, const Eigen::Matrix4d& T_W_C) {
-  const double t0 = now_ms();
-  // The camera sees the world and the arm; the clearance (scene_) is measured to the world only.
-  Scene view = s_.world_at(t_s);
+void LiveWorld::fuse_frame(const control::JointVector& q_rad, const Eigen::Matrix4d& T_W_C) {
+  const double t0_s = now_s();
+  // The camera sees the world as it is now (scene_) and the arm; the clearance is measured to the
+  // world only.
+  Scene view = scene_;
   control::add_posed_body(view, body_, kinematics_, q_rad, s_.sim.T_W_B);
   DepthImage depth = render_depth(view, s_.K, T_W_C, s_.min_depth_m, s_.max_depth_m);
   if (noise_) {
@@ -74,7 +67,7 @@ void LiveWorld::fuse_frame(double t_s, const control::JointVector& q_rad, const 
     depth = std::move(masked.depth);
   }
   integrator_->integrate(*volume_, depth, s_.K, T_W_C, params_);
-  fuse_ms_ += now_ms() - t0;
+  fuse_ms_ += 1e3 * (now_s() - t0_s);
   ++live_frames_;
 }
 

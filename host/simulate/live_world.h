@@ -50,7 +50,8 @@ class LiveWorld {
   uint64_t masked_pixels() const { return masked_pixels_; }
 
  private:
-  void fuse_frame(double t_s, const control::JointVector& q_rad, const Eigen::Matrix4d& T_W_C);
+  // Renders scene_ with the arm at q_rad from T_W_C, masks the arm, fuses.
+  void fuse_frame(const control::JointVector& q_rad, const Eigen::Matrix4d& T_W_C);
 
   const control::Scenario& s_;
   TsdfVolume* volume_;
