@@ -1,5 +1,5 @@
 #version 450
-// The self-filter (forcefield/depth_mask.h, contract in depth_mask_types.h): zero every depth
+// The self-filter (forcefield/depth_mask.h, contract in depth_mask_types.h): negate every depth
 // pixel whose back-projected point lies within radius + margin of a capsule's segment. The same
 // test as mask_depth_cpu (engine/src/integration/depth_mask_cpu.cpp) in float, in the same order:
 // unproject, then per capsule t = clamp((p − p0)·(p1 − p0) / |p1 − p0|², 0, 1) (0 for a ball),
@@ -45,7 +45,7 @@ void main() {
       const float t = length2 > 0.0 ? clamp(dot(v, axis) / length2, 0.0, 1.0) : 0.0;
       const vec3 e = v - t * axis;
       if (dot(e, e) <= threshold * threshold) {
-        out_d = 0.0;
+        out_d = -d;  // masked: never integrated, free up to |d| for forgetting (depth_mask.h)
         atomicAdd(masked_pixels, 1u);
         break;
       }

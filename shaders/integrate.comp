@@ -72,14 +72,17 @@ layout(set = 0, binding = kIntegrateBindingArgs, std430) readonly buffer Args {
   uint dispatch_args[];  // cull.comp's (count, 1, 1) per list; this list's at kDispatchArgsWords · (image_planes_merge.w's list index)
 };
 layout(set = 0, binding = kIntegrateBindingTiles, std430) readonly buffer DepthTiles {
-  vec2 tiles[];  // cull.comp's pyramid: per level, row-major tiles (max depth, min depth; invalid = 0)
+  // cull.comp's pyramid: per level, row-major tiles (max depth, min depth; invalid = 0); then, as
+  // many tiles again, the same over the free-to image that forgetting reads (depth_pyramid.h).
+  vec2 tiles[];
 };
 layout(push_constant, std430) uniform Push { IntegratePush pc; };
 
 // Twin of confidently_free() (depth_pyramid.h), for forgetting (merge.glsl): the pixel square
-// [uv − r, uv + r], r = δ·max(fx, fy)/z, lies in the image, is all valid, and all of it at least δ
-// beyond the voxel — the minimum over the pyramid tiles covering it, on the finest level where it
-// spans at most kFreeDiscTileSpan + 1 tiles per axis.
+// [uv − r, uv + r], r = δ·max(fx, fy)/z, lies in the image and every ray in it is known free at
+// least δ beyond the voxel — the minimum of the free-to pyramid (the second half of `tiles`) over
+// the tiles covering it, on the finest level where it spans at most kFreeDiscTileSpan + 1 tiles
+// per axis.
 bool ff_confidently_free(vec2 uv, float z_m, float delta_m) {
   const uint width = pc.image_planes_merge.x, height = pc.image_planes_merge.y;
   if (!(z_m > 0.0)) return false;
@@ -91,7 +94,13 @@ bool ff_confidently_free(vec2 uv, float z_m, float delta_m) {
   // The pyramid's level count, as pyramid_level_count() gives it.
   uint levels = 1u;
   while (levels < kDepthPyramidMaxLevels && (kDepthTileBasePx << (levels - 1u)) < max(width, height)) ++levels;
-  uint level = 0u, offset = 0u;
+  // The free-to pyramid starts after all the depth pyramid's tiles (pyramid_tile_count()).
+  uint offset = 0u;
+  for (uint l = 0u; l < levels; ++l) {
+    const uvec2 t = (uvec2(width, height) + ((kDepthTileBasePx << l) - 1u)) >> (kDepthTileBaseShift + l);
+    offset += t.x * t.y;
+  }
+  uint level = 0u;
   uvec2 level_tiles = (uvec2(width, height) + (kDepthTileBasePx - 1u)) >> kDepthTileBaseShift;
   while (level + 1u < levels && (kDepthTileBasePx << level) * kFreeDiscTileSpan < extent) {
     offset += level_tiles.x * level_tiles.y;
@@ -249,9 +258,9 @@ void integrate_block(uint entry) {
       for (uint q = 0u; q < kIntegrateQuad; ++q) {
         const vec2 voxel = quad_get(qd[p], q, mu_m);
         bool free_around = false;
-        if (forget_q != 0u && voxel.y > 0.0 && voxel.x < min(forget_delta_m, ff_forget_free_m(mu_m))) {  // evidence (merge.glsl)
+        if (forget_q != 0u && voxel.y > 0.0 && voxel.x < ff_forget_free_m(mu_m)) {  // evidence (merge.glsl)
           const vec3 p_C = p0_C + float(p) * dx_C + float(q) * dz_C;
-          free_around = ff_confidently_free(ff_project(K, p_C), p_C.z, forget_delta_m);
+          free_around = ff_confidently_free(ff_project(K, p_C), p_C.z, max(forget_delta_m, voxel.x));
         }
         quad_set(qd[p], q, ff_merge(voxel, mu_m, kScheme, kReadings, mu_m, pc.params.y, pc.params.z, w_free, forget_q, forget_delta_m, free_around),
                  mu_m);
@@ -295,8 +304,8 @@ void integrate_block(uint entry) {
       if (update[q]) {
         const vec2 voxel = quad_get(qd, q, mu_m);
         bool free_around = false;
-        if (forget_q != 0u && f_m[q] >= mu_m && voxel.y > 0.0 && voxel.x < min(forget_delta_m, ff_forget_free_m(mu_m))) {
-          free_around = ff_confidently_free(uvz[q].xy, uvz[q].z, forget_delta_m);
+        if (forget_q != 0u && f_m[q] >= mu_m && voxel.y > 0.0 && voxel.x < ff_forget_free_m(mu_m)) {
+          free_around = ff_confidently_free(uvz[q].xy, uvz[q].z, max(forget_delta_m, voxel.x));
         }
         quad_set(qd, q, ff_merge(voxel, f_m[q], kScheme, kReadings, mu_m, pc.params.y, pc.params.z, w_free, forget_q, forget_delta_m, free_around),
                  mu_m);

@@ -13,15 +13,16 @@ float ff_forget_free_m(float mu_m) { return mu_m - mu_m / float(kForgetFreeDivis
 // readings: kReading* bits (shared_types.h), the paper-literal readings of eq. 3 and eq. 5.
 // forget_q: the forgetting rate λ in fixed point (kForgetRateOne = 1; 0 = off); forget_delta_m:
 // its threshold δ (metres); free_around: ff_confidently_free() for this voxel (the caller may pass
-// false unless f ≥ μ, the voxel is observed and its tsdf < min(δ, ff_forget_free_m)). See below.
+// false unless f ≥ μ, the voxel is observed and its tsdf < ff_forget_free_m). See below.
 vec2 ff_merge(vec2 voxel, float f_m, uint scheme, uint readings, float mu_m, float exp_n, float max_weight,
               float w_free, uint forget_q, float forget_delta_m, bool free_around) {
   float cap = max_weight > 0.0 ? max_weight : 3.0e38;
   // Forgetting (docs/merging.md, "Forgetting"). A projective observation only bounds a voxel's
   // distance from above, so it cannot contradict a stored value; evidence of change is
-  //   gone: the frame sees free space all around the voxel (free_around: every ray within δ of it
-  //     reaches at least δ beyond it, so nothing is within about δ) while the voxel holds a
-  //     surface nearer than δ. That evidence decays the voxel's weight by 1 − λ and is not merged,
+  //   gone: the voxel holds a surface at a distance s (its tsdf, below free space) and the frame
+  //     sees free space all around it within r = max(δ, s) (free_around: every ray within r of it
+  //     reaches at least r beyond it, so nothing is within about r): the claimed surface is not
+  //     there. That evidence decays the voxel's weight by 1 − λ and is not merged,
   //     until the weight falls below one observation's; then the history is dropped and the
   //     observation merged as the first;
   //   came: a surface (f < μ) seen in a voxel that has seen only free space: the observation is
@@ -29,7 +30,7 @@ vec2 ff_merge(vec2 voxel, float f_m, uint scheme, uint readings, float mu_m, flo
   //     surface observation is a tighter bound (minimum merging adopts it for the same reason).
   if (forget_q != 0u && voxel.y > 0.0) {
     const float free_m = ff_forget_free_m(mu_m);
-    if (f_m >= mu_m && voxel.x < min(forget_delta_m, free_m) && free_around) {
+    if (f_m >= mu_m && voxel.x < free_m && free_around) {
       const float decayed = voxel.y * (float(kForgetRateOne - forget_q) * (1.0 / float(kForgetRateOne)));
       if (decayed >= float(kForgetClearWeight)) return vec2(voxel.x, decayed);
       voxel = vec2(0.0);

@@ -52,6 +52,11 @@ struct Scenario {
   double forget_rate = 0.0, forget_threshold_mu = 0.5;       // IntegrationParams of every fused frame
   bool self_filter = true;       // render the posed arm into the live frames and mask it out
   double robot_margin_m = 0.02;  // the mask's margin around the arm's capsules
+  // How far the live camera reports depth (the D435's quoted maximum range is about 10 m); frames
+  // are integrated up to max_depth_m only, and a pixel beyond it is forgetting's free-space
+  // evidence up to max_depth_m (depth_pyramid.h, mask_invalid_depth). Without it the table beyond
+  // 3 m would read as missing and block the evidence around the departed box.
+  double live_sensor_range_m = 10.0;
   bool changing() const { return static_cast<bool>(world_at); }
 };
 

@@ -1,6 +1,7 @@
 // The live camera of a changing simulate scenario (see live_world.h).
 #include "simulate/live_world.h"
 
+#include <algorithm>
 #include <utility>
 #include <vector>
 
@@ -52,7 +53,9 @@ void LiveWorld::fuse_frame(const control::JointVector& q_rad, const Eigen::Matri
   // world only.
   Scene view = scene_;
   control::add_posed_body(view, body_, kinematics_, q_rad, s_.sim.T_W_B);
-  DepthImage depth = render_depth(view, s_.K, T_W_C, s_.min_depth_m, s_.max_depth_m);
+  // The camera reports depth out to its range; frames are integrated to max_depth_m, and a pixel
+  // beyond it is forgetting's evidence of free space (Scenario::live_sensor_range_m).
+  DepthImage depth = render_depth(view, s_.K, T_W_C, s_.min_depth_m, std::max(s_.max_depth_m, s_.live_sensor_range_m));
   if (noise_) {
     D435NoiseParams np;
     np.seed = 1;

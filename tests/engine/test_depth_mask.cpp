@@ -67,11 +67,11 @@ Parity check_parity(DepthMasker& masker, const DepthImage& depth, const Intrinsi
       for (const DepthImage* out : {&cpu.depth, &gpu.depth}) {
         const float o = out->depth_m[i];
         if (bits(o) != bits(d)) {
-          EXPECT_TRUE(valid && o == 0.0f) << "pixel (" << u << ", " << v << ") changed from " << d << " to " << o;
+          EXPECT_TRUE(valid && o == -d) << "pixel (" << u << ", " << v << ") changed from " << d << " to " << o;
         }
       }
-      zeroed_cpu += valid && cpu.depth.depth_m[i] == 0.0f;
-      zeroed_gpu += valid && gpu.depth.depth_m[i] == 0.0f;
+      zeroed_cpu += valid && cpu.depth.depth_m[i] < 0.0f;
+      zeroed_gpu += valid && gpu.depth.depth_m[i] < 0.0f;
       if (bits(cpu.depth.depth_m[i]) != bits(gpu.depth.depth_m[i])) {
         ++p.differing;
         const double gap = closest_margin_gap(capsules, margin_m, unproject(K, u, v, d));
@@ -121,7 +121,7 @@ TEST_F(DepthMaskTest, GpuMatchesCpuTwinOnRenderedViewsOfTheArm) {
         const double d_body = s.body_distance(p_W);
         if (d_body <= kRenderedSurfaceToleranceM) {
           ++on_arm;
-          EXPECT_EQ(gpu.depth.at(u, v), 0.0f) << "arm pixel (" << u << ", " << v << ") kept";
+          EXPECT_EQ(gpu.depth.at(u, v), -d) << "arm pixel (" << u << ", " << v << ") kept";
         }
         if (d_body > kMarginM + kDepthMaskGpuToleranceM) {
           EXPECT_EQ(gpu.depth.at(u, v), d) << "pixel (" << u << ", " << v << ") " << d_body << " m from the arm";
@@ -197,13 +197,13 @@ TEST_F(DepthMaskTest, BackProjectionUsesTheCameraPixelConvention) {
     const std::vector<MaskCapsule> ball{{p_C, p_C, 1e-3}};
     for (const DepthMaskResult& r : {mask_depth_cpu(depth, K, ball, 0.0), masker.mask(depth, K, ball, 0.0)}) {
       EXPECT_EQ(r.masked_pixels, 1u);
-      EXPECT_EQ(r.depth.at(u0, v0), 0.0f) << u0 << ", " << v0;
+      EXPECT_EQ(r.depth.at(u0, v0), -0.8f) << u0 << ", " << v0;
     }
     // A segment across the row v0 masks exactly the pixels of that row whose points it passes.
     const std::vector<MaskCapsule> bar{{unproject(K, 10, v0, 0.8), unproject(K, 20, v0, 0.8), 1e-3}};
     for (const DepthMaskResult& r : {mask_depth_cpu(depth, K, bar, 0.0), masker.mask(depth, K, bar, 0.0)}) {
       EXPECT_EQ(r.masked_pixels, 11u);
-      for (int u = 10; u <= 20; ++u) EXPECT_EQ(r.depth.at(u, v0), 0.0f);
+      for (int u = 10; u <= 20; ++u) EXPECT_EQ(r.depth.at(u, v0), -0.8f);
     }
   }
 }

@@ -6,6 +6,8 @@
 
 #include <cmath>
 #include <cstdio>
+#include <optional>
+#include <algorithm>
 #include <vector>
 
 #include "forcefield/cpu_projective_integrator.h"
@@ -134,19 +136,28 @@ TEST(ForgettingRule, FreeSpaceAllAroundASurfaceVoxelDecaysItsWeightUntilItClears
   }
 }
 
-TEST(ForgettingRule, AFreeRayIsNoEvidenceUnlessFreeSpaceIsAllAroundAndTheVoxelIsNearerThanDelta) {
+TEST(ForgettingRule, AFreeRayIsNoEvidenceUnlessFreeSpaceIsAllAroundAndTheVoxelHoldsASurface) {
   const ForgetFixedPoint q = forgetting(kRate, 0.25);  // δ = 1.25 cm
   for (MergeScheme scheme : {MergeScheme::kAverage, MergeScheme::kMinimum, MergeScheme::kExp}) {
     const VolumeConfig config = small_volume(scheme);
-    // (stored tsdf, free all around): a ray that passes a surface voxel (a static edge seen at a
-    // grazing angle) or a voxel farther than δ merges exactly as without forgetting.
-    for (const auto& [t_start, around] : {std::pair{0.01, false}, std::pair{0.02, true}, std::pair{-0.01, false}}) {
+    // (stored tsdf, free all around): a ray that passes a surface voxel without free space all
+    // around it (a static edge seen at a grazing angle), or a voxel that holds only free space
+    // (tsdf at μ), merges exactly as without forgetting.
+    for (const auto& [t_start, around] : {std::pair{0.01, false}, std::pair{0.04, false}, std::pair{-0.01, false},
+                                          std::pair{kMu, true}}) {
       double t1 = t_start, w1 = 4.0, t2 = t_start, w2 = 4.0;
       merge_observation(config, kMu, t1, w1, q, around);
       merge_observation(config, kMu, t2, w2, {}, around);
       EXPECT_EQ(t1, t2) << to_string(scheme) << " " << t_start;
       EXPECT_EQ(w1, w2) << to_string(scheme) << " " << t_start;
     }
+    // A voxel holding a surface farther than δ (2 cm here), with free space all around within
+    // that distance (the caller tests the square with r = max(δ, tsdf)): the surface it claims is
+    // not there, and its weight decays as for one nearer than δ.
+    double t = 0.02, w = 4.0;
+    merge_observation(config, kMu, t, w, q, true);
+    EXPECT_EQ(t, 0.02) << to_string(scheme);
+    EXPECT_EQ(w, 2.0) << to_string(scheme);
   }
 }
 
@@ -186,13 +197,30 @@ TEST(ForgettingRule, FreeAllAroundNeedsTheWholeSquareValidAndDeltaBeyondTheVoxel
   depth.depth_m.assign(size_t(K.width) * size_t(K.height), 2.0f);
   auto free_at = [&](const DepthImage& d, double u, double v, double z, double delta) {
     const DepthPyramid p = DepthPyramid::build(d, IntegrationParams{0.1, 3.0});
-    return confidently_free(p.tiles.data(), p.width_px, p.height_px, p.levels, K.fx, K.fy, u, v, z, delta);
+    return confidently_free(p.free_tiles.data(), p.width_px, p.height_px, p.levels, K.fx, K.fy, u, v, z, delta);
   };
   EXPECT_TRUE(free_at(depth, 80, 60, 1.0, 0.1));
   EXPECT_FALSE(free_at(depth, 80, 60, 1.95, 0.1)) << "the surface is only 5 cm beyond";
   EXPECT_FALSE(free_at(depth, 5, 60, 1.0, 0.1)) << "the square (r = 14 px) leaves the image";
   // One pixel 10 px from the voxel's, nearer than z + δ, or invalid: not free all around.
   for (float bad : {1.05f, 0.0f}) {
+    DepthImage d = depth;
+    d.depth_m[size_t(60) * size_t(K.width) + 90] = bad;
+    EXPECT_FALSE(free_at(d, 80, 60, 1.0, 0.1)) << bad;
+  }
+  // A ray that met nothing within the range (beyond max_depth_m = 3 m, or +inf: ROS REP 117) is
+  // free up to 3 m: evidence for a voxel at 1 m, not for one whose z + δ passes 3 m; NaN and −inf
+  // are not.
+  for (float beyond : {5.0f, INFINITY}) {
+    DepthImage d = depth;
+    d.depth_m[size_t(60) * size_t(K.width) + 90] = beyond;
+    EXPECT_TRUE(free_at(d, 80, 60, 1.0, 0.1)) << beyond;
+    DepthImage all = depth;
+    std::fill(all.depth_m.begin(), all.depth_m.end(), beyond);
+    EXPECT_TRUE(free_at(all, 80, 60, 2.85, 0.1)) << beyond;
+    EXPECT_FALSE(free_at(all, 80, 60, 2.95, 0.1)) << beyond << ": z + δ beyond the range";
+  }
+  for (float bad : {NAN, -INFINITY}) {
     DepthImage d = depth;
     d.depth_m[size_t(60) * size_t(K.width) + 90] = bad;
     EXPECT_FALSE(free_at(d, 80, 60, 1.0, 0.1)) << bad;
@@ -213,7 +241,15 @@ struct BoxRun {
   std::vector<int64_t> ghosts_gpu;  // after each frame without the box
 };
 
-BoxRun run_box_leaves(Engine& engine, VolumeConfig config, double forget_rate) {
+// Every kStripePeriodPx-th column of the frames after the box has left is replaced (see
+// BeyondRangePixels…): narrower than any evidence square here (r = δ·f/z ≥ 5 px), so every square
+// holds such a column, while 3 in 4 of the voxels' own rays stay measured (a voxel is visited
+// through its own ray only; docs/merging.md "Forgetting").
+constexpr int kStripePeriodPx = 4;
+constexpr float kBeyondRangeDepthM = 10.0f;  // beyond IntegrationParams::max_depth_m (3 m) below
+
+BoxRun run_box_leaves(Engine& engine, VolumeConfig config, double forget_rate,
+                      std::optional<float> after_stripe_depth_m = std::nullopt) {
   TsdfVolume gpu(engine, config);
   CpuTsdfVolume cpu(config);
   ProjectiveIntegrator integrator(engine, gpu);
@@ -224,7 +260,12 @@ BoxRun run_box_leaves(Engine& engine, VolumeConfig config, double forget_rate) {
   const Scene before = with_box(), after = floor_only();
   for (int f = 0; f < kFramesWithBox + kFramesAfterBox; ++f) {
     const bool box = f < kFramesWithBox;
-    const DepthImage depth = render_depth(box ? before : after, K, view(f), 0.1, 3.0);
+    DepthImage depth = render_depth(box ? before : after, K, view(f), 0.1, 3.0);
+    if (!box && after_stripe_depth_m) {
+      for (int v = 0; v < depth.height; ++v) {
+        for (int u = 0; u < depth.width; u += kStripePeriodPx) depth.depth_m[size_t(v) * size_t(depth.width) + size_t(u)] = *after_stripe_depth_m;
+      }
+    }
     integrator.integrate(gpu, depth, K, view(f), params);
     twin.integrate(cpu, depth, K, view(f), params);
     if (!box) run.ghosts_gpu.push_back(ghost_voxels(config, gpu.read_all()));
@@ -257,6 +298,39 @@ TEST_F(ForgettingGpu, TheGhostOfADepartedBoxStaysWithoutForgettingAndClearsWithI
       }
       EXPECT_EQ(on.ghosts_gpu[kClearWithinFrames - 1], 0) << label << ": cleared within " << kClearWithinFrames;
       EXPECT_EQ(on.ghosts_gpu.back(), 0) << label;
+    }
+  }
+}
+
+TEST_F(ForgettingGpu, BeyondRangePixelsAreFreeSpaceEvidenceAndMissingOnesAreNot) {
+  // After the box has left, every 4th column of each frame reads beyond the integration range
+  // (10 m against max_depth_m = 3 m: the ray met nothing before 3 m) or reads nothing (0). Beyond
+  // range is evidence that the rays are free up to max_depth_m, so the ghost clears as with fully
+  // measured frames; a missing pixel is no evidence, so with minimum merging the ghost stays whole
+  // (the test fails if beyond-range pixels were treated as missing, the rule before this one).
+  for (MergeScheme scheme : {MergeScheme::kAverage, MergeScheme::kMinimum, MergeScheme::kExp}) {
+    const VolumeConfig config = small_volume(scheme);
+    const std::string label = to_string(scheme);
+    const BoxRun beyond = run_box_leaves(*engine, config, kRate, kBeyondRangeDepthM);
+    const BoxRun missing = run_box_leaves(*engine, config, kRate, 0.0f);
+    const double allowed = kAllowedDisagreementFraction * double(beyond.gpu.tsdf_m.size());
+    EXPECT_LE(double(testing::compare(beyond.gpu, beyond.cpu).disagreements), allowed) << label << ": GPU vs reference";
+    EXPECT_LE(double(testing::compare(missing.gpu, missing.cpu).disagreements), allowed) << label;
+    std::printf("[forgetting %s, striped frames] ghost voxels after 1, %d, %d frames: beyond range %lld %lld %lld, "
+                "missing %lld %lld %lld\n",
+                label.c_str(), kClearWithinFrames, kFramesAfterBox, (long long)beyond.ghosts_gpu[0],
+                (long long)beyond.ghosts_gpu[kClearWithinFrames - 1], (long long)beyond.ghosts_gpu.back(),
+                (long long)missing.ghosts_gpu[0], (long long)missing.ghosts_gpu[kClearWithinFrames - 1],
+                (long long)missing.ghosts_gpu.back());
+    // A voxel is only visited through its own ray, so one whose ray falls on a replaced column in
+    // each of the three views (about (1/4)³ = 1/64 of them) is never reconsidered: allow three
+    // times that after all frames; everything else clears.
+    const double unvisited_bound = 3.0 / 64.0 * double(beyond.ghosts_gpu[0]);
+    EXPECT_LE(double(beyond.ghosts_gpu.back()), unvisited_bound) << label;
+    EXPECT_LT(beyond.ghosts_gpu[kClearWithinFrames - 1], beyond.ghosts_gpu[0] / 3) << label;
+    ASSERT_GT(missing.ghosts_gpu[0], 500) << label;
+    if (scheme == MergeScheme::kMinimum) {
+      EXPECT_EQ(missing.ghosts_gpu.back(), missing.ghosts_gpu[0]) << label << ": no evidence, nothing forgotten";
     }
   }
 }

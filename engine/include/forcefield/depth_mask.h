@@ -1,12 +1,16 @@
 #pragma once
 // The self-filter: before a frame is integrated, every depth pixel that falls on or near the
-// robot's own body is set to 0 (invalid), so the arm is never fused as an obstacle. The body is a
+// robot's own body is negated (d → −d), so the arm is never fused as an obstacle: the integrator
+// takes a negative depth as invalid, like 0, but forgetting reads it as what it is — the ray met
+// the robot at |d|, so it was free up to there (depth_pyramid.h, mask_invalid_depth; without this
+// a departed obstacle beside the arm could never be forgotten, docs/dynamic.md). The body is a
 // set of capsules given in the camera frame; a pixel (u, v) with a valid depth d (finite, > 0) is
 // back-projected to p_C = unproject(K, u, v, d) = ((u − cx)/fx·d, (v − cy)/fy·d, d) (camera.h:
 // OpenCV axes, pixel centres at integer coordinates, the exact inverse of project()) and masked
 // when, for some capsule, its distance to the capsule's segment is ≤ radius_m + margin_m, i.e.
 // when it lies within margin_m of the capsule's surface or inside it. Invalid pixels (0, NaN,
-// ±inf, negative) are left as they are and never counted.
+// ±inf, negative) are left as they are and never counted (a negative input therefore reads as
+// masked too: the engine's convention for "not to be fused, free up to |d|").
 //
 // Two implementations of the one test: mask_depth_cpu (double precision, no Vulkan, the
 // reference) and DepthMasker (shaders/depth_mask.comp, float). They agree except for pixels whose
@@ -60,8 +64,8 @@ MaskCapsule mask_capsule_from_world(const Eigen::Vector3d& p0_W, const Eigen::Ve
                                     const Eigen::Matrix4d& T_W_C);
 
 struct DepthMaskResult {
-  DepthImage depth;            // the input with every masked pixel set to 0
-  uint64_t masked_pixels = 0;  // valid pixels that were set to 0
+  DepthImage depth;            // the input with every masked pixel negated (−d)
+  uint64_t masked_pixels = 0;  // valid pixels that were negated
 };
 
 /// Throws the errors listed at the top of this header; returns normally for valid inputs.

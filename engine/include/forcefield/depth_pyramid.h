@@ -26,7 +26,17 @@ inline constexpr uint32_t kCullTileSpan = 4;
 /// Writes depth.width·depth.height values (metres) to depth_out: the pixel's depth where it is
 /// valid (finite, > min_depth_m, ≤ max_depth_m, compared in float as stored), else 0. The
 /// shaders then need a single `d > 0` test, and both sides agree on what is invalid.
-void mask_invalid_depth(const DepthImage& depth, const IntegrationParams& params, float* depth_out);
+///
+/// When free_to_out is given, it receives the same number of values: how far the pixel's ray is
+/// known to be free (forgetting's evidence, docs/merging.md "Forgetting"): the depth where it is
+/// valid; max_depth_m where the depth is beyond the integration range (> max_depth_m, +inf
+/// included: ROS REP 117's "no return within range" — the ray met nothing before max_depth_m, the
+/// rule of voxblox's `allow_clear`); min(−d, max_depth_m) for a finite negative depth d with
+/// −d > min_depth_m (a pixel the self-filter masked, depth_mask.h: the ray met the robot at −d);
+/// 0 elsewhere (0, NaN, −inf, ≤ min_depth_m in magnitude: no evidence). Such pixels are never
+/// integrated; they only let a nearby ghost be forgotten.
+void mask_invalid_depth(const DepthImage& depth, const IntegrationParams& params, float* depth_out,
+                        float* free_to_out = nullptr);
 
 /// Tiles of pyramid level l: ceil(W / (8·2^l)) × ceil(H / (8·2^l)) for a W × H pixel image.
 std::array<uint32_t, 2> pyramid_level_tiles(uint32_t width_px, uint32_t height_px, uint32_t level);
@@ -45,18 +55,22 @@ void build_depth_pyramid(const float* depth_m, uint32_t width_px, uint32_t heigh
 /// Forgetting's evidence that the scene is free around a voxel (docs/merging.md, "Forgetting"),
 /// twin of ff_confidently_free in shaders/integrate.comp: the square of pixels [uv − r, uv + r]
 /// with r = radius_m · max(fx, fy) / z_m (rays passing within about radius_m of the voxel at its
-/// depth) lies inside the image, holds only valid depth, and all of it is at least radius_m beyond
-/// the voxel (depth ≥ z_m + radius_m) — read conservatively from the pyramid: the finest level on
-/// which the square spans at most kFreeDiscTileSpan + 1 tiles per axis, the minimum over them.
+/// depth) lies inside the image and every ray in it is known free at least radius_m beyond the
+/// voxel (free-to depth ≥ z_m + radius_m; a valid depth, or max_depth_m for a pixel beyond the
+/// range, see mask_invalid_depth) — read conservatively from the free-to pyramid (`free_tiles`,
+/// build_depth_pyramid over the free-to image; its min channel): the finest level on which the
+/// square spans at most kFreeDiscTileSpan + 1 tiles per axis, the minimum over them.
 inline constexpr uint32_t kFreeDiscTileSpan = 4;
-bool confidently_free(const float* tiles, uint32_t width_px, uint32_t height_px, uint32_t levels, double fx_px,
+bool confidently_free(const float* free_tiles, uint32_t width_px, uint32_t height_px, uint32_t levels, double fx_px,
                       double fy_px, double u_px, double v_px, double z_m, double radius_m);
 
-/// A masked depth image and its pyramid, as the CPU twins use them.
+/// A masked depth image and its pyramids, as the CPU twins use them. The device's tile buffer
+/// holds `tiles` followed by `free_tiles` (the latter only filled when forgetting is on).
 struct DepthPyramid {
   uint32_t width_px = 0, height_px = 0, levels = 0;
-  std::vector<float> depth_m;  // masked, row-major
-  std::vector<float> tiles;    // (max, min) per tile, as build_depth_pyramid writes them
+  std::vector<float> depth_m;     // masked, row-major
+  std::vector<float> tiles;       // (max, min) per tile, as build_depth_pyramid writes them
+  std::vector<float> free_tiles;  // the same over the free-to image (confidently_free reads it)
   static DepthPyramid build(const DepthImage& depth, const IntegrationParams& params);
 };
 

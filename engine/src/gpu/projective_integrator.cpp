@@ -103,7 +103,7 @@ uint64_t block_list_capacity(const VolumeConfig& config, int64_t planes_per_slab
 struct Slot {
   std::optional<Buffer> depth;               // host-visible, read by the shader directly
   vk::raii::BufferView depth_view{nullptr};  // R32_SFLOAT texels over `depth` (uniform texel buffer)
-  std::optional<Buffer> tiles;               // host-visible min/max depth pyramid, read by cull.comp
+  std::optional<Buffer> tiles;               // host-visible min/max depth pyramid (cull.comp), then the free-to one
   uint32_t pyramid_levels = 0;
   std::vector<vk::raii::DescriptorSet> sets;  // per slab s: 2s general list, 2s + 1 free list
   vk::raii::CommandBuffer cmd{nullptr};
@@ -120,6 +120,7 @@ struct ProjectiveIntegrator::Impl {
   Buffer block_lists;                             // per slab a general and a free list (shared_types.h), by cull.comp
   Buffer dispatch_args;                           // per list: (blocks listed, 1, 1), integrate's indirect dispatch
   std::vector<uint32_t> initial_args;             // what dispatch_args starts each frame as: (0, 1, 1) per list
+  std::vector<float> free_to_scratch;             // the frame's free-to image (forgetting), host only
   BlockCuller culler;                             // one descriptor set per slot
   vk_detail::ComputePipeline pipeline;            // integrate.comp (or its compact16 variant), general lists
   vk_detail::ComputePipeline free_pipeline;       // the same, specialised for the free lists
@@ -206,7 +207,8 @@ struct ProjectiveIntegrator::Impl {
   void ensure_depth_buffer(Slot& slot, uint32_t slot_index, const TsdfVolume::Impl& volume, uint32_t width,
                            uint32_t height) {
     const uint64_t bytes = uint64_t{width} * height * sizeof(float);
-    const uint64_t tile_bytes = pyramid_tile_count(width, height) * 2 * sizeof(float);
+    // The (max, min) pyramid of the depth, then the same over the free-to image (forgetting).
+    const uint64_t tile_bytes = pyramid_tile_count(width, height) * 4 * sizeof(float);
     if (slot.depth && slot.depth->size() == bytes && slot.tiles && slot.tiles->size() == tile_bytes) return;
     slot.depth_view = nullptr;
     slot.depth.reset();
@@ -344,8 +346,17 @@ void ProjectiveIntegrator::submit(TsdfVolume& volume, const DepthImage& depth, c
   // single comparison and the CPU twins and the GPU agree on what is invalid. The slot's previous
   // frame is complete (its fence has signalled): nothing reads these buffers now.
   auto* dst = static_cast<float*>(slot.depth->mapped());
-  mask_invalid_depth(depth, params, dst);
-  build_depth_pyramid(dst, width, height, static_cast<float*>(slot.tiles->mapped()));
+  auto* tiles = static_cast<float*>(slot.tiles->mapped());
+  if (params.forget_rate > 0) {
+    // Forgetting's evidence (confidently_free) reads the free-to pyramid after the depth's.
+    std::vector<float>& free_to = impl.free_to_scratch;
+    free_to.resize(size_t{width} * height);
+    mask_invalid_depth(depth, params, dst, free_to.data());
+    build_depth_pyramid(free_to.data(), width, height, tiles + 2 * pyramid_tile_count(width, height));
+  } else {
+    mask_invalid_depth(depth, params, dst);
+  }
+  build_depth_pyramid(dst, width, height, tiles);
 
   const Eigen::Matrix4d T_C_W = T_W_C.inverse();
   const gpu::CullPush cull =

@@ -45,9 +45,10 @@ void merge_observation(const VolumeConfig& config, double f_m, double& tsdf_m, d
   if (forget.rate_q != 0 && weight > 0) {
     const double mu = config.truncation_distance_m;
     const double free_m = mu - mu * kForgetFreeFraction;  // at or above: free space only
-    if (f_m >= mu && tsdf_m < std::min(forget.threshold_m(mu), free_m) && free_around) {
-      // Gone: free space all around a voxel that holds a surface nearer than δ. The evidence
-      // decays the weight and is not merged until the weight falls below one observation's.
+    if (f_m >= mu && tsdf_m < free_m && free_around) {
+      // Gone: free space all around a voxel, within r = max(δ, its tsdf), where it holds a
+      // surface at its tsdf (free_around is computed with that r). The evidence decays the
+      // weight and is not merged until the weight falls below one observation's.
       const double decayed = weight * forget.keep();
       if (decayed >= kForgetClearWeight) {
         weight = decayed;
@@ -98,11 +99,11 @@ void CpuProjectiveIntegrator::integrate(CpuTsdfVolume& volume, const DepthImage&
         double& weight = volume.weight(i, j, k);
         bool free_around = false;
         if (forget.rate_q != 0 && obs.sdf_m >= mu && weight > 0 &&
-            tsdf < std::min(delta, mu - mu * kForgetFreeFraction)) {
+            tsdf < mu - mu * kForgetFreeFraction) {
           const Eigen::Vector3d p_C = T_C_W.topLeftCorner<3, 3>() * p_W + T_C_W.topRightCorner<3, 1>();
           const Eigen::Vector2d uv = project(K, p_C);
-          free_around = confidently_free(pyramid.tiles.data(), pyramid.width_px, pyramid.height_px, pyramid.levels,
-                                         K.fx, K.fy, uv.x(), uv.y(), p_C.z(), delta);
+          free_around = confidently_free(pyramid.free_tiles.data(), pyramid.width_px, pyramid.height_px, pyramid.levels,
+                                         K.fx, K.fy, uv.x(), uv.y(), p_C.z(), std::max(delta, tsdf));
         }
         merge_observation(config, obs.sdf_m, tsdf, weight, forget, free_around);
         if (compact) {

@@ -71,7 +71,7 @@ DepthMaskResult mask_depth_cpu(const DepthImage& depth, const Intrinsics& K, std
       for (const MaskCapsule& c : capsules_C) {
         const double threshold_m = c.radius_m + margin_m;
         if (capsule_segment_distance2(c, p_C) <= threshold_m * threshold_m) {
-          d = 0.0f;
+          d = -d;  // masked: not integrated; free up to |d| for forgetting (depth_mask.h)
           ++out.masked_pixels;
           break;
         }

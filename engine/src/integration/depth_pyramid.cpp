@@ -5,13 +5,22 @@
 
 namespace forcefield {
 
-void mask_invalid_depth(const DepthImage& depth, const IntegrationParams& params, float* depth_out) {
+void mask_invalid_depth(const DepthImage& depth, const IntegrationParams& params, float* depth_out,
+                        float* free_to_out) {
   const float min_d = static_cast<float>(params.min_depth_m);
   const float max_d = static_cast<float>(std::min(params.max_depth_m, 3.0e38));
   for (size_t p = 0; p < depth.depth_m.size(); ++p) {
     const float d = depth.depth_m[p];
     const bool valid = std::isfinite(d) && d > min_d && d <= max_d;
     depth_out[p] = valid ? d : 0.0f;
+  }
+  if (!free_to_out) return;
+  for (size_t p = 0; p < depth.depth_m.size(); ++p) {
+    const float d = depth.depth_m[p];
+    // NaN fails every comparison; +inf is beyond the range; −inf is no evidence; a finite
+    // negative depth is a masked pixel whose ray was free up to −d.
+    const float a = d < 0.0f && std::isfinite(d) ? -d : d;
+    free_to_out[p] = a > max_d ? max_d : (a > min_d ? a : 0.0f);
   }
 }
 
@@ -89,13 +98,16 @@ DepthPyramid DepthPyramid::build(const DepthImage& depth, const IntegrationParam
   out.height_px = static_cast<uint32_t>(depth.height);
   out.levels = pyramid_level_count(out.width_px, out.height_px);
   out.depth_m.resize(depth.depth_m.size());
-  mask_invalid_depth(depth, params, out.depth_m.data());
+  std::vector<float> free_to_m(depth.depth_m.size());
+  mask_invalid_depth(depth, params, out.depth_m.data(), free_to_m.data());
   out.tiles.resize(2 * pyramid_tile_count(out.width_px, out.height_px));
   build_depth_pyramid(out.depth_m.data(), out.width_px, out.height_px, out.tiles.data());
+  out.free_tiles.resize(out.tiles.size());
+  build_depth_pyramid(free_to_m.data(), out.width_px, out.height_px, out.free_tiles.data());
   return out;
 }
 
-bool confidently_free(const float* tiles, uint32_t width_px, uint32_t height_px, uint32_t levels, double fx_px,
+bool confidently_free(const float* free_tiles, uint32_t width_px, uint32_t height_px, uint32_t levels, double fx_px,
                       double fy_px, double u_px, double v_px, double z_m, double radius_m) {
   if (!(z_m > 0)) return false;
   const double r_px = radius_m * std::max(fx_px, fy_px) / z_m;
@@ -117,10 +129,10 @@ bool confidently_free(const float* tiles, uint32_t width_px, uint32_t height_px,
   float d_min = INFINITY;
   for (uint32_t ty = lo_y >> shift; ty <= hi_y >> shift; ++ty) {
     for (uint32_t tx = lo_x >> shift; tx <= hi_x >> shift; ++tx) {
-      d_min = std::min(d_min, tiles[2 * (offset + uint64_t{ty} * tiles_x + tx) + 1]);
+      d_min = std::min(d_min, free_tiles[2 * (offset + uint64_t{ty} * tiles_x + tx) + 1]);
     }
   }
-  return double(d_min) >= z_m + radius_m;  // an invalid pixel makes the minimum 0
+  return double(d_min) >= z_m + radius_m;  // a pixel without evidence makes the minimum 0
 }
 
 }  // namespace forcefield
