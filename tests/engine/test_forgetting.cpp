@@ -4,10 +4,10 @@
 // scene that keeps its accuracy with forgetting on; and forget_rate = 0 bit for bit as before.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <optional>
-#include <algorithm>
 #include <vector>
 
 #include "forcefield/cpu_projective_integrator.h"
@@ -143,8 +143,8 @@ TEST(ForgettingRule, AFreeRayIsNoEvidenceUnlessFreeSpaceIsAllAroundAndTheVoxelHo
     // (stored tsdf, free all around): a ray that passes a surface voxel without free space all
     // around it (a static edge seen at a grazing angle), or a voxel that holds only free space
     // (tsdf at μ), merges exactly as without forgetting.
-    for (const auto& [t_start, around] : {std::pair{0.01, false}, std::pair{0.04, false}, std::pair{-0.01, false},
-                                          std::pair{kMu, true}}) {
+    for (const auto& [t_start, around] :
+         {std::pair{0.01, false}, std::pair{0.04, false}, std::pair{-0.01, false}, std::pair{kMu, true}}) {
       double t1 = t_start, w1 = 4.0, t2 = t_start, w2 = 4.0;
       merge_observation(config, kMu, t1, w1, q, around);
       merge_observation(config, kMu, t2, w2, {}, around);
@@ -263,7 +263,8 @@ BoxRun run_box_leaves(Engine& engine, VolumeConfig config, double forget_rate,
     DepthImage depth = render_depth(box ? before : after, K, view(f), 0.1, 3.0);
     if (!box && after_stripe_depth_m) {
       for (int v = 0; v < depth.height; ++v) {
-        for (int u = 0; u < depth.width; u += kStripePeriodPx) depth.depth_m[size_t(v) * size_t(depth.width) + size_t(u)] = *after_stripe_depth_m;
+        for (int u = 0; u < depth.width; u += kStripePeriodPx)
+          depth.depth_m[size_t(v) * size_t(depth.width) + size_t(u)] = *after_stripe_depth_m;
       }
     }
     integrator.integrate(gpu, depth, K, view(f), params);
@@ -316,12 +317,13 @@ TEST_F(ForgettingGpu, BeyondRangePixelsAreFreeSpaceEvidenceAndMissingOnesAreNot)
     const double allowed = kAllowedDisagreementFraction * double(beyond.gpu.tsdf_m.size());
     EXPECT_LE(double(testing::compare(beyond.gpu, beyond.cpu).disagreements), allowed) << label << ": GPU vs reference";
     EXPECT_LE(double(testing::compare(missing.gpu, missing.cpu).disagreements), allowed) << label;
-    std::printf("[forgetting %s, striped frames] ghost voxels after 1, %d, %d frames: beyond range %lld %lld %lld, "
-                "missing %lld %lld %lld\n",
-                label.c_str(), kClearWithinFrames, kFramesAfterBox, (long long)beyond.ghosts_gpu[0],
-                (long long)beyond.ghosts_gpu[kClearWithinFrames - 1], (long long)beyond.ghosts_gpu.back(),
-                (long long)missing.ghosts_gpu[0], (long long)missing.ghosts_gpu[kClearWithinFrames - 1],
-                (long long)missing.ghosts_gpu.back());
+    std::printf(
+        "[forgetting %s, striped frames] ghost voxels after 1, %d, %d frames: beyond range %lld %lld %lld, "
+        "missing %lld %lld %lld\n",
+        label.c_str(), kClearWithinFrames, kFramesAfterBox, (long long)beyond.ghosts_gpu[0],
+        (long long)beyond.ghosts_gpu[kClearWithinFrames - 1], (long long)beyond.ghosts_gpu.back(),
+        (long long)missing.ghosts_gpu[0], (long long)missing.ghosts_gpu[kClearWithinFrames - 1],
+        (long long)missing.ghosts_gpu.back());
     // A voxel is only visited through its own ray, so one whose ray falls on a replaced column in
     // each of the three views (about (1/4)³ = 1/64 of them) is never reconsidered: allow three
     // times that after all frames; everything else clears.

@@ -98,8 +98,7 @@ void CpuProjectiveIntegrator::integrate(CpuTsdfVolume& volume, const DepthImage&
         double& tsdf = volume.tsdf_m(i, j, k);
         double& weight = volume.weight(i, j, k);
         bool free_around = false;
-        if (forget.rate_q != 0 && obs.sdf_m >= mu && weight > 0 &&
-            tsdf < mu - mu * kForgetFreeFraction) {
+        if (forget.rate_q != 0 && obs.sdf_m >= mu && weight > 0 && tsdf < mu - mu * kForgetFreeFraction) {
           const Eigen::Vector3d p_C = T_C_W.topLeftCorner<3, 3>() * p_W + T_C_W.topRightCorner<3, 1>();
           const Eigen::Vector2d uv = project(K, p_C);
           free_around = confidently_free(pyramid.free_tiles.data(), pyramid.width_px, pyramid.height_px, pyramid.levels,
