@@ -294,7 +294,12 @@ int cmd_fuse(const std::vector<std::string>& argv) {
       depth = std::move(masked.depth);
     }
     const double t = now_s();
-    integrator.integrate(volume, depth, datasets[c].camera.K, frames[f].frame->T_W_C, camera_params[c]);
+    // The map state names the frame (its place in the fused order), its time and its camera (the
+    // --dataset index).
+    const double t_ns = frames[f].frame->timestamp_s * 1e9;
+    const FrameStamp stamp{static_cast<int64_t>(f), std::abs(t_ns) < 9e18 ? std::llround(t_ns) : -1,
+                           static_cast<int64_t>(c)};
+    integrator.integrate(volume, depth, datasets[c].camera.K, frames[f].frame->T_W_C, camera_params[c], stamp);
     integrate_s += now_s() - t;
     progress.update(f + 1);
   }

@@ -464,7 +464,7 @@ struct Service::Impl {
           // every slot is in flight (and then retires the oldest, counted below).
           const int in_flight_before = integrator->frames_in_flight();
           integrator->submit(*volume, f.depth, f.K, f.T_W_C, f.params,
-                             FrameStamp{static_cast<int64_t>(f.frame_seq), f.stamp_ns});
+                             FrameStamp{static_cast<int64_t>(f.frame_seq), f.stamp_ns, static_cast<int64_t>(f.camera_id)});
           // submit() retires the oldest frame itself when the ring was full.
           const int retired = in_flight_before + 1 - integrator->frames_in_flight();
           retire(submitted_s, retired);
@@ -671,6 +671,7 @@ struct Service::Impl {
         {"map",
          {{"frames", frames_base.load() + m.frames},
           {"newest_stamp_ns", m.frames > 0 ? json(m.newest.stamp_ns) : json(nullptr)},
+          {"newest_camera_id", m.frames > 0 ? json(m.newest.camera_id) : json(nullptr)},
           {"age_s", map_updated_ns.load() == 0 ? json(nullptr) : json(double(now - map_updated_ns.load()) * 1e-9)}}},
         {"volume", volume_json(options.volume)},
         {"integration", {{"forget_rate", options.forget_rate}, {"forget_threshold_mu", options.forget_threshold_mu}}},

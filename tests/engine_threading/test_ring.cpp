@@ -73,7 +73,8 @@ TEST_F(RingTest, SubmitGivesTheVolumeIntegrateGivesForEveryRingSize) {
       int64_t retired = 0;
       for (size_t i = 0; i < seq.size(); ++i) {
         const Frame& f = seq[i];
-        integrator.submit(volume, f.depth, f.K, f.T_W_C, {}, FrameStamp{int64_t(i), 1000 * int64_t(i)});
+        // Two cameras taking turns (issue 15: a camera id per frame in the map state).
+        integrator.submit(volume, f.depth, f.K, f.T_W_C, {}, FrameStamp{int64_t(i), 1000 * int64_t(i), int64_t(i % 2)});
         EXPECT_LE(integrator.frames_in_flight(), int(ring)) << what;
         EXPECT_GE(integrator.frames_in_flight(), 1) << what;
         if (i % 2 == 1) retired += integrator.poll();
@@ -86,6 +87,7 @@ TEST_F(RingTest, SubmitGivesTheVolumeIntegrateGivesForEveryRingSize) {
       EXPECT_EQ(state.frames, int64_t(seq.size())) << what;
       EXPECT_EQ(state.newest.id, int64_t(seq.size()) - 1) << what;
       EXPECT_EQ(state.newest.stamp_ns, 1000 * (int64_t(seq.size()) - 1)) << what;
+      EXPECT_EQ(state.newest.camera_id, int64_t((seq.size() - 1) % 2)) << what;
       EXPECT_TRUE(bit_identical(volume.read_all(), expected)) << what;
       EXPECT_EQ(integrator.poll(), 0) << what;  // nothing left to retire
     }
@@ -149,8 +151,17 @@ TEST_F(RingTest, RefusedSubmitsChangeNothing) {
   wrong.depth_m.pop_back();
   EXPECT_THROW(integrator.submit(volume, wrong, seq[0].K, seq[0].T_W_C), Error);
   EXPECT_THROW(integrator.submit(volume, seq[0].depth, seq[0].K, Eigen::Matrix4d::Zero()), Error);
+  // A camera id below −1 ("not given") is out of range.
+  try {
+    integrator.submit(volume, seq[0].depth, seq[0].K, seq[0].T_W_C, {}, FrameStamp{0, 0, -2});
+    ADD_FAILURE() << "camera_id -2 accepted";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ErrorCode::kInvalidArgument);
+    EXPECT_NE(std::string(e.what()).find("camera_id -2 out of range"), std::string::npos) << e.what();
+  }
   EXPECT_EQ(integrator.frames_in_flight(), 0);
   EXPECT_EQ(volume.frames_integrated(), 0);
+  EXPECT_EQ(volume.map_state().newest.camera_id, -1);
   // Block statistics describe a retired frame only.
   integrator.submit(volume, seq[0].depth, seq[0].K, seq[0].T_W_C);
   if (integrator.frames_in_flight() > 0) {

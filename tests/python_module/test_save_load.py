@@ -53,9 +53,13 @@ def test_load_of_a_broken_folder_is_a_dataset_error(engine, fused, tmp_path):
 
 def test_reset_clears_voxels_and_frames(engine, dataset):
     volume = make_volume(engine)
-    volume.integrate(dataset["depth"][0], dataset["K"], dataset["T_W_C"][0], frame_id=7, stamp_ns=123)
+    with pytest.raises(ff.InvalidArgumentError, match="camera_id"):
+        volume.integrate(dataset["depth"][0], dataset["K"], dataset["T_W_C"][0], camera_id=-2)
+    assert volume.frames_integrated == 0
+    volume.integrate(dataset["depth"][0], dataset["K"], dataset["T_W_C"][0], frame_id=7, stamp_ns=123, camera_id=3)
     assert volume.frames_integrated == 1
     assert volume.map_state["frame_id"] == 7 and volume.map_state["stamp_ns"] == 123
+    assert volume.map_state["camera_id"] == 3
     assert (volume.weight() > 0).any()
     volume.reset()
     assert volume.frames_integrated == 0 and not (volume.weight() > 0).any()

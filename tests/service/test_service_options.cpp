@@ -66,6 +66,7 @@ TEST_F(ServiceOptions, ReplayFeedsADatasetAndLoopsIt) {
   const nlohmann::json s = wait_integrated(c, 12);
   EXPECT_GE(s["frames"]["received"].get<uint64_t>(), 12u);
   EXPECT_TRUE(s["map"]["newest_stamp_ns"].is_number());
+  EXPECT_EQ(s["map"]["newest_camera_id"], 0) << "a replayed dataset is camera 0";
 }
 
 TEST_F(ServiceOptions, ResetEmptiesTheMapAndForceParametersChangeAtRunTime) {

@@ -50,6 +50,10 @@ VolumeLayout plan_volume_layout(const VolumeConfig& config, const DeviceLimits& 
 struct FrameStamp {
   int64_t id = -1;
   int64_t stamp_ns = -1;
+  /// Which camera took the frame (the caller's numbering, e.g. fuse's --dataset index or the
+  /// service's header field): ≥ 0, or −1 for "not given". The integrators refuse anything below
+  /// −1 (Error{kInvalidArgument}, nothing changed); the map state reports the newest frame's.
+  int64_t camera_id = -1;
 };
 
 /// What a volume holds, as one consistent snapshot readable from any thread without blocking
@@ -126,6 +130,7 @@ class TsdfVolume {
   std::atomic<int64_t> frames_{0};
   std::atomic<int64_t> newest_id_{-1};
   std::atomic<int64_t> newest_stamp_ns_{-1};
+  std::atomic<int64_t> newest_camera_id_{-1};
   std::atomic<uint64_t> generation_{0};
   std::unique_ptr<Impl> impl_;
 };

@@ -328,6 +328,10 @@ void ProjectiveIntegrator::submit(TsdfVolume& volume, const DepthImage& depth, c
                 "ProjectiveIntegrator::submit: not the volume this integrator was built for");
   }
   validate_frame(depth, K, T_W_C, params);
+  if (stamp.camera_id < -1) {
+    throw Error(ErrorCode::kInvalidArgument, "integrate: camera_id " + std::to_string(stamp.camera_id) +
+                                                 " out of range: must be >= 0, or -1 for not given");
+  }
   Impl& impl = *impl_;
   const auto width = static_cast<uint32_t>(K.width), height = static_cast<uint32_t>(K.height);
   impl.check_image(width, height);

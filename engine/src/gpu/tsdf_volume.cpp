@@ -186,6 +186,7 @@ void TsdfVolume::publish_frame(const FrameStamp& stamp) {
     frames_.store(frames_.load(std::memory_order_relaxed) + 1, std::memory_order_relaxed);
     newest_id_.store(stamp.id, std::memory_order_relaxed);
     newest_stamp_ns_.store(stamp.stamp_ns, std::memory_order_relaxed);
+    newest_camera_id_.store(stamp.camera_id, std::memory_order_relaxed);
   });
 }
 
@@ -205,6 +206,7 @@ void TsdfVolume::end_change(bool cleared) {
       frames_.store(0, std::memory_order_relaxed);
       newest_id_.store(-1, std::memory_order_relaxed);
       newest_stamp_ns_.store(-1, std::memory_order_relaxed);
+      newest_camera_id_.store(-1, std::memory_order_relaxed);
     }
     generation_.store(generation_.load(std::memory_order_relaxed) + 1, std::memory_order_relaxed);
   });
@@ -217,6 +219,7 @@ MapState TsdfVolume::map_state() const {
     state.frames = frames_.load(std::memory_order_relaxed);
     state.newest.id = newest_id_.load(std::memory_order_relaxed);
     state.newest.stamp_ns = newest_stamp_ns_.load(std::memory_order_relaxed);
+    state.newest.camera_id = newest_camera_id_.load(std::memory_order_relaxed);
     state.generation = generation_.load(std::memory_order_relaxed);
     std::atomic_thread_fence(std::memory_order_acquire);
     if ((s0 & 1u) == 0 && seq_.load(std::memory_order_relaxed) == s0) return state;

@@ -105,6 +105,8 @@ class MapState(TypedDict):
     """frame_id of the newest fused frame (-1 where not given)."""
     stamp_ns: int
     """stamp_ns of the newest fused frame (-1 where not given)."""
+    camera_id: int
+    """camera_id of the newest fused frame (-1 where not given)."""
     generation: int
 
 class _Frames(TypedDict):
@@ -216,6 +218,7 @@ class Volume:
         max_depth_m: float = 10.0,
         frame_id: int = -1,
         stamp_ns: int = -1,
+        camera_id: int = -1,
         forget_rate: float = 0.0,
         forget_threshold_mu: float = 0.5,
     ) -> None:

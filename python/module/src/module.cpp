@@ -292,7 +292,7 @@ py::dict config_dict(const VolumeConfig& c) {
 
 py::dict map_state_dict(const MapState& s) {
   return py::dict("frames"_a = s.frames, "frame_id"_a = s.newest.id, "stamp_ns"_a = s.newest.stamp_ns,
-                  "generation"_a = s.generation);
+                  "camera_id"_a = s.newest.camera_id, "generation"_a = s.generation);
 }
 
 py::dict device_dict(const DeviceInfo& d) {
@@ -522,7 +522,7 @@ PYBIND11_MODULE(_forcefield, m) {
       .def_readonly("n_cp", &WrenchResult::n_cp, "Control points that contributed (status has 'ok').")
       .def_readonly("scale", &WrenchResult::scale, "The clamping factor applied to the wrench (1 = none).")
       .def_readonly("map_state", &WrenchResult::map_state,
-                    "The volume's map state the forces saw: frames, frame_id, stamp_ns of the newest frame.")
+                    "The volume's map state the forces saw: frames, frame_id, stamp_ns, camera_id of the newest frame.")
       .def_readonly("backend", &WrenchResult::backend, "Where the forces were computed: 'device' or 'host'.")
       .def("__repr__",
            [](const WrenchResult& w) {
@@ -571,7 +571,7 @@ PYBIND11_MODULE(_forcefield, m) {
           "integrate",
           [](Volume& v, const py::object& depth, const py::object& K, const py::object& T_W_C,
              std::optional<double> depth_scale, double min_depth_m, double max_depth_m, int64_t frame_id,
-             int64_t stamp_ns, double forget_rate, double forget_threshold_mu) {
+             int64_t stamp_ns, int64_t camera_id, double forget_rate, double forget_threshold_mu) {
             const DepthImage image = parse_depth(depth, depth_scale);
             const Intrinsics intrinsics = parse_intrinsics(K, image.width, image.height);
             const Eigen::Matrix4d pose = parse_pose(T_W_C, "T_W_C", "camera to world");
@@ -591,16 +591,18 @@ PYBIND11_MODULE(_forcefield, m) {
             params.forget_rate = forget_rate;
             params.forget_threshold_mu = forget_threshold_mu;
             py::gil_scoped_release release;
-            v.integrate(image, intrinsics, pose, params, FrameStamp{frame_id, stamp_ns});
+            if (camera_id < -1) invalid("camera_id", "must be >= 0, or -1 for not given");
+            v.integrate(image, intrinsics, pose, params, FrameStamp{frame_id, stamp_ns, camera_id});
           },
           "depth"_a, "K"_a, "T_W_C"_a, py::kw_only(), "depth_scale"_a = py::none(), "min_depth_m"_a = 0.0,
-          "max_depth_m"_a = 10.0, "frame_id"_a = -1, "stamp_ns"_a = -1, "forget_rate"_a = 0.0,
+          "max_depth_m"_a = 10.0, "frame_id"_a = -1, "stamp_ns"_a = -1, "camera_id"_a = -1, "forget_rate"_a = 0.0,
           "forget_threshold_mu"_a = 0.5,
           "Fuses one depth image into the volume and returns when it is fused (the GIL is released meanwhile). "
           "depth: (H, W) float32 metres (NaN, 0 = invalid) or uint16 raw with depth_scale (raw units per metre); "
           "C order. K: 3x3 [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] or (fx, fy, cx, cy), pixels, pixel centres at "
           "integers. T_W_C: 4x4 camera-to-world pose, metres (camera: x right, y down, z forward). Pixels with "
-          "depth <= min_depth_m or > max_depth_m are invalid. frame_id, stamp_ns: the frame's name in map_state. "
+          "depth <= min_depth_m or > max_depth_m are invalid. frame_id, stamp_ns, camera_id (>= 0, or -1 for "
+          "not given): the frame's name and camera in map_state. "
           "forget_rate, forget_threshold_mu: forgetting for scenes that change (as fuse's --forget-rate, "
           "--forget-threshold-mu; docs/merging.md), 0 = off. Bad input raises and changes nothing.")
       .def(
@@ -798,7 +800,7 @@ PYBIND11_MODULE(_forcefield, m) {
                              "Frames fused since creation or reset() (a loaded volume counts the frames it held).")
       .def_property_readonly(
           "map_state", [](const Volume& v) { return map_state_dict(v.map_state()); },
-          "frames, frame_id and stamp_ns of the newest fused frame, and the write generation.")
+          "frames, frame_id, stamp_ns and camera_id of the newest fused frame, and the write generation.")
       .def_property_readonly("last_integration_gpu_ms", &Volume::last_integration_gpu_ms,
                              "GPU time of the last frame from timestamps, ms (negative where unsupported).")
       .def_property_readonly("last_integration_host_ms", &Volume::last_integration_host_ms,
