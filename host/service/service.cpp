@@ -463,8 +463,9 @@ struct Service::Impl {
           // Returns once the frame is uploaded into a ring slot and submitted; waits only when
           // every slot is in flight (and then retires the oldest, counted below).
           const int in_flight_before = integrator->frames_in_flight();
-          integrator->submit(*volume, f.depth, f.K, f.T_W_C, f.params,
-                             FrameStamp{static_cast<int64_t>(f.frame_seq), f.stamp_ns, static_cast<int64_t>(f.camera_id)});
+          integrator->submit(
+              *volume, f.depth, f.K, f.T_W_C, f.params,
+              FrameStamp{static_cast<int64_t>(f.frame_seq), f.stamp_ns, static_cast<int64_t>(f.camera_id)});
           // submit() retires the oldest frame itself when the ring was full.
           const int retired = in_flight_before + 1 - integrator->frames_in_flight();
           retire(submitted_s, retired);
