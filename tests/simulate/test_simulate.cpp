@@ -186,8 +186,8 @@ TEST_F(SimulateTest, CrossingBoxPushesTheHandAsideFromTheLiveFrames) {
   EXPECT_GT(away_ghost, kMinAsideOn_m);
   // What does not hold yet (docs/dynamic.md): the hand does not come back to its goal after the
   // box has gone, with or without forgetting — a remnant of the box next to the hand stays,
-  // because every ray through it ends on the (masked, hence invalid) hand, and forgetting needs
-  // valid free-space evidence all around. Printed above, not asserted.
+  // because from the live camera the arm lies in front of it and hides part of the free space
+  // around it that forgetting needs as evidence. Printed above, not asserted.
 }
 
 }  // namespace
