@@ -122,7 +122,13 @@ def test_records_read_while_another_process_writes_are_consistent_and_monotone(s
     rng = np.random.default_rng(7)
 
     def slow_copy():  # widen the window between the seq check and the copy, so the writer laps
-        if rng.random() < 0.3:
+        x = rng.random()
+        if x < 0.01:
+            # Now and then hand the core over: with the writer on the same core (a loaded machine,
+            # ctest -j2 on two cores) a busy wait far shorter than a time slice never lets it run
+            # inside the window, and the lap this test wants to see did not happen (CI, 2026-12-25).
+            time.sleep(2e-3)
+        elif x < 0.3:
             t_end = time.perf_counter() + rng.random() * 40e-6
             while time.perf_counter() < t_end:
                 pass
