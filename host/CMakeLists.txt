@@ -62,7 +62,7 @@ target_link_libraries(forcefield_cli_options PUBLIC forcefield_core CLI11::CLI11
 file(GLOB FORCEFIELD_SERVICE_SOURCES CONFIGURE_DEPENDS service/*.cpp)
 add_library(forcefield_service STATIC ${FORCEFIELD_SERVICE_SOURCES})
 target_include_directories(forcefield_service PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(forcefield_service PUBLIC forcefield_engine forcefield_io forcefield_protocol forcefield_client
+target_link_libraries(forcefield_service PUBLIC forcefield_engine forcefield_control forcefield_io forcefield_protocol forcefield_client
                       forcefield_util cppzmq nlohmann_json::nlohmann_json Threads::Threads PRIVATE forcefield_warnings)
 
 file(GLOB FORCEFIELD_CLI_SOURCES CONFIGURE_DEPENDS cli/*.cpp)

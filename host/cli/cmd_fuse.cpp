@@ -11,6 +11,7 @@
 #include "cli/commands.h"
 #include "cli/engine_options.h"
 #include "cli/option_types.h"
+#include "cli/robot_options.h"
 #include "cli/volume_options.h"
 #include "control/panda.h"
 #include "control/robot_body.h"
@@ -31,9 +32,6 @@ namespace {
 
 // The most --dataset (cameras) one fuse takes; the service's limit is kMaxCameras.
 constexpr size_t kMaxFuseCameras = 16;
-// --robot-margin-m's default: about 3 σ of the D435's depth noise at 1 m plus the body model's
-// slack (docs/self_filter.md measured 3 cm ≈ 2σ leaving 105 arm voxels, 6 cm ≈ 4σ 2).
-constexpr double kDefaultRobotMargin_m = 0.04;
 
 // Where to centre the volume when --min-corner-m is not given: the median of the first frame's
 // back-projected valid pixels (in the world frame), i.e. what the camera looks at.
@@ -105,19 +103,9 @@ int cmd_fuse(const std::vector<std::string>& argv) {
   add_flag(*app, "--allow-outside-paths", read_options.allow_outside_paths,
            "accept depth.txt paths that are absolute or lead outside --dataset");
   // The robot's own body (docs/self_filter.md): masked out of every frame before it is fused.
-  std::optional<std::string> robot;
-  add_text(*app, "--robot", robot, "BODY",
-           "filter the robot's own body out of the depth: 'panda' (the default Panda model) or a robot body JSON\n"
-           "file; every --dataset then needs a joints.txt (timestamp q1..q7) with a state for each frame");
-  std::optional<std::vector<double>> robot_base;
-  add_real_list(*app, "--robot-base", robot_base, 7, RealRange::finite(), "TX,TY,TZ,QX,QY,QZ,QW",
-                "with --robot: the robot base pose in the world (groundtruth) frame, metres and a unit quaternion\n"
-                "(default: the identity)");
-  double robot_margin_m = kDefaultRobotMargin_m;
-  CLI::Option* margin_option =
-      add_real(*app, "--robot-margin-m", robot_margin_m, RealRange::non_negative(), "METRES",
-               "with --robot: pixels within this distance of the body are masked too (cover the depth noise and the\n"
-               "model's error; docs/self_filter.md)");
+  RobotOptionValues robot_options;
+  add_robot_options(*app, robot_options,
+                    "every --dataset then needs a joints.txt (timestamp q1..q7) with a state for each frame");
   add_flag(*app, "--mesh", write_mesh,
            "also write <out>/mesh.ply: binary PLY triangle mesh of the zero crossing (unobserved voxels skipped)");
   if (!parse_command_line(*app, argv)) return 0;
@@ -141,10 +129,7 @@ int cmd_fuse(const std::vector<std::string>& argv) {
       }
     }
   }
-  if (!robot) {
-    if (robot_base) warn_ignored(*app, "--robot-base", "does nothing without --robot");
-    if (given(margin_option)) warn_ignored(*app, "--robot-margin-m", "does nothing without --robot");
-  }
+  warn_unused_robot_options(*app, robot_options);
   if (given(slices_csv_option) && !given(slices_option)) {
     warn_ignored(*app, "--slices-csv", "does nothing without --slices");
   }
@@ -196,16 +181,9 @@ int cmd_fuse(const std::vector<std::string>& argv) {
   Eigen::Isometry3d T_W_B = Eigen::Isometry3d::Identity();
   std::vector<std::vector<std::optional<size_t>>> joint_of_frame;  // per camera, per dataset frame
   std::vector<JointStates> joint_states;
-  if (robot) {
-    body = *robot == "panda" ? control::default_panda_body() : control::load_robot_body(*robot);
-    if (robot_base) {
-      const auto& b = *robot_base;
-      try {
-        T_W_B = Eigen::Isometry3d(pose_from_tum(Eigen::Vector3d(b[0], b[1], b[2]), b[3], b[4], b[5], b[6]));
-      } catch (const Error& e) {
-        throw Error(ErrorCode::kInvalidArgument, std::string("--robot-base: ") + e.what());
-      }
-    }
+  if (robot_options.robot) {
+    body = robot_body_from(robot_options);
+    T_W_B = robot_base_from(robot_options);
     for (size_t c = 0; c < datasets.size(); ++c) {
       std::optional<JointStates> states = load_optional_joint_states(dataset_dirs[c]);
       if (!states) {
@@ -263,7 +241,7 @@ int cmd_fuse(const std::vector<std::string>& argv) {
   }
   if (body) {
     std::printf("fuse: the robot's body (%zu capsules, margin %s m) is masked out of every frame\n",
-                body->capsules.size(), format_real(robot_margin_m).c_str());
+                body->capsules.size(), format_real(robot_options.margin_m).c_str());
   }
   if (volume_options.forget_rate > 0) {
     std::printf("fuse: forgetting on: rate %s, threshold %s mu (--forget-rate 0 turns it off)\n",
@@ -289,7 +267,7 @@ int cmd_fuse(const std::vector<std::string>& argv) {
       const Eigen::VectorXd q_rad = joint_states[c].q_rad[*joint_of_frame[c][index]];
       const std::vector<MaskCapsule> capsules_C =
           control::body_mask_capsules_C(control::posed_body_W(*body, kinematics, q_rad, T_W_B), frames[f].frame->T_W_C);
-      DepthMaskResult masked = masker->mask(depth, datasets[c].camera.K, capsules_C, robot_margin_m);
+      DepthMaskResult masked = masker->mask(depth, datasets[c].camera.K, capsules_C, robot_options.margin_m);
       masked_pixels += masked.masked_pixels;
       depth = std::move(masked.depth);
     }

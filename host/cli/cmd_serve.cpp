@@ -11,6 +11,7 @@
 #include "cli/force_options.h"
 #include "cli/json_config.h"
 #include "cli/option_types.h"
+#include "cli/robot_options.h"
 #include "cli/volume_options.h"
 #include "client/endpoints.h"
 #include "forcefield/error.h"
@@ -118,6 +119,10 @@ int cmd_serve(const std::vector<std::string>& argv) {
   add_int(*app, "--rt-cpu", rt_cpu, IntRange{-1, 1023}, "CPU",
           "run the force thread alone on this CPU and every other thread of the service on the others (-1: no "
           "reservation)");
+  RobotOptionValues robot_options;
+  add_robot_options(*app, robot_options,
+                    "every frame must then carry the joint state q1..q7 (docs/protocol.md, version 2), and a\n"
+                    "--replay dataset a joints.txt");
   bool quiet = false;
   add_flag(*app, "--quiet", quiet, "no progress line every 5 s");
   if (!parse_command_line(*app, argv)) return 0;
@@ -125,6 +130,8 @@ int cmd_serve(const std::vector<std::string>& argv) {
     if (given(rate_option)) warn_ignored(*app, "--rate", "does nothing without --replay");
     if (given(loop_option)) warn_ignored(*app, "--loop", "does nothing without --replay");
   }
+
+  warn_unused_robot_options(*app, robot_options);
 
   client::validate_service_name(name);
   const client::ServiceEndpoints defaults = client::default_endpoints(name);
@@ -162,6 +169,10 @@ int cmd_serve(const std::vector<std::string>& argv) {
   options.max_frame_pixels = static_cast<uint64_t>(max_frame_pixels);
   options.save_on_exit = save_on_exit;
   if (replay) options.replay = service::ReplayOptions{*replay, rate_hz, loop};
+  if (robot_options.robot) {
+    options.robot = service::RobotFilterOptions{robot_body_from(robot_options), robot_base_from(robot_options),
+                                                robot_options.margin_m};
+  }
   options.stale_after_ns = static_cast<int64_t>(stale_after_ms * 1e6);
   options.rt_max_sleep_us = rt_max_sleep_us;
   options.rt_priority = static_cast<int>(rt_priority);

@@ -236,7 +236,15 @@ void ServiceClient::unregister_set(const RealtimeSet& set) {
   request({{"v", 1}, {"op", "unregister_set"}, {"set", set.set()}, {"generation", set.generation()}});
 }
 
-bool ServiceClient::send_frame(const protocol::FrameHeader& header, std::span<const std::byte> pixels) {
+bool ServiceClient::send_frame(const protocol::FrameHeader& header_in, std::span<const std::byte> pixels,
+                               std::span<const double> joints_rad) {
+  if (joints_rad.size() > protocol::kMaxFrameJoints) {
+    throw ClientError(ClientFailure::kInvalidArgument, "send_frame: " + std::to_string(joints_rad.size()) +
+                                                           " joint positions (at most " +
+                                                           std::to_string(protocol::kMaxFrameJoints) + ")");
+  }
+  protocol::FrameHeader header = header_in;
+  header.joint_count = static_cast<uint32_t>(joints_rad.size());
   // The size first (overflow-free), so a wrong span never makes us allocate for it.
   const uint64_t expected =
       uint64_t{header.width_px} * header.height_px * (header.encoding == protocol::DepthEncoding::k16UC1 ? 2 : 4);
@@ -246,12 +254,14 @@ bool ServiceClient::send_frame(const protocol::FrameHeader& header, std::span<co
                           std::to_string(header.width_px) + " x " + std::to_string(header.height_px) + " " +
                           protocol::to_string(header.encoding) + " frame, which needs " + std::to_string(expected));
   }
-  const size_t bytes = protocol::kFrameHeaderBytes + pixels.size();
+  const size_t joint_bytes = 8 * joints_rad.size();
+  const size_t bytes = protocol::kFrameHeaderBytes + joint_bytes + pixels.size();
   zmq::message_t message(bytes);
   auto* data = static_cast<std::byte*>(message.data());
   protocol::encode_frame_header(header,
                                 std::span<std::byte, protocol::kFrameHeaderBytes>(data, protocol::kFrameHeaderBytes));
-  if (!pixels.empty()) std::memcpy(data + protocol::kFrameHeaderBytes, pixels.data(), pixels.size());
+  protocol::encode_joints(joints_rad, std::span<std::byte>(data + protocol::kFrameHeaderBytes, joint_bytes));
+  if (!pixels.empty()) std::memcpy(data + protocol::kFrameHeaderBytes + joint_bytes, pixels.data(), pixels.size());
   const protocol::DecodeFrameResult check = protocol::decode_frame(std::span<const std::byte>(data, bytes));
   if (!check.ok()) {
     throw ClientError(ClientFailure::kInvalidArgument,

@@ -92,7 +92,11 @@ class ServiceClient {
   /// (ingest_queue_frames) is full or no service is connected: the service is not keeping up, and
   /// the frame is dropped here rather than queued stale. Just after construction the connection
   /// may not be up yet, so the first frames can return false.
-  bool send_frame(const protocol::FrameHeader& header, std::span<const std::byte> pixels);
+  /// `joints_rad`: the robot's joint positions at the frame's time (radians; metres for a
+  /// prismatic joint), for a service that filters the robot's body (`serve --robot`). With joints
+  /// the message is version 2 (header.joint_count is set from joints_rad.size()), without version 1.
+  bool send_frame(const protocol::FrameHeader& header, std::span<const std::byte> pixels,
+                  std::span<const double> joints_rad = {});
   uint64_t frames_sent() const noexcept { return frames_sent_; }
   uint64_t frames_not_sent() const noexcept { return frames_not_sent_; }
 

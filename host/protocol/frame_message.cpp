@@ -15,7 +15,8 @@ static_assert(std::endian::native == std::endian::little, "the frame codec assum
 
 namespace {
 
-// Byte offsets of the version-1 header (docs/protocol.md, "Depth frame, version 1").
+// Byte offsets of the header (docs/protocol.md, "Depth frame, versions 1 and 2"); the two versions
+// differ only in kJointCount (reserved, 0, in version 1).
 enum Offset : size_t {
   kMagic = 0,
   kVersion = 4,
@@ -26,8 +27,8 @@ enum Offset : size_t {
   kStampNs = 24,
   kWidth = 32,
   kHeight = 36,
-  kReserved0 = 40,
-  kReserved1 = 44,
+  kJointCount = 40,
+  kReserved = 44,
   kDepthScale = 48,
   kFx = 56,
   kFy = 64,
@@ -86,6 +87,7 @@ const char* to_string(RejectReason reason) {
     case RejectReason::kBadDepthScale: return "bad_depth_scale";
     case RejectReason::kBadDepthRange: return "bad_depth_range";
     case RejectReason::kBadPose: return "bad_pose";
+    case RejectReason::kBadJoints: return "bad_joints";
     case RejectReason::kCount: break;
   }
   return "unknown";
@@ -100,19 +102,30 @@ DecodeFrameResult decode_frame(std::span<const std::byte> m) {
     return reject(RejectReason::kBadMagic, "magic is not 'FFDF'");
   }
   const auto version = get<uint16_t>(m, kVersion);
-  if (version != kFrameVersion) {
-    return reject(RejectReason::kBadVersion,
-                  "version " + std::to_string(version) + " (this build speaks " + std::to_string(kFrameVersion) + ")");
+  if (version != kFrameVersion && version != kFrameVersionWithJoints) {
+    return reject(RejectReason::kBadVersion, "version " + std::to_string(version) + " (this build speaks " +
+                                                 std::to_string(kFrameVersion) + " and " +
+                                                 std::to_string(kFrameVersionWithJoints) + ")");
   }
   const auto header_bytes = get<uint16_t>(m, kHeaderBytes);
   if (header_bytes != kFrameHeaderBytes) {
     return reject(RejectReason::kBadHeaderSize, "header_bytes " + std::to_string(header_bytes) +
-                                                    " (version 1: " + std::to_string(kFrameHeaderBytes) + ")");
+                                                    " (versions 1, 2: " + std::to_string(kFrameHeaderBytes) + ")");
   }
-  if (get<uint32_t>(m, kReserved0) != 0 || get<uint32_t>(m, kReserved1) != 0) {
-    return reject(RejectReason::kReservedNonZero, "reserved header words must be 0");
+  const auto joint_count = get<uint32_t>(m, kJointCount);
+  if (get<uint32_t>(m, kReserved) != 0 || (version == kFrameVersion && joint_count != 0)) {
+    return reject(RejectReason::kReservedNonZero, version == kFrameVersion
+                                                      ? "reserved header words must be 0 (version 1 has no joint_count)"
+                                                      : "the reserved header word at offset 44 must be 0");
+  }
+  // One encoding per frame: version 2 always carries joints (a frame without is version 1).
+  if (version == kFrameVersionWithJoints && (joint_count == 0 || joint_count > kMaxFrameJoints)) {
+    return reject(RejectReason::kBadJoints, "joint_count " + std::to_string(joint_count) + " (version 2: 1 ... " +
+                                                std::to_string(kMaxFrameJoints) +
+                                                "; a frame without joints is version 1)");
   }
   FrameHeader h;
+  h.joint_count = joint_count;
   h.camera_id = get<uint32_t>(m, kCameraId);
   const auto encoding = get<uint32_t>(m, kEncoding);
   if (encoding != uint32_t(DepthEncoding::k16UC1) && encoding != uint32_t(DepthEncoding::k32FC1)) {
@@ -130,12 +143,12 @@ DecodeFrameResult decode_frame(std::span<const std::byte> m) {
                   "image " + std::to_string(h.width_px) + "x" + std::to_string(h.height_px) + " (each side 1.." +
                       std::to_string(kMaxFrameSidePx) + ", at most " + std::to_string(kMaxFramePixels) + " pixels)");
   }
-  const uint64_t expected = kFrameHeaderBytes + pixels * bytes_per_pixel(h.encoding);
+  const uint64_t expected = frame_message_bytes(h);
   if (m.size() != expected) {
-    return reject(RejectReason::kSizeMismatch, "message of " + std::to_string(m.size()) + " bytes; a " +
-                                                   std::to_string(h.width_px) + "x" + std::to_string(h.height_px) +
-                                                   " " + to_string(h.encoding) + " frame is " +
-                                                   std::to_string(expected));
+    return reject(RejectReason::kSizeMismatch,
+                  "message of " + std::to_string(m.size()) + " bytes; a " + std::to_string(h.width_px) + "x" +
+                      std::to_string(h.height_px) + " " + to_string(h.encoding) + " frame with " +
+                      std::to_string(h.joint_count) + " joints is " + std::to_string(expected));
   }
   h.depth_scale = get<double>(m, kDepthScale);
   if (h.encoding == DepthEncoding::k16UC1 ? !finite_in(h.depth_scale, kMinDepthScale, kMaxDepthScale)
@@ -172,16 +185,25 @@ DecodeFrameResult decode_frame(std::span<const std::byte> m) {
   if (!h.q_W_C_xyzw.allFinite() || std::abs(h.q_W_C_xyzw.norm() - 1.0) > kQuaternionNormTolerance) {
     return reject(RejectReason::kBadPose, "quaternion not finite or not of unit norm (tolerance 1e-3)");
   }
+  const size_t joint_bytes = 8 * size_t{h.joint_count};
+  for (uint32_t j = 0; j < h.joint_count; ++j) {
+    const double q = get<double>(m, kFrameHeaderBytes + 8 * size_t{j});
+    if (!finite_in(q, -kMaxJointAbs, kMaxJointAbs)) {
+      return reject(RejectReason::kBadJoints,
+                    "joint " + std::to_string(j) + " is " + std::to_string(q) + " (finite, |q| <= 1000 rad or m)");
+    }
+  }
   DecodeFrameResult r;
   r.frame.header = h;
-  r.frame.pixels = m.subspan(kFrameHeaderBytes);
+  r.frame.joints = m.subspan(kFrameHeaderBytes, joint_bytes);
+  r.frame.pixels = m.subspan(kFrameHeaderBytes + joint_bytes);
   return r;
 }
 
 void encode_frame_header(const FrameHeader& h, std::span<std::byte, kFrameHeaderBytes> out) {
   std::memset(out.data(), 0, out.size());
   std::memcpy(out.data() + kMagic, kFrameMagic.data(), kFrameMagic.size());
-  put<uint16_t>(out, kVersion, kFrameVersion);
+  put<uint16_t>(out, kVersion, h.joint_count == 0 ? kFrameVersion : kFrameVersionWithJoints);
   put<uint16_t>(out, kHeaderBytes, static_cast<uint16_t>(kFrameHeaderBytes));
   put<uint32_t>(out, kCameraId, h.camera_id);
   put<uint32_t>(out, kEncoding, static_cast<uint32_t>(h.encoding));
@@ -189,6 +211,7 @@ void encode_frame_header(const FrameHeader& h, std::span<std::byte, kFrameHeader
   put<int64_t>(out, kStampNs, h.stamp_ns);
   put<uint32_t>(out, kWidth, h.width_px);
   put<uint32_t>(out, kHeight, h.height_px);
+  put<uint32_t>(out, kJointCount, h.joint_count);
   put<double>(out, kDepthScale, h.depth_scale);
   put<double>(out, kFx, h.fx_px);
   put<double>(out, kFy, h.fy_px);
@@ -198,6 +221,15 @@ void encode_frame_header(const FrameHeader& h, std::span<std::byte, kFrameHeader
   put<double>(out, kMaxDepth, h.max_depth_m);
   for (int a = 0; a < 3; ++a) put<double>(out, kTranslation + 8 * size_t(a), h.t_W_C_m[a]);
   for (int a = 0; a < 4; ++a) put<double>(out, kQuaternion + 8 * size_t(a), h.q_W_C_xyzw[a]);
+}
+
+void encode_joints(std::span<const double> q, std::span<std::byte> out) {
+  for (size_t j = 0; j < q.size() && 8 * j + 8 <= out.size(); ++j) std::memcpy(out.data() + 8 * j, &q[j], 8);
+}
+
+void decode_joints(const FrameView& frame, std::vector<double>& out) {
+  out.resize(frame.header.joint_count);
+  for (size_t j = 0; j < out.size(); ++j) std::memcpy(&out[j], frame.joints.data() + 8 * j, 8);
 }
 
 Intrinsics intrinsics_of(const FrameHeader& h) {
@@ -230,7 +262,9 @@ void decode_depth_m(const FrameView& frame, DepthImage& out) {
     for (size_t i = 0; i < n; ++i) {
       float d;
       std::memcpy(&d, p + 4 * i, 4);
-      out.depth_m[i] = std::isfinite(d) && d > 0.0f ? d : 0.0f;  // NaN, ±inf, ≤ 0 → invalid
+      // NaN, −inf, ≤ 0 → 0 (invalid, no evidence). +inf stays: REP 117's "nothing within range",
+      // which the integrator never fuses but forgetting reads as free space up to max_depth_m.
+      out.depth_m[i] = (std::isfinite(d) && d > 0.0f) || d == INFINITY ? d : 0.0f;
     }
   }
 }

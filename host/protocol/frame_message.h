@@ -1,10 +1,13 @@
 #pragma once
 // The ingest plane's wire format: one depth frame per message, a fixed little-endian header
-// followed by the raw image, as specified in docs/protocol.md ("Depth frame, version 1"). The
+// followed by the raw image, as specified in docs/protocol.md ("Depth frame, versions 1 and 2"). The
 // header carries what a ROS sensor_msgs/Image + CameraInfo pair carries that the fusion needs:
 // camera id, sensor timestamp, size, the pinhole K (fx, fy, cx, cy), the encoding of REP-118
 // (16UC1 with a depth scale and 0 = invalid, or 32FC1 metres with NaN/0 = invalid), the depth
-// range, and the pose T_W_C.
+// range, and the pose T_W_C. Version 2 adds the robot's joint state at the frame's time (joint_count
+// f64 positions between the header and the pixels), which the service's self-filter needs; a
+// version-1 frame is a version-2 frame without joints, and the encoder writes version 1 whenever
+// there are none, so a sender without joints speaks to every service.
 //
 // decode_frame() checks size, magic, version, header size, reserved fields and the range of every
 // field *before* anything is allocated or any pixel is read; a rejection carries a reason (for the
@@ -16,6 +19,7 @@
 #include <cstdint>
 #include <span>
 #include <string>
+#include <vector>
 
 #include <Eigen/Core>
 
@@ -24,12 +28,19 @@
 namespace forcefield::protocol {
 
 inline constexpr std::array<uint8_t, 4> kFrameMagic{'F', 'F', 'D', 'F'};  // "forcefield depth frame"
-inline constexpr uint16_t kFrameVersion = 1;
+inline constexpr uint16_t kFrameVersion = 1;                              // without joints
+inline constexpr uint16_t kFrameVersionWithJoints = 2;                    // joint_count f64 after the header
 inline constexpr size_t kFrameHeaderBytes = 160;
+// At most this many joint positions per frame (a 7-axis arm, a hand, a mobile base and a gripper
+// together stay well below it).
+inline constexpr uint32_t kMaxFrameJoints = 32;
+// |q| above this (radians for a revolute joint, metres for a prismatic one) is refused: no joint
+// turns a thousand radians from its zero, and the bound keeps forward kinematics finite.
+inline constexpr double kMaxJointAbs = 1000.0;
 // Bounds that keep one message, and so the service's memory, finite whatever a sender writes.
 inline constexpr uint32_t kMaxFrameSidePx = 8192;
 inline constexpr uint64_t kMaxFramePixels = uint64_t{4096} * 4096;  // 64 MiB of 32FC1
-inline constexpr uint64_t kMaxFrameMessageBytes = kFrameHeaderBytes + kMaxFramePixels * 4;
+inline constexpr uint64_t kMaxFrameMessageBytes = kFrameHeaderBytes + 8 * kMaxFrameJoints + kMaxFramePixels * 4;
 inline constexpr double kMaxFocalLengthPx = 1e6;
 // 16UC1 depth scale, raw units per metre: 1000 for millimetres, 5000 for TUM. Below 1 (more than a
 // metre per unit) no sensor writes, and far below it raw / scale overflows float (the fuzz target
@@ -42,7 +53,7 @@ inline constexpr double kQuaternionNormTolerance = 1e-3;  // | ‖q‖ − 1 | a
 
 enum class DepthEncoding : uint32_t {
   k16UC1 = 1,  // uint16 raw units, metres = raw / depth_scale, 0 = invalid
-  k32FC1 = 2,  // float32 metres, NaN or 0 = invalid (negative and ±inf are treated as invalid too)
+  k32FC1 = 2,  // float32 metres, NaN or 0 = invalid (negative, −inf too); +inf = nothing within range
 };
 const char* to_string(DepthEncoding encoding);
 inline constexpr size_t bytes_per_pixel(DepthEncoding e) { return e == DepthEncoding::k16UC1 ? 2 : 4; }
@@ -62,6 +73,7 @@ enum class RejectReason : uint32_t {
   kBadDepthScale,    // 16UC1 depth scale out of range (or non-zero for 32FC1)
   kBadDepthRange,    // min/max depth out of range
   kBadPose,          // non-finite or too far translation, non-unit quaternion
+  kBadJoints,        // version 2: more than kMaxFrameJoints, or a position non-finite or beyond kMaxJointAbs
   kCount,
 };
 const char* to_string(RejectReason reason);
@@ -78,11 +90,22 @@ struct FrameHeader {
   double min_depth_m = 0, max_depth_m = 0;
   Eigen::Vector3d t_W_C_m = Eigen::Vector3d::Zero();
   Eigen::Vector4d q_W_C_xyzw = Eigen::Vector4d(0, 0, 0, 1);  // rotation of the camera in W (unit)
+  // Joint positions that follow the header (version 2); 0 = none, and the frame is version 1.
+  uint32_t joint_count = 0;
 };
 
-/// A decoded frame: the header and the pixel bytes (a view into the message).
+/// Bytes of the message of a frame with this header: header, joints, pixels (no overflow: every
+/// factor is bounded by the decoder before it is used, and u64 holds the largest product).
+inline uint64_t frame_message_bytes(const FrameHeader& h) {
+  return kFrameHeaderBytes + 8 * uint64_t{h.joint_count} +
+         uint64_t{h.width_px} * h.height_px * bytes_per_pixel(h.encoding);
+}
+
+/// A decoded frame: the header, the joint positions and the pixel bytes (views into the message;
+/// the joints are 8 · joint_count bytes of little-endian f64, read them with decode_joints).
 struct FrameView {
   FrameHeader header;
+  std::span<const std::byte> joints;
   std::span<const std::byte> pixels;
 };
 
@@ -97,15 +120,24 @@ struct DecodeFrameResult {
 /// on rejection only.
 DecodeFrameResult decode_frame(std::span<const std::byte> message);
 
-/// Writes the header for `h` into `out` (kFrameHeaderBytes). The caller appends the pixels.
+/// Writes the header for `h` into `out` (kFrameHeaderBytes): version 1 when h.joint_count is 0,
+/// else version 2. The caller appends the joints (encode_joints), then the pixels.
 /// Does not validate: decode_frame is the one check (clients may round-trip to test).
 void encode_frame_header(const FrameHeader& h, std::span<std::byte, kFrameHeaderBytes> out);
+
+/// Writes `q` as little-endian f64 into `out` (8 · q.size() bytes, which the caller provides).
+void encode_joints(std::span<const double> q, std::span<std::byte> out);
+
+/// The joint positions of a valid frame, into `out` (resized to joint_count; no allocation once it
+/// has held that many).
+void decode_joints(const FrameView& frame, std::vector<double>& out);
 
 /// The pinhole intrinsics and the pose T_W_C (4×4, unit quaternion normalised) of a valid header.
 Intrinsics intrinsics_of(const FrameHeader& h);
 Eigen::Matrix4d pose_of(const FrameHeader& h);
 
-/// The depth in metres of a valid frame (16UC1 scaled; invalid pixels as 0). Writes into `out`,
+/// The depth in metres of a valid frame (16UC1 scaled; invalid pixels as 0, +inf of 32FC1 kept as
+/// +inf: free space to the range, depth_pyramid.h). Writes into `out`,
 /// reusing its storage (no allocation once it has held a frame of this size).
 void decode_depth_m(const FrameView& frame, DepthImage& out);
 

@@ -15,6 +15,7 @@
 #include <cstdint>
 #include <mutex>
 #include <optional>
+#include <vector>
 
 #include <Eigen/Core>
 
@@ -32,6 +33,7 @@ struct DepthFrame {
   Intrinsics K;
   Eigen::Matrix4d T_W_C = Eigen::Matrix4d::Identity();
   IntegrationParams params;
+  std::vector<double> q_rad;  // the robot's joint state at the frame's time (empty: none was sent)
 };
 
 /// Cameras one service fuses at once (a frame from a further camera id is refused, counted).

@@ -26,8 +26,11 @@
 #include <nlohmann/json.hpp>
 #include <zmq.hpp>
 
+#include "control/panda.h"
+#include "dataset/joints.h"
 #include "dataset/tum_dataset.h"
 #include "dataset/volume_io.h"
+#include "forcefield/depth_mask.h"
 #include "forcefield/error.h"
 #include "forcefield/force_query.h"
 #include "forcefield/projective_integrator.h"
@@ -54,12 +57,13 @@ int64_t monotonic_ns() {
 }
 
 // Refusals the ingest plane counts besides the decoder's reasons.
-enum class IngestRefusal : size_t { kTooLarge, kTooManyCameras, kIntegration, kCount };
+enum class IngestRefusal : size_t { kTooLarge, kTooManyCameras, kIntegration, kJointStateMismatch, kCount };
 const char* to_string(IngestRefusal r) {
   switch (r) {
     case IngestRefusal::kTooLarge: return "too_large_for_service";
     case IngestRefusal::kTooManyCameras: return "too_many_cameras";
     case IngestRefusal::kIntegration: return "integration_refused";
+    case IngestRefusal::kJointStateMismatch: return "joint_state_mismatch";
     case IngestRefusal::kCount: break;
   }
   return "unknown";
@@ -267,6 +271,12 @@ struct Service::Impl {
   Engine engine;
   std::unique_ptr<TsdfVolume> volume;
   std::unique_ptr<ProjectiveIntegrator> integrator;
+  // The self-filter (--robot): the mask pass and the arm's kinematics, used by the integration
+  // thread only; the replay's dataset and the joint state of each of its frames (constructor).
+  std::unique_ptr<DepthMasker> masker;
+  control::PandaKinematics kinematics;
+  std::optional<TumDataset> replay_dataset;
+  std::vector<std::vector<double>> replay_q_rad;  // per replay frame, with --robot
   // Frames the loaded volume held (--load): the engine counts frames since its last write/reset,
   // the service reports them on top. Written by the integration thread (reset), read by any.
   std::atomic<int64_t> frames_base{0};
@@ -293,6 +303,8 @@ struct Service::Impl {
   std::atomic<uint64_t> frames_received{0};    // ingest + replay
   std::atomic<uint64_t> frames_integrated{0};  // integration
   std::atomic<uint64_t> frames_dropped{0};     // ingest + replay (newest wins)
+  std::atomic<uint64_t> frames_masked{0};      // integration: frames the self-filter masked
+  std::atomic<uint64_t> masked_pixels{0};      // integration: pixels on or near the robot, in all
   std::array<std::atomic<uint64_t>, static_cast<size_t>(protocol::RejectReason::kCount)> rejected{};
   std::array<std::atomic<uint64_t>, static_cast<size_t>(IngestRefusal::kCount)> refused{};
   std::atomic<uint64_t> control_requests{0}, control_rejected{0};
@@ -327,12 +339,22 @@ struct Service::Impl {
     }
     // A ring of 2 frame slots: the upload of frame k + 1 overlaps the device's work on frame k.
     integrator = std::make_unique<ProjectiveIntegrator>(engine, *volume);
+    if (options.robot) {
+      if (!(std::isfinite(options.robot->margin_m) && options.robot->margin_m >= 0.0)) {
+        throw Error(ErrorCode::kInvalidArgument, "--robot-margin-m must be finite and >= 0 metres");
+      }
+      // Poses the body once: a body that names no Panda link, or a bad radius, fails here.
+      (void)control::posed_body_W(options.robot->body, kinematics, control::panda_ready_q(), options.robot->T_W_B);
+      masker = std::make_unique<DepthMasker>(engine);
+    }
+    if (options.replay) load_replay();
     frames_base.store(frames);
     frames_integrated.store(static_cast<uint64_t>(frames));
 
     // Bounded before anything is buffered: a message over the largest frame this service takes
     // is dropped by ZeroMQ itself; at most kIngestHwm messages wait per sender.
-    const auto max_frame_bytes = static_cast<int64_t>(protocol::kFrameHeaderBytes + options.max_frame_pixels * 4);
+    const auto max_frame_bytes = static_cast<int64_t>(protocol::kFrameHeaderBytes + 8 * protocol::kMaxFrameJoints +
+                                                      options.max_frame_pixels * 4);
     ingest.set(zmq::sockopt::maxmsgsize, max_frame_bytes);
     ingest.set(zmq::sockopt::rcvhwm, kIngestHwm);
     ingest.set(zmq::sockopt::linger, 0);
@@ -369,10 +391,20 @@ struct Service::Impl {
                           std::to_string(options.max_frame_pixels));
         continue;
       }
+      if (options.robot && h.joint_count != static_cast<uint32_t>(control::kPandaJoints)) {
+        // Fused without its joint state the frame would put the arm into the map as an obstacle.
+        refused[static_cast<size_t>(IngestRefusal::kJointStateMismatch)].fetch_add(1, std::memory_order_relaxed);
+        log_rejection(to_string(IngestRefusal::kJointStateMismatch),
+                      "serve --robot filters a " + std::to_string(control::kPandaJoints) +
+                          "-joint Panda; this frame carries " + std::to_string(h.joint_count) +
+                          " joint positions (send the joint state with each frame: docs/protocol.md, version 2)");
+        continue;
+      }
       DepthFrame& frame = mailbox.spare();
       frame.camera_id = h.camera_id;
       frame.frame_seq = h.frame_seq;
       frame.stamp_ns = h.stamp_ns;
+      protocol::decode_joints(r.frame, frame.q_rad);
       protocol::decode_depth_m(r.frame, frame.depth);
       frame.K = protocol::intrinsics_of(h);
       frame.T_W_C = protocol::pose_of(h);
@@ -416,17 +448,48 @@ struct Service::Impl {
 
   // ---- replay thread ------------------------------------------------------------------------
 
+  // The replay's dataset, read before any thread starts, and with --robot the joint state of every
+  // frame (its joints.txt, associated by timestamp as `fuse --robot` does): a frame without one
+  // would fuse the arm, so the service does not start.
+  void load_replay() {
+    const ReplayOptions& replay = *options.replay;
+    replay_dataset = load_tum_dataset(replay.dataset);
+    if (!options.robot) return;
+    const std::optional<JointStates> states = load_optional_joint_states(replay.dataset);
+    if (!states) {
+      throw Error(ErrorCode::kDataset, "--robot: " + (replay.dataset / "joints.txt").string() +
+                                           " does not exist (the joint state of every replayed frame is needed)");
+    }
+    std::vector<double> stamps;
+    for (const DatasetFrame& f : replay_dataset->frames) stamps.push_back(f.timestamp_s);
+    const std::vector<std::optional<size_t>> of_frame = associate_joint_states(stamps, *states);
+    for (size_t f = 0; f < of_frame.size(); ++f) {
+      if (!of_frame[f]) {
+        throw Error(ErrorCode::kDataset, "--robot: no joint state within 20 ms of the depth frame at " +
+                                             std::to_string(stamps[f]) + " s in " + states->file.string());
+      }
+      const Eigen::VectorXd& q = states->q_rad[*of_frame[f]];
+      replay_q_rad.emplace_back(q.data(), q.data() + q.size());
+    }
+  }
+
   void replay_loop() {
     const ReplayOptions& replay = *options.replay;
-    const TumDataset dataset = load_tum_dataset(replay.dataset);
+    const TumDataset& dataset = *replay_dataset;
     const CameraInfo& camera = dataset.camera;
     const auto period = std::chrono::nanoseconds(static_cast<int64_t>(1e9 / replay.rate_hz));
     auto next = Clock::now();
     uint64_t seq = 0;
     do {
-      for (const DatasetFrame& f : dataset.frames) {
+      for (size_t index = 0; index < dataset.frames.size(); ++index) {
+        const DatasetFrame& f = dataset.frames[index];
         if (stop_requested.load(std::memory_order_relaxed)) return;
         DepthFrame& frame = mailbox.spare();
+        if (options.robot) {
+          frame.q_rad = replay_q_rad[index];
+        } else {
+          frame.q_rad.clear();
+        }
         frame.depth = load_depth_png(f.depth_path, camera.depth_scale, &camera.K);
         frame.camera_id = 0;
         frame.frame_seq = ++seq;
@@ -463,9 +526,15 @@ struct Service::Impl {
           // Returns once the frame is uploaded into a ring slot and submitted; waits only when
           // every slot is in flight (and then retires the oldest, counted below).
           const int in_flight_before = integrator->frames_in_flight();
+          std::optional<DepthMaskResult> masked;
+          if (masker) masked = mask_robot(f);
           integrator->submit(
-              *volume, f.depth, f.K, f.T_W_C, f.params,
+              *volume, masked ? masked->depth : f.depth, f.K, f.T_W_C, f.params,
               FrameStamp{static_cast<int64_t>(f.frame_seq), f.stamp_ns, static_cast<int64_t>(f.camera_id)});
+          if (masked) {
+            frames_masked.fetch_add(1, std::memory_order_relaxed);
+            masked_pixels.fetch_add(masked->masked_pixels, std::memory_order_relaxed);
+          }
           // submit() retires the oldest frame itself when the ring was full.
           const int retired = in_flight_before + 1 - integrator->frames_in_flight();
           retire(submitted_s, retired);
@@ -484,6 +553,17 @@ struct Service::Impl {
     run_tasks();  // a save queued just before stop still gets its reply
     integration_exited.store(true, std::memory_order_release);
     run_tasks();
+  }
+
+  // The self-filter of one frame: the body posed by the frame's joint state, in its camera's frame,
+  // masked on the device (DepthMasker: its pixels become −d, which the integrator skips and
+  // forgetting reads as free up to d). Throws Error (counted as integration_refused) on bad input.
+  DepthMaskResult mask_robot(const DepthFrame& f) {
+    const RobotFilterOptions& robot = *options.robot;
+    const Eigen::Map<const Eigen::VectorXd> q_rad(f.q_rad.data(), static_cast<Eigen::Index>(f.q_rad.size()));
+    const std::vector<MaskCapsule> capsules_C =
+        control::body_mask_capsules_C(control::posed_body_W(robot.body, kinematics, q_rad, robot.T_W_B), f.T_W_C);
+    return masker->mask(f.depth, f.K, capsules_C, robot.margin_m);
   }
 
   // `count` frames completed (oldest first): their time from submit to completion, the counters.
@@ -676,6 +756,11 @@ struct Service::Impl {
           {"age_s", map_updated_ns.load() == 0 ? json(nullptr) : json(double(now - map_updated_ns.load()) * 1e-9)}}},
         {"volume", volume_json(options.volume)},
         {"integration", {{"forget_rate", options.forget_rate}, {"forget_threshold_mu", options.forget_threshold_mu}}},
+        {"self_filter", options.robot ? json{{"capsules", options.robot->body.capsules.size()},
+                                             {"margin_m", options.robot->margin_m},
+                                             {"frames_masked", frames_masked.load()},
+                                             {"masked_pixels", masked_pixels.load()}}
+                                      : json(nullptr)},
         {"force_params", force_params_json(p, f_max)},
         {"sets", realtime->sets_json()},
         {"control", {{"requests", control_requests.load()}, {"rejected", control_rejected.load()}}},
@@ -733,6 +818,12 @@ void Service::run() {
   std::printf("serve: volume %lldx%lldx%lld, voxel %.4f m, merge %s, on %s\n", (long long)s.options.volume.dims[0],
               (long long)s.options.volume.dims[1], (long long)s.options.volume.dims[2], s.options.volume.voxel_size_m,
               to_string(s.options.volume.merge), s.engine.device().name.c_str());
+  if (s.options.robot) {
+    std::printf(
+        "serve: the robot's body (%zu capsules, margin %.3f m) is masked out of every frame; frames without "
+        "a %d-joint state are refused\n",
+        s.options.robot->body.capsules.size(), s.options.robot->margin_m, control::kPandaJoints);
+  }
   std::printf("serve: ingest %s\nserve: control %s\nserve: segment %s\n", s.options.ingest_endpoint.c_str(),
               s.options.control_endpoint.c_str(), s.options.segment_name.c_str());
   std::fflush(stdout);

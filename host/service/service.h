@@ -14,7 +14,9 @@
 //   control      ZeroMQ REP: status, statistics, force parameters, set registration, reset, save,
 //                stop.
 //
-// plus an optional replay thread (--replay) that feeds a TUM dataset in place of a camera.
+// plus an optional replay thread (--replay) that feeds a TUM dataset in place of a camera. With a
+// robot (--robot) the integration thread masks the robot's body out of each frame first (a GPU
+// pass, DepthMasker), posed by the joint state the frame carries.
 //
 // Thread safety: a Service is created, run() and destroyed by one thread; request_stop() may be
 // called from any thread (it only sets an atomic flag). Inside, each piece of state has one
@@ -26,6 +28,9 @@
 #include <optional>
 #include <string>
 
+#include <Eigen/Geometry>
+
+#include "control/robot_body.h"
 #include "forcefield/engine.h"
 #include "forcefield/force.h"
 #include "forcefield/volume_config.h"
@@ -36,6 +41,15 @@ struct ReplayOptions {
   std::filesystem::path dataset;  // TUM layout, as `fuse` reads
   double rate_hz = 30.0;          // frames per second fed
   bool loop = false;              // start again after the last frame
+};
+
+/// The self-filter (docs/self_filter.md): the robot's body is masked out of every frame before it
+/// is fused, posed by the joint state each frame carries (protocol version 2; the replay reads the
+/// dataset's joints.txt). A frame without a 7-joint state is then refused (joint_state_mismatch).
+struct RobotFilterOptions {
+  control::RobotBody body;                                  // capsules on the Panda's links
+  Eigen::Isometry3d T_W_B = Eigen::Isometry3d::Identity();  // the robot base in the world
+  double margin_m = 0.04;                                   // pixels this near the body are masked too
 };
 
 struct ServiceOptions {
@@ -53,6 +67,7 @@ struct ServiceOptions {
   double forget_threshold_mu = 0.5;               // IntegrationParams::forget_threshold_mu
   uint64_t max_frame_pixels = 1920ull * 1200ull;  // a larger frame is refused (bad_dimensions)
   std::optional<ReplayOptions> replay;
+  std::optional<RobotFilterOptions> robot;  // the self-filter; none: frames are fused as they come
   std::optional<std::filesystem::path> save_on_exit;
   int64_t stale_after_ns = 20'000'000;  // results older than this are stale (client side)
   int64_t rt_max_sleep_us = 1000;       // the real-time thread's longest sleep without a doorbell

@@ -10,10 +10,14 @@ import struct
 import numpy as np
 
 # ---------------------------------------------------------------------------------------------
-# Depth frame, version 1 (ingest plane): a 160-byte header followed by the pixels.
+# Depth frame, versions 1 and 2 (ingest plane): a 160-byte header, in version 2 the joint state
+# (joint_count f64), then the pixels.
 FRAME_MAGIC = b"FFDF"
-FRAME_VERSION = 1
+FRAME_VERSION = 1              # without joints
+FRAME_VERSION_WITH_JOINTS = 2  # joint_count >= 1 f64 positions after the header
 FRAME_HEADER_BYTES = 160
+MAX_FRAME_JOINTS = 32
+MAX_JOINT_ABS = 1000.0         # |q|, radians (metres for a prismatic joint)
 ENCODING_16UC1 = 1  # uint16 raw depth, metres = raw / depth_scale, 0 = invalid
 ENCODING_32FC1 = 2  # float32 metres, NaN / inf / <= 0 = invalid
 
@@ -28,7 +32,7 @@ FRAME_FIELDS = (
     (24, "<q", "stamp_ns"),
     (32, "<I", "width"),
     (36, "<I", "height"),
-    (40, "<I", "reserved"),
+    (40, "<I", "joint_count"),
     (44, "<I", "reserved"),
     (48, "<d", "depth_scale"),
     (56, "<d", "fx"),

@@ -260,7 +260,7 @@ class Client:
         """Sends one depth frame to the ingest plane without blocking.
 
         Takes the arguments of encode_frame (depth, T_W_C=..., K= or intrinsics=..., depth_scale,
-        stamp_ns, camera_id, min/max_depth_m); frame_seq defaults to this client's counter.
+        stamp_ns, camera_id, min/max_depth_m, joints); frame_seq defaults to this client's counter.
         Returns True when the frame was queued, False when it was not: the service is not keeping
         up (max_queued_frames frames already wait) or not connected. A frame is validated first;
         invalid input raises as encode_frame does.

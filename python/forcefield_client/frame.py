@@ -1,4 +1,4 @@
-"""The depth-frame message of the ingest plane (docs/protocol.md, "Depth frame, version 1")."""
+"""The depth-frame message of the ingest plane (docs/protocol.md, "Depth frame, versions 1 and 2")."""
 
 import math
 import numbers
@@ -62,8 +62,9 @@ def _intrinsics(K, intrinsics, width, height):
 
 
 def encode_frame(depth, *, T_W_C, K=None, intrinsics=None, depth_scale=None, stamp_ns=None, frame_seq=0,
-                 camera_id=0, min_depth_m=DEFAULT_MIN_DEPTH_M, max_depth_m=DEFAULT_MAX_DEPTH_M):
-    """Encodes one depth frame as the ingest plane's message: the 160-byte header, then the pixels.
+                 camera_id=0, min_depth_m=DEFAULT_MIN_DEPTH_M, max_depth_m=DEFAULT_MAX_DEPTH_M, joints=None):
+    """Encodes one depth frame as the ingest plane's message: the 160-byte header, the joint state
+    if given (version 2; version 1 without), then the pixels.
 
     depth        a NumPy array of shape (height, width), C-contiguous (row-major, no padding):
                  dtype uint16 = raw sensor units (encoding 16UC1, 0 = invalid; needs depth_scale),
@@ -82,8 +83,12 @@ def encode_frame(depth, *, T_W_C, K=None, intrinsics=None, depth_scale=None, sta
     camera_id    the camera's number (u32).
     min_depth_m, max_depth_m   the valid depth range, metres: 0 <= min < max <= 1000 (defaults
                  0 and 10 m, those of `forcefield fuse`).
+    joints       the robot's joint positions at the frame's time (radians; metres for a prismatic
+                 joint), 1 ... 32 finite values with |q| <= 1000, for a service that filters the
+                 robot's own body (`forcefield serve --robot`, which needs all 7 of a Panda).
+                 None (the default): no joint state, a version-1 message.
 
-    Returns a bytearray of 160 + width * height * bytes_per_pixel bytes. Raises TypeError for a
+    Returns a bytearray of 160 + 8 * len(joints) + width * height * bytes_per_pixel bytes. Raises TypeError for a
     value of the wrong kind (not an ndarray, a dtype other than uint16 / float32, a
     non-integer sequence number) and ValueError for a wrong shape, memory order or a value outside
     the ranges docs/protocol.md lists, each naming the parameter and the expected form.
@@ -137,23 +142,51 @@ def encode_frame(depth, *, T_W_C, K=None, intrinsics=None, depth_scale=None, sta
     seq = _uint(frame_seq, "frame_seq", 64)
     cam = _uint(camera_id, "camera_id", 32)
 
-    message = bytearray(L.FRAME_HEADER_BYTES + depth.nbytes)
-    struct.pack_into(L.FRAME_HEADER_FORMAT, message, 0, L.FRAME_MAGIC, L.FRAME_VERSION, L.FRAME_HEADER_BYTES,
-                     cam, encoding, seq, stamp, width, height, 0, 0, scale, fx, fy, cx, cy, dmin, dmax, *t, *q)
-    message[L.FRAME_HEADER_BYTES:] = memoryview(depth).cast("B")
+    q_joints = _joints(joints)
+
+    joint_bytes = 8 * len(q_joints)
+    message = bytearray(L.FRAME_HEADER_BYTES + joint_bytes + depth.nbytes)
+    version = L.FRAME_VERSION_WITH_JOINTS if q_joints else L.FRAME_VERSION
+    struct.pack_into(L.FRAME_HEADER_FORMAT, message, 0, L.FRAME_MAGIC, version, L.FRAME_HEADER_BYTES,
+                     cam, encoding, seq, stamp, width, height, len(q_joints), 0, scale, fx, fy, cx, cy, dmin, dmax,
+                     *t, *q)
+    if q_joints:
+        struct.pack_into(f"<{len(q_joints)}d", message, L.FRAME_HEADER_BYTES, *q_joints)
+    message[L.FRAME_HEADER_BYTES + joint_bytes:] = memoryview(depth).cast("B")
     return message
+
+
+def _joints(joints):
+    """The joint positions as a list of floats (empty for None), checked as the decoder checks them."""
+    if joints is None:
+        return []
+    if isinstance(joints, (str, bytes)) or not hasattr(joints, "__len__"):
+        raise TypeError(f"joints must be a sequence of joint positions (radians), got {type(joints).__name__}")
+    try:
+        q = np.asarray(joints, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TypeError("joints must be a sequence of numbers (radians)") from None
+    if q.ndim != 1 or not 1 <= q.size <= L.MAX_FRAME_JOINTS:
+        raise ValueError(f"joints must be 1 ... {L.MAX_FRAME_JOINTS} positions in one dimension, got shape {q.shape}")
+    for i, v in enumerate(q):
+        if not (math.isfinite(v) and abs(v) <= L.MAX_JOINT_ABS):
+            raise ValueError(f"joints[{i}] must be finite with |q| <= 1000 (radians or metres), got {float(v)!r}")
+    return [float(v) for v in q]
 
 
 def decode_frame_header(message):
     """Decodes the 160-byte header of a depth-frame message into a dict (no validation).
 
     For tests and tools: the field names are those of docs/protocol.md; t_W_C and q_W_C are
-    tuples. The pixels are message[160:].
+    tuples, and "joints" the tuple of joint positions that follows the header (empty in version
+    1). The pixels are message[160 + 8 * joint_count:].
     """
     values = struct.unpack_from(L.FRAME_HEADER_FORMAT, message, 0)
     names = ["magic", "version", "header_bytes", "camera_id", "encoding", "frame_seq", "stamp_ns", "width",
-             "height", "reserved0", "reserved1", "depth_scale", "fx", "fy", "cx", "cy", "min_depth_m", "max_depth_m"]
+             "height", "joint_count", "reserved", "depth_scale", "fx", "fy", "cx", "cy", "min_depth_m", "max_depth_m"]
     out = dict(zip(names, values[: len(names)]))
     out["t_W_C"] = tuple(values[len(names): len(names) + 3])
     out["q_W_C"] = tuple(values[len(names) + 3:])
+    n = min(out["joint_count"], L.MAX_FRAME_JOINTS)
+    out["joints"] = struct.unpack_from(f"<{n}d", message, L.FRAME_HEADER_BYTES) if n else ()
     return out

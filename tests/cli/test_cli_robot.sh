@@ -68,6 +68,12 @@ expect_error() {
 }
 cp -r "$work/data" "$work/nojoints" && rm "$work/nojoints/joints.txt"
 expect_error "joints.txt" fuse --dataset "$work/nojoints" --out "$work/x" --robot panda
+# serve: a replayed dataset needs its joints.txt, and a bad base pose is refused before serving.
+mkdir -m 700 "$work/rt"
+XDG_RUNTIME_DIR="$work/rt" expect_error "joints.txt" serve --name robot-test-$$ --resolution 16 \
+  --replay "$work/nojoints" --robot panda
+XDG_RUNTIME_DIR="$work/rt" expect_error "--robot-base" serve --name robot-test-$$ --resolution 16 --robot panda \
+  --robot-base 0,0,0,0,0,0,2
 expect_error "--robot-base" fuse --dataset "$work/data" --out "$work/x" --robot panda --robot-base 0,0,0,0,0,0,2
 echo '{"capsules": [{"frame": "link9", "p0": [0, 0, 0], "p1": [0, 0, 0.1], "radius": 0.05}]}' > "$work/bad.json"
 expect_error "link9" fuse --dataset "$work/data" --out "$work/x" --robot "$work/bad.json"

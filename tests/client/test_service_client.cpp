@@ -3,6 +3,7 @@
 // the next request works, register_set attaches the segment and returns a working RealtimeSet,
 // and frames are sent whole, refused before sending when invalid, and dropped (counted) rather
 // than queued when nobody takes them.
+#include <cmath>
 #include <unistd.h>
 
 #include <atomic>
@@ -346,6 +347,25 @@ TEST_F(ServiceClientTest, FramesArriveWholeAndInvalidOnesAreRefusedBeforeSending
   EXPECT_NE(std::string(e.what()).find("bad_intrinsics"), std::string::npos) << e.what();
   EXPECT_EQ(client.frames_sent(), 1u);
   EXPECT_EQ(client.frames_not_sent(), not_sent) << "refused frames are errors, not drops";
+
+  // With the joint state: a version-2 message whose joints and pixels decode as sent.
+  const std::vector<double> q{0.1, -0.7, 0.2, -2.3, 0.0, 1.6, 0.8};
+  ASSERT_TRUE(client.send_frame(h, pixels, q));
+  ASSERT_TRUE(pull.recv(message));
+  const protocol::DecodeFrameResult dj =
+      protocol::decode_frame(std::span(static_cast<const std::byte*>(message.data()), message.size()));
+  ASSERT_TRUE(dj.ok()) << dj.detail;
+  std::vector<double> got;
+  protocol::decode_joints(dj.frame, got);
+  EXPECT_EQ(got, q);
+  EXPECT_EQ(std::memcmp(dj.frame.pixels.data(), pixels.data(), pixels.size()), 0);
+  std::vector<double> nan_q = q;
+  nan_q[2] = std::nan("");
+  e = error_of([&] { client.send_frame(h, pixels, nan_q); });
+  EXPECT_NE(std::string(e.what()).find("bad_joints"), std::string::npos) << e.what();
+  e = error_of([&] { client.send_frame(h, pixels, std::vector<double>(33, 0.0)); });
+  EXPECT_NE(std::string(e.what()).find("33 joint positions"), std::string::npos) << e.what();
+  EXPECT_EQ(client.frames_sent(), 2u);
 }
 
 TEST_F(ServiceClientTest, WithNoServiceOrAFullQueueFramesAreDroppedAndCounted) {

@@ -101,7 +101,7 @@ TEST(FrameMessage, Depth16IsScaledExactlyAsTheDatasetPath) {
   EXPECT_EQ(depth.depth_m[0], 0.0f);  // raw 0 is invalid
 }
 
-TEST(FrameMessage, Depth32KeepsMetresAndMarksNanInfAndNegativeInvalid) {
+TEST(FrameMessage, Depth32KeepsMetresAndPlusInfAndMarksNanMinusInfAndNegativeInvalid) {
   const FrameHeader h = sample_header(DepthEncoding::k32FC1, 3, 2);
   const std::vector<float> d{0.75f, std::numeric_limits<float>::quiet_NaN(), 0.0f,
                              -1.0f, std::numeric_limits<float>::infinity(),  2.5f};
@@ -110,8 +110,13 @@ TEST(FrameMessage, Depth32KeepsMetresAndMarksNanInfAndNegativeInvalid) {
   ASSERT_TRUE(r.ok()) << r.detail;
   DepthImage depth;
   decode_depth_m(r.frame, depth);
-  const std::vector<float> expected{0.75f, 0.0f, 0.0f, 0.0f, 0.0f, 2.5f};
+  // +inf (REP 117: nothing within range) stays +inf, the free-space evidence of forgetting; the
+  // integrator never fuses it (depth_pyramid.h).
+  const std::vector<float> expected{0.75f, 0.0f, 0.0f, 0.0f, std::numeric_limits<float>::infinity(), 2.5f};
   EXPECT_EQ(depth.depth_m, expected);
+  const std::vector<float> minus_inf{-std::numeric_limits<float>::infinity(), 1.0f, 1.0f, 1.0f, 1.0f, 1.0f};
+  decode_depth_m(decode_frame(message(h, std::as_bytes(std::span(minus_inf)))).frame, depth);
+  EXPECT_EQ(depth.depth_m[0], 0.0f);
 }
 
 // One mutation per reason: each is rejected with that reason and a detail naming the field.
@@ -129,7 +134,16 @@ TEST(FrameMessage, EveryRejectionReasonIsReachableAndNamed) {
   const std::vector<Case> cases{
       {"short", RejectReason::kTooShort, "shorter", nullptr, [](auto& m) { m.resize(100); }},
       {"magic", RejectReason::kBadMagic, "magic", nullptr, [](auto& m) { m[0] = std::byte{'X'}; }},
-      {"version", RejectReason::kBadVersion, "version 2", nullptr, poke(4, uint16_t{2})},
+      {"version", RejectReason::kBadVersion, "version 3", nullptr, poke(4, uint16_t{3})},
+      {"v1 joint count", RejectReason::kReservedNonZero, "reserved", nullptr, poke(40, uint32_t{7})},
+      {"v2 without joints", RejectReason::kBadJoints, "joint_count 0", nullptr, poke(4, uint16_t{2})},
+      {"v2 too many joints", RejectReason::kBadJoints, "joint_count 33", nullptr,
+       [](auto& m) {
+         const uint16_t v = 2;
+         const uint32_t n = 33;
+         std::memcpy(m.data() + 4, &v, 2);
+         std::memcpy(m.data() + 40, &n, 4);
+       }},
       {"header size", RejectReason::kBadHeaderSize, "header_bytes 128", nullptr, poke(6, uint16_t{128})},
       {"reserved", RejectReason::kReservedNonZero, "reserved", nullptr, poke(44, uint32_t{1})},
       {"encoding", RejectReason::kBadEncoding, "encoding 3", nullptr, poke(12, uint32_t{3})},
@@ -170,14 +184,74 @@ TEST(FrameMessage, EveryRejectionReasonIsReachableAndNamed) {
   EXPECT_EQ(decode_frame(message(h, std::as_bytes(std::span(d)))).reason, RejectReason::kBadDepthScale);
 }
 
+std::vector<std::byte> message_with_joints(FrameHeader h, const std::vector<double>& q,
+                                           const std::vector<uint16_t>& raw) {
+  h.joint_count = static_cast<uint32_t>(q.size());
+  std::vector<std::byte> m(frame_message_bytes(h));
+  encode_frame_header(h, std::span<std::byte, kFrameHeaderBytes>(m.data(), kFrameHeaderBytes));
+  encode_joints(q, std::span(m).subspan(kFrameHeaderBytes, 8 * q.size()));
+  std::memcpy(m.data() + kFrameHeaderBytes + 8 * q.size(), raw.data(), 2 * raw.size());
+  return m;
+}
+
+// Version 2: the joint state between header and pixels, decoded exactly; the pixels after it.
+TEST(FrameMessage, JointsRoundTripInVersion2AndFramesWithoutAreVersion1) {
+  const FrameHeader h = sample_header(DepthEncoding::k16UC1, 4, 3);
+  const std::vector<uint16_t> raw{0, 500, 1000, 1500, 2000, 2500, 0, 65535, 1, 2, 3, 4};
+  const std::vector<double> q{0.0, -0.785398163397448, 0.0, -2.356194490192345, 0.0, 1.5707963267949, 0.785};
+  const auto m = message_with_joints(h, q, raw);
+  ASSERT_EQ(m.size(), kFrameHeaderBytes + 8 * 7 + 24);
+  uint16_t version = 0;
+  std::memcpy(&version, m.data() + 4, 2);
+  EXPECT_EQ(version, kFrameVersionWithJoints);
+  const DecodeFrameResult r = decode_frame(m);
+  ASSERT_TRUE(r.ok()) << r.detail;
+  EXPECT_EQ(r.frame.header.joint_count, 7u);
+  std::vector<double> got;
+  decode_joints(r.frame, got);
+  EXPECT_EQ(got, q);
+  DepthImage depth;
+  decode_depth_m(r.frame, depth);
+  EXPECT_EQ(depth.depth_m, depth_from_u16(raw, 4, 3, 1000.0).depth_m);
+  // Without joints the same frame is version 1, byte for byte the message of a version-1 sender.
+  const auto v1 = message_16(h, raw);
+  std::memcpy(&version, v1.data() + 4, 2);
+  EXPECT_EQ(version, kFrameVersion);
+  const DecodeFrameResult r1 = decode_frame(v1);
+  ASSERT_TRUE(r1.ok()) << r1.detail;
+  EXPECT_EQ(r1.frame.header.joint_count, 0u);
+  decode_joints(r1.frame, got);
+  EXPECT_TRUE(got.empty());
+  // The size counts the joints: the version-1 length with a version-2 header is refused.
+  auto short_by_joints = m;
+  short_by_joints.resize(m.size() - 8);
+  EXPECT_EQ(decode_frame(short_by_joints).reason, RejectReason::kSizeMismatch);
+}
+
+TEST(FrameMessage, NonFiniteOrHugeJointsAreRefusedNamingTheJoint) {
+  const FrameHeader h = sample_header(DepthEncoding::k16UC1, 4, 3);
+  const std::vector<uint16_t> raw(12, 900);
+  for (const double bad : {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity(), 1001.0}) {
+    std::vector<double> q(7, 0.1);
+    q[4] = bad;
+    const DecodeFrameResult r = decode_frame(message_with_joints(h, q, raw));
+    EXPECT_EQ(r.reason, RejectReason::kBadJoints) << bad;
+    EXPECT_NE(r.detail.find("joint 4"), std::string::npos) << r.detail;
+  }
+  std::vector<double> q(kMaxFrameJoints, -999.0);
+  EXPECT_TRUE(decode_frame(message_with_joints(h, q, raw)).ok());
+}
+
 // Every prefix of a valid message is rejected (never read past the end, never a partial frame).
 TEST(FrameMessage, EveryTruncationIsRejected) {
   const std::vector<uint16_t> raw(12, 1234);
-  const auto m = message_16(sample_header(DepthEncoding::k16UC1, 4, 3), raw);
-  for (size_t n = 0; n < m.size(); ++n) {
-    const DecodeFrameResult r = decode_frame(std::span(m.data(), n));
-    EXPECT_FALSE(r.ok()) << "prefix of " << n << " bytes decoded";
-    EXPECT_EQ(r.reason, n < kFrameHeaderBytes ? RejectReason::kTooShort : RejectReason::kSizeMismatch) << n;
+  const FrameHeader h = sample_header(DepthEncoding::k16UC1, 4, 3);
+  for (const auto& m : {message_16(h, raw), message_with_joints(h, std::vector<double>(7, 0.5), raw)}) {
+    for (size_t n = 0; n < m.size(); ++n) {
+      const DecodeFrameResult r = decode_frame(std::span(m.data(), n));
+      EXPECT_FALSE(r.ok()) << "prefix of " << n << " bytes decoded";
+      EXPECT_EQ(r.reason, n < kFrameHeaderBytes ? RejectReason::kTooShort : RejectReason::kSizeMismatch) << n;
+    }
   }
 }
 

@@ -27,6 +27,36 @@ def test_valid_frames_encode():
     frame(min_depth_m=0.0, max_depth_m=1000.0)
 
 
+def test_joints_make_a_version_2_message_with_the_state_before_the_pixels():
+    q = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
+    depth = np.arange(24, dtype=np.uint16).reshape(4, 6)
+    m = frame(depth, joints=q)
+    assert len(m) == 160 + 8 * 7 + 4 * 6 * 2
+    h = ff.decode_frame_header(m)
+    assert h["version"] == 2 and h["joint_count"] == 7 and h["reserved"] == 0
+    assert h["joints"] == tuple(q)
+    assert bytes(m[160 + 56:]) == depth.tobytes()
+    # Without joints: version 1, joint_count 0, the message of a version-1 sender.
+    h1 = ff.decode_frame_header(frame(depth))
+    assert h1["version"] == 1 and h1["joint_count"] == 0 and h1["joints"] == ()
+    assert len(frame(joints=np.array(q))) == 160 + 56 + 48  # a NumPy vector works as well
+
+
+@pytest.mark.parametrize("joints, exc, match", [
+    ([], ValueError, r"1 \.\.\. 32 positions"),
+    ([0.0] * 33, ValueError, r"1 \.\.\. 32 positions"),
+    ([[0.0, 1.0]], ValueError, "one dimension"),
+    ([0.0, float("nan")], ValueError, r"joints\[1\] must be finite"),
+    ([0.0, 0.0, 1001.0], ValueError, r"joints\[2\]"),
+    ("0.1", TypeError, "sequence of joint positions"),
+    (0.5, TypeError, "sequence of joint positions"),
+    (["a", "b"], TypeError, "sequence of numbers"),
+])
+def test_bad_joints_are_refused_naming_them(joints, exc, match):
+    with pytest.raises(exc, match=match):
+        frame(joints=joints)
+
+
 @pytest.mark.parametrize("depth, match", [
     (np.zeros((4, 6), np.uint8), "dtype uint16 .* or float32"),
     (np.zeros((4, 6), np.float64), "dtype uint16 .* or float32"),

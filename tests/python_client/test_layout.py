@@ -53,16 +53,18 @@ def _struct_of(doc_type):
 
 
 def test_frame_header_table_matches_the_encoder(repo_root):
-    rows = _table_after(_doc(repo_root), "## Depth frame, version 1")
+    rows = _table_after(_doc(repo_root), "## Depth frame, versions 1 and 2")
     doc_fields = [(int(r[0]), r[1], _field_name(r[2])) for r in rows if r[0].isdigit() and int(r[0]) < 160]
     assert [(o, _struct_of(t), n) for o, t, n in doc_fields] == list(L.FRAME_FIELDS)
-    # The pixels start at 160, and the header is exactly that long.
-    assert any(r[0] == "160" and "pixels" in r[2] for r in rows)
+    # The joints (version 2) start at 160, the header is exactly that long, and the pixels follow
+    # the joints.
+    assert any(r[0] == "160" and "joints" in r[2] and r[1] == "joint_count × f64" for r in rows)
+    assert any(r[0] == "160 + 8 · joint_count" and "pixels" in r[2] for r in rows)
     assert struct.calcsize(L.FRAME_HEADER_FORMAT) == L.FRAME_HEADER_BYTES == 160
 
 
 def test_encoded_header_fields_sit_at_the_doc_offsets(repo_root):
-    rows = _table_after(_doc(repo_root), "## Depth frame, version 1")
+    rows = _table_after(_doc(repo_root), "## Depth frame, versions 1 and 2")
     R = ff.matrix_from_tq((0.1, -0.2, 0.3), (0.0, 0.0, np.sin(0.25), np.cos(0.25)))
     depth = (np.arange(6 * 7, dtype=np.uint16).reshape(6, 7) * 100)
     m = ff.encode_frame(depth, T_W_C=R, intrinsics=(525.0, 524.0, 3.5, 2.5), depth_scale=5000.0,
@@ -70,7 +72,7 @@ def test_encoded_header_fields_sit_at_the_doc_offsets(repo_root):
     q = ff.quaternion_from_rotation(R[:3, :3])
     expected = {
         "magic": b"FFDF", "version": 1, "header_bytes": 160, "camera_id": 7, "encoding": 1,
-        "frame_seq": 2**40 + 3, "stamp_ns": -123456789, "width": 7, "height": 6, "reserved": 0,
+        "frame_seq": 2**40 + 3, "stamp_ns": -123456789, "width": 7, "height": 6, "joint_count": 0, "reserved": 0,
         "depth_scale": 5000.0, "fx": 525.0, "fy": 524.0, "cx": 3.5, "cy": 2.5, "min_depth_m": 0.1,
         "max_depth_m": 4.0, "t_W_C": (0.1, -0.2, 0.3), "q_W_C": q,
     }

@@ -189,3 +189,98 @@ def test_stream_dataset_example_against_a_live_service():
                 service.kill()
                 service.wait()
             log.close()
+
+
+ROBOT_SCENE = {
+    "solids": [{"type": "plane", "point": [0, 0, 0], "normal": [0, 0, 1]},
+               {"type": "box", "center": [0.45, -0.35, 0.1], "size": [0.2, 0.2, 0.2]}],
+    "camera": {"width": 96, "height": 72, "fx": 80, "fy": 80, "cx": 47.5, "cy": 35.5,
+               "min_depth_m": 0.1, "max_depth_m": 4.0},
+    "trajectory": {"type": "orbit", "center": [0.2, 0, 0.4], "radius_m": 1.6, "height_m": 0.6,
+                   "start_deg": -40, "end_deg": 40, "frames": 4},
+    "noise": {"model": "none"},
+}
+ROBOT_VOLUME = ["--resolution", "48", "--size-m", "1.44", "--min-corner-m", "-0.52,-0.72,-0.06", "--truncation-m",
+                "0.08", "--merge", "average", "--forget-rate", "0", "--robot-margin-m", "0.03"]
+
+
+@pytest.mark.skipif(not BINARY, reason="FORCEFIELD_BINARY is not set (CTest sets it)")
+def test_python_client_sends_the_joint_state_and_the_service_masks_the_arm_as_fuse_does():
+    """Client.send_frame(joints=...) to `serve --robot panda`: a frame without joints is refused
+    (joint_state_mismatch), the frames with theirs give the volume of `fuse --robot panda`."""
+    with tempfile.TemporaryDirectory(prefix="ff-pyrobot-") as work:
+        runtime = os.path.join(work, "runtime")
+        os.mkdir(runtime, 0o700)
+        env = dict(os.environ, XDG_RUNTIME_DIR=runtime)
+        os.environ["XDG_RUNTIME_DIR"] = runtime
+        scene = os.path.join(work, "scene.json")
+        with open(scene, "w") as f:
+            json.dump(ROBOT_SCENE, f)
+        dataset_dir = os.path.join(work, "dataset")
+        r = run(["render", "--scene", scene, "--out", dataset_dir, "--robot", "panda"], env)
+        assert r.returncode == 0, r.stderr
+        joints = {}
+        with open(os.path.join(dataset_dir, "joints.txt")) as f:
+            for line in f:
+                if line.strip() and not line.startswith("#"):
+                    v = [float(x) for x in line.split()]
+                    joints[round(v[0], 6)] = v[1:]
+        name = f"pyrobot-{os.getpid()}"
+        log = open(os.path.join(work, "serve.log"), "w")
+        service = subprocess.Popen([BINARY, "serve", "--name", name, "--quiet", "--robot", "panda"] + ROBOT_VOLUME,
+                                   env=env, stdout=log, stderr=log)
+        try:
+            client = ff.Client(name=name, timeout_ms=5000, max_queued_frames=100)
+            deadline = time.monotonic() + WAIT_S
+            while True:
+                assert service.poll() is None, open(log.name).read()
+                try:
+                    client.status()
+                    break
+                except TimeoutError:
+                    assert time.monotonic() < deadline, "the service did not answer"
+            client.open_ingest()
+            time.sleep(0.2)
+            dataset = read_tum_dataset(dataset_dir)
+            cam = dataset.camera
+
+            def send(frame, **extra):
+                raw = read_depth_png(frame.depth_path)
+                while not client.send_frame(raw, T_W_C=frame.T_W_C, intrinsics=(cam.fx, cam.fy, cam.cx, cam.cy),
+                                            depth_scale=cam.depth_scale,
+                                            stamp_ns=int(round(frame.timestamp_s * 1e9)),
+                                            min_depth_m=cam.min_depth_m, max_depth_m=cam.max_depth_m, **extra):
+                    assert time.monotonic() < deadline + WAIT_S, "the ingest plane never took a frame"
+                    time.sleep(0.01)
+
+            send(dataset.frames[0])  # no joint state: refused
+            while "joint_state_mismatch" not in client.status()["frames"]["rejected"]:
+                assert time.monotonic() < deadline + WAIT_S, "the frame without joints was not refused"
+                time.sleep(0.01)
+            assert client.status()["frames"]["integrated"] == 0
+            for i, frame in enumerate(dataset.frames):
+                send(frame, joints=joints[round(frame.timestamp_s, 6)])
+                while client.status()["frames"]["integrated"] < i + 1:
+                    assert time.monotonic() < deadline + WAIT_S, "a frame was not integrated"
+                    time.sleep(0.01)
+            status = client.status()
+            assert status["self_filter"]["frames_masked"] == len(dataset.frames)
+            assert status["frames"]["rejected"]["joint_state_mismatch"] == 1
+            saved = os.path.join(work, "saved")
+            client.save(saved)
+            client.stop()
+            assert service.wait(timeout=WAIT_S) == 0, open(log.name).read()
+        finally:
+            if service.poll() is None:
+                service.kill()
+                service.wait()
+        filtered = os.path.join(work, "filtered")
+        r = run(["fuse", "--dataset", dataset_dir, "--out", filtered, "--robot", "panda"] + ROBOT_VOLUME, env)
+        assert r.returncode == 0, r.stderr
+        plain = os.path.join(work, "plain")
+        r = run(["fuse", "--dataset", dataset_dir, "--out", plain] + ROBOT_VOLUME[:-2], env)
+        assert r.returncode == 0, r.stderr
+        for array in ("tsdf.npy", "weight.npy"):
+            served = np.load(os.path.join(saved, array))
+            assert np.array_equal(served, np.load(os.path.join(filtered, array))), array
+        assert not np.array_equal(np.load(os.path.join(saved, "tsdf.npy")), np.load(os.path.join(plain, "tsdf.npy")))

@@ -99,7 +99,7 @@ TEST_F(ServiceFaults, BadMessagesAreRefusedCountedAndChangeNothing) {
   };
   send(std::vector<std::byte>(10, std::byte{0x41}));            // too_short
   send(std::vector<std::byte>(valid.size(), std::byte{0x7f}));  // bad_magic
-  const uint16_t version = 2;
+  const uint16_t version = 3;     // 2 is the version with joints (refused here as bad_joints: none)
   send(patched(4, &version, 2));  // bad_version
   const double fx = 0.0;
   send(patched(56, &fx, 8));  // bad_intrinsics

@@ -1,0 +1,43 @@
+#include "cli/robot_options.h"
+
+#include "cli/option_types.h"
+#include "forcefield/camera.h"
+#include "forcefield/error.h"
+
+namespace forcefield::cli {
+
+void add_robot_options(CLI::App& app, RobotOptionValues& values, const std::string& joints_from) {
+  add_text(app, "--robot", values.robot, "BODY",
+           "filter the robot's own body out of the depth: 'panda' (the default Panda model) or a robot body JSON\n"
+           "file; " +
+               joints_from);
+  add_real_list(app, "--robot-base", values.base, 7, RealRange::finite(), "TX,TY,TZ,QX,QY,QZ,QW",
+                "with --robot: the robot base pose in the world (groundtruth) frame, metres and a unit quaternion\n"
+                "(default: the identity)");
+  values.margin_option =
+      add_real(app, "--robot-margin-m", values.margin_m, RealRange::non_negative(), "METRES",
+               "with --robot: pixels within this distance of the body are masked too (cover the depth noise and the\n"
+               "model's error; docs/self_filter.md)");
+}
+
+void warn_unused_robot_options(const CLI::App& app, const RobotOptionValues& values) {
+  if (values.robot) return;
+  if (values.base) warn_ignored(app, "--robot-base", "does nothing without --robot");
+  if (given(values.margin_option)) warn_ignored(app, "--robot-margin-m", "does nothing without --robot");
+}
+
+control::RobotBody robot_body_from(const RobotOptionValues& values) {
+  return *values.robot == "panda" ? control::default_panda_body() : control::load_robot_body(*values.robot);
+}
+
+Eigen::Isometry3d robot_base_from(const RobotOptionValues& values) {
+  if (!values.base) return Eigen::Isometry3d::Identity();
+  const std::vector<double>& b = *values.base;
+  try {
+    return Eigen::Isometry3d(pose_from_tum(Eigen::Vector3d(b[0], b[1], b[2]), b[3], b[4], b[5], b[6]));
+  } catch (const Error& e) {
+    throw Error(ErrorCode::kInvalidArgument, std::string("--robot-base: ") + e.what());
+  }
+}
+
+}  // namespace forcefield::cli
