@@ -78,16 +78,22 @@ layout(set = 0, binding = kIntegrateBindingTiles, std430) readonly buffer DepthT
 };
 layout(push_constant, std430) uniform Push { IntegratePush pc; };
 
-// Twin of confidently_free() (depth_pyramid.h), for forgetting (merge.glsl): the pixel square
-// [uv − r, uv + r], r = δ·max(fx, fy)/z, lies in the image and every ray in it is known free at
+// Twin of confidently_free() (depth_pyramid.h), for forgetting (merge.glsl): the pixel bounds of
+// the sphere of radius δ around the voxel lie in the image and every ray in them is known free at
 // least δ beyond the voxel — the minimum of the free-to pyramid (the second half of `tiles`) over
-// the tiles covering it, on the finest level where it spans at most kFreeDiscTileSpan + 1 tiles
+// the tiles covering them, on the finest level where they span at most kFreeDiscTileSpan + 1 tiles
 // per axis.
-bool ff_confidently_free(vec2 uv, float z_m, float delta_m) {
+bool ff_confidently_free(vec2 uv, vec3 p_C, float delta_m) {
   const uint width = pc.image_planes_merge.x, height = pc.image_planes_merge.y;
-  if (!(z_m > 0.0)) return false;
-  const float r_px = delta_m * max(pc.intrinsics.x, pc.intrinsics.y) / z_m;
-  const vec2 lo = floor(uv - r_px + 0.5), hi = floor(uv + r_px + 0.5);
+  const float z_m = p_C.z;
+  if (!(z_m > delta_m)) return false;  // the sphere reaches the camera's plane
+  // The pixel bounds of the sphere's projection: its tangent planes through the camera's axes
+  // (sphere_pixel_bounds, depth_pyramid.h).
+  const float den = z_m * z_m - delta_m * delta_m;
+  const vec2 s = sqrt(p_C.xy * p_C.xy + den);
+  const vec2 t = p_C.xy / z_m;
+  const vec2 lo = floor(uv + pc.intrinsics.xy * ((p_C.xy * z_m - delta_m * s) / den - t) + 0.5);
+  const vec2 hi = floor(uv + pc.intrinsics.xy * ((p_C.xy * z_m + delta_m * s) / den - t) + 0.5);
   if (lo.x < 0.0 || lo.y < 0.0 || hi.x >= float(width) || hi.y >= float(height)) return false;
   const uvec2 lo_px = uvec2(lo), hi_px = uvec2(hi);
   const uint extent = max(hi_px.x - lo_px.x, hi_px.y - lo_px.y) + 1u;
@@ -260,7 +266,7 @@ void integrate_block(uint entry) {
         bool free_around = false;
         if (forget_q != 0u && voxel.y > 0.0 && voxel.x < ff_forget_free_m(mu_m)) {  // evidence (merge.glsl)
           const vec3 p_C = p0_C + float(p) * dx_C + float(q) * dz_C;
-          free_around = ff_confidently_free(ff_project(K, p_C), p_C.z, max(forget_delta_m, voxel.x));
+          free_around = ff_confidently_free(ff_project(K, p_C), p_C, max(forget_delta_m, voxel.x));
         }
         quad_set(qd[p], q, ff_merge(voxel, mu_m, kScheme, kReadings, mu_m, pc.params.y, pc.params.z, w_free, forget_q, forget_delta_m, free_around),
                  mu_m);
@@ -277,18 +283,18 @@ void integrate_block(uint entry) {
     // The truncated observation of each voxel of the quad, or "unchanged".
     bool update[kIntegrateQuad];
     float f_m[kIntegrateQuad];
-    vec3 uvz[kIntegrateQuad];  // pixel and camera z, for forgetting's evidence
+    vec2 uv_q[kIntegrateQuad];  // the voxel's pixel coordinates, for forgetting's evidence
     for (uint q = 0u; q < kIntegrateQuad; ++q) {
       update[q] = false;
       f_m[q] = 0.0;
-      uvz[q] = vec3(0.0);
+      uv_q[q] = vec2(0.0);
       const vec3 p_C = p0_C + float(p) * dx_C + float(q) * dz_C;
       if (q >= count || p_C.z <= 0.0) continue;  // outside the volume / behind the camera
       // camera → pixel, nearest pixel with centres at integer coordinates.
       const float inv_z = 1.0 / p_C.z;
       uvec2 px;
       const vec2 uv = ff_project_inv_z(K, p_C, inv_z);
-      uvz[q] = vec3(uv, p_C.z);
+      uv_q[q] = uv;
       if (!ff_nearest_pixel(uv, uvec2(width, height), px)) continue;
       const float d_m = texelFetch(depth_m, int(px.y * width + px.x)).x;
       if (!(d_m > 0.0)) continue;  // invalid pixel (the host maps every invalid depth to 0)
@@ -305,7 +311,8 @@ void integrate_block(uint entry) {
         const vec2 voxel = quad_get(qd, q, mu_m);
         bool free_around = false;
         if (forget_q != 0u && f_m[q] >= mu_m && voxel.y > 0.0 && voxel.x < ff_forget_free_m(mu_m)) {
-          free_around = ff_confidently_free(uvz[q].xy, uvz[q].z, max(forget_delta_m, voxel.x));
+          const vec3 p_C = p0_C + float(p) * dx_C + float(q) * dz_C;
+          free_around = ff_confidently_free(uv_q[q], p_C, max(forget_delta_m, voxel.x));
         }
         quad_set(qd, q, ff_merge(voxel, f_m[q], kScheme, kReadings, mu_m, pc.params.y, pc.params.z, w_free, forget_q, forget_delta_m, free_around),
                  mu_m);

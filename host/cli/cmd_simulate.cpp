@@ -193,6 +193,13 @@ int cmd_simulate(const std::vector<std::string>& argv) {
   CLI::Option* no_self_filter_option =
       add_flag(*app, "--no-self-filter", no_self_filter,
                "crossing: fuse the live frames with the arm in them (no mask; the arm then pushes itself away)");
+  CLI::Option* robot_blocks_option =
+      add_flag(*app, "--robot-blocks-forgetting", base.robot_blocks_forgetting,
+               "crossing: forgetting reads a masked arm pixel as free only up to the arm (default: free to the range)");
+  bool one_camera = false;
+  CLI::Option* one_camera_option =
+      add_flag(*app, "--one-live-camera", one_camera,
+               "crossing: only the front live camera, without the one above the table (docs/dynamic.md)");
   double force_rate_hz = 100.0;
   add_real(*app, "--force-rate-hz", force_rate_hz, RealRange::between(0.0, 1000.0, true), "HZ",
            "how often the force pass runs; the 1 kHz loop holds its result");
@@ -227,11 +234,13 @@ int cmd_simulate(const std::vector<std::string>& argv) {
     }
   }
   if (!selected("crossing")) {
-    for (const CLI::Option* o : {crossing_overlap, forget_rate, forget_threshold, live_rate, no_self_filter_option}) {
+    for (const CLI::Option* o : {crossing_overlap, forget_rate, forget_threshold, live_rate, no_self_filter_option,
+                                 robot_blocks_option, one_camera_option}) {
       if (given(o)) warn_ignored(*app, o->get_name(), "applies only to the crossing scenario");
     }
   }
   base.self_filter = !no_self_filter;
+  base.overhead_camera = !one_camera;
   base.frames = static_cast<int>(frames);
   base.opening = static_cast<int>(opening);
   base.aim_error_W_m = Eigen::Vector3d(aim_error_m[0], aim_error_m[1], aim_error_m[2]);
@@ -275,10 +284,12 @@ int cmd_simulate(const std::vector<std::string>& argv) {
                 1e3 * on.volume.truncation_distance_m, no_noise ? "noise-free" : "D435 noise");
     if (on.changing()) {
       std::printf(
-          "simulate: a live camera at %.0f Hz during the run, the arm in view and %s, forgetting rate %s "
-          "(delta = %s mu)\n",
-          on.live_rate_hz, on.self_filter ? "masked out" : "NOT masked out", format_real(on.forget_rate).c_str(),
-          format_real(on.forget_threshold_mu).c_str());
+          "simulate: %zu live camera%s at %.0f Hz during the run, the arm in view and %s, forgetting rate %s "
+          "(delta = %s mu; masked arm pixels %s)\n",
+          on.live_cameras_T_W_C.size(), on.live_cameras_T_W_C.size() == 1 ? "" : "s", on.live_rate_hz,
+          on.self_filter ? "masked out" : "NOT masked out", format_real(on.forget_rate).c_str(),
+          format_real(on.forget_threshold_mu).c_str(),
+          on.robot_blocks_forgetting ? "block forgetting's evidence" : "are free to the range");
     }
     // A static scene is fused once and serves every run; a changing one gets a fresh volume per
     // run with forces, fused from the same views before the run and then live during it.

@@ -18,12 +18,18 @@ void add_robot_options(CLI::App& app, RobotOptionValues& values, const std::stri
       add_real(app, "--robot-margin-m", values.margin_m, RealRange::non_negative(), "METRES",
                "with --robot: pixels within this distance of the body are masked too (cover the depth noise and the\n"
                "model's error; docs/self_filter.md)");
+  values.blocks_forgetting_option = add_flag(
+      app, "--robot-blocks-forgetting", values.blocks_forgetting,
+      "with --robot and forgetting: read a masked pixel as free only up to the robot, so that nothing the robot\n"
+      "hides is forgotten (default: free to the range, so that the robot cannot keep a ghost beside it alive;\n"
+      "docs/dynamic.md)");
 }
 
 void warn_unused_robot_options(const CLI::App& app, const RobotOptionValues& values) {
   if (values.robot) return;
   if (values.base) warn_ignored(app, "--robot-base", "does nothing without --robot");
   if (given(values.margin_option)) warn_ignored(app, "--robot-margin-m", "does nothing without --robot");
+  if (values.blocks_forgetting) warn_ignored(app, "--robot-blocks-forgetting", "does nothing without --robot");
 }
 
 control::RobotBody robot_body_from(const RobotOptionValues& values) {

@@ -240,12 +240,19 @@ Scenario crossing_scenario(const ScenarioOptions& o) {
                   " mm into the hand body) from t = " + std::to_string(box.enter_s).substr(0, 3) +
                   " s, rests, and has gone at t = " + std::to_string(box.gone_s).substr(0, 3) + " s";
   s.K = d435_depth_640();
-  // One fixed camera in front of and above the scene, seeing the box's +x face and the hand.
-  s.live_T_W_C = look_at_T_W_C({0.80, 0.60, 0.70}, {0.05, -0.10, 0.30}, Eigen::Vector3d::UnitZ());
-  s.camera_poses_W.assign(static_cast<size_t>(std::max(1, o.frames)), s.live_T_W_C);
+  // One fixed camera in front of and above the scene, seeing the box's +x face and the hand; and
+  // (overhead_camera) one 1.5 m above the table looking down, as a workcell's ceiling camera. From
+  // the first alone the hand, once the box has pushed it aside, hides the place where the box's
+  // face was for as long as what is fused there holds it aside (docs/dynamic.md).
+  s.live_cameras_T_W_C.push_back(look_at_T_W_C({0.80, 0.60, 0.70}, {0.05, -0.10, 0.30}, Eigen::Vector3d::UnitZ()));
+  if (o.overhead_camera) {
+    s.live_cameras_T_W_C.push_back(look_at_T_W_C({0.10, 0.00, 1.50}, {0.00, -0.05, 0.25}, Eigen::Vector3d::UnitX()));
+  }
+  s.camera_poses_W.assign(static_cast<size_t>(std::max(1, o.frames)), s.live_cameras_T_W_C.front());
   s.live_rate_hz = o.live_rate_hz;
   s.forget_rate = o.forget_rate;
   s.forget_threshold_mu = o.forget_threshold_mu;
+  s.robot_blocks_forgetting = o.robot_blocks_forgetting;
   s.self_filter = o.self_filter;
   s.volume = scene_volume(o.resolution, {0.0, 0.0, 0.25});
 

@@ -46,12 +46,15 @@ struct Scenario {
   SimConfig sim;                      // robot_forces / haptics as asked
 
   // A world that changes during the run (crossing); empty for the static scenarios.
-  std::function<Scene(double t_s)> world_at;                 // the analytic scene at simulated time t
-  Eigen::Matrix4d live_T_W_C = Eigen::Matrix4d::Identity();  // the fixed camera streaming depth
-  double live_rate_hz = 30.0;                                // its frame rate
-  double forget_rate = 0.0, forget_threshold_mu = 0.5;       // IntegrationParams of every fused frame
-  bool self_filter = true;       // render the posed arm into the live frames and mask it out
-  double robot_margin_m = 0.02;  // the mask's margin around the arm's capsules
+  std::function<Scene(double t_s)> world_at;  // the analytic scene at simulated time t
+  // The fixed cameras streaming depth, each at live_rate_hz (camera id = index); the first also
+  // gives the views fused before the run.
+  std::vector<Eigen::Matrix4d> live_cameras_T_W_C;
+  double live_rate_hz = 30.0;                           // their frame rate
+  double forget_rate = 0.0, forget_threshold_mu = 0.5;  // IntegrationParams of every fused frame
+  bool robot_blocks_forgetting = false;                 // IntegrationParams::robot_blocks_forgetting
+  bool self_filter = true;                              // render the posed arm into the live frames and mask it out
+  double robot_margin_m = 0.02;                         // the mask's margin around the arm's capsules
   // How far the live camera reports depth (the D435's quoted maximum range is about 10 m); frames
   // are integrated up to max_depth_m only, and a pixel beyond it is forgetting's free-space
   // evidence up to max_depth_m (depth_pyramid.h, mask_invalid_depth). Without it the table beyond
@@ -71,11 +74,13 @@ struct ScenarioOptions {
   int opening = 2;                   // (b) which opening, 0 … 2 (along +y)
   Eigen::Vector3d aim_error_W_m = Eigen::Vector3d(0.02, 0.035, 0.0);  // (b) operator's misjudgement
   bool haptics_with_forces = true;                                    // (b) forces on also turns the haptic force on
-  double crossing_overlap_m = 0.03;  // (c) how far the resting box would cut into the hand body
-  double forget_rate = 0.5;          // (c) IntegrationParams::forget_rate of the fused frames
-  double forget_threshold_mu = 0.5;  // (c) IntegrationParams::forget_threshold_mu
-  bool self_filter = true;           // (c) the arm rendered into the live frames and masked out
-  double live_rate_hz = 30.0;        // (c) the live camera's frame rate
+  double crossing_overlap_m = 0.03;      // (c) how far the resting box would cut into the hand body
+  double forget_rate = 0.5;              // (c) IntegrationParams::forget_rate of the fused frames
+  double forget_threshold_mu = 0.5;      // (c) IntegrationParams::forget_threshold_mu
+  bool self_filter = true;               // (c) the arm rendered into the live frames and masked out
+  double live_rate_hz = 30.0;            // (c) the live camera's frame rate
+  bool robot_blocks_forgetting = false;  // (c) IntegrationParams::robot_blocks_forgetting of the fused frames
+  bool overhead_camera = true;           // (c) a second live camera above the table, beside the first
 };
 
 Scenario reach_scenario(const ScenarioOptions& options);

@@ -412,6 +412,7 @@ struct Service::Impl {
       frame.params.max_depth_m = h.max_depth_m;
       frame.params.forget_rate = options.forget_rate;
       frame.params.forget_threshold_mu = options.forget_threshold_mu;
+      frame.params.robot_blocks_forgetting = options.robot && options.robot->blocks_forgetting;
       hand_over();
     }
   }
@@ -500,6 +501,7 @@ struct Service::Impl {
         frame.params.max_depth_m = camera.max_depth_m.value_or(10.0);
         frame.params.forget_rate = options.forget_rate;
         frame.params.forget_threshold_mu = options.forget_threshold_mu;
+        frame.params.robot_blocks_forgetting = options.robot && options.robot->blocks_forgetting;
         frames_received.fetch_add(1, std::memory_order_relaxed);
         hand_over();
         next += period;
@@ -758,6 +760,7 @@ struct Service::Impl {
         {"integration", {{"forget_rate", options.forget_rate}, {"forget_threshold_mu", options.forget_threshold_mu}}},
         {"self_filter", options.robot ? json{{"capsules", options.robot->body.capsules.size()},
                                              {"margin_m", options.robot->margin_m},
+                                             {"blocks_forgetting", options.robot->blocks_forgetting},
                                              {"frames_masked", frames_masked.load()},
                                              {"masked_pixels", masked_pixels.load()}}
                                       : json(nullptr)},

@@ -50,6 +50,7 @@ struct RobotFilterOptions {
   control::RobotBody body;                                  // capsules on the Panda's links
   Eigen::Isometry3d T_W_B = Eigen::Isometry3d::Identity();  // the robot base in the world
   double margin_m = 0.04;                                   // pixels this near the body are masked too
+  bool blocks_forgetting = false;                           // IntegrationParams::robot_blocks_forgetting
 };
 
 struct ServiceOptions {

@@ -16,6 +16,9 @@ LiveWorld::LiveWorld(Engine& engine, TsdfVolume* volume, const control::Scenario
   if (!s.changing()) throw Error(ErrorCode::kInvalidArgument, "LiveWorld: the scenario's world does not change");
   scene_ = s.world_at(0.0);
   params_ = IntegrationParams{s.min_depth_m, s.max_depth_m, forget_rate, s.forget_threshold_mu};
+  params_.robot_blocks_forgetting = s.robot_blocks_forgetting;
+  if (s.live_cameras_T_W_C.empty())
+    throw Error(ErrorCode::kInvalidArgument, "LiveWorld: the scenario has no live camera");
   validate(params_);
   if (volume_) {
     integrator_.emplace(engine, *volume_);
@@ -43,7 +46,7 @@ void LiveWorld::step(double t_s, const control::JointVector& q_rad) {
   // A small slack so that a frame due at k / rate is not missed by the step clock's rounding.
   constexpr double kFrameClockSlack_s = 1e-9;
   if (!volume_ || t_s + kFrameClockSlack_s < next_frame_s_) return;
-  fuse_frame(q_rad, s_.live_T_W_C);
+  for (const Eigen::Matrix4d& T_W_C : s_.live_cameras_T_W_C) fuse_frame(q_rad, T_W_C);
   next_frame_s_ = double(++frame_index_) / s_.live_rate_hz;
 }
 

@@ -39,12 +39,12 @@ class LiveWorld {
   /// Fuses the scenario's views of the world at t = 0 with the arm at q_rad (before a run); they
   /// do not count as live frames.
   void prefuse(const control::JointVector& q_rad);
-  /// Moves the world to t_s; fuses a live frame (arm at q_rad) when one is due: frame k is due at
-  /// k / live_rate_hz, rendered at the step's time.
+  /// Moves the world to t_s; fuses a live frame of each live camera (arm at q_rad) when one is
+  /// due: frame k is due at k / live_rate_hz, rendered at the step's time.
   void step(double t_s, const control::JointVector& q_rad);
 
   const Scene& scene() const { return scene_; }
-  int live_frames() const { return live_frames_; }
+  int live_frames() const { return live_frames_; }  // every camera's, together
   /// Wall time per live frame (render, noise, mask, integrate), milliseconds.
   double fuse_ms_per_frame() const { return live_frames_ > 0 ? fuse_ms_ / live_frames_ : 0.0; }
   uint64_t masked_pixels() const { return masked_pixels_; }

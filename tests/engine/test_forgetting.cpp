@@ -197,7 +197,9 @@ TEST(ForgettingRule, FreeAllAroundNeedsTheWholeSquareValidAndDeltaBeyondTheVoxel
   depth.depth_m.assign(size_t(K.width) * size_t(K.height), 2.0f);
   auto free_at = [&](const DepthImage& d, double u, double v, double z, double delta) {
     const DepthPyramid p = DepthPyramid::build(d, IntegrationParams{0.1, 3.0});
-    return confidently_free(p.free_tiles.data(), p.width_px, p.height_px, p.levels, K.fx, K.fy, u, v, z, delta);
+    // The point on the ray through (u, v) at depth z.
+    const double x = (u - K.cx) * z / K.fx, y = (v - K.cy) * z / K.fy;
+    return confidently_free(p.free_tiles.data(), p.width_px, p.height_px, p.levels, K.fx, K.fy, u, v, x, y, z, delta);
   };
   EXPECT_TRUE(free_at(depth, 80, 60, 1.0, 0.1));
   EXPECT_FALSE(free_at(depth, 80, 60, 1.95, 0.1)) << "the surface is only 5 cm beyond";
@@ -225,6 +227,18 @@ TEST(ForgettingRule, FreeAllAroundNeedsTheWholeSquareValidAndDeltaBeyondTheVoxel
     d.depth_m[size_t(60) * size_t(K.width) + 90] = bad;
     EXPECT_FALSE(free_at(d, 80, 60, 1.0, 0.1)) << bad;
   }
+  // A pixel the self-filter masked (the robot at 1.05 m, in front of z + δ): read as free to the
+  // range by default, free only up to the robot with robot_blocks_forgetting.
+  {
+    DepthImage d = depth;
+    d.depth_m[size_t(60) * size_t(K.width) + 90] = -1.05f;
+    EXPECT_TRUE(free_at(d, 80, 60, 1.0, 0.1)) << "the robot's pixels are transparent by default";
+    IntegrationParams blocking{0.1, 3.0};
+    blocking.robot_blocks_forgetting = true;
+    const DepthPyramid p = DepthPyramid::build(d, blocking);
+    EXPECT_FALSE(confidently_free(p.free_tiles.data(), p.width_px, p.height_px, p.levels, K.fx, K.fy, 80, 60,
+                                  (80 - K.cx) / K.fx, (60 - K.cy) / K.fy, 1.0, 0.1));
+  }
   // The same pixel 40 px away is outside the square.
   DepthImage far = depth;
   far.depth_m[size_t(60) * size_t(K.width) + 120] = 1.05f;
@@ -249,13 +263,14 @@ constexpr int kStripePeriodPx = 4;
 constexpr float kBeyondRangeDepthM = 10.0f;  // beyond IntegrationParams::max_depth_m (3 m) below
 
 BoxRun run_box_leaves(Engine& engine, VolumeConfig config, double forget_rate,
-                      std::optional<float> after_stripe_depth_m = std::nullopt) {
+                      std::optional<float> after_stripe_depth_m = std::nullopt, bool robot_blocks = false) {
   TsdfVolume gpu(engine, config);
   CpuTsdfVolume cpu(config);
   ProjectiveIntegrator integrator(engine, gpu);
   const CpuProjectiveIntegrator twin;
   const Intrinsics K = small_camera();
   IntegrationParams params{0.1, 3.0, forget_rate, kThresholdMu};
+  params.robot_blocks_forgetting = robot_blocks;
   BoxRun run;
   const Scene before = with_box(), after = floor_only();
   for (int f = 0; f < kFramesWithBox + kFramesAfterBox; ++f) {
@@ -334,6 +349,35 @@ TEST_F(ForgettingGpu, BeyondRangePixelsAreFreeSpaceEvidenceAndMissingOnesAreNot)
     if (scheme == MergeScheme::kMinimum) {
       EXPECT_EQ(missing.ghosts_gpu.back(), missing.ghosts_gpu[0]) << label << ": no evidence, nothing forgotten";
     }
+  }
+}
+
+TEST_F(ForgettingGpu, RobotPixelsAreFreeSpaceEvidenceUnlessTheRobotBlocksForgetting) {
+  // The striped frames again, the stripes now masked by the self-filter (−d: the robot 0.3 m in
+  // front of the camera, nearer than everything). By default what the robot hides is read as free
+  // to the range, so the volume is bit for bit the one with beyond-range stripes; with
+  // robot_blocks_forgetting the robot's rays are free only up to it, so the volume is bit for bit
+  // the one with missing stripes (the ghost of minimum merging stays whole). Masked pixels are
+  // integrated in neither case.
+  constexpr float kRobotDepthM = -0.3f;
+  for (MergeScheme scheme : {MergeScheme::kAverage, MergeScheme::kMinimum}) {
+    const VolumeConfig config = small_volume(scheme);
+    const std::string label = to_string(scheme);
+    const BoxRun beyond = run_box_leaves(*engine, config, kRate, kBeyondRangeDepthM);
+    const BoxRun missing = run_box_leaves(*engine, config, kRate, 0.0f);
+    const BoxRun robot = run_box_leaves(*engine, config, kRate, kRobotDepthM);
+    const BoxRun blocked = run_box_leaves(*engine, config, kRate, kRobotDepthM, true);
+    EXPECT_EQ(robot.gpu.tsdf_m, beyond.gpu.tsdf_m) << label;
+    EXPECT_EQ(robot.gpu.weight, beyond.gpu.weight) << label;
+    EXPECT_EQ(blocked.gpu.tsdf_m, missing.gpu.tsdf_m) << label;
+    EXPECT_EQ(blocked.gpu.weight, missing.gpu.weight) << label;
+    EXPECT_NE(robot.gpu.tsdf_m, blocked.gpu.tsdf_m) << label << ": the switch must change something here";
+    const double allowed = kAllowedDisagreementFraction * double(robot.gpu.tsdf_m.size());
+    EXPECT_LE(double(testing::compare(robot.gpu, robot.cpu).disagreements), allowed) << label << ": GPU vs reference";
+    EXPECT_LE(double(testing::compare(blocked.gpu, blocked.cpu).disagreements), allowed) << label;
+    std::printf("[forgetting %s, robot stripes] ghost voxels after %d frames: transparent %lld, blocking %lld\n",
+                label.c_str(), kFramesAfterBox, (long long)robot.ghosts_gpu.back(),
+                (long long)blocked.ghosts_gpu.back());
   }
 }
 

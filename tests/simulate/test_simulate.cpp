@@ -30,6 +30,8 @@ constexpr double kMinClearanceOn_m = 0.005;
 constexpr double kMinPenetrationOff_m = 0.005;
 // Crossing with forces on: the hand must move at least this far from its goal, out of the way.
 constexpr double kMinAsideOn_m = 0.01;
+// ... and with forgetting end at least this much nearer its goal than without.
+constexpr double kMinReturnGain_m = 0.005;
 
 class SimulateTest : public testing::VulkanTest {
  protected:
@@ -184,10 +186,13 @@ TEST_F(SimulateTest, CrossingBoxPushesTheHandAsideFromTheLiveFrames) {
   EXPECT_GT(away_on, kMinAsideOn_m);
   EXPECT_LT(m_on.max_penetration_depth_m, 0.5 * m_off.max_penetration_depth_m);
   EXPECT_GT(away_ghost, kMinAsideOn_m);
-  // What does not hold yet (docs/dynamic.md): the hand does not come back to its goal after the
-  // box has gone, with or without forgetting — a remnant of the box next to the hand stays,
-  // because from the live camera the arm lies in front of it and hides part of the free space
-  // around it that forgetting needs as evidence. Printed above, not asserted.
+  // Once the box has gone, the hand comes back towards its goal with forgetting (the two live
+  // cameras, the arm's pixels free to the range as forgetting's evidence) — here, at half the CLI's
+  // frame rate and a quarter of its pixels, at least half the way by the end of the run (the CLI's
+  // run reaches the goal: docs/dynamic.md) — and stays away without it: the remnant is real, and
+  // forgetting is what removes it.
+  EXPECT_LT(m_on.final_goal_error_m, 0.5 * away_on);
+  EXPECT_GT(m_ghost.final_goal_error_m, m_on.final_goal_error_m + kMinReturnGain_m);
 }
 
 }  // namespace

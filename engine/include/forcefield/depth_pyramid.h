@@ -31,10 +31,10 @@ inline constexpr uint32_t kCullTileSpan = 4;
 /// known to be free (forgetting's evidence, docs/merging.md "Forgetting"): the depth where it is
 /// valid; max_depth_m where the depth is beyond the integration range (> max_depth_m, +inf
 /// included: ROS REP 117's "no return within range" — the ray met nothing before max_depth_m, the
-/// rule of voxblox's `allow_clear`); min(−d, max_depth_m) for a finite negative depth d with
-/// −d > min_depth_m (a pixel the self-filter masked, depth_mask.h: the ray met the robot at −d);
-/// 0 elsewhere (0, NaN, −inf, ≤ min_depth_m in magnitude: no evidence). Such pixels are never
-/// integrated; they only let a nearby ghost be forgotten.
+/// rule of voxblox's `allow_clear`); for a finite negative depth d with −d > min_depth_m (a pixel
+/// the self-filter masked, depth_mask.h: the ray met the robot at −d) max_depth_m, or
+/// min(−d, max_depth_m) with params.robot_blocks_forgetting; 0 elsewhere (0, NaN, −inf, ≤ min_depth_m in magnitude: no
+/// evidence). Such pixels are never integrated; they only let a nearby ghost be forgotten.
 void mask_invalid_depth(const DepthImage& depth, const IntegrationParams& params, float* depth_out,
                         float* free_to_out = nullptr);
 
@@ -53,16 +53,23 @@ uint64_t pyramid_tile_count(uint32_t width_px, uint32_t height_px);
 void build_depth_pyramid(const float* depth_m, uint32_t width_px, uint32_t height_px, float* tiles);
 
 /// Forgetting's evidence that the scene is free around a voxel (docs/merging.md, "Forgetting"),
-/// twin of ff_confidently_free in shaders/integrate.comp: the square of pixels [uv − r, uv + r]
-/// with r = radius_m · max(fx, fy) / z_m (rays passing within about radius_m of the voxel at its
-/// depth) lies inside the image and every ray in it is known free at least radius_m beyond the
-/// voxel (free-to depth ≥ z_m + radius_m; a valid depth, or max_depth_m for a pixel beyond the
-/// range, see mask_invalid_depth) — read conservatively from the free-to pyramid (`free_tiles`,
-/// build_depth_pyramid over the free-to image; its min channel): the finest level on which the
-/// square spans at most kFreeDiscTileSpan + 1 tiles per axis, the minimum over them.
+/// twin of ff_confidently_free in shaders/integrate.comp: the pixel rectangle that holds the
+/// projection of the sphere of radius_m around the voxel (at p_C = (x, y, z), projecting to
+/// (u, v); sphere_pixel_bounds) lies inside the image and every ray in it is known free at least
+/// radius_m beyond the voxel (free-to depth ≥ z_m + radius_m; a valid depth, or max_depth_m for a
+/// pixel beyond the range, see mask_invalid_depth) — read conservatively from the free-to pyramid
+/// (`free_tiles`, build_depth_pyramid over the free-to image; its min channel): the finest level on
+/// which the rectangle spans at most kFreeDiscTileSpan + 1 tiles per axis, the minimum over them.
+/// False when z_m ≤ radius_m.
 inline constexpr uint32_t kFreeDiscTileSpan = 4;
 bool confidently_free(const float* free_tiles, uint32_t width_px, uint32_t height_px, uint32_t levels, double fx_px,
-                      double fy_px, double u_px, double v_px, double z_m, double radius_m);
+                      double fy_px, double u_px, double v_px, double x_m, double y_m, double z_m, double radius_m);
+/// The exact pixel bounds (u_lo, u_hi, v_lo, v_hi) of the projection of the sphere of radius_m
+/// around p_C = (x, y, z) (z > radius_m), whose centre projects to (u, v): the tangent planes
+/// through the camera's axes. The square u ± r·f/z of the centre's depth misses part of it off
+/// the axis, by 1/cos θ radially (15 % at 30°): there a true surface read as free space.
+std::array<double, 4> sphere_pixel_bounds(double fx_px, double fy_px, double u_px, double v_px, double x_m, double y_m,
+                                          double z_m, double radius_m);
 
 /// A masked depth image and its pyramids, as the CPU twins use them. The device's tile buffer
 /// holds `tiles` followed by `free_tiles` (the latter only filled when forgetting is on).

@@ -100,6 +100,13 @@ struct IntegrationParams {
   // 1/2048.
   double forget_rate = 0.0;          // λ ∈ [0, 1): the weight fraction one piece of evidence removes
   double forget_threshold_mu = 0.5;  // δ/μ ∈ [0, 2): the evidence radius δ = this·μ
+  // What a pixel the self-filter masked (depth −d: the robot at d, depth_mask.h) is evidence of.
+  // false (the default): free to the range, like a ray that met nothing — the robot's own body
+  // does not keep a claim alive that every other ray around it contradicts (a ghost next to the
+  // hand, which the hand's pixels would otherwise hide for as long as the ghost holds the hand
+  // there; docs/dynamic.md). true: free only up to the robot, so that nothing the robot hides is
+  // forgotten. Only forgetting reads it: masked pixels are never integrated.
+  bool robot_blocks_forgetting = false;
 };
 /// Throws Error{kInvalidArgument} for a depth range that is not 0 ≤ min < max, a forget_rate
 /// that is not finite in [0, 1) or a forget_threshold_mu not finite in [0, 2).

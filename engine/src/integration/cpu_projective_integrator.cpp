@@ -102,7 +102,7 @@ void CpuProjectiveIntegrator::integrate(CpuTsdfVolume& volume, const DepthImage&
           const Eigen::Vector3d p_C = T_C_W.topLeftCorner<3, 3>() * p_W + T_C_W.topRightCorner<3, 1>();
           const Eigen::Vector2d uv = project(K, p_C);
           free_around = confidently_free(pyramid.free_tiles.data(), pyramid.width_px, pyramid.height_px, pyramid.levels,
-                                         K.fx, K.fy, uv.x(), uv.y(), p_C.z(), std::max(delta, tsdf));
+                                         K.fx, K.fy, uv.x(), uv.y(), p_C.x(), p_C.y(), p_C.z(), std::max(delta, tsdf));
         }
         merge_observation(config, obs.sdf_m, tsdf, weight, forget, free_around);
         if (compact) {

@@ -18,8 +18,10 @@ void mask_invalid_depth(const DepthImage& depth, const IntegrationParams& params
   for (size_t p = 0; p < depth.depth_m.size(); ++p) {
     const float d = depth.depth_m[p];
     // NaN fails every comparison; +inf is beyond the range; −inf is no evidence; a finite
-    // negative depth is a masked pixel whose ray was free up to −d.
-    const float a = d < 0.0f && std::isfinite(d) ? -d : d;
+    // negative depth is a masked pixel: the ray met the robot at −d, and what the robot hides is
+    // read as free to the range unless the robot blocks forgetting (IntegrationParams).
+    const bool robot = d < 0.0f && std::isfinite(d) && -d > min_d;
+    const float a = robot ? (params.robot_blocks_forgetting ? -d : INFINITY) : d;
     free_to_out[p] = a > max_d ? max_d : (a > min_d ? a : 0.0f);
   }
 }
@@ -107,12 +109,26 @@ DepthPyramid DepthPyramid::build(const DepthImage& depth, const IntegrationParam
   return out;
 }
 
+std::array<double, 4> sphere_pixel_bounds(double fx_px, double fy_px, double u_px, double v_px, double x_m, double y_m,
+                                          double z_m, double radius_m) {
+  // The planes x = t·z through the camera's y axis tangent to the sphere: the distance from the
+  // centre, |x − t·z| / √(1 + t²), equals r, so t²(z² − r²) − 2·t·x·z + x² − r² = 0 and
+  // t = (x·z ± r·√(x² + z² − r²)) / (z² − r²); u = cx + fx·t with cx = u_c − fx·x/z. The same in y.
+  const double den = z_m * z_m - radius_m * radius_m;
+  const double s_x = std::sqrt(x_m * x_m + den), s_y = std::sqrt(y_m * y_m + den);
+  const double tx = x_m / z_m, ty = y_m / z_m;
+  return {u_px + fx_px * ((x_m * z_m - radius_m * s_x) / den - tx),
+          u_px + fx_px * ((x_m * z_m + radius_m * s_x) / den - tx),
+          v_px + fy_px * ((y_m * z_m - radius_m * s_y) / den - ty),
+          v_px + fy_px * ((y_m * z_m + radius_m * s_y) / den - ty)};
+}
+
 bool confidently_free(const float* free_tiles, uint32_t width_px, uint32_t height_px, uint32_t levels, double fx_px,
-                      double fy_px, double u_px, double v_px, double z_m, double radius_m) {
-  if (!(z_m > 0)) return false;
-  const double r_px = radius_m * std::max(fx_px, fy_px) / z_m;
-  const double lo_u = std::floor(u_px - r_px + 0.5), lo_v = std::floor(v_px - r_px + 0.5);
-  const double hi_u = std::floor(u_px + r_px + 0.5), hi_v = std::floor(v_px + r_px + 0.5);
+                      double fy_px, double u_px, double v_px, double x_m, double y_m, double z_m, double radius_m) {
+  if (!(z_m > radius_m)) return false;  // the sphere reaches the camera's plane
+  const auto [u_lo, u_hi, v_lo, v_hi] = sphere_pixel_bounds(fx_px, fy_px, u_px, v_px, x_m, y_m, z_m, radius_m);
+  const double lo_u = std::floor(u_lo + 0.5), lo_v = std::floor(v_lo + 0.5);
+  const double hi_u = std::floor(u_hi + 0.5), hi_v = std::floor(v_hi + 0.5);
   if (lo_u < 0 || lo_v < 0 || hi_u >= double(width_px) || hi_v >= double(height_px)) return false;  // leaves the image
   const auto lo_x = static_cast<uint32_t>(lo_u), lo_y = static_cast<uint32_t>(lo_v);
   const auto hi_x = static_cast<uint32_t>(hi_u), hi_y = static_cast<uint32_t>(hi_v);
