@@ -8,17 +8,9 @@ ff="$1"
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 
-cat > "$work/scene.json" <<'EOF'
-{
-  "solids": [{"type": "plane", "point": [0, 0, 0], "normal": [0, 0, 1]},
-             {"type": "box", "center": [0.45, -0.35, 0.1], "size": [0.2, 0.2, 0.2]}],
-  "camera": {"width": 96, "height": 72, "fx": 80, "fy": 80, "cx": 47.5, "cy": 35.5,
-             "min_depth_m": 0.1, "max_depth_m": 4.0},
-  "trajectory": {"type": "orbit", "center": [0.2, 0, 0.4], "radius_m": 1.6, "height_m": 0.6,
-                 "start_deg": -40, "end_deg": 40, "frames": 4},
-  "noise": {"model": "none"}
-}
-EOF
+# The scene (shared with tests/service/test_service_self_filter.cpp and the Python end-to-end
+# test): the ready-pose arm's table with a box beside it, four views on an arc.
+cp "$(dirname "$0")/../support/robot_scene.json" "$work/scene.json"
 "$ff" render --scene "$work/scene.json" --out "$work/data" --robot panda > /dev/null 2>&1
 [[ -f "$work/data/joints.txt" ]] || { echo "FAIL: render --robot wrote no joints.txt"; exit 1; }
 grep -vc '^#' "$work/data/joints.txt" | grep -qx 4 || { echo "FAIL: joints.txt needs one state per frame"; exit 1; }

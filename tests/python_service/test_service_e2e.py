@@ -49,6 +49,57 @@ def run(args, env, **kw):
     return subprocess.run([BINARY] + args, env=env, capture_output=True, text=True, timeout=300, **kw)
 
 
+def start_service(work, name, args, env):
+    """`forcefield serve --name NAME --quiet ARGS` with its output in WORK/serve.log, and a client
+    once it answers (its ingest socket open)."""
+    log = open(os.path.join(work, "serve.log"), "w")
+    service = subprocess.Popen([BINARY, "serve", "--name", name, "--quiet"] + args, env=env, stdout=log, stderr=log)
+    client = ff.Client(name=name, timeout_ms=5000, max_queued_frames=100)
+    deadline = time.monotonic() + WAIT_S
+    while True:
+        assert service.poll() is None, open(log.name).read()
+        try:
+            client.status()
+            break
+        except TimeoutError:
+            assert time.monotonic() < deadline, "the service did not answer"
+    client.open_ingest()
+    time.sleep(0.2)
+    return service, log, client
+
+
+def send_dataset_frame(client, frame, cam, **extra):
+    """Sends one dataset frame as the PNG holds it (16UC1), retrying until the ingest plane takes it."""
+    raw = read_depth_png(frame.depth_path)
+    deadline = time.monotonic() + WAIT_S
+    while not client.send_frame(raw, T_W_C=frame.T_W_C, intrinsics=(cam.fx, cam.fy, cam.cx, cam.cy),
+                                depth_scale=cam.depth_scale, stamp_ns=int(round(frame.timestamp_s * 1e9)),
+                                min_depth_m=cam.min_depth_m, max_depth_m=cam.max_depth_m, **extra):
+        assert time.monotonic() < deadline, "the ingest plane never took a frame"
+        time.sleep(0.01)
+
+
+def stop_service(client, service, log):
+    """Asks the service to stop and checks that it exits cleanly (status 0: no validation message)."""
+    client.stop()
+    assert service.wait(timeout=WAIT_S) == 0, open(log.name).read()
+
+
+def reap(service, log):
+    """Kills the service if a failed assertion left it running."""
+    if service.poll() is None:
+        service.kill()
+        service.wait()
+    log.close()
+
+
+def wait_integrated(client, frames):
+    deadline = time.monotonic() + WAIT_S
+    while client.status()["frames"]["integrated"] < frames:
+        assert time.monotonic() < deadline, "a frame was not integrated"
+        time.sleep(0.01)
+
+
 @pytest.mark.skipif(not BINARY, reason="FORCEFIELD_BINARY is not set (CTest sets it)")
 def test_python_client_forces_equal_query_on_the_saved_volume():
     with tempfile.TemporaryDirectory(prefix="ff-pye2e-") as work:
@@ -63,33 +114,14 @@ def test_python_client_forces_equal_query_on_the_saved_volume():
         r = run(["render", "--scene", scene, "--out", dataset_dir], env)
         assert r.returncode == 0, r.stderr
         name = f"py-{os.getpid()}"
-        log = open(os.path.join(work, "serve.log"), "w")
-        service = subprocess.Popen([BINARY, "serve", "--name", name, "--quiet", "--n", "7", "--step", "1",
-                                    "--stale-after-ms", "60000"] + VOLUME, env=env, stdout=log, stderr=log)
+        service, log, client = start_service(work, name, ["--n", "7", "--step", "1", "--stale-after-ms", "60000"] + VOLUME,
+                                             env)
         try:
-            client = ff.Client(name=name, timeout_ms=5000, max_queued_frames=100)
-            deadline = time.monotonic() + WAIT_S
-            while True:
-                assert service.poll() is None, open(log.name).read()
-                try:
-                    client.status()
-                    break
-                except TimeoutError:
-                    assert time.monotonic() < deadline, "the service did not answer"
-            client.open_ingest()
-            time.sleep(0.2)
             dataset = read_tum_dataset(dataset_dir)
             cam = dataset.camera
             for i, frame in enumerate(dataset.frames):
-                raw = read_depth_png(frame.depth_path)
-                stamp_ns = int(round(frame.timestamp_s * 1e9))
-                while not client.send_frame(raw, T_W_C=frame.T_W_C, intrinsics=(cam.fx, cam.fy, cam.cx, cam.cy),
-                                            depth_scale=cam.depth_scale, stamp_ns=stamp_ns,
-                                            min_depth_m=cam.min_depth_m, max_depth_m=cam.max_depth_m):
-                    time.sleep(0.01)
-                while client.status()["frames"]["integrated"] < i + 1:
-                    assert time.monotonic() < deadline + WAIT_S, "a frame was not integrated"
-                    time.sleep(0.01)
+                send_dataset_frame(client, frame, cam)
+                wait_integrated(client, i + 1)
             status = client.status()
             assert status["frames"]["dropped"] == 0 and status["frames"]["integrated"] == len(dataset.frames)
 
@@ -135,13 +167,9 @@ def test_python_client_forces_equal_query_on_the_saved_volume():
                 assert close(result.force_R[k], wrench[k]), (k, result.force_R, wrench)
                 assert close(result.torque_R[k], wrench[3 + k]), (k, result.torque_R, wrench)
             assert result.n_cp == int(wrench[6])
-            client.stop()
-            assert service.wait(timeout=WAIT_S) == 0, open(log.name).read()
+            stop_service(client, service, log)
         finally:
-            if service.poll() is None:
-                service.kill()
-                service.wait()
-            log.close()
+            reap(service, log)
 
 
 @pytest.mark.skipif(not BINARY, reason="FORCEFIELD_BINARY is not set (CTest sets it)")
@@ -158,20 +186,9 @@ def test_stream_dataset_example_against_a_live_service():
         dataset_dir = os.path.join(work, "dataset")
         assert run(["render", "--scene", scene, "--out", dataset_dir], env).returncode == 0
         name = f"pyex-{os.getpid()}"
-        log = open(os.path.join(work, "serve.log"), "w")
-        service = subprocess.Popen([BINARY, "serve", "--name", name, "--quiet", "--stale-after-ms", "60000"] + VOLUME,
-                                   env=env, stdout=log, stderr=log)
+        os.environ["XDG_RUNTIME_DIR"] = runtime
+        service, log, client = start_service(work, name, ["--stale-after-ms", "60000"] + VOLUME, env)
         try:
-            os.environ["XDG_RUNTIME_DIR"] = runtime
-            client = ff.Client(name=name, timeout_ms=5000)
-            deadline = time.monotonic() + WAIT_S
-            while True:
-                assert service.poll() is None, open(log.name).read()
-                try:
-                    client.status()
-                    break
-                except TimeoutError:
-                    assert time.monotonic() < deadline, "the service did not answer"
             steps = 12
             r = subprocess.run(["/usr/bin/python3", example, "--dataset", dataset_dir, "--name", name, "--rate", "20",
                                 "--steps", str(steps), "--line-from", "0.0,0.0,0.1", "--line-to", "0.06,0.0,0.1",
@@ -182,24 +199,13 @@ def test_stream_dataset_example_against_a_live_service():
             last = lines[-1].split()
             assert int(last[3]) > 0, f"the map had no frame at the last step: {lines[-1]}"
             assert client.status()["frames"]["integrated"] > 0
-            client.stop()
-            assert service.wait(timeout=WAIT_S) == 0, open(log.name).read()
+            stop_service(client, service, log)
         finally:
-            if service.poll() is None:
-                service.kill()
-                service.wait()
-            log.close()
+            reap(service, log)
 
 
-ROBOT_SCENE = {
-    "solids": [{"type": "plane", "point": [0, 0, 0], "normal": [0, 0, 1]},
-               {"type": "box", "center": [0.45, -0.35, 0.1], "size": [0.2, 0.2, 0.2]}],
-    "camera": {"width": 96, "height": 72, "fx": 80, "fy": 80, "cx": 47.5, "cy": 35.5,
-               "min_depth_m": 0.1, "max_depth_m": 4.0},
-    "trajectory": {"type": "orbit", "center": [0.2, 0, 0.4], "radius_m": 1.6, "height_m": 0.6,
-                   "start_deg": -40, "end_deg": 40, "frames": 4},
-    "noise": {"model": "none"},
-}
+# The scene of tests/cli/test_cli_robot.sh and tests/service/test_service_self_filter.cpp.
+ROBOT_SCENE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "support", "robot_scene.json")
 ROBOT_VOLUME = ["--resolution", "48", "--size-m", "1.44", "--min-corner-m", "-0.52,-0.72,-0.06", "--truncation-m",
                 "0.08", "--merge", "average", "--forget-rate", "0", "--robot-margin-m", "0.03"]
 
@@ -213,11 +219,8 @@ def test_python_client_sends_the_joint_state_and_the_service_masks_the_arm_as_fu
         os.mkdir(runtime, 0o700)
         env = dict(os.environ, XDG_RUNTIME_DIR=runtime)
         os.environ["XDG_RUNTIME_DIR"] = runtime
-        scene = os.path.join(work, "scene.json")
-        with open(scene, "w") as f:
-            json.dump(ROBOT_SCENE, f)
         dataset_dir = os.path.join(work, "dataset")
-        r = run(["render", "--scene", scene, "--out", dataset_dir, "--robot", "panda"], env)
+        r = run(["render", "--scene", ROBOT_SCENE, "--out", dataset_dir, "--robot", "panda"], env)
         assert r.returncode == 0, r.stderr
         joints = {}
         with open(os.path.join(dataset_dir, "joints.txt")) as f:
@@ -226,54 +229,27 @@ def test_python_client_sends_the_joint_state_and_the_service_masks_the_arm_as_fu
                     v = [float(x) for x in line.split()]
                     joints[round(v[0], 6)] = v[1:]
         name = f"pyrobot-{os.getpid()}"
-        log = open(os.path.join(work, "serve.log"), "w")
-        service = subprocess.Popen([BINARY, "serve", "--name", name, "--quiet", "--robot", "panda"] + ROBOT_VOLUME,
-                                   env=env, stdout=log, stderr=log)
+        service, log, client = start_service(work, name, ["--robot", "panda"] + ROBOT_VOLUME, env)
         try:
-            client = ff.Client(name=name, timeout_ms=5000, max_queued_frames=100)
-            deadline = time.monotonic() + WAIT_S
-            while True:
-                assert service.poll() is None, open(log.name).read()
-                try:
-                    client.status()
-                    break
-                except TimeoutError:
-                    assert time.monotonic() < deadline, "the service did not answer"
-            client.open_ingest()
-            time.sleep(0.2)
             dataset = read_tum_dataset(dataset_dir)
             cam = dataset.camera
-
-            def send(frame, **extra):
-                raw = read_depth_png(frame.depth_path)
-                while not client.send_frame(raw, T_W_C=frame.T_W_C, intrinsics=(cam.fx, cam.fy, cam.cx, cam.cy),
-                                            depth_scale=cam.depth_scale,
-                                            stamp_ns=int(round(frame.timestamp_s * 1e9)),
-                                            min_depth_m=cam.min_depth_m, max_depth_m=cam.max_depth_m, **extra):
-                    assert time.monotonic() < deadline + WAIT_S, "the ingest plane never took a frame"
-                    time.sleep(0.01)
-
-            send(dataset.frames[0])  # no joint state: refused
+            send_dataset_frame(client, dataset.frames[0], cam)  # no joint state: refused
+            deadline = time.monotonic() + WAIT_S
             while "joint_state_mismatch" not in client.status()["frames"]["rejected"]:
-                assert time.monotonic() < deadline + WAIT_S, "the frame without joints was not refused"
+                assert time.monotonic() < deadline, "the frame without joints was not refused"
                 time.sleep(0.01)
             assert client.status()["frames"]["integrated"] == 0
             for i, frame in enumerate(dataset.frames):
-                send(frame, joints=joints[round(frame.timestamp_s, 6)])
-                while client.status()["frames"]["integrated"] < i + 1:
-                    assert time.monotonic() < deadline + WAIT_S, "a frame was not integrated"
-                    time.sleep(0.01)
+                send_dataset_frame(client, frame, cam, joints=joints[round(frame.timestamp_s, 6)])
+                wait_integrated(client, i + 1)
             status = client.status()
             assert status["self_filter"]["frames_masked"] == len(dataset.frames)
             assert status["frames"]["rejected"]["joint_state_mismatch"] == 1
             saved = os.path.join(work, "saved")
             client.save(saved)
-            client.stop()
-            assert service.wait(timeout=WAIT_S) == 0, open(log.name).read()
+            stop_service(client, service, log)
         finally:
-            if service.poll() is None:
-                service.kill()
-                service.wait()
+            reap(service, log)
         filtered = os.path.join(work, "filtered")
         r = run(["fuse", "--dataset", dataset_dir, "--out", filtered, "--robot", "panda"] + ROBOT_VOLUME, env)
         assert r.returncode == 0, r.stderr

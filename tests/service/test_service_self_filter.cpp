@@ -14,19 +14,9 @@
 namespace forcefield::service_test {
 namespace {
 
-// The scene and volume of tests/cli/test_cli_robot.sh: the ready-pose arm on a table, a box
-// beside it, four external views on an arc.
-std::string robot_scene_json() {
-  return R"({
-  "solids": [{"type": "plane", "point": [0, 0, 0], "normal": [0, 0, 1]},
-             {"type": "box", "center": [0.45, -0.35, 0.1], "size": [0.2, 0.2, 0.2]}],
-  "camera": {"width": 96, "height": 72, "fx": 80, "fy": 80, "cx": 47.5, "cy": 35.5,
-             "min_depth_m": 0.1, "max_depth_m": 4.0},
-  "trajectory": {"type": "orbit", "center": [0.2, 0, 0.4], "radius_m": 1.6, "height_m": 0.6,
-                 "start_deg": -40, "end_deg": 40, "frames": 4},
-  "noise": {"model": "none"}
-})";
-}
+// The scene of tests/cli/test_cli_robot.sh (tests/support/robot_scene.json): the ready-pose arm
+// on a table, a box beside it, four external views on an arc; and its volume.
+fs::path robot_scene_file() { return fs::path(FORCEFIELD_SOURCE_DIR) / "tests" / "support" / "robot_scene.json"; }
 
 std::vector<std::string> robot_volume_args() {
   return {"--resolution",   "48",   "--size-m", "1.44",    "--min-corner-m", "-0.52,-0.72,-0.06",
@@ -37,9 +27,8 @@ class ServiceSelfFilter : public ::testing::Test {
  protected:
   void SetUp() override {
     dataset_dir_ = work_.path() / "robot";
-    const fs::path scene = work_.path() / "robot-scene.json";
-    std::ofstream(scene) << robot_scene_json();
-    ASSERT_EQ(run_forcefield({"render", "--scene", scene.string(), "--out", dataset_dir_.string(), "--robot", "panda"},
+    ASSERT_EQ(run_forcefield({"render", "--scene", robot_scene_file().string(), "--out", dataset_dir_.string(),
+                              "--robot", "panda"},
                              runtime_.path(), work_.path() / "render.log"),
               0)
         << read_file(work_.path() / "render.log");
@@ -94,6 +83,7 @@ TEST_F(ServiceSelfFilter, FramesWithTheirJointStateAreMaskedAsFuseMasksThemAndFr
   nlohmann::json status = c.status();
   ASSERT_TRUE(status["self_filter"].is_object()) << status.dump();
   EXPECT_EQ(status["self_filter"]["margin_m"], 0.03);
+  EXPECT_EQ(status["self_filter"]["blocks_forgetting"], false);
 
   // Without its joint state the frame is refused, counted, and nothing is integrated.
   const WireFrame bare = wire_frame(dataset_, 0, true);
