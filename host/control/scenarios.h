@@ -11,7 +11,8 @@
 //      the lid's edge.
 //  (c) crossing: the hand holds a pose over the table while a box slides along +y into it (so
 //      that the box would cut `crossing_overlap_m` into the hand body), rests, and slides away
-//      again. A fixed camera streams depth at `live_rate_hz` during the run; each frame is
+//      again. Two fixed cameras (one with `overhead_camera` off) stream depth at `live_rate_hz`
+//      during the run; each frame is
 //      rendered with the posed arm in view, the arm masked out (the self-filter) and fused with
 //      forgetting, so the arm has to move aside while the box is there and may come back only
 //      once the volume has forgotten it (docs/dynamic.md).

@@ -559,7 +559,8 @@ struct Service::Impl {
 
   // The self-filter of one frame: the body posed by the frame's joint state, in its camera's frame,
   // masked on the device (DepthMasker: its pixels become −d, which the integrator skips and
-  // forgetting reads as free up to d). Throws Error (counted as integration_refused) on bad input.
+  // forgetting reads as free to the range, or up to d with --robot-blocks-forgetting). Throws Error
+  // (counted as integration_refused) on bad input.
   DepthMaskResult mask_robot(const DepthFrame& f) {
     const RobotFilterOptions& robot = *options.robot;
     const Eigen::Map<const Eigen::VectorXd> q_rad(f.q_rad.data(), static_cast<Eigen::Index>(f.q_rad.size()));

@@ -1,8 +1,8 @@
 #pragma once
 // The changing world of a `forcefield simulate` scenario (crossing, control/scenarios.h) during
 // one closed-loop run: the analytic scene at the current time — what the clearance is measured
-// against — and, when the run has a volume, the fixed live camera that renders the world with the
-// posed arm in view at the scenario's live_rate_hz, masks the arm out (the self-filter,
+// against — and, when the run has a volume, the fixed live cameras, each of which renders the world
+// with the posed arm in view at the scenario's live_rate_hz, masks the arm out (the self-filter,
 // DepthMasker, docs/self_filter.md) and fuses the frame with the scenario's forgetting
 // (IntegrationParams::forget_rate, docs/merging.md). run_simulation calls step() once per control
 // step (control::WorldStepFn).
