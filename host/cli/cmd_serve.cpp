@@ -103,6 +103,11 @@ int cmd_serve(const std::vector<std::string>& argv) {
                                       "replay rate, frames per second");
   bool loop = false;
   CLI::Option* loop_option = add_flag(*app, "--loop", loop, "replay: start again after the last frame");
+  bool no_drop = false;
+  CLI::Option* no_drop_option =
+      add_flag(*app, "--no-drop", no_drop,
+               "replay: wait for the integrator to take each frame before the next (none is dropped; --rate is then "
+               "an upper bound)");
   int64_t max_frame_pixels = 1920 * 1200;
   add_int(*app, "--max-frame-pixels", max_frame_pixels, IntRange{1, 4096 * 4096}, "N",
           "largest depth frame accepted, pixels (bounds the memory of the frame buffers)");
@@ -129,6 +134,7 @@ int cmd_serve(const std::vector<std::string>& argv) {
   if (!replay) {
     if (given(rate_option)) warn_ignored(*app, "--rate", "does nothing without --replay");
     if (given(loop_option)) warn_ignored(*app, "--loop", "does nothing without --replay");
+    if (given(no_drop_option)) warn_ignored(*app, "--no-drop", "does nothing without --replay");
   }
 
   warn_unused_robot_options(*app, robot_options);
@@ -168,7 +174,7 @@ int cmd_serve(const std::vector<std::string>& argv) {
   options.forget_threshold_mu = volume_options.forget_threshold_mu;
   options.max_frame_pixels = static_cast<uint64_t>(max_frame_pixels);
   options.save_on_exit = save_on_exit;
-  if (replay) options.replay = service::ReplayOptions{*replay, rate_hz, loop};
+  if (replay) options.replay = service::ReplayOptions{*replay, rate_hz, loop, no_drop};
   if (robot_options.robot) {
     options.robot = service::RobotFilterOptions{robot_body_from(robot_options), robot_base_from(robot_options),
                                                 robot_options.margin_m, robot_options.blocks_forgetting};

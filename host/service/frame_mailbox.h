@@ -6,8 +6,8 @@
 // replaces it and the replaced one is counted as dropped. No allocation once every buffer has
 // reached the largest frame size seen (std::vector keeps its capacity).
 //
-// Thread safety: one producer thread calls spare()/publish(); one consumer thread calls take().
-// wake_consumer() may be called from any thread. Everything else is internal (a mutex held for a
+// Thread safety: one producer thread calls spare()/publish()/wait_taken(); one consumer thread
+// calls take(). wake_consumer() may be called from any thread. Everything else is internal (a mutex held for a
 // buffer swap, never while converting or integrating a frame).
 #include <array>
 #include <chrono>
@@ -81,7 +81,20 @@ class FrameMailbox {
     if (best == nullptr) return false;
     std::swap(best->frame, working);
     best->pending = false;
+    taken_cv_.notify_all();
     return true;
+  }
+
+  /// The producer's wait for the consumer to take `camera_id`'s pending frame (the replay's
+  /// --no-drop): true once nothing of that camera is pending, false if `timeout` passed first.
+  bool wait_taken(uint32_t camera_id, std::chrono::milliseconds timeout) {
+    std::unique_lock lock(mutex_);
+    return taken_cv_.wait_for(lock, timeout, [&] {
+      for (const Slot& s : slots_) {
+        if (s.used && s.camera_id == camera_id && s.pending) return false;
+      }
+      return true;
+    });
   }
 
   /// Makes a waiting take() return (a control task or shutdown is waiting).
@@ -119,7 +132,8 @@ class FrameMailbox {
   std::array<Slot, kMaxCameras> slots_;
   DepthFrame* spare_ = nullptr;
   std::mutex mutex_;
-  std::condition_variable cv_;
+  std::condition_variable cv_;        // the consumer waits here for a frame
+  std::condition_variable taken_cv_;  // the producer waits here for a frame to be taken
   bool woken_ = false;
 };
 

@@ -504,6 +504,11 @@ struct Service::Impl {
         frame.params.robot_blocks_forgetting = options.robot && options.robot->blocks_forgetting;
         frames_received.fetch_add(1, std::memory_order_relaxed);
         hand_over();
+        if (replay.no_drop) {  // `frame` belongs to the mailbox now: the replay's camera id is 0
+          while (!mailbox.wait_taken(0, std::chrono::milliseconds(50))) {
+            if (stop_requested.load(std::memory_order_relaxed)) return;
+          }
+        }
         next += period;
         std::this_thread::sleep_until(next);
       }

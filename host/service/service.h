@@ -41,6 +41,9 @@ struct ReplayOptions {
   std::filesystem::path dataset;  // TUM layout, as `fuse` reads
   double rate_hz = 30.0;          // frames per second fed
   bool loop = false;              // start again after the last frame
+  // Wait for the integrator to take each frame before feeding the next: none is dropped, and
+  // rate_hz is an upper bound (an offline replay equals `fuse` of the same frames on any machine).
+  bool no_drop = false;
 };
 
 /// The self-filter (docs/self_filter.md): the robot's body is masked out of every frame before it

@@ -136,12 +136,12 @@ TEST_F(ServiceSelfFilter, ReplayReadsTheDatasetJointsAndGivesTheSameVolume) {
   const fs::path saved = work_.path() / "replayed";
   ServiceProcess service(
       runtime_.path(), name("replay"),
-      serve_args({"--replay", dataset_dir_.string(), "--rate", "20", "--save-on-exit", saved.string()}),
+      serve_args({"--replay", dataset_dir_.string(), "--rate", "10000", "--no-drop", "--save-on-exit", saved.string()}),
       work_.path() / "serve.log");
   service.wait_ready();
   client::ServiceClient c = service.client();
   const nlohmann::json status = wait_integrated(c, dataset_.frames.size());
-  EXPECT_EQ(status["frames"]["dropped"], 0) << "a dropped replay frame would make the volumes differ";
+  EXPECT_EQ(status["frames"]["dropped"], 0) << "--no-drop dropped a frame";
   EXPECT_EQ(status["self_filter"]["frames_masked"], dataset_.frames.size());
   c.stop();
   ASSERT_EQ(service.wait_for_exit().value_or(-1), 0) << read_file(service.log());
