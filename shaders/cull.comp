@@ -107,6 +107,21 @@ void main() {
       } else if (inside && d_min > 0.0 && d_min - z_max >= mu_m + margin_m) {
         cls = kBlockFree;  // every voxel sees valid depth at least μ beyond it
       }
+      if (cls == kBlockSkip && pc.params.w != 0.0) {
+        // The hidden decay (IntegrationParams::robot_hidden_decay_rate): a voxel behind a masked
+        // pixel (camera z beyond the robot's depth there) must be visited. The hidden-from pyramid
+        // (after the depth's and the free-to one's) holds the nearest robot depth per tile.
+        uint tile_count = 0u;
+        for (uint l = 0u; l < pc.dims_levels.w; ++l) {
+          const uvec2 t = (pc.image.xy + ((kDepthTileBasePx << l) - 1u)) >> (kDepthTileBaseShift + l);
+          tile_count += t.x * t.y;
+        }
+        float r_min = 3.0e38;
+        for (uint ty = t_lo.y; ty <= t_hi.y; ++ty) {
+          for (uint tx = t_lo.x; tx <= t_hi.x; ++tx) r_min = min(r_min, tiles[2u * tile_count + offset + ty * level_tiles.x + tx].y);
+        }
+        if (z_max + margin_m > r_min) cls = kBlockGeneral;
+      }
     }
   }
   block_class[block] = cls;

@@ -73,7 +73,8 @@ layout(set = 0, binding = kIntegrateBindingArgs, std430) readonly buffer Args {
 };
 layout(set = 0, binding = kIntegrateBindingTiles, std430) readonly buffer DepthTiles {
   // cull.comp's pyramid: per level, row-major tiles (max depth, min depth; invalid = 0); then, as
-  // many tiles again, the same over the free-to image that forgetting reads (depth_pyramid.h).
+  // many tiles again, the same over the free-to image that forgetting reads, and over the
+  // hidden-from image (cull.comp's); then vec2(1 − λ_h, 0) (depth_pyramid.h, integration_tile_floats).
   vec2 tiles[];
 };
 layout(push_constant, std430) uniform Push { IntegratePush pc; };
@@ -119,6 +120,21 @@ bool ff_confidently_free(vec2 uv, vec3 p_C, float delta_m) {
     for (uint tx = lo_px.x >> shift; tx <= hi_px.x >> shift; ++tx) d_min = min(d_min, tiles[offset + ty * level_tiles.x + tx].y);
   }
   return d_min >= z_m + delta_m;
+}
+
+// 1 − λ_h of the hidden decay (IntegrationParams::robot_hidden_decay_rate), after the three
+// pyramids. Read only where a voxel is hidden, which only happens when the decay is on (the host
+// keeps masked pixels negative only then).
+float ff_hidden_keep() {
+  const uint width = pc.image_planes_merge.x, height = pc.image_planes_merge.y;
+  uint levels = 1u;
+  while (levels < kDepthPyramidMaxLevels && (kDepthTileBasePx << (levels - 1u)) < max(width, height)) ++levels;
+  uint tile_count = 0u;
+  for (uint l = 0u; l < levels; ++l) {
+    const uvec2 t = (uvec2(width, height) + ((kDepthTileBasePx << l) - 1u)) >> (kDepthTileBaseShift + l);
+    tile_count += t.x * t.y;
+  }
+  return tiles[3u * tile_count].x;
 }
 
 #include "merge.glsl"
@@ -280,12 +296,13 @@ void integrate_block(uint entry) {
     // Planes of another slab (a block straddling two) or past the volume's end.
     if (gi < first_i || gi >= first_i + planes) continue;
     const uint index = ((gi - first_i) * dims.y + j) * dims.z + k0;
-    // The truncated observation of each voxel of the quad, or "unchanged".
-    bool update[kIntegrateQuad];
+    // The truncated observation of each voxel of the quad, or "unchanged", or hidden by the robot.
+    bool update[kIntegrateQuad], hidden[kIntegrateQuad];
     float f_m[kIntegrateQuad];
     vec2 uv_q[kIntegrateQuad];  // the voxel's pixel coordinates, for forgetting's evidence
     for (uint q = 0u; q < kIntegrateQuad; ++q) {
       update[q] = false;
+      hidden[q] = false;
       f_m[q] = 0.0;
       uv_q[q] = vec2(0.0);
       const vec3 p_C = p0_C + float(p) * dx_C + float(q) * dz_C;
@@ -297,14 +314,19 @@ void integrate_block(uint entry) {
       uv_q[q] = uv;
       if (!ff_nearest_pixel(uv, uvec2(width, height), px)) continue;
       const float d_m = texelFetch(depth_m, int(px.y * width + px.x)).x;
-      if (!(d_m > 0.0)) continue;  // invalid pixel (the host maps every invalid depth to 0)
+      if (!(d_m > 0.0)) {
+        // Invalid (the host maps every invalid depth to 0), or with the hidden decay on a pixel the
+        // self-filter masked, −(the robot's depth): the voxel is hidden if it lies behind the robot.
+        hidden[q] = d_m < 0.0 && p_C.z > -d_m;
+        continue;
+      }
       // Projective signed distance along the ray through the voxel centre.
       const float sdf_m = (d_m - p_C.z) * length(p_C) * inv_z;
       if (sdf_m < -mu_m) continue;  // more than μ behind the surface: unchanged
       update[q] = true;
       f_m[q] = min(sdf_m, mu_m);
     }
-    if (!(update[0] || update[1] || update[2] || update[3])) continue;
+    if (!(update[0] || update[1] || update[2] || update[3] || hidden[0] || hidden[1] || hidden[2] || hidden[3])) continue;
     Quad qd = load_quad(index, count);
     for (uint q = 0u; q < kIntegrateQuad; ++q) {
       if (update[q]) {
@@ -316,6 +338,9 @@ void integrate_block(uint entry) {
         }
         quad_set(qd, q, ff_merge(voxel, f_m[q], kScheme, kReadings, mu_m, pc.params.y, pc.params.z, w_free, forget_q, forget_delta_m, free_around),
                  mu_m);
+      } else if (hidden[q]) {
+        const vec2 voxel = quad_get(qd, q, mu_m);
+        if (voxel.y > 0.0 && voxel.x < ff_forget_free_m(mu_m)) quad_set(qd, q, ff_hidden_decay(voxel, ff_hidden_keep()), mu_m);
       }
     }
     store_quad(index, count, qd);

@@ -7,6 +7,15 @@
 // observations can round a few ulps below μ).
 float ff_forget_free_m(float mu_m) { return mu_m - mu_m / float(kForgetFreeDivisor); }
 
+// The hidden decay (IntegrationParams::robot_hidden_decay_rate, docs/merging.md "What the robot
+// hides"): a voxel behind the robot that holds a surface (weight > 0, tsdf < ff_forget_free_m;
+// the caller tests both) keeps the fraction keep = 1 − λ_h of its weight, and is unobserved again
+// once that falls below one observation's. Twin of hidden_decay() in cpu_projective_integrator.cpp.
+vec2 ff_hidden_decay(vec2 voxel, float keep) {
+  const float decayed = voxel.y * keep;
+  return decayed >= float(kForgetClearWeight) ? vec2(voxel.x, decayed) : vec2(0.0);
+}
+
 // voxel = (tsdf_m, weight); f_m = truncated observation; returns the merged voxel.
 // w_free = exp(−n), the exp weight of a free-space observation (f = μ), hoisted by the caller:
 // most updated voxels are free space, and exp() is the costliest step of the update.

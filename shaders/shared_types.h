@@ -85,7 +85,10 @@ FF_CONST kIntegrateBindingList = 2;    // the work list this dispatch runs on
 // (float32: tsdf and weight bits) or R32_UINT (compact16), one texel per voxel.
 FF_CONST kIntegrateBindingVoxelTexels = 3;
 FF_CONST kIntegrateBindingArgs = 4;  // every list's dispatch arguments (cull.comp's counts)
-FF_CONST kIntegrateBindingTiles = 5;  // the frame's depth pyramid (cull.comp's), read by forgetting
+// The frame's tile buffer (depth_pyramid.h's integration_tile_floats): the depth pyramid (cull.comp's),
+// the free-to pyramid (forgetting), the hidden-from pyramid (the hidden decay; its min channel: the
+// nearest robot depth per tile, kNoRobotDepthM where none), then vec2(1 − λ_h, 0).
+FF_CONST kIntegrateBindingTiles = 5;
 FF_CONST kCullBindingTiles = 0;        // vec2 (max depth, min depth with invalid = 0) per tile
 FF_CONST kCullBindingBlocks = 1;       // uint class[] per block (ProjectiveIntegrator::last_block_classes)
 FF_CONST kCullBindingLists = 2;        // every work list, list capacity entries each
@@ -134,7 +137,7 @@ struct CullPush {
   vec4 min_corner_voxel;
   uvec4 dims_levels;  // nx, ny, nz, depth pyramid levels
   uvec4 image;        // width, height, planes per slab, work-list capacity per slab (entries)
-  vec4 params;        // μ (m), safety margin (m), 1 = culling off (every block general), unused
+  vec4 params;        // μ (m), safety margin (m), 1 = culling off (every block general), 1 = hidden decay on
 };
 
 #ifdef __cplusplus

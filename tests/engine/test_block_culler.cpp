@@ -46,11 +46,25 @@ DepthImage with_holes(DepthImage depth) {
   return depth;
 }
 
+// A rectangle of pixels the self-filter masked (depth −d: the robot at 0.8 of the surface's
+// depth), for the hidden decay's rule: blocks behind the robot are visited.
+constexpr double kHiddenDecayRate = 0.5;
+DepthImage with_robot(DepthImage depth) {
+  for (int v = depth.height / 4; v < depth.height * 3 / 4; ++v) {
+    for (int u = depth.width / 3; u < depth.width * 2 / 3; ++u) {
+      float& d = depth.depth_m[static_cast<size_t>(v) * depth.width + u];
+      if (d > 0.0f && std::isfinite(d)) d = -0.8f * d;
+    }
+  }
+  return depth;
+}
+
 struct View {
   std::string name;
   Eigen::Matrix4d T_W_C;
   IntegrationParams params;
   bool holes;
+  bool robot = false;
 };
 
 std::vector<View> views() {
@@ -64,6 +78,14 @@ std::vector<View> views() {
                  IntegrationParams{0.05, 3.0}, false});
   out.push_back({"inside1", look_at_T_W_C({-0.10, 0.12, 0.20}, {0.3, -0.2, -0.05}, Eigen::Vector3d::UnitZ()),
                  IntegrationParams{0.05, 3.0}, true});
+  // The robot in front of the scene: without the hidden decay its pixels are holes; with it the
+  // blocks behind it are general (the twin's count of those is checked below).
+  for (size_t v = 0; v < 2; ++v) {
+    IntegrationParams hidden{0.1, 3.0};
+    hidden.robot_hidden_decay_rate = kHiddenDecayRate;
+    out.push_back({"robot" + std::to_string(v), from_above[v], IntegrationParams{0.1, 3.0}, v > 0, true});
+    out.push_back({"robot-hidden" + std::to_string(v), from_above[v], hidden, v > 0, true});
+  }
   return out;
 }
 
@@ -83,6 +105,7 @@ TEST_F(BlockCullerParity, GpuBlockClassesEqualTheCpuTwinOnAnalyticScenes) {
   odd.dims = {37, 29, 22};  // blocks cut short at every far edge
   odd.min_corner_m = Eigen::Vector3d(-0.18, -0.14, -0.11);
   Tally total, inside;
+  int64_t kept_behind_robot = 0;  // blocks the hidden decay turns from skipped to general (twin)
   for (const VolumeConfig& config : {small_volume(MergeScheme::kAverage), odd}) {
     TsdfVolume volume(*engine, config);
     ProjectiveIntegrator integrator(*engine, volume);
@@ -90,11 +113,25 @@ TEST_F(BlockCullerParity, GpuBlockClassesEqualTheCpuTwinOnAnalyticScenes) {
     for (const auto& ts : analytic_scenes()) {
       for (const View& view : views()) {
         const DepthImage clean = render_depth(ts.scene, K, view.T_W_C, view.params.min_depth_m, 3.0);
-        const DepthImage depth = view.holes ? with_holes(clean) : clean;
+        DepthImage depth = view.holes ? with_holes(clean) : clean;
+        if (view.robot) depth = with_robot(depth);
         integrator.integrate(volume, depth, K, view.T_W_C, view.params);
         const std::vector<BlockClass> gpu = integrator.last_block_classes();
         const std::vector<BlockVerdict> cpu = twin.classify(depth, K, view.T_W_C, view.params);
         ASSERT_EQ(gpu.size(), cpu.size());
+        if (view.params.robot_hidden_decay_rate > 0) {
+          IntegrationParams off = view.params;
+          off.robot_hidden_decay_rate = 0;
+          const std::vector<BlockVerdict> without = twin.classify(depth, K, view.T_W_C, off);
+          for (size_t b = 0; b < cpu.size(); ++b) {
+            if (without[b].block_class == BlockClass::kSkip && cpu[b].block_class == BlockClass::kGeneral) {
+              ++kept_behind_robot;
+            }
+            EXPECT_FALSE(without[b].block_class != BlockClass::kSkip && cpu[b].block_class != without[b].block_class &&
+                         !cpu[b].ambiguous())
+                << "the hidden decay changed a block that was not skipped: " << b;
+          }
+        }
         Tally t;
         for (size_t b = 0; b < gpu.size(); ++b) {
           ++t.compared;
@@ -120,6 +157,8 @@ TEST_F(BlockCullerParity, GpuBlockClassesEqualTheCpuTwinOnAnalyticScenes) {
       }
     }
   }
+  std::printf("[block classes] the hidden decay keeps %lld blocks behind the robot\n", (long long)kept_behind_robot);
+  EXPECT_GT(kept_behind_robot, 20) << "the robot views must test the hidden-decay rule";
   for (const auto& [name, t] : {std::pair<const char*, const Tally&>{"from above", total}, {"camera inside", inside}}) {
     std::printf("[block classes] %s: %lld blocks compared (%lld skip, %lld free, %lld general), %lld ambiguous\n", name,
                 (long long)t.compared, (long long)t.by_class[0], (long long)t.by_class[1], (long long)t.by_class[2],

@@ -132,7 +132,9 @@ TEST(ForgettingRule, FreeSpaceAllAroundASurfaceVoxelDecaysItsWeightUntilItClears
     // Without forgetting the same observations never clear a minimum voxel.
     double t0 = 0.01, w0 = 10.0;
     for (int f = 0; f < 100; ++f) merge_observation(config, kMu, t0, w0, {}, true);
-    if (scheme == MergeScheme::kMinimum) EXPECT_EQ(t0, 0.01) << "the ghost of minimum merging";
+    if (scheme == MergeScheme::kMinimum) {
+      EXPECT_EQ(t0, 0.01) << "the ghost of minimum merging";
+    }
   }
 }
 
@@ -172,7 +174,9 @@ TEST(ForgettingRule, ASurfaceInAVoxelThatHasSeenOnlyFreeSpaceIsItsFirstObservati
     // Without forgetting average keeps 30 frames of +μ in the mean.
     double t0 = kMu, w0 = 30.0;
     merge_observation(config, 0.004, t0, w0, {});
-    if (scheme == MergeScheme::kAverage) EXPECT_NEAR(t0, (30 * kMu + 0.004) / 31, 1e-12);
+    if (scheme == MergeScheme::kAverage) {
+      EXPECT_NEAR(t0, (30 * kMu + 0.004) / 31, 1e-12);
+    }
   }
   // Observations of voxels that hold a surface merge exactly as without forgetting.
   for (MergeScheme scheme : {MergeScheme::kAverage, MergeScheme::kMinimum, MergeScheme::kExp}) {
@@ -381,20 +385,135 @@ TEST_F(ForgettingGpu, RobotPixelsAreFreeSpaceEvidenceUnlessTheRobotBlocksForgett
   }
 }
 
+// The hidden decay (IntegrationParams::robot_hidden_decay_rate, docs/merging.md "What the robot
+// hides"). After the box has left, the robot stands 0.3 m in front of each camera over the box's
+// place: every pixel within kRobotDilationPx of where the box was seen is masked (−0.3 m), so no
+// ray reaches the box's voxels and nothing but the decay can change them.
+constexpr float kRobotDepthM = 0.3f;
+constexpr int kRobotDilationPx = 8;
+constexpr double kHiddenRate = 0.5;  // exact in fixed point; a weight ≤ 12 clears in 4 frames
+
+DepthImage robot_over_box(DepthImage after, const DepthImage& with_box_depth) {
+  const DepthImage& box = with_box_depth;
+  std::vector<bool> seen(box.depth_m.size(), false);
+  for (size_t p = 0; p < box.depth_m.size(); ++p) seen[p] = std::abs(box.depth_m[p] - after.depth_m[p]) > 1e-4f;
+  for (int v = 0; v < after.height; ++v) {
+    for (int u = 0; u < after.width; ++u) {
+      bool near = false;
+      for (int dv = -kRobotDilationPx; dv <= kRobotDilationPx && !near; ++dv) {
+        for (int du = -kRobotDilationPx; du <= kRobotDilationPx && !near; ++du) {
+          const int x = u + du, y = v + dv;
+          near = x >= 0 && y >= 0 && x < after.width && y < after.height && seen[size_t(y) * size_t(after.width) + size_t(x)];
+        }
+      }
+      if (near) after.depth_m[size_t(v) * size_t(after.width) + size_t(u)] = -kRobotDepthM;
+    }
+  }
+  return after;
+}
+
+BoxRun run_box_leaves_behind_robot(Engine& engine, const VolumeConfig& config, double hidden_rate, bool culling = true) {
+  TsdfVolume gpu(engine, config);
+  CpuTsdfVolume cpu(config);
+  ProjectiveIntegrator integrator(engine, gpu);
+  integrator.set_block_culling(culling);
+  const CpuProjectiveIntegrator twin;
+  const Intrinsics K = small_camera();
+  IntegrationParams params{0.1, 3.0};
+  params.robot_hidden_decay_rate = hidden_rate;
+  BoxRun run;
+  for (int f = 0; f < kFramesWithBox + kFramesAfterBox; ++f) {
+    const bool box = f < kFramesWithBox;
+    const DepthImage with = render_depth(with_box(), K, view(f), 0.1, 3.0);
+    const DepthImage depth = box ? with : robot_over_box(render_depth(floor_only(), K, view(f), 0.1, 3.0), with);
+    integrator.integrate(gpu, depth, K, view(f), params);
+    twin.integrate(cpu, depth, K, view(f), params);
+    if (!box) run.ghosts_gpu.push_back(ghost_voxels(config, gpu.read_all()));
+  }
+  run.gpu = gpu.read_all();
+  run.cpu = cpu.read_all();
+  return run;
+}
+
+TEST(ForgettingRule, TheHiddenDecayFadesASurfaceAndLeavesFreeSpaceAndUnobservedVoxelsAlone) {
+  IntegrationParams p;
+  p.robot_hidden_decay_rate = 0.25;
+  const ForgetFixedPoint q = forget_fixed_point(p);
+  EXPECT_EQ(q.hidden_rate_q, 1024u);
+  EXPECT_EQ(q.rate_q, 0u) << "independent of forgetting";
+  EXPECT_EQ(q.hidden_keep(), 0.75);
+  const VolumeConfig config = small_volume(MergeScheme::kMinimum);
+  double tsdf = 0.01, weight = 1.6;
+  hidden_decay(config, tsdf, weight, q);
+  EXPECT_EQ(tsdf, 0.01);
+  EXPECT_DOUBLE_EQ(weight, 1.2);
+  hidden_decay(config, tsdf, weight, q);  // 0.9 < 1: unobserved again
+  EXPECT_EQ(tsdf, 0.0);
+  EXPECT_EQ(weight, 0.0);
+  double free_tsdf = kMu, free_weight = 5.0;
+  hidden_decay(config, free_tsdf, free_weight, q);
+  EXPECT_EQ(free_weight, 5.0) << "free space the robot hides is kept (it can cause no force)";
+  double none_tsdf = 0.0, none_weight = 0.0;
+  hidden_decay(config, none_tsdf, none_weight, q);
+  EXPECT_EQ(none_weight, 0.0);
+  // Bad rates are refused.
+  for (double bad : {-0.1, 1.0, std::nan("")}) {
+    IntegrationParams b;
+    b.robot_hidden_decay_rate = bad;
+    EXPECT_THROW(validate(b), Error) << bad;
+  }
+}
+
+TEST_F(ForgettingGpu, WhatTheRobotHidesStaysWithoutTheHiddenDecayAndFadesWithIt) {
+  for (VoxelStorage storage : {VoxelStorage::kFloat32, VoxelStorage::kCompact16}) {
+    for (MergeScheme scheme : {MergeScheme::kAverage, MergeScheme::kMinimum, MergeScheme::kExp}) {
+      VolumeConfig config = small_volume(scheme);
+      config.storage = storage;
+      const std::string label = std::string(to_string(scheme)) + "/" + to_string(storage);
+      const BoxRun off = run_box_leaves_behind_robot(*engine, config, 0.0);
+      const BoxRun on = run_box_leaves_behind_robot(*engine, config, kHiddenRate);
+      const double allowed = kAllowedDisagreementFraction * double(on.gpu.tsdf_m.size());
+      EXPECT_LE(double(testing::compare(on.gpu, on.cpu).disagreements), allowed) << label << ": GPU vs reference";
+      EXPECT_LE(double(testing::compare(off.gpu, off.cpu).disagreements), allowed) << label;
+      std::printf("[hidden decay %s] ghost voxels after 1, 4, %d frames behind the robot: off %lld %lld %lld, on %lld "
+                  "%lld %lld\n",
+                  label.c_str(), kFramesAfterBox, (long long)off.ghosts_gpu[0], (long long)off.ghosts_gpu[3],
+                  (long long)off.ghosts_gpu.back(), (long long)on.ghosts_gpu[0], (long long)on.ghosts_gpu[3],
+                  (long long)on.ghosts_gpu.back());
+      ASSERT_GT(off.ghosts_gpu[0], 500) << label;
+      EXPECT_EQ(off.ghosts_gpu.back(), off.ghosts_gpu[0]) << label << ": no ray reaches what the robot hides";
+      EXPECT_EQ(on.ghosts_gpu[kClearWithinFrames - 1], 0) << label << ": faded within " << kClearWithinFrames;
+    }
+  }
+  // Culling off (every block on the per-voxel path) gives the same volume bit for bit: the cull
+  // keeps every block behind the robot.
+  const VolumeConfig config = small_volume(MergeScheme::kMinimum);
+  const BoxRun culled = run_box_leaves_behind_robot(*engine, config, kHiddenRate, true);
+  const BoxRun all = run_box_leaves_behind_robot(*engine, config, kHiddenRate, false);
+  EXPECT_EQ(culled.gpu.tsdf_m, all.gpu.tsdf_m);
+  EXPECT_EQ(culled.gpu.weight, all.gpu.weight);
+}
+
 TEST_F(ForgettingGpu, RateZeroIsBitForBitTheVolumeWithoutForgetting) {
   for (MergeScheme scheme : {MergeScheme::kAverage, MergeScheme::kMinimum, MergeScheme::kExp}) {
     const VolumeConfig config = small_volume(scheme);
-    TsdfVolume plain(*engine, config), zero(*engine, config);
-    ProjectiveIntegrator a(*engine, plain), b(*engine, zero);
+    TsdfVolume plain(*engine, config), zero(*engine, config), unmasked(*engine, config);
+    ProjectiveIntegrator a(*engine, plain), b(*engine, zero), c(*engine, unmasked);
     const Intrinsics K = small_camera();
     for (int f = 0; f < 6; ++f) {
       const DepthImage depth = render_depth(f < 3 ? with_box() : floor_only(), K, view(f), 0.1, 3.0);
       a.integrate(plain, depth, K, view(f), IntegrationParams{0.1, 3.0});
       b.integrate(zero, depth, K, view(f), IntegrationParams{0.1, 3.0, 1e-6});  // rounds to 0
+      // The hidden decay on, but no pixel masked: nothing is hidden.
+      IntegrationParams hidden{0.1, 3.0};
+      hidden.robot_hidden_decay_rate = kHiddenRate;
+      c.integrate(unmasked, depth, K, view(f), hidden);
     }
-    const VolumeData x = plain.read_all(), y = zero.read_all();
+    const VolumeData x = plain.read_all(), y = zero.read_all(), z = unmasked.read_all();
     EXPECT_EQ(x.tsdf_m, y.tsdf_m) << to_string(scheme);
     EXPECT_EQ(x.weight, y.weight) << to_string(scheme);
+    EXPECT_EQ(x.tsdf_m, z.tsdf_m) << to_string(scheme) << ": hidden decay without a masked pixel";
+    EXPECT_EQ(x.weight, z.weight) << to_string(scheme);
   }
 }
 

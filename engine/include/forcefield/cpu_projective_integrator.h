@@ -21,8 +21,12 @@ namespace forcefield {
 
 /// What a single observation contributes to a voxel, before merging.
 struct Observation {
-  bool valid = false;  // false: the voxel is left unchanged by this frame
+  bool valid = false;  // false: the voxel is left unchanged by this frame (unless hidden)
   double sdf_m = 0;    // projective signed distance along the ray, truncated to ≤ μ (≥ −μ)
+  // Not valid, and behind a pixel the self-filter masked (a raw depth −d < 0, the robot at d, and
+  // the voxel's camera z > d; depth_pyramid.h's is_robot_pixel): the robot hides it. Only set when
+  // the hidden decay is on (IntegrationParams::robot_hidden_decay_rate).
+  bool hidden = false;
 };
 
 /// Projective signed distance of the voxel centre p_W (world, metres) seen from a camera with
@@ -31,6 +35,7 @@ struct Observation {
 /// (pixel centres at integer coordinates); outside the image → invalid; depth invalid (0, NaN,
 /// ±inf, ≤ min_depth, > max_depth) → invalid; sdf = (depth − z)·‖p_C‖/z (distance along the
 /// ray through the voxel); sdf < −μ → invalid (more than μ behind the surface); sdf > μ → μ.
+/// With the hidden decay on, a masked pixel with the voxel behind the robot → invalid and hidden.
 Observation observe_voxel(const Eigen::Vector3d& p_W, const Eigen::Matrix4d& T_C_W, const DepthImage& depth,
                           const Intrinsics& K, const IntegrationParams& params, double truncation_m);
 
@@ -47,6 +52,12 @@ double observation_weight(MergeScheme scheme, double f_m, double truncation_m, d
 /// the rule of docs/merging.md ("Forgetting") as shaders/merge.glsl applies it. `free_around`:
 /// whether confidently_free() holds for this voxel in this frame with radius δ (the caller may
 /// pass false without evaluating it unless f ≥ μ and 0 < weight and tsdf_m < δ).
+/// The hidden decay of one voxel the robot hides (docs/merging.md, "What the robot hides"; twin of
+/// ff_hidden_decay in shaders/merge.glsl): a voxel that holds a surface (weight > 0, tsdf below
+/// free space) keeps the fraction forget.hidden_keep() of its weight and is unobserved again once
+/// that falls below kForgetClearWeight; any other voxel is left as it is.
+void hidden_decay(const VolumeConfig& config, double& tsdf_m, double& weight, const ForgetFixedPoint& forget);
+
 void merge_observation(const VolumeConfig& config, double f_m, double& tsdf_m, double& weight,
                        const ForgetFixedPoint& forget = {}, bool free_around = false);
 

@@ -35,8 +35,18 @@ inline constexpr uint32_t kCullTileSpan = 4;
 /// the self-filter masked, depth_mask.h: the ray met the robot at −d) max_depth_m, or
 /// min(−d, max_depth_m) with params.robot_blocks_forgetting; 0 elsewhere (0, NaN, −inf, ≤ min_depth_m in magnitude: no
 /// evidence). Such pixels are never integrated; they only let a nearby ghost be forgotten.
+///
+/// With the hidden decay on (params.robot_hidden_decay_rate rounds to a rate > 0), a masked pixel
+/// (finite d < 0 with −d > min_depth_m) is written to depth_out as d itself, the robot's depth
+/// negated, instead of 0: still invalid to every `d > 0` test, and integrate.comp reads from it
+/// which voxels the robot hides (camera z > −d). hidden_from_out, when given, receives −d there and
+/// kNoRobotDepthM elsewhere, the image whose pyramid (its min channel: the nearest robot depth per
+/// tile) lets the cull keep the blocks behind the robot.
+inline constexpr float kNoRobotDepthM = 3.0e38f;
 void mask_invalid_depth(const DepthImage& depth, const IntegrationParams& params, float* depth_out,
-                        float* free_to_out = nullptr);
+                        float* free_to_out = nullptr, float* hidden_from_out = nullptr);
+/// True where mask_invalid_depth reads a raw depth as a pixel the self-filter masked.
+inline bool is_robot_pixel(float d, float min_depth_m) { return d < 0.0f && -d > min_depth_m && -d < kNoRobotDepthM; }
 
 /// Tiles of pyramid level l: ceil(W / (8·2^l)) × ceil(H / (8·2^l)) for a W × H pixel image.
 std::array<uint32_t, 2> pyramid_level_tiles(uint32_t width_px, uint32_t height_px, uint32_t level);
@@ -72,13 +82,18 @@ std::array<double, 4> sphere_pixel_bounds(double fx_px, double fy_px, double u_p
                                           double z_m, double radius_m);
 
 /// A masked depth image and its pyramids, as the CPU twins use them. The device's tile buffer
-/// holds `tiles` followed by `free_tiles` (the latter only filled when forgetting is on).
+/// holds `tiles`, then `free_tiles` (only filled when forgetting is on), then `hidden_tiles` (only
+/// filled when the hidden decay is on), then one (1 − λ_h, 0) pair: kIntegrationTileFloats.
 struct DepthPyramid {
   uint32_t width_px = 0, height_px = 0, levels = 0;
-  std::vector<float> depth_m;     // masked, row-major
-  std::vector<float> tiles;       // (max, min) per tile, as build_depth_pyramid writes them
-  std::vector<float> free_tiles;  // the same over the free-to image (confidently_free reads it)
+  std::vector<float> depth_m;       // masked, row-major
+  std::vector<float> tiles;         // (max, min) per tile, as build_depth_pyramid writes them
+  std::vector<float> free_tiles;    // the same over the free-to image (confidently_free reads it)
+  std::vector<float> hidden_tiles;  // the same over the hidden-from image (empty: the decay is off)
   static DepthPyramid build(const DepthImage& depth, const IntegrationParams& params);
 };
+/// Floats in the device's tile buffer for a W × H image: three pyramids of (max, min) tiles and
+/// the pair that carries 1 − λ_h (at float 6·pyramid_tile_count).
+uint64_t integration_tile_floats(uint32_t width_px, uint32_t height_px);
 
 }  // namespace forcefield

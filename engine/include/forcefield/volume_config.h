@@ -107,17 +107,31 @@ struct IntegrationParams {
   // there; docs/dynamic.md). true: free only up to the robot, so that nothing the robot hides is
   // forgotten. Only forgetting reads it: masked pixels are never integrated.
   bool robot_blocks_forgetting = false;
+  // Decay of what the robot hides (docs/merging.md, "What the robot hides"). A voxel behind a pixel
+  // the self-filter masked (depth −d, the robot at d; the voxel's camera z > d) is seen by this
+  // camera neither as free nor as a surface: no evidence reaches it. With λ_h > 0 such a voxel, if
+  // it holds a surface (tsdf below free space), loses the fraction λ_h of its weight each frame,
+  // and once the weight falls below one observation's (kForgetClearWeight) it is unobserved again.
+  // A claim that only the arm's own body keeps out of view then fades, at a rate of its own; a real
+  // obstacle the arm hides from every camera fades too (the cost, measured in docs/dynamic.md).
+  // 0 (the default): off, every voxel bit for bit as without it. Fixed point as forget_rate
+  // (steps of 1/4096). Independent of forget_rate.
+  double robot_hidden_decay_rate = 0.0;  // λ_h ∈ [0, 1) per frame
 };
-/// Throws Error{kInvalidArgument} for a depth range that is not 0 ≤ min < max, a forget_rate
-/// that is not finite in [0, 1) or a forget_threshold_mu not finite in [0, 2).
+/// Throws Error{kInvalidArgument} for a depth range that is not 0 ≤ min < max, a forget_rate or
+/// robot_hidden_decay_rate that is not finite in [0, 1) or a forget_threshold_mu not finite in
+/// [0, 2).
 void validate(const IntegrationParams& params);
 
 /// The forgetting parameters as the device carries them (shaders/shared_types.h, kForget*).
 struct ForgetFixedPoint {
-  uint32_t rate_q = 0;       // round(λ·4096) ∈ [0, 4095]; 0 = forgetting off
-  uint32_t threshold_q = 0;  // round(δ/μ·2048) ∈ [0, 4095]
+  uint32_t rate_q = 0;         // round(λ·4096) ∈ [0, 4095]; 0 = forgetting off
+  uint32_t threshold_q = 0;    // round(δ/μ·2048) ∈ [0, 4095]
+  uint32_t hidden_rate_q = 0;  // round(λ_h·4096) ∈ [0, 4095]; 0 = the hidden decay off
   /// 1 − λ = (4096 − rate_q)/4096, exact in float and double.
   double keep() const { return double(4096u - rate_q) / 4096.0; }
+  /// 1 − λ_h, the same way.
+  double hidden_keep() const { return double(4096u - hidden_rate_q) / 4096.0; }
   /// δ in metres for truncation μ.
   double threshold_m(double truncation_m) const { return truncation_m * (double(threshold_q) / 2048.0); }
 };

@@ -124,11 +124,19 @@ void validate(const IntegrationParams& p) {
                 "forget_threshold_mu must be finite in [0, 2) (how far, in units of mu, an observation must "
                 "disagree with a voxel to contradict it)");
   }
+  if (!std::isfinite(p.robot_hidden_decay_rate) || p.robot_hidden_decay_rate < 0 || p.robot_hidden_decay_rate >= 1) {
+    throw Error(ErrorCode::kInvalidArgument,
+                "robot_hidden_decay_rate must be finite in [0, 1) (the fraction of its weight a voxel the robot "
+                "hides loses per frame)");
+  }
 }
 
 ForgetFixedPoint forget_fixed_point(const IntegrationParams& p) {
   ForgetFixedPoint q;
   if (p.forget_rate > 0) q.rate_q = static_cast<uint32_t>(std::clamp(std::round(p.forget_rate * 4096.0), 0.0, 4095.0));
+  if (p.robot_hidden_decay_rate > 0) {
+    q.hidden_rate_q = static_cast<uint32_t>(std::clamp(std::round(p.robot_hidden_decay_rate * 4096.0), 0.0, 4095.0));
+  }
   if (p.forget_threshold_mu > 0) {
     q.threshold_q = static_cast<uint32_t>(std::clamp(std::round(p.forget_threshold_mu * 2048.0), 0.0, 4095.0));
   }

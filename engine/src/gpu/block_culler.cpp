@@ -78,7 +78,8 @@ void BlockCuller::bind(uint32_t set, const Buffer& tiles, const Buffer& lists, c
 }
 
 gpu::CullPush BlockCuller::push(const Eigen::Matrix4d& T_C_W, const Intrinsics& K, uint32_t pyramid_levels,
-                                uint32_t planes_per_slab, uint32_t list_capacity, bool enabled) const {
+                                uint32_t planes_per_slab, uint32_t list_capacity, bool enabled,
+                                bool hidden_decay) const {
   gpu::CullPush push{};
   push.T_C_W_row0 = row(T_C_W, 0);
   push.T_C_W_row1 = row(T_C_W, 1);
@@ -89,7 +90,8 @@ gpu::CullPush BlockCuller::push(const Eigen::Matrix4d& T_C_W, const Intrinsics& 
   push.dims_levels = {static_cast<uint32_t>(config_.dims[0]), static_cast<uint32_t>(config_.dims[1]),
                       static_cast<uint32_t>(config_.dims[2]), pyramid_levels};
   push.image = {static_cast<uint32_t>(K.width), static_cast<uint32_t>(K.height), planes_per_slab, list_capacity};
-  push.params = {float(config_.truncation_distance_m), float(kCullMarginM), enabled ? 0.0f : 1.0f, 0.0f};
+  push.params = {float(config_.truncation_distance_m), float(kCullMarginM), enabled ? 0.0f : 1.0f,
+                 hidden_decay ? 1.0f : 0.0f};
   return push;
 }
 

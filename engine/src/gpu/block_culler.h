@@ -30,9 +30,10 @@ class BlockCuller {
             const vk_detail::Buffer& args);
 
   /// cull.comp's push constants for a frame: T_C_W world → camera (metres), K (pixels), the
-  /// pyramid's level count, the volume's planes per slab and the entries per work list.
+  /// pyramid's level count, the volume's planes per slab and the entries per work list;
+  /// hidden_decay: keep the blocks behind the robot (the tile buffer's hidden-from pyramid).
   gpu::CullPush push(const Eigen::Matrix4d& T_C_W, const Intrinsics& K, uint32_t pyramid_levels,
-                     uint32_t planes_per_slab, uint32_t list_capacity, bool enabled) const;
+                     uint32_t planes_per_slab, uint32_t list_capacity, bool enabled, bool hidden_decay) const;
 
   /// Records the pass. The caller resets the work lists and dispatch arguments before it and
   /// puts a barrier after it (the integrator reads both).

@@ -121,6 +121,7 @@ struct ProjectiveIntegrator::Impl {
   Buffer dispatch_args;                           // per list: (blocks listed, 1, 1), integrate's indirect dispatch
   std::vector<uint32_t> initial_args;             // what dispatch_args starts each frame as: (0, 1, 1) per list
   std::vector<float> free_to_scratch;             // the frame's free-to image (forgetting), host only
+  std::vector<float> hidden_from_scratch;         // the frame's hidden-from image (hidden decay), host only
   BlockCuller culler;                             // one descriptor set per slot
   vk_detail::ComputePipeline pipeline;            // integrate.comp (or its compact16 variant), general lists
   vk_detail::ComputePipeline free_pipeline;       // the same, specialised for the free lists
@@ -207,8 +208,9 @@ struct ProjectiveIntegrator::Impl {
   void ensure_depth_buffer(Slot& slot, uint32_t slot_index, const TsdfVolume::Impl& volume, uint32_t width,
                            uint32_t height) {
     const uint64_t bytes = uint64_t{width} * height * sizeof(float);
-    // The (max, min) pyramid of the depth, then the same over the free-to image (forgetting).
-    const uint64_t tile_bytes = pyramid_tile_count(width, height) * 4 * sizeof(float);
+    // The (max, min) pyramid of the depth, then the same over the free-to image (forgetting) and
+    // over the hidden-from image (the hidden decay), then 1 − λ_h (integration_tile_floats).
+    const uint64_t tile_bytes = integration_tile_floats(width, height) * sizeof(float);
     if (slot.depth && slot.depth->size() == bytes && slot.tiles && slot.tiles->size() == tile_bytes) return;
     slot.depth_view = nullptr;
     slot.depth.reset();
@@ -351,21 +353,32 @@ void ProjectiveIntegrator::submit(TsdfVolume& volume, const DepthImage& depth, c
   // frame is complete (its fence has signalled): nothing reads these buffers now.
   auto* dst = static_cast<float*>(slot.depth->mapped());
   auto* tiles = static_cast<float*>(slot.tiles->mapped());
+  const ForgetFixedPoint forget = forget_fixed_point(params);
+  const uint64_t tile_count = pyramid_tile_count(width, height);
   if (params.forget_rate > 0) {
     // Forgetting's evidence (confidently_free) reads the free-to pyramid after the depth's.
     std::vector<float>& free_to = impl.free_to_scratch;
     free_to.resize(size_t{width} * height);
     mask_invalid_depth(depth, params, dst, free_to.data());
-    build_depth_pyramid(free_to.data(), width, height, tiles + 2 * pyramid_tile_count(width, height));
+    build_depth_pyramid(free_to.data(), width, height, tiles + 2 * tile_count);
   } else {
     mask_invalid_depth(depth, params, dst);
   }
   build_depth_pyramid(dst, width, height, tiles);
+  if (forget.hidden_rate_q != 0) {
+    // The hidden decay (cull.comp keeps the blocks behind the robot): the nearest robot depth per tile.
+    std::vector<float>& hidden_from = impl.hidden_from_scratch;
+    hidden_from.resize(size_t{width} * height);
+    mask_invalid_depth(depth, params, dst, nullptr, hidden_from.data());
+    build_depth_pyramid(hidden_from.data(), width, height, tiles + 4 * tile_count);
+  }
+  tiles[6 * tile_count] = static_cast<float>(forget.hidden_keep());  // exact: (4096 − q)/4096
+  tiles[6 * tile_count + 1] = 0.0f;
 
   const Eigen::Matrix4d T_C_W = T_W_C.inverse();
   const gpu::CullPush cull =
       impl.culler.push(T_C_W, K, slot.pyramid_levels, static_cast<uint32_t>(layout.planes_per_slab),
-                       static_cast<uint32_t>(impl.list_capacity), block_culling_);
+                       static_cast<uint32_t>(impl.list_capacity), block_culling_, forget.hidden_rate_q != 0);
   gpu::IntegratePush push{};
   push.T_C_W_row0 = cull.T_C_W_row0;
   push.T_C_W_row1 = cull.T_C_W_row1;
@@ -379,7 +392,6 @@ void ProjectiveIntegrator::submit(TsdfVolume& volume, const DepthImage& depth, c
                     gpu::kForgetFieldMask == 4095 && gpu::kForgetFreeDivisor == 1024 &&
                     gpu::kFreeDiscTileSpan == kFreeDiscTileSpan,
                 "the forgetting constants of shared_types.h and ForgetFixedPoint / cpu_projective_integrator.h");
-  const ForgetFixedPoint forget = forget_fixed_point(params);
   const uint32_t forget_bits =
       (forget.rate_q << gpu::kForgetRateShift) | (forget.threshold_q << gpu::kForgetThresholdShift);
   assert(gpu::kListsPerSlab * volume.impl().slabs.size() <= gpu::kForgetListMask);

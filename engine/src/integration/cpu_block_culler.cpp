@@ -120,17 +120,33 @@ BlockClass classify_block(const Frame& f, const std::array<int64_t, 3>& b, Branc
     }
   }
   // 4. sdf = (d − z)·‖p‖/z with ‖p‖/z ≥ 1, so z − d > μ ⇒ sdf < −μ and d − z ≥ μ ⇒ sdf ≥ μ.
-  if (!(d_max > 0.0)) return BlockClass::kSkip;  // no valid depth where the block projects
   const double band_m = mu_m + margin_m;
-  if (br.test(z_min - d_max > band_m, z_min - d_max - band_m, tol_m)) return BlockClass::kSkip;
-  const bool inside = br.test(uv_min.x() >= 0.5, uv_min.x() - 0.5, tol_u) &&
-                      br.test(uv_min.y() >= 0.5, uv_min.y() - 0.5, tol_v) &&
-                      br.test(uv_max.x() <= width - 1.5, uv_max.x() - (width - 1.5), tol_u) &&
-                      br.test(uv_max.y() <= height - 1.5, uv_max.y() - (height - 1.5), tol_v);
-  if (inside && d_min > 0.0 && br.test(d_min - z_max >= band_m, d_min - z_max - band_m, tol_m)) {
-    return BlockClass::kFree;
+  BlockClass cls = BlockClass::kGeneral;
+  if (!(d_max > 0.0)) {
+    cls = BlockClass::kSkip;  // no valid depth where the block projects
+  } else if (br.test(z_min - d_max > band_m, z_min - d_max - band_m, tol_m)) {
+    cls = BlockClass::kSkip;  // every voxel more than μ behind the surface
+  } else {
+    const bool inside = br.test(uv_min.x() >= 0.5, uv_min.x() - 0.5, tol_u) &&
+                        br.test(uv_min.y() >= 0.5, uv_min.y() - 0.5, tol_v) &&
+                        br.test(uv_max.x() <= width - 1.5, uv_max.x() - (width - 1.5), tol_u) &&
+                        br.test(uv_max.y() <= height - 1.5, uv_max.y() - (height - 1.5), tol_v);
+    if (inside && d_min > 0.0 && br.test(d_min - z_max >= band_m, d_min - z_max - band_m, tol_m)) {
+      cls = BlockClass::kFree;
+    }
   }
-  return BlockClass::kGeneral;
+  // 5. The hidden decay: a block that may hold a voxel behind a masked pixel (camera z beyond the
+  // nearest robot depth in its footprint, the hidden-from pyramid's min channel) is visited.
+  if (cls == BlockClass::kSkip && !f.pyramid.hidden_tiles.empty()) {
+    double r_min = 3.0e38;
+    for (auto ty = static_cast<uint64_t>(px_lo_y) >> shift; ty <= static_cast<uint64_t>(px_hi_y) >> shift; ++ty) {
+      for (auto tx = static_cast<uint64_t>(px_lo_x) >> shift; tx <= static_cast<uint64_t>(px_hi_x) >> shift; ++tx) {
+        r_min = std::min(r_min, double(f.pyramid.hidden_tiles[2 * (offset + ty * tiles[0] + tx) + 1]));
+      }
+    }
+    if (br.test(z_max + margin_m > r_min, z_max + margin_m - r_min, tol_m)) cls = BlockClass::kGeneral;
+  }
+  return cls;
 }
 
 /// Follows every combination of near-threshold outcomes (few: most blocks have none).

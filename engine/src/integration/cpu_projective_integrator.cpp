@@ -20,7 +20,12 @@ Observation observe_voxel(const Eigen::Vector3d& p_W, const Eigen::Matrix4d& T_C
   if (!nearest_pixel(K, project(K, p_C), u, v)) return obs;
   // 3. measured depth; invalid pixels are skipped, not errors.
   const double d_m = depth.at(u, v);
-  if (!std::isfinite(d_m) || d_m <= params.min_depth_m || d_m > params.max_depth_m) return obs;
+  if (!std::isfinite(d_m) || d_m <= params.min_depth_m || d_m > params.max_depth_m) {
+    // The hidden decay: round(λ_h·4096) ≥ 1 (forget_fixed_point) ⇔ λ_h·4096 ≥ 0.5.
+    obs.hidden = params.robot_hidden_decay_rate * 4096.0 >= 0.5 &&
+                 is_robot_pixel(depth.at(u, v), static_cast<float>(params.min_depth_m)) && p_C.z() > -d_m;
+    return obs;
+  }
   // 4. projective signed distance along the ray through the voxel centre.
   const double sdf_m = (d_m - p_C.z()) * (p_C.norm() / p_C.z());
   if (sdf_m < -truncation_m) return obs;  // more than μ behind the surface: unchanged
@@ -36,6 +41,18 @@ double observation_weight(MergeScheme scheme, double f_m, double truncation_m, d
   // As printed (f̂ = f/μ ∈ [−1, 1]): exp(n·(1 − f/μ))/exp(n) = exp(−n·f/μ), up to eⁿ at f = −μ.
   const double f_read = reading == ExpWeightReading::kAsPrinted ? f_m : std::abs(f_m);
   return std::exp(-exp_n * f_read / truncation_m);
+}
+
+void hidden_decay(const VolumeConfig& config, double& tsdf_m, double& weight, const ForgetFixedPoint& forget) {
+  const double mu = config.truncation_distance_m;
+  if (!(weight > 0) || tsdf_m >= mu - mu * kForgetFreeFraction) return;  // unobserved, or free space only
+  const double decayed = weight * forget.hidden_keep();
+  if (decayed >= kForgetClearWeight) {
+    weight = decayed;
+  } else {
+    tsdf_m = 0;
+    weight = 0;
+  }
 }
 
 void merge_observation(const VolumeConfig& config, double f_m, double& tsdf_m, double& weight,
@@ -94,17 +111,22 @@ void CpuProjectiveIntegrator::integrate(CpuTsdfVolume& volume, const DepthImage&
       for (int64_t k = 0; k < config.dims[2]; ++k) {
         const Eigen::Vector3d p_W = config.voxel_center_m(i, j, k);
         const Observation obs = observe_voxel(p_W, T_C_W, depth, K, params, mu);
-        if (!obs.valid) continue;
+        if (!obs.valid && !obs.hidden) continue;
         double& tsdf = volume.tsdf_m(i, j, k);
         double& weight = volume.weight(i, j, k);
-        bool free_around = false;
-        if (forget.rate_q != 0 && obs.sdf_m >= mu && weight > 0 && tsdf < mu - mu * kForgetFreeFraction) {
-          const Eigen::Vector3d p_C = T_C_W.topLeftCorner<3, 3>() * p_W + T_C_W.topRightCorner<3, 1>();
-          const Eigen::Vector2d uv = project(K, p_C);
-          free_around = confidently_free(pyramid.free_tiles.data(), pyramid.width_px, pyramid.height_px, pyramid.levels,
-                                         K.fx, K.fy, uv.x(), uv.y(), p_C.x(), p_C.y(), p_C.z(), std::max(delta, tsdf));
+        if (obs.hidden) {
+          hidden_decay(config, tsdf, weight, forget);
+        } else {
+          bool free_around = false;
+          if (forget.rate_q != 0 && obs.sdf_m >= mu && weight > 0 && tsdf < mu - mu * kForgetFreeFraction) {
+            const Eigen::Vector3d p_C = T_C_W.topLeftCorner<3, 3>() * p_W + T_C_W.topRightCorner<3, 1>();
+            const Eigen::Vector2d uv = project(K, p_C);
+            free_around =
+                confidently_free(pyramid.free_tiles.data(), pyramid.width_px, pyramid.height_px, pyramid.levels, K.fx,
+                                 K.fy, uv.x(), uv.y(), p_C.x(), p_C.y(), p_C.z(), std::max(delta, tsdf));
+          }
+          merge_observation(config, obs.sdf_m, tsdf, weight, forget, free_around);
         }
-        merge_observation(config, obs.sdf_m, tsdf, weight, forget, free_around);
         if (compact) {
           // The device stores the merged voxel in 4 bytes (voxel_codec.h): keep exactly what it
           // keeps, so the next merge starts from the same stored values on both sides.

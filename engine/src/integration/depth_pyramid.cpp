@@ -5,14 +5,22 @@
 
 namespace forcefield {
 
-void mask_invalid_depth(const DepthImage& depth, const IntegrationParams& params, float* depth_out,
-                        float* free_to_out) {
+void mask_invalid_depth(const DepthImage& depth, const IntegrationParams& params, float* depth_out, float* free_to_out,
+                        float* hidden_from_out) {
   const float min_d = static_cast<float>(params.min_depth_m);
   const float max_d = static_cast<float>(std::min(params.max_depth_m, 3.0e38));
+  const bool hidden = forget_fixed_point(params).hidden_rate_q != 0;
   for (size_t p = 0; p < depth.depth_m.size(); ++p) {
     const float d = depth.depth_m[p];
     const bool valid = std::isfinite(d) && d > min_d && d <= max_d;
-    depth_out[p] = valid ? d : 0.0f;
+    // The hidden decay keeps a masked pixel's negated depth (still invalid: < 0).
+    depth_out[p] = valid ? d : (hidden && is_robot_pixel(d, min_d) ? d : 0.0f);
+  }
+  if (hidden_from_out) {
+    for (size_t p = 0; p < depth.depth_m.size(); ++p) {
+      const float d = depth.depth_m[p];
+      hidden_from_out[p] = is_robot_pixel(d, min_d) ? -d : kNoRobotDepthM;
+    }
   }
   if (!free_to_out) return;
   for (size_t p = 0; p < depth.depth_m.size(); ++p) {
@@ -106,7 +114,17 @@ DepthPyramid DepthPyramid::build(const DepthImage& depth, const IntegrationParam
   build_depth_pyramid(out.depth_m.data(), out.width_px, out.height_px, out.tiles.data());
   out.free_tiles.resize(out.tiles.size());
   build_depth_pyramid(free_to_m.data(), out.width_px, out.height_px, out.free_tiles.data());
+  if (forget_fixed_point(params).hidden_rate_q != 0) {
+    std::vector<float> hidden_from_m(depth.depth_m.size());
+    mask_invalid_depth(depth, params, out.depth_m.data(), nullptr, hidden_from_m.data());
+    out.hidden_tiles.resize(out.tiles.size());
+    build_depth_pyramid(hidden_from_m.data(), out.width_px, out.height_px, out.hidden_tiles.data());
+  }
   return out;
+}
+
+uint64_t integration_tile_floats(uint32_t width_px, uint32_t height_px) {
+  return 6 * pyramid_tile_count(width_px, height_px) + 2;
 }
 
 std::array<double, 4> sphere_pixel_bounds(double fx_px, double fy_px, double u_px, double v_px, double x_m, double y_m,
