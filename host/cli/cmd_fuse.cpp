@@ -158,6 +158,7 @@ int cmd_fuse(const std::vector<std::string>& argv) {
     params.forget_rate = volume_options.forget_rate;
     params.forget_threshold_mu = volume_options.forget_threshold_mu;
     params.robot_blocks_forgetting = robot_options.blocks_forgetting;
+    params.robot_hidden_decay_rate = robot_options.hidden_decay_rate;
     validate(params);
     camera_params.push_back(params);
   }

@@ -177,7 +177,8 @@ int cmd_serve(const std::vector<std::string>& argv) {
   if (replay) options.replay = service::ReplayOptions{*replay, rate_hz, loop, no_drop};
   if (robot_options.robot) {
     options.robot = service::RobotFilterOptions{robot_body_from(robot_options), robot_base_from(robot_options),
-                                                robot_options.margin_m, robot_options.blocks_forgetting};
+                                                robot_options.margin_m, robot_options.blocks_forgetting,
+                                                robot_options.hidden_decay_rate};
   }
   options.stale_after_ns = static_cast<int64_t>(stale_after_ms * 1e6);
   options.rt_max_sleep_us = rt_max_sleep_us;

@@ -196,6 +196,10 @@ int cmd_simulate(const std::vector<std::string>& argv) {
   CLI::Option* robot_blocks_option =
       add_flag(*app, "--robot-blocks-forgetting", base.robot_blocks_forgetting,
                "crossing: forgetting reads a masked arm pixel as free only up to the arm (default: free to the range)");
+  CLI::Option* hidden_decay_option =
+      add_real(*app, "--robot-hidden-decay", base.robot_hidden_decay_rate, RealRange{0.0, 1.0, false, true}, "LAMBDA_H",
+               "crossing: the fraction of its weight a surface voxel behind the masked arm loses per frame\n"
+               "(IntegrationParams::robot_hidden_decay_rate; 0: off; docs/merging.md)");
   bool one_camera = false;
   CLI::Option* one_camera_option =
       add_flag(*app, "--one-live-camera", one_camera,
@@ -235,7 +239,7 @@ int cmd_simulate(const std::vector<std::string>& argv) {
   }
   if (!selected("crossing")) {
     for (const CLI::Option* o : {crossing_overlap, forget_rate, forget_threshold, live_rate, no_self_filter_option,
-                                 robot_blocks_option, one_camera_option}) {
+                                 robot_blocks_option, one_camera_option, hidden_decay_option}) {
       if (given(o)) warn_ignored(*app, o->get_name(), "applies only to the crossing scenario");
     }
   }
@@ -285,11 +289,12 @@ int cmd_simulate(const std::vector<std::string>& argv) {
     if (on.changing()) {
       std::printf(
           "simulate: %zu live camera%s at %.0f Hz during the run, the arm in view and %s, forgetting rate %s "
-          "(delta = %s mu; masked arm pixels %s)\n",
+          "(delta = %s mu; masked arm pixels %s; hidden decay %s)\n",
           on.live_cameras_T_W_C.size(), on.live_cameras_T_W_C.size() == 1 ? "" : "s", on.live_rate_hz,
           on.self_filter ? "masked out" : "NOT masked out", format_real(on.forget_rate).c_str(),
           format_real(on.forget_threshold_mu).c_str(),
-          on.robot_blocks_forgetting ? "block forgetting's evidence" : "are free to the range");
+          on.robot_blocks_forgetting ? "block forgetting's evidence" : "are free to the range",
+          on.robot_hidden_decay_rate > 0 ? format_real(on.robot_hidden_decay_rate).c_str() : "off");
     }
     // A static scene is fused once and serves every run; a changing one gets a fresh volume per
     // run with forces, fused from the same views before the run and then live during it.

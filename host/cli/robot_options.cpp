@@ -23,6 +23,11 @@ void add_robot_options(CLI::App& app, RobotOptionValues& values, const std::stri
       "with --robot and forgetting: read a masked pixel as free only up to the robot, so that nothing the robot\n"
       "hides is forgotten (default: free to the range, so that the robot cannot keep a ghost beside it alive;\n"
       "docs/dynamic.md)");
+  values.hidden_decay_option = add_real(
+      app, "--robot-hidden-decay", values.hidden_decay_rate, RealRange{0.0, 1.0, false, true}, "LAMBDA_H",
+      "with --robot: a voxel behind the masked robot that holds a surface loses this fraction of its weight\n"
+      "per frame, until it is unobserved (0: off; a real obstacle the robot hides from every camera fades too;\n"
+      "docs/merging.md, \"What the robot hides\")");
 }
 
 void warn_unused_robot_options(const CLI::App& app, const RobotOptionValues& values) {
@@ -30,6 +35,7 @@ void warn_unused_robot_options(const CLI::App& app, const RobotOptionValues& val
   if (values.base) warn_ignored(app, "--robot-base", "does nothing without --robot");
   if (given(values.margin_option)) warn_ignored(app, "--robot-margin-m", "does nothing without --robot");
   if (values.blocks_forgetting) warn_ignored(app, "--robot-blocks-forgetting", "does nothing without --robot");
+  if (given(values.hidden_decay_option)) warn_ignored(app, "--robot-hidden-decay", "does nothing without --robot");
 }
 
 control::RobotBody robot_body_from(const RobotOptionValues& values) {

@@ -24,14 +24,17 @@ struct RobotOptionValues {
   std::optional<std::vector<double>> base;  // TX,TY,TZ,QX,QY,QZ,QW
   double margin_m = kDefaultRobotMargin_m;
   bool blocks_forgetting = false;  // IntegrationParams::robot_blocks_forgetting
+  double hidden_decay_rate = 0.0;  // IntegrationParams::robot_hidden_decay_rate
   CLI::Option* margin_option = nullptr;
   CLI::Option* blocks_forgetting_option = nullptr;
+  CLI::Option* hidden_decay_option = nullptr;
 };
 
-/// Adds --robot, --robot-base, --robot-margin-m, --robot-blocks-forgetting; `joints_from` ends --robot's help (where
-/// each frame's joint state comes from).
+/// Adds --robot, --robot-base, --robot-margin-m, --robot-blocks-forgetting, --robot-hidden-decay;
+/// `joints_from` ends --robot's help (where each frame's joint state comes from).
 void add_robot_options(CLI::App& app, RobotOptionValues& values, const std::string& joints_from);
-/// Warns about --robot-base / --robot-margin-m / --robot-blocks-forgetting given without --robot.
+/// Warns about --robot-base / --robot-margin-m / --robot-blocks-forgetting / --robot-hidden-decay
+/// given without --robot.
 void warn_unused_robot_options(const CLI::App& app, const RobotOptionValues& values);
 /// The body model of --robot (Error{kDataset} naming the file or link for a bad JSON).
 control::RobotBody robot_body_from(const RobotOptionValues& values);

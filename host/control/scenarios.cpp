@@ -253,6 +253,7 @@ Scenario crossing_scenario(const ScenarioOptions& o) {
   s.forget_rate = o.forget_rate;
   s.forget_threshold_mu = o.forget_threshold_mu;
   s.robot_blocks_forgetting = o.robot_blocks_forgetting;
+  s.robot_hidden_decay_rate = o.robot_hidden_decay_rate;
   s.self_filter = o.self_filter;
   s.volume = scene_volume(o.resolution, {0.0, 0.0, 0.25});
 

@@ -54,6 +54,7 @@ struct Scenario {
   double live_rate_hz = 30.0;                           // their frame rate
   double forget_rate = 0.0, forget_threshold_mu = 0.5;  // IntegrationParams of every fused frame
   bool robot_blocks_forgetting = false;                 // IntegrationParams::robot_blocks_forgetting
+  double robot_hidden_decay_rate = 0.0;                 // IntegrationParams::robot_hidden_decay_rate
   bool self_filter = true;                              // render the posed arm into the live frames and mask it out
   double robot_margin_m = 0.02;                         // the mask's margin around the arm's capsules
   // How far the live camera reports depth (the D435's quoted maximum range is about 10 m); frames
@@ -82,6 +83,7 @@ struct ScenarioOptions {
   double live_rate_hz = 30.0;            // (c) the live camera's frame rate
   bool robot_blocks_forgetting = false;  // (c) IntegrationParams::robot_blocks_forgetting of the fused frames
   bool overhead_camera = true;           // (c) a second live camera above the table, beside the first
+  double robot_hidden_decay_rate = 0.0;  // (c) IntegrationParams::robot_hidden_decay_rate of the fused frames
 };
 
 Scenario reach_scenario(const ScenarioOptions& options);

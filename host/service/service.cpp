@@ -413,6 +413,7 @@ struct Service::Impl {
       frame.params.forget_rate = options.forget_rate;
       frame.params.forget_threshold_mu = options.forget_threshold_mu;
       frame.params.robot_blocks_forgetting = options.robot && options.robot->blocks_forgetting;
+      frame.params.robot_hidden_decay_rate = options.robot ? options.robot->hidden_decay_rate : 0.0;
       hand_over();
     }
   }
@@ -502,6 +503,7 @@ struct Service::Impl {
         frame.params.forget_rate = options.forget_rate;
         frame.params.forget_threshold_mu = options.forget_threshold_mu;
         frame.params.robot_blocks_forgetting = options.robot && options.robot->blocks_forgetting;
+        frame.params.robot_hidden_decay_rate = options.robot ? options.robot->hidden_decay_rate : 0.0;
         frames_received.fetch_add(1, std::memory_order_relaxed);
         hand_over();
         if (replay.no_drop) {  // `frame` belongs to the mailbox now: the replay's camera id is 0
@@ -767,6 +769,7 @@ struct Service::Impl {
         {"self_filter", options.robot ? json{{"capsules", options.robot->body.capsules.size()},
                                              {"margin_m", options.robot->margin_m},
                                              {"blocks_forgetting", options.robot->blocks_forgetting},
+                                             {"hidden_decay_rate", options.robot->hidden_decay_rate},
                                              {"frames_masked", frames_masked.load()},
                                              {"masked_pixels", masked_pixels.load()}}
                                       : json(nullptr)},

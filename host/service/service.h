@@ -54,6 +54,7 @@ struct RobotFilterOptions {
   Eigen::Isometry3d T_W_B = Eigen::Isometry3d::Identity();  // the robot base in the world
   double margin_m = 0.04;                                   // pixels this near the body are masked too
   bool blocks_forgetting = false;                           // IntegrationParams::robot_blocks_forgetting
+  double hidden_decay_rate = 0.0;                           // IntegrationParams::robot_hidden_decay_rate
 };
 
 struct ServiceOptions {

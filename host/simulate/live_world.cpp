@@ -17,6 +17,7 @@ LiveWorld::LiveWorld(Engine& engine, TsdfVolume* volume, const control::Scenario
   scene_ = s.world_at(0.0);
   params_ = IntegrationParams{s.min_depth_m, s.max_depth_m, forget_rate, s.forget_threshold_mu};
   params_.robot_blocks_forgetting = s.robot_blocks_forgetting;
+  params_.robot_hidden_decay_rate = s.robot_hidden_decay_rate;
   if (s.live_cameras_T_W_C.empty())
     throw Error(ErrorCode::kInvalidArgument, "LiveWorld: the scenario has no live camera");
   validate(params_);

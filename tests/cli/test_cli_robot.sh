@@ -67,6 +67,14 @@ XDG_RUNTIME_DIR="$work/rt" expect_error "joints.txt" serve --name robot-test-$$ 
 XDG_RUNTIME_DIR="$work/rt" expect_error "--robot-base" serve --name robot-test-$$ --resolution 16 --robot panda \
   --robot-base 0,0,0,0,0,0,2
 expect_error "--robot-base" fuse --dataset "$work/data" --out "$work/x" --robot panda --robot-base 0,0,0,0,0,0,2
+# The hidden decay (docs/merging.md, "What the robot hides"): runs with --robot, refuses bad rates
+# naming the option, and warns that it does nothing without --robot.
+fuse_small --dataset "$work/data" --out "$work/hidden" --robot panda --robot-hidden-decay 0.2 > /dev/null
+[[ -f "$work/hidden/tsdf.npy" ]] || { echo "FAIL: fuse --robot-hidden-decay wrote no volume"; exit 1; }
+expect_error "--robot-hidden-decay" fuse --dataset "$work/data" --out "$work/x" --robot panda --robot-hidden-decay 1
+expect_error "--robot-hidden-decay" fuse --dataset "$work/data" --out "$work/x" --robot panda --robot-hidden-decay -0.1
+fuse_small --dataset "$work/data" --out "$work/nohidden" --robot-hidden-decay 0.2 > "$work/warn.log" 2>&1
+grep -q -- "--robot-hidden-decay.*does nothing without --robot" "$work/warn.log" || { cat "$work/warn.log"; exit 1; }
 echo '{"capsules": [{"frame": "link9", "p0": [0, 0, 0], "p1": [0, 0, 0.1], "radius": 0.05}]}' > "$work/bad.json"
 expect_error "link9" fuse --dataset "$work/data" --out "$work/x" --robot "$work/bad.json"
 echo "0.000000 0 0 0" > "$work/data/joints.txt"

@@ -136,17 +136,24 @@ TEST_F(ServiceSelfFilter, ReplayReadsTheDatasetJointsAndGivesTheSameVolume) {
   const fs::path saved = work_.path() / "replayed";
   ServiceProcess service(
       runtime_.path(), name("replay"),
-      serve_args({"--replay", dataset_dir_.string(), "--rate", "10000", "--no-drop", "--save-on-exit", saved.string()}),
+      serve_args({"--replay", dataset_dir_.string(), "--rate", "10000", "--no-drop", "--save-on-exit", saved.string(),
+                  "--robot-hidden-decay", "0.25"}),
       work_.path() / "serve.log");
   service.wait_ready();
   client::ServiceClient c = service.client();
   const nlohmann::json status = wait_integrated(c, dataset_.frames.size());
   EXPECT_EQ(status["frames"]["dropped"], 0) << "--no-drop dropped a frame";
   EXPECT_EQ(status["self_filter"]["frames_masked"], dataset_.frames.size());
+  EXPECT_EQ(status["self_filter"]["hidden_decay_rate"], 0.25);
   c.stop();
   ASSERT_EQ(service.wait_for_exit().value_or(-1), 0) << read_file(service.log());
-  const VolumeFile filtered = fuse("filtered", {"--robot", "panda", "--robot-margin-m", "0.03"});
-  EXPECT_TRUE(same_voxels(read_volume_dir(saved), filtered));
+  // The hidden decay too (docs/merging.md, "What the robot hides"), as fuse applies it.
+  const VolumeFile filtered =
+      fuse("filtered", {"--robot", "panda", "--robot-margin-m", "0.03", "--robot-hidden-decay", "0.25"});
+  const VolumeFile served = read_volume_dir(saved);
+  EXPECT_TRUE(same_voxels(served, filtered));
+  const VolumeFile without = fuse("without", {"--robot", "panda", "--robot-margin-m", "0.03"});
+  EXPECT_FALSE(same_voxels(served, without)) << "the hidden decay changed nothing: the test would not see it dropped";
 }
 
 }  // namespace
