@@ -42,6 +42,9 @@ layout(constant_id = kIntegrateSpecAligned) const bool kAligned = true;  // nz %
 layout(constant_id = kIntegrateSpecList) const uint kList = kListGeneral;
 layout(constant_id = kIntegrateSpecTexelLoads) const bool kTexelLoads = false;
 layout(constant_id = kIntegrateSpecReadings) const uint kReadings = 0u;  // kReading* bits (merge.glsl)
+// The hidden decay's code, only in the pipeline the host uses for frames with it on: the others
+// run without it (a CPU driver would pay for it on every voxel).
+layout(constant_id = kIntegrateSpecHidden) const bool kHidden = false;
 
 #include "voxel_codec.glsl"
 
@@ -317,7 +320,7 @@ void integrate_block(uint entry) {
       if (!(d_m > 0.0)) {
         // Invalid (the host maps every invalid depth to 0), or with the hidden decay on a pixel the
         // self-filter masked, −(the robot's depth): the voxel is hidden if it lies behind the robot.
-        hidden[q] = d_m < 0.0 && p_C.z > -d_m;
+        hidden[q] = kHidden && d_m < 0.0 && p_C.z > -d_m;
         continue;
       }
       // Projective signed distance along the ray through the voxel centre.
@@ -326,7 +329,10 @@ void integrate_block(uint entry) {
       update[q] = true;
       f_m[q] = min(sdf_m, mu_m);
     }
-    if (!(update[0] || update[1] || update[2] || update[3] || hidden[0] || hidden[1] || hidden[2] || hidden[3])) continue;
+    if (!(update[0] || update[1] || update[2] || update[3] ||
+          (kHidden && (hidden[0] || hidden[1] || hidden[2] || hidden[3])))) {
+      continue;
+    }
     Quad qd = load_quad(index, count);
     for (uint q = 0u; q < kIntegrateQuad; ++q) {
       if (update[q]) {
@@ -338,7 +344,7 @@ void integrate_block(uint entry) {
         }
         quad_set(qd, q, ff_merge(voxel, f_m[q], kScheme, kReadings, mu_m, pc.params.y, pc.params.z, w_free, forget_q, forget_delta_m, free_around),
                  mu_m);
-      } else if (hidden[q]) {
+      } else if (kHidden && hidden[q]) {
         const vec2 voxel = quad_get(qd, q, mu_m);
         if (voxel.y > 0.0 && voxel.x < ff_forget_free_m(mu_m)) quad_set(qd, q, ff_hidden_decay(voxel, ff_hidden_keep()), mu_m);
       }

@@ -77,6 +77,7 @@ FF_CONST kIntegrateSpecAligned = 1;
 FF_CONST kIntegrateSpecList = 2;
 FF_CONST kIntegrateSpecTexelLoads = 3;  // 1: voxels are read through kIntegrateBindingVoxelTexels
 FF_CONST kIntegrateSpecReadings = 4;    // kReading* bits: the paper-literal merge readings (VolumeConfig)
+FF_CONST kIntegrateSpecHidden = 5;      // 1: the hidden decay's code (general lists, frames with it on)
 
 FF_CONST kIntegrateBindingDepth = 0;   // uniform texel buffer, R32_SFLOAT depth (m), 0 = invalid
 FF_CONST kIntegrateBindingVoxels = 1;  // one slab: vec2 (tsdf_m, weight) or uint (compact16)
@@ -89,10 +90,10 @@ FF_CONST kIntegrateBindingArgs = 4;  // every list's dispatch arguments (cull.co
 // the free-to pyramid (forgetting), the hidden-from pyramid (the hidden decay; its min channel: the
 // nearest robot depth per tile, kNoRobotDepthM where none), then vec2(1 − λ_h, 0).
 FF_CONST kIntegrateBindingTiles = 5;
-FF_CONST kCullBindingTiles = 0;        // vec2 (max depth, min depth with invalid = 0) per tile
-FF_CONST kCullBindingBlocks = 1;       // uint class[] per block (ProjectiveIntegrator::last_block_classes)
-FF_CONST kCullBindingLists = 2;        // every work list, list capacity entries each
-FF_CONST kCullBindingArgs = 3;         // uint args[kDispatchArgsWords · lists]
+FF_CONST kCullBindingTiles = 0;   // vec2 (max depth, min depth with invalid = 0) per tile
+FF_CONST kCullBindingBlocks = 1;  // uint class[] per block (ProjectiveIntegrator::last_block_classes)
+FF_CONST kCullBindingLists = 2;   // every work list, list capacity entries each
+FF_CONST kCullBindingArgs = 3;    // uint args[kDispatchArgsWords · lists]
 
 // Mirror MergeScheme (volume_config.h); projective_integrator.cpp static_asserts they agree.
 FF_CONST kMergeAverage = 0;
@@ -114,7 +115,7 @@ FF_CONST kForgetClearWeight = 1;
 FF_CONST kForgetFreeDivisor = 1024;  // free-only voxel: tsdf ≥ μ·(1 − 1/1024) (kForgetFreeFraction)
 FF_CONST kFreeDiscTileSpan = 4;      // depth_pyramid.h's confidently_free()
 // Bits of kIntegrateSpecReadings; projective_integrator.cpp maps VolumeConfig's fields onto them.
-FF_CONST kReadingExpAsPrinted = 1;   // eq. 5 with the signed f: exp(−n·f/μ) (> 1 for f < 0)
+FF_CONST kReadingExpAsPrinted = 1;    // eq. 5 with the signed f: exp(−n·f/μ) (> 1 for f < 0)
 FF_CONST kReadingFirstWeightOne = 2;  // eq. 3: the first observation of a voxel is stored with weight 1
 
 struct IntegratePush {

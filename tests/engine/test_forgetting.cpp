@@ -403,7 +403,8 @@ DepthImage robot_over_box(DepthImage after, const DepthImage& with_box_depth) {
       for (int dv = -kRobotDilationPx; dv <= kRobotDilationPx && !near; ++dv) {
         for (int du = -kRobotDilationPx; du <= kRobotDilationPx && !near; ++du) {
           const int x = u + du, y = v + dv;
-          near = x >= 0 && y >= 0 && x < after.width && y < after.height && seen[size_t(y) * size_t(after.width) + size_t(x)];
+          near = x >= 0 && y >= 0 && x < after.width && y < after.height &&
+                 seen[size_t(y) * size_t(after.width) + size_t(x)];
         }
       }
       if (near) after.depth_m[size_t(v) * size_t(after.width) + size_t(u)] = -kRobotDepthM;
@@ -412,7 +413,8 @@ DepthImage robot_over_box(DepthImage after, const DepthImage& with_box_depth) {
   return after;
 }
 
-BoxRun run_box_leaves_behind_robot(Engine& engine, const VolumeConfig& config, double hidden_rate, bool culling = true) {
+BoxRun run_box_leaves_behind_robot(Engine& engine, const VolumeConfig& config, double hidden_rate,
+                                   bool culling = true) {
   TsdfVolume gpu(engine, config);
   CpuTsdfVolume cpu(config);
   ProjectiveIntegrator integrator(engine, gpu);
@@ -475,11 +477,12 @@ TEST_F(ForgettingGpu, WhatTheRobotHidesStaysWithoutTheHiddenDecayAndFadesWithIt)
       const double allowed = kAllowedDisagreementFraction * double(on.gpu.tsdf_m.size());
       EXPECT_LE(double(testing::compare(on.gpu, on.cpu).disagreements), allowed) << label << ": GPU vs reference";
       EXPECT_LE(double(testing::compare(off.gpu, off.cpu).disagreements), allowed) << label;
-      std::printf("[hidden decay %s] ghost voxels after 1, 4, %d frames behind the robot: off %lld %lld %lld, on %lld "
-                  "%lld %lld\n",
-                  label.c_str(), kFramesAfterBox, (long long)off.ghosts_gpu[0], (long long)off.ghosts_gpu[3],
-                  (long long)off.ghosts_gpu.back(), (long long)on.ghosts_gpu[0], (long long)on.ghosts_gpu[3],
-                  (long long)on.ghosts_gpu.back());
+      std::printf(
+          "[hidden decay %s] ghost voxels after 1, 4, %d frames behind the robot: off %lld %lld %lld, on %lld "
+          "%lld %lld\n",
+          label.c_str(), kFramesAfterBox, (long long)off.ghosts_gpu[0], (long long)off.ghosts_gpu[3],
+          (long long)off.ghosts_gpu.back(), (long long)on.ghosts_gpu[0], (long long)on.ghosts_gpu[3],
+          (long long)on.ghosts_gpu.back());
       ASSERT_GT(off.ghosts_gpu[0], 500) << label;
       EXPECT_EQ(off.ghosts_gpu.back(), off.ghosts_gpu[0]) << label << ": no ray reaches what the robot hides";
       EXPECT_EQ(on.ghosts_gpu[kClearWithinFrames - 1], 0) << label << ": faded within " << kClearWithinFrames;

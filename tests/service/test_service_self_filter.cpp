@@ -134,11 +134,10 @@ TEST_F(ServiceSelfFilter, FramesWithTheirJointStateAreMaskedAsFuseMasksThemAndFr
 
 TEST_F(ServiceSelfFilter, ReplayReadsTheDatasetJointsAndGivesTheSameVolume) {
   const fs::path saved = work_.path() / "replayed";
-  ServiceProcess service(
-      runtime_.path(), name("replay"),
-      serve_args({"--replay", dataset_dir_.string(), "--rate", "10000", "--no-drop", "--save-on-exit", saved.string(),
-                  "--robot-hidden-decay", "0.25"}),
-      work_.path() / "serve.log");
+  ServiceProcess service(runtime_.path(), name("replay"),
+                         serve_args({"--replay", dataset_dir_.string(), "--rate", "10000", "--no-drop",
+                                     "--save-on-exit", saved.string(), "--robot-hidden-decay", "0.25"}),
+                         work_.path() / "serve.log");
   service.wait_ready();
   client::ServiceClient c = service.client();
   const nlohmann::json status = wait_integrated(c, dataset_.frames.size());

@@ -71,8 +71,10 @@ std::span<const uint32_t> integrate_spirv(const VolumeConfig& config, const Devi
 }
 
 /// integrate.comp's specialisation constants (shared_types.h), indexed by constant_id.
-std::array<uint32_t, 5> integrate_specialization(const VolumeConfig& config, uint32_t list, bool texel_loads) {
-  std::array<uint32_t, 5> spec{};
+std::array<uint32_t, 6> integrate_specialization(const VolumeConfig& config, uint32_t list, bool texel_loads,
+                                                 bool hidden = false) {
+  std::array<uint32_t, 6> spec{};
+  spec[gpu::kIntegrateSpecHidden] = hidden ? 1u : 0u;
   spec[gpu::kIntegrateSpecReadings] =
       (config.exp_weight == ExpWeightReading::kAsPrinted ? gpu::kReadingExpAsPrinted : 0u) |
       (config.first_weight_one ? gpu::kReadingFirstWeightOne : 0u);
@@ -125,6 +127,10 @@ struct ProjectiveIntegrator::Impl {
   BlockCuller culler;                             // one descriptor set per slot
   vk_detail::ComputePipeline pipeline;            // integrate.comp (or its compact16 variant), general lists
   vk_detail::ComputePipeline free_pipeline;       // the same, specialised for the free lists
+  // General lists of frames with the hidden decay on (kIntegrateSpecHidden): made on the first such
+  // frame, so that nobody else pays for its creation.
+  std::optional<vk_detail::ComputePipeline> hidden_pipeline;
+  bool texel_loads_used = false;  // texel_loads() of this volume, for hidden_pipeline
   std::vector<vk::raii::BufferView> slab_texels;  // per slab: its voxels as texels (voxel_texel_format)
   vk::raii::DescriptorPool descriptor_pool{nullptr};
   vk::raii::CommandPool command_pool{nullptr};
@@ -157,7 +163,8 @@ struct ProjectiveIntegrator::Impl {
             integrate_specialization(config, gpu::kListGeneral, texel_loads(e, config, volume, texel_voxel_loads))),
         free_pipeline(
             e, integrate_spirv(config, e.info), kIntegrateBindings, sizeof(gpu::IntegratePush),
-            integrate_specialization(config, gpu::kListFree, texel_loads(e, config, volume, texel_voxel_loads))) {
+            integrate_specialization(config, gpu::kListFree, texel_loads(e, config, volume, texel_voxel_loads))),
+        texel_loads_used(texel_loads(e, config, volume, texel_voxel_loads)) {
     vk_detail::vk_call("create the voxel texel views", [&] {
       const uint64_t texel = voxel_texel_bytes(config);
       for (const Buffer& slab : volume.slabs) {
@@ -375,6 +382,11 @@ void ProjectiveIntegrator::submit(TsdfVolume& volume, const DepthImage& depth, c
   tiles[6 * tile_count] = static_cast<float>(forget.hidden_keep());  // exact: (4096 − q)/4096
   tiles[6 * tile_count + 1] = 0.0f;
 
+  if (forget.hidden_rate_q != 0 && !impl.hidden_pipeline) {
+    impl.hidden_pipeline.emplace(
+        impl.engine, integrate_spirv(config, impl.engine.info), kIntegrateBindings, sizeof(gpu::IntegratePush),
+        integrate_specialization(config, gpu::kListGeneral, impl.texel_loads_used, /*hidden=*/true));
+  }
   const Eigen::Matrix4d T_C_W = T_W_C.inverse();
   const gpu::CullPush cull =
       impl.culler.push(T_C_W, K, slot.pyramid_levels, static_cast<uint32_t>(layout.planes_per_slab),
@@ -433,7 +445,9 @@ void ProjectiveIntegrator::submit(TsdfVolume& volume, const DepthImage& depth, c
                               vk::AccessFlagBits::eShaderRead | vk::AccessFlagBits::eIndirectCommandRead);
     // Pass 2: integrate, one dispatch per work list: the general lists, then the free lists.
     for (const uint32_t kind : {gpu::kListGeneral, gpu::kListFree}) {
-      const auto& pipeline = kind == gpu::kListGeneral ? impl.pipeline : impl.free_pipeline;
+      const auto& pipeline = kind == gpu::kListFree         ? impl.free_pipeline
+                             : forget.hidden_rate_q != 0 ? *impl.hidden_pipeline
+                                                         : impl.pipeline;
       cmd.bindPipeline(vk::PipelineBindPoint::eCompute, *pipeline.pipeline());
       for (size_t s = 0; s < slab_count; ++s) {
         const int64_t first_i = static_cast<int64_t>(s) * layout.planes_per_slab;
