@@ -200,6 +200,9 @@ int cmd_simulate(const std::vector<std::string>& argv) {
       add_real(*app, "--robot-hidden-decay", base.robot_hidden_decay_rate, RealRange{0.0, 1.0, false, true}, "LAMBDA_H",
                "crossing: the fraction of its weight a surface voxel behind the masked arm loses per frame\n"
                "(IntegrationParams::robot_hidden_decay_rate; 0: off; docs/merging.md)");
+  CLI::Option* margin_option =
+      add_real(*app, "--robot-margin-m", base.robot_margin_m, RealRange::non_negative(), "METRES",
+               "crossing: live pixels within this distance of the arm's capsules are masked too");
   bool one_camera = false;
   CLI::Option* one_camera_option =
       add_flag(*app, "--one-live-camera", one_camera,
@@ -239,7 +242,7 @@ int cmd_simulate(const std::vector<std::string>& argv) {
   }
   if (!selected("crossing")) {
     for (const CLI::Option* o : {crossing_overlap, forget_rate, forget_threshold, live_rate, no_self_filter_option,
-                                 robot_blocks_option, one_camera_option, hidden_decay_option}) {
+                                 robot_blocks_option, one_camera_option, hidden_decay_option, margin_option}) {
       if (given(o)) warn_ignored(*app, o->get_name(), "applies only to the crossing scenario");
     }
   }

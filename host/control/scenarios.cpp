@@ -254,6 +254,7 @@ Scenario crossing_scenario(const ScenarioOptions& o) {
   s.forget_threshold_mu = o.forget_threshold_mu;
   s.robot_blocks_forgetting = o.robot_blocks_forgetting;
   s.robot_hidden_decay_rate = o.robot_hidden_decay_rate;
+  s.robot_margin_m = o.robot_margin_m;
   s.self_filter = o.self_filter;
   s.volume = scene_volume(o.resolution, {0.0, 0.0, 0.25});
 

@@ -84,6 +84,7 @@ struct ScenarioOptions {
   bool robot_blocks_forgetting = false;  // (c) IntegrationParams::robot_blocks_forgetting of the fused frames
   bool overhead_camera = true;           // (c) a second live camera above the table, beside the first
   double robot_hidden_decay_rate = 0.0;  // (c) IntegrationParams::robot_hidden_decay_rate of the fused frames
+  double robot_margin_m = 0.02;          // (c) the self-filter's margin around the arm's capsules
 };
 
 Scenario reach_scenario(const ScenarioOptions& options);

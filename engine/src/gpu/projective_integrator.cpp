@@ -118,19 +118,19 @@ struct Slot {
 
 struct ProjectiveIntegrator::Impl {
   vk_detail::EngineImpl& engine;
-  uint64_t list_capacity;                         // entries per work list
-  Buffer block_lists;                             // per slab a general and a free list (shared_types.h), by cull.comp
-  Buffer dispatch_args;                           // per list: (blocks listed, 1, 1), integrate's indirect dispatch
-  std::vector<uint32_t> initial_args;             // what dispatch_args starts each frame as: (0, 1, 1) per list
-  std::vector<float> free_to_scratch;             // the frame's free-to image (forgetting), host only
-  std::vector<float> hidden_from_scratch;         // the frame's hidden-from image (hidden decay), host only
-  BlockCuller culler;                             // one descriptor set per slot
-  vk_detail::ComputePipeline pipeline;            // integrate.comp (or its compact16 variant), general lists
-  vk_detail::ComputePipeline free_pipeline;       // the same, specialised for the free lists
+  uint64_t list_capacity;                    // entries per work list
+  Buffer block_lists;                        // per slab a general and a free list (shared_types.h), by cull.comp
+  Buffer dispatch_args;                      // per list: (blocks listed, 1, 1), integrate's indirect dispatch
+  std::vector<uint32_t> initial_args;        // what dispatch_args starts each frame as: (0, 1, 1) per list
+  std::vector<float> free_to_scratch;        // the frame's free-to image (forgetting), host only
+  std::vector<float> hidden_from_scratch;    // the frame's hidden-from image (hidden decay), host only
+  BlockCuller culler;                        // one descriptor set per slot
+  vk_detail::ComputePipeline pipeline;       // integrate.comp (or its compact16 variant), general lists
+  vk_detail::ComputePipeline free_pipeline;  // the same, specialised for the free lists
   // General lists of frames with the hidden decay on (kIntegrateSpecHidden): made on the first such
   // frame, so that nobody else pays for its creation.
   std::optional<vk_detail::ComputePipeline> hidden_pipeline;
-  bool texel_loads_used = false;  // texel_loads() of this volume, for hidden_pipeline
+  bool texel_loads_used = false;                  // texel_loads() of this volume, for hidden_pipeline
   std::vector<vk::raii::BufferView> slab_texels;  // per slab: its voxels as texels (voxel_texel_format)
   vk::raii::DescriptorPool descriptor_pool{nullptr};
   vk::raii::CommandPool command_pool{nullptr};
@@ -445,7 +445,7 @@ void ProjectiveIntegrator::submit(TsdfVolume& volume, const DepthImage& depth, c
                               vk::AccessFlagBits::eShaderRead | vk::AccessFlagBits::eIndirectCommandRead);
     // Pass 2: integrate, one dispatch per work list: the general lists, then the free lists.
     for (const uint32_t kind : {gpu::kListGeneral, gpu::kListFree}) {
-      const auto& pipeline = kind == gpu::kListFree         ? impl.free_pipeline
+      const auto& pipeline = kind == gpu::kListFree      ? impl.free_pipeline
                              : forget.hidden_rate_q != 0 ? *impl.hidden_pipeline
                                                          : impl.pipeline;
       cmd.bindPipeline(vk::PipelineBindPoint::eCompute, *pipeline.pipeline());
