@@ -295,31 +295,43 @@ BoxRun run_box_leaves(Engine& engine, VolumeConfig config, double forget_rate,
   return run;
 }
 
-TEST_F(ForgettingGpu, TheGhostOfADepartedBoxStaysWithoutForgettingAndClearsWithIt) {
+// Every scheme in both storages: fn(config, label).
+template <typename Fn>
+void for_every_scheme_and_storage(Fn fn) {
   for (VoxelStorage storage : {VoxelStorage::kFloat32, VoxelStorage::kCompact16}) {
     for (MergeScheme scheme : {MergeScheme::kAverage, MergeScheme::kMinimum, MergeScheme::kExp}) {
       VolumeConfig config = small_volume(scheme);
       config.storage = storage;
-      const std::string label = std::string(to_string(scheme)) + "/" + to_string(storage);
-      const BoxRun off = run_box_leaves(*engine, config, 0.0);
-      const BoxRun on = run_box_leaves(*engine, config, kRate);
-      const double allowed = kAllowedDisagreementFraction * double(on.gpu.tsdf_m.size());
-      EXPECT_LE(double(testing::compare(on.gpu, on.cpu).disagreements), allowed) << label << ": GPU vs reference";
-      EXPECT_LE(double(testing::compare(off.gpu, off.cpu).disagreements), allowed) << label;
-      std::printf(
-          "[forgetting %s] ghost voxels after 1, 4, %d, %d frames: off %lld %lld %lld %lld, on %lld %lld %lld %lld\n",
-          label.c_str(), kClearWithinFrames, kFramesAfterBox, (long long)off.ghosts_gpu[0],
-          (long long)off.ghosts_gpu[3], (long long)off.ghosts_gpu[kClearWithinFrames - 1],
-          (long long)off.ghosts_gpu.back(), (long long)on.ghosts_gpu[0], (long long)on.ghosts_gpu[3],
-          (long long)on.ghosts_gpu[kClearWithinFrames - 1], (long long)on.ghosts_gpu.back());
-      ASSERT_GT(off.ghosts_gpu[0], 500) << label << ": the box must leave a ghost to clear";
-      if (scheme == MergeScheme::kMinimum) {
-        EXPECT_EQ(off.ghosts_gpu.back(), off.ghosts_gpu[0]) << label << ": without forgetting minimum never clears";
-      }
-      EXPECT_EQ(on.ghosts_gpu[kClearWithinFrames - 1], 0) << label << ": cleared within " << kClearWithinFrames;
-      EXPECT_EQ(on.ghosts_gpu.back(), 0) << label;
+      fn(config, std::string(to_string(scheme)) + "/" + to_string(storage));
     }
   }
+}
+
+// The GPU's volume of a run within the parity tolerance of the CPU twin's.
+void expect_matches_reference(const BoxRun& run, const std::string& label) {
+  const double allowed = kAllowedDisagreementFraction * double(run.gpu.tsdf_m.size());
+  EXPECT_LE(double(testing::compare(run.gpu, run.cpu).disagreements), allowed) << label << ": GPU vs reference";
+}
+
+TEST_F(ForgettingGpu, TheGhostOfADepartedBoxStaysWithoutForgettingAndClearsWithIt) {
+  for_every_scheme_and_storage([&](const VolumeConfig& config, const std::string& label) {
+    const BoxRun off = run_box_leaves(*engine, config, 0.0);
+    const BoxRun on = run_box_leaves(*engine, config, kRate);
+    expect_matches_reference(on, label);
+    expect_matches_reference(off, label);
+    std::printf(
+        "[forgetting %s] ghost voxels after 1, 4, %d, %d frames: off %lld %lld %lld %lld, on %lld %lld %lld %lld\n",
+        label.c_str(), kClearWithinFrames, kFramesAfterBox, (long long)off.ghosts_gpu[0], (long long)off.ghosts_gpu[3],
+        (long long)off.ghosts_gpu[kClearWithinFrames - 1], (long long)off.ghosts_gpu.back(),
+        (long long)on.ghosts_gpu[0], (long long)on.ghosts_gpu[3], (long long)on.ghosts_gpu[kClearWithinFrames - 1],
+        (long long)on.ghosts_gpu.back());
+    ASSERT_GT(off.ghosts_gpu[0], 500) << label << ": the box must leave a ghost to clear";
+    if (config.merge == MergeScheme::kMinimum) {
+      EXPECT_EQ(off.ghosts_gpu.back(), off.ghosts_gpu[0]) << label << ": without forgetting minimum never clears";
+    }
+    EXPECT_EQ(on.ghosts_gpu[kClearWithinFrames - 1], 0) << label << ": cleared within " << kClearWithinFrames;
+    EXPECT_EQ(on.ghosts_gpu.back(), 0) << label;
+  });
 }
 
 TEST_F(ForgettingGpu, BeyondRangePixelsAreFreeSpaceEvidenceAndMissingOnesAreNot) {
@@ -333,9 +345,8 @@ TEST_F(ForgettingGpu, BeyondRangePixelsAreFreeSpaceEvidenceAndMissingOnesAreNot)
     const std::string label = to_string(scheme);
     const BoxRun beyond = run_box_leaves(*engine, config, kRate, kBeyondRangeDepthM);
     const BoxRun missing = run_box_leaves(*engine, config, kRate, 0.0f);
-    const double allowed = kAllowedDisagreementFraction * double(beyond.gpu.tsdf_m.size());
-    EXPECT_LE(double(testing::compare(beyond.gpu, beyond.cpu).disagreements), allowed) << label << ": GPU vs reference";
-    EXPECT_LE(double(testing::compare(missing.gpu, missing.cpu).disagreements), allowed) << label;
+    expect_matches_reference(beyond, label);
+    expect_matches_reference(missing, label);
     std::printf(
         "[forgetting %s, striped frames] ghost voxels after 1, %d, %d frames: beyond range %lld %lld %lld, "
         "missing %lld %lld %lld\n",
@@ -376,9 +387,8 @@ TEST_F(ForgettingGpu, RobotPixelsAreFreeSpaceEvidenceUnlessTheRobotBlocksForgett
     EXPECT_EQ(blocked.gpu.tsdf_m, missing.gpu.tsdf_m) << label;
     EXPECT_EQ(blocked.gpu.weight, missing.gpu.weight) << label;
     EXPECT_NE(robot.gpu.tsdf_m, blocked.gpu.tsdf_m) << label << ": the switch must change something here";
-    const double allowed = kAllowedDisagreementFraction * double(robot.gpu.tsdf_m.size());
-    EXPECT_LE(double(testing::compare(robot.gpu, robot.cpu).disagreements), allowed) << label << ": GPU vs reference";
-    EXPECT_LE(double(testing::compare(blocked.gpu, blocked.cpu).disagreements), allowed) << label;
+    expect_matches_reference(robot, label);
+    expect_matches_reference(blocked, label);
     std::printf("[forgetting %s, robot stripes] ghost voxels after %d frames: transparent %lld, blocking %lld\n",
                 label.c_str(), kFramesAfterBox, (long long)robot.ghosts_gpu.back(),
                 (long long)blocked.ghosts_gpu.back());
@@ -467,27 +477,21 @@ TEST(ForgettingRule, TheHiddenDecayFadesASurfaceAndLeavesFreeSpaceAndUnobservedV
 }
 
 TEST_F(ForgettingGpu, WhatTheRobotHidesStaysWithoutTheHiddenDecayAndFadesWithIt) {
-  for (VoxelStorage storage : {VoxelStorage::kFloat32, VoxelStorage::kCompact16}) {
-    for (MergeScheme scheme : {MergeScheme::kAverage, MergeScheme::kMinimum, MergeScheme::kExp}) {
-      VolumeConfig config = small_volume(scheme);
-      config.storage = storage;
-      const std::string label = std::string(to_string(scheme)) + "/" + to_string(storage);
-      const BoxRun off = run_box_leaves_behind_robot(*engine, config, 0.0);
-      const BoxRun on = run_box_leaves_behind_robot(*engine, config, kHiddenRate);
-      const double allowed = kAllowedDisagreementFraction * double(on.gpu.tsdf_m.size());
-      EXPECT_LE(double(testing::compare(on.gpu, on.cpu).disagreements), allowed) << label << ": GPU vs reference";
-      EXPECT_LE(double(testing::compare(off.gpu, off.cpu).disagreements), allowed) << label;
-      std::printf(
-          "[hidden decay %s] ghost voxels after 1, 4, %d frames behind the robot: off %lld %lld %lld, on %lld "
-          "%lld %lld\n",
-          label.c_str(), kFramesAfterBox, (long long)off.ghosts_gpu[0], (long long)off.ghosts_gpu[3],
-          (long long)off.ghosts_gpu.back(), (long long)on.ghosts_gpu[0], (long long)on.ghosts_gpu[3],
-          (long long)on.ghosts_gpu.back());
-      ASSERT_GT(off.ghosts_gpu[0], 500) << label;
-      EXPECT_EQ(off.ghosts_gpu.back(), off.ghosts_gpu[0]) << label << ": no ray reaches what the robot hides";
-      EXPECT_EQ(on.ghosts_gpu[kClearWithinFrames - 1], 0) << label << ": faded within " << kClearWithinFrames;
-    }
-  }
+  for_every_scheme_and_storage([&](const VolumeConfig& config, const std::string& label) {
+    const BoxRun off = run_box_leaves_behind_robot(*engine, config, 0.0);
+    const BoxRun on = run_box_leaves_behind_robot(*engine, config, kHiddenRate);
+    expect_matches_reference(on, label);
+    expect_matches_reference(off, label);
+    std::printf(
+        "[hidden decay %s] ghost voxels after 1, 4, %d frames behind the robot: off %lld %lld %lld, on %lld "
+        "%lld %lld\n",
+        label.c_str(), kFramesAfterBox, (long long)off.ghosts_gpu[0], (long long)off.ghosts_gpu[3],
+        (long long)off.ghosts_gpu.back(), (long long)on.ghosts_gpu[0], (long long)on.ghosts_gpu[3],
+        (long long)on.ghosts_gpu.back());
+    ASSERT_GT(off.ghosts_gpu[0], 500) << label;
+    EXPECT_EQ(off.ghosts_gpu.back(), off.ghosts_gpu[0]) << label << ": no ray reaches what the robot hides";
+    EXPECT_EQ(on.ghosts_gpu[kClearWithinFrames - 1], 0) << label << ": faded within " << kClearWithinFrames;
+  });
   // Culling off (every block on the per-voxel path) gives the same volume bit for bit: the cull
   // keeps every block behind the robot.
   const VolumeConfig config = small_volume(MergeScheme::kMinimum);
