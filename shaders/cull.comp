@@ -118,7 +118,9 @@ void main() {
         }
         float r_min = 3.0e38;
         for (uint ty = t_lo.y; ty <= t_hi.y; ++ty) {
-          for (uint tx = t_lo.x; tx <= t_hi.x; ++tx) r_min = min(r_min, tiles[2u * tile_count + offset + ty * level_tiles.x + tx].y);
+          for (uint tx = t_lo.x; tx <= t_hi.x; ++tx) {
+            r_min = min(r_min, tiles[2u * tile_count + offset + ty * level_tiles.x + tx].y);
+          }
         }
         if (z_max + margin_m > r_min) cls = kBlockGeneral;
       }
