@@ -125,12 +125,12 @@ struct ProjectiveIntegrator::Impl {
   std::vector<float> free_to_scratch;        // the frame's free-to image (forgetting), host only
   std::vector<float> hidden_from_scratch;    // the frame's hidden-from image (hidden decay), host only
   BlockCuller culler;                        // one descriptor set per slot
+  bool texel_loads_used;                     // texel_loads() of this volume: every pipeline's choice
   vk_detail::ComputePipeline pipeline;       // integrate.comp (or its compact16 variant), general lists
   vk_detail::ComputePipeline free_pipeline;  // the same, specialised for the free lists
   // General lists of frames with the hidden decay on (kIntegrateSpecHidden): made on the first such
   // frame, so that nobody else pays for its creation.
   std::optional<vk_detail::ComputePipeline> hidden_pipeline;
-  bool texel_loads_used = false;                  // texel_loads() of this volume, for hidden_pipeline
   std::vector<vk::raii::BufferView> slab_texels;  // per slab: its voxels as texels (voxel_texel_format)
   vk::raii::DescriptorPool descriptor_pool{nullptr};
   vk::raii::CommandPool command_pool{nullptr};
@@ -158,13 +158,11 @@ struct ProjectiveIntegrator::Impl {
                       MemoryUse::kDeviceLocal),
         initial_args(static_cast<size_t>(list_count(layout)) * gpu::kDispatchArgsWords, 1u),
         culler(e, config, ring_size),
-        pipeline(
-            e, integrate_spirv(config, e.info), kIntegrateBindings, sizeof(gpu::IntegratePush),
-            integrate_specialization(config, gpu::kListGeneral, texel_loads(e, config, volume, texel_voxel_loads))),
-        free_pipeline(
-            e, integrate_spirv(config, e.info), kIntegrateBindings, sizeof(gpu::IntegratePush),
-            integrate_specialization(config, gpu::kListFree, texel_loads(e, config, volume, texel_voxel_loads))),
-        texel_loads_used(texel_loads(e, config, volume, texel_voxel_loads)) {
+        texel_loads_used(texel_loads(e, config, volume, texel_voxel_loads)),
+        pipeline(e, integrate_spirv(config, e.info), kIntegrateBindings, sizeof(gpu::IntegratePush),
+                 integrate_specialization(config, gpu::kListGeneral, texel_loads_used)),
+        free_pipeline(e, integrate_spirv(config, e.info), kIntegrateBindings, sizeof(gpu::IntegratePush),
+                      integrate_specialization(config, gpu::kListFree, texel_loads_used)) {
     vk_detail::vk_call("create the voxel texel views", [&] {
       const uint64_t texel = voxel_texel_bytes(config);
       for (const Buffer& slab : volume.slabs) {
@@ -362,23 +360,22 @@ void ProjectiveIntegrator::submit(TsdfVolume& volume, const DepthImage& depth, c
   auto* tiles = static_cast<float*>(slot.tiles->mapped());
   const ForgetFixedPoint forget = forget_fixed_point(params);
   const uint64_t tile_count = pyramid_tile_count(width, height);
+  // Forgetting's evidence (confidently_free) reads the free-to pyramid after the depth's; the
+  // hidden decay's cull (cull.comp keeps the blocks behind the robot) the hidden-from one after that.
+  float* free_to = nullptr;
+  float* hidden_from = nullptr;
   if (params.forget_rate > 0) {
-    // Forgetting's evidence (confidently_free) reads the free-to pyramid after the depth's.
-    std::vector<float>& free_to = impl.free_to_scratch;
-    free_to.resize(size_t{width} * height);
-    mask_invalid_depth(depth, params, dst, free_to.data());
-    build_depth_pyramid(free_to.data(), width, height, tiles + 2 * tile_count);
-  } else {
-    mask_invalid_depth(depth, params, dst);
+    impl.free_to_scratch.resize(size_t{width} * height);
+    free_to = impl.free_to_scratch.data();
   }
-  build_depth_pyramid(dst, width, height, tiles);
   if (forget.hidden_rate_q != 0) {
-    // The hidden decay (cull.comp keeps the blocks behind the robot): the nearest robot depth per tile.
-    std::vector<float>& hidden_from = impl.hidden_from_scratch;
-    hidden_from.resize(size_t{width} * height);
-    mask_invalid_depth(depth, params, dst, nullptr, hidden_from.data());
-    build_depth_pyramid(hidden_from.data(), width, height, tiles + 4 * tile_count);
+    impl.hidden_from_scratch.resize(size_t{width} * height);
+    hidden_from = impl.hidden_from_scratch.data();
   }
+  mask_invalid_depth(depth, params, dst, free_to, hidden_from);
+  build_depth_pyramid(dst, width, height, tiles);
+  if (free_to) build_depth_pyramid(free_to, width, height, tiles + 2 * tile_count);
+  if (hidden_from) build_depth_pyramid(hidden_from, width, height, tiles + 4 * tile_count);
   tiles[6 * tile_count] = static_cast<float>(forget.hidden_keep());  // exact: (4096 − q)/4096
   tiles[6 * tile_count + 1] = 0.0f;
 

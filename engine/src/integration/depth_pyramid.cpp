@@ -109,14 +109,14 @@ DepthPyramid DepthPyramid::build(const DepthImage& depth, const IntegrationParam
   out.levels = pyramid_level_count(out.width_px, out.height_px);
   out.depth_m.resize(depth.depth_m.size());
   std::vector<float> free_to_m(depth.depth_m.size());
-  mask_invalid_depth(depth, params, out.depth_m.data(), free_to_m.data());
+  const bool hidden = forget_fixed_point(params).hidden_rate_q != 0;
+  std::vector<float> hidden_from_m(hidden ? depth.depth_m.size() : 0);
+  mask_invalid_depth(depth, params, out.depth_m.data(), free_to_m.data(), hidden ? hidden_from_m.data() : nullptr);
   out.tiles.resize(2 * pyramid_tile_count(out.width_px, out.height_px));
   build_depth_pyramid(out.depth_m.data(), out.width_px, out.height_px, out.tiles.data());
   out.free_tiles.resize(out.tiles.size());
   build_depth_pyramid(free_to_m.data(), out.width_px, out.height_px, out.free_tiles.data());
-  if (forget_fixed_point(params).hidden_rate_q != 0) {
-    std::vector<float> hidden_from_m(depth.depth_m.size());
-    mask_invalid_depth(depth, params, out.depth_m.data(), nullptr, hidden_from_m.data());
+  if (hidden) {
     out.hidden_tiles.resize(out.tiles.size());
     build_depth_pyramid(hidden_from_m.data(), out.width_px, out.height_px, out.hidden_tiles.data());
   }
