@@ -253,6 +253,7 @@ void integrate_block(uint entry) {
   const float voxel_m = pc.min_corner_voxel.w;
   const vec4 K = pc.intrinsics;  // fx, fy, cx, cy
   const float w_free = pc.params.w;  // eq. 5 weight at f = μ, exp(−n) (see merge.glsl)
+  const float hidden_keep = kHidden ? ff_hidden_keep() : 1.0;  // 1 − λ_h, once per invocation
   // Forgetting (merge.glsl, shared_types.h): the rate λ and the threshold δ = μ·(δ/μ).
   const uint forget_q = (pc.image_planes_merge.w >> kForgetRateShift) & kForgetFieldMask;
   const float forget_delta_m =
@@ -346,7 +347,7 @@ void integrate_block(uint entry) {
                  mu_m);
       } else if (kHidden && hidden[q]) {
         const vec2 voxel = quad_get(qd, q, mu_m);
-        if (voxel.y > 0.0 && voxel.x < ff_forget_free_m(mu_m)) quad_set(qd, q, ff_hidden_decay(voxel, ff_hidden_keep()), mu_m);
+        if (voxel.y > 0.0 && voxel.x < ff_forget_free_m(mu_m)) quad_set(qd, q, ff_hidden_decay(voxel, hidden_keep), mu_m);
       }
     }
     store_quad(index, count, qd);
