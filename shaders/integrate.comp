@@ -82,12 +82,31 @@ layout(set = 0, binding = kIntegrateBindingTiles, std430) readonly buffer DepthT
 };
 layout(push_constant, std430) uniform Push { IntegratePush pc; };
 
+// The pyramid's level count (pyramid_level_count()) and its tiles over every level
+// (pyramid_tile_count()) for this frame's image.
+uint ff_pyramid_levels() {
+  const uint width = pc.image_planes_merge.x, height = pc.image_planes_merge.y;
+  uint levels = 1u;
+  while (levels < kDepthPyramidMaxLevels && (kDepthTileBasePx << (levels - 1u)) < max(width, height)) ++levels;
+  return levels;
+}
+uint ff_pyramid_tiles(uint levels) {
+  const uint width = pc.image_planes_merge.x, height = pc.image_planes_merge.y;
+  uint count = 0u;
+  for (uint l = 0u; l < levels; ++l) {
+    const uvec2 t = (uvec2(width, height) + ((kDepthTileBasePx << l) - 1u)) >> (kDepthTileBaseShift + l);
+    count += t.x * t.y;
+  }
+  return count;
+}
+
 // Twin of confidently_free() (depth_pyramid.h), for forgetting (merge.glsl): the pixel bounds of
-// the sphere of radius δ around the voxel lie in the image and every ray in them is known free at
-// least δ beyond the voxel — the minimum of the free-to pyramid (the second half of `tiles`) over
-// the tiles covering them, on the finest level where they span at most kFreeDiscTileSpan + 1 tiles
-// per axis.
-bool ff_confidently_free(vec2 uv, vec3 p_C, float delta_m) {
+// the sphere of radius δ around the point p_C (projecting to uv with focal lengths fxy) lie in the
+// image and every ray in them is known free at least δ beyond it — the minimum of a free-to
+// pyramid (from vec2 index `offset` of `tiles`: this frame's, or the camera's previous frame's for
+// "came") over the tiles covering them, on the finest level where they span at most
+// kFreeDiscTileSpan + 1 tiles per axis.
+bool ff_free_around(uint offset, uint levels, vec2 fxy, vec2 uv, vec3 p_C, float delta_m) {
   const uint width = pc.image_planes_merge.x, height = pc.image_planes_merge.y;
   const float z_m = p_C.z;
   if (!(z_m > delta_m)) return false;  // the sphere reaches the camera's plane
@@ -96,20 +115,11 @@ bool ff_confidently_free(vec2 uv, vec3 p_C, float delta_m) {
   const float den = z_m * z_m - delta_m * delta_m;
   const vec2 s = sqrt(p_C.xy * p_C.xy + den);
   const vec2 t = p_C.xy / z_m;
-  const vec2 lo = floor(uv + pc.intrinsics.xy * ((p_C.xy * z_m - delta_m * s) / den - t) + 0.5);
-  const vec2 hi = floor(uv + pc.intrinsics.xy * ((p_C.xy * z_m + delta_m * s) / den - t) + 0.5);
+  const vec2 lo = floor(uv + fxy * ((p_C.xy * z_m - delta_m * s) / den - t) + 0.5);
+  const vec2 hi = floor(uv + fxy * ((p_C.xy * z_m + delta_m * s) / den - t) + 0.5);
   if (lo.x < 0.0 || lo.y < 0.0 || hi.x >= float(width) || hi.y >= float(height)) return false;
   const uvec2 lo_px = uvec2(lo), hi_px = uvec2(hi);
   const uint extent = max(hi_px.x - lo_px.x, hi_px.y - lo_px.y) + 1u;
-  // The pyramid's level count, as pyramid_level_count() gives it.
-  uint levels = 1u;
-  while (levels < kDepthPyramidMaxLevels && (kDepthTileBasePx << (levels - 1u)) < max(width, height)) ++levels;
-  // The free-to pyramid starts after all the depth pyramid's tiles (pyramid_tile_count()).
-  uint offset = 0u;
-  for (uint l = 0u; l < levels; ++l) {
-    const uvec2 t = (uvec2(width, height) + ((kDepthTileBasePx << l) - 1u)) >> (kDepthTileBaseShift + l);
-    offset += t.x * t.y;
-  }
   uint level = 0u;
   uvec2 level_tiles = (uvec2(width, height) + (kDepthTileBasePx - 1u)) >> kDepthTileBaseShift;
   while (level + 1u < levels && (kDepthTileBasePx << level) * kFreeDiscTileSpan < extent) {
@@ -125,20 +135,51 @@ bool ff_confidently_free(vec2 uv, vec3 p_C, float delta_m) {
   return d_min >= z_m + delta_m;
 }
 
+// This frame's free-to pyramid, after the depth pyramid's tiles.
+bool ff_confidently_free(vec2 uv, vec3 p_C, float delta_m) {
+  const uint levels = ff_pyramid_levels();
+  return ff_free_around(ff_pyramid_tiles(levels), levels, pc.intrinsics.xy, uv, p_C, delta_m);
+}
+
+// Forgetting's "came" rule (IntegrationParams::forget_came, merge.glsl): may a surface f_m beyond
+// the voxel at p_C, seen in a voxel that has seen only free space, become its first observation?
+// kCameModeAlways: yes; kCameModeSeenThrough: where the camera's previous frame saw free space at
+// the surface point p_C + f·p_C/‖p_C‖ — every pixel within the header's window of its nearest pixel
+// free at least the header's margin beyond it (twin of seen_through(), depth_pyramid.h);
+// kCameModeNever: no. The header and the previous free-to image follow 1 − λ_h (shared_types.h).
+bool ff_came(vec3 p_C, float f_m) {
+  const uint tile_count = ff_pyramid_tiles(ff_pyramid_levels());
+  const uint header = 3u * tile_count + 1u;  // vec2 index: floats 6T + 2 …
+  const float mode = tiles[header + 8u].x;
+  if (mode < 0.5) return false;
+  if (mode < 1.5) return true;
+  const mat3x4 T_R_C = mat3x4(vec4(tiles[header], tiles[header + 1u]), vec4(tiles[header + 2u], tiles[header + 3u]),
+                              vec4(tiles[header + 4u], tiles[header + 5u]));  // rows as columns
+  const vec4 K_R = vec4(tiles[header + 6u], tiles[header + 7u]);
+  const float margin_m = tiles[header + 8u].y;
+  const vec3 p_hit_C = p_C + f_m * normalize(p_C);
+  const vec3 p_R = vec4(p_hit_C, 1.0) * T_R_C;
+  if (!(p_R.z > 0.0)) return false;
+  const uint width = pc.image_planes_merge.x, height = pc.image_planes_merge.y;
+  uvec2 px;
+  if (!ff_nearest_pixel(ff_project(K_R, p_R), uvec2(width, height), px)) return false;
+  const uint r = uint(tiles[header + 9u].x);  // the window, ± pixels
+  if (px.x < r || px.y < r || px.x + r >= width || px.y + r >= height) return false;
+  const float needed = p_R.z + margin_m;
+  const uint image = 2u * (header + kCameHeaderFloats / 2u);  // float index of the image
+  for (uint y = px.y - r; y <= px.y + r; ++y) {
+    for (uint x = px.x - r; x <= px.x + r; ++x) {
+      const uint i = image + y * width + x;
+      if (!(tiles[i >> 1u][i & 1u] >= needed)) return false;
+    }
+  }
+  return true;
+}
+
 // 1 − λ_h of the hidden decay (IntegrationParams::robot_hidden_decay_rate), after the three
 // pyramids. Read only where a voxel is hidden, which only happens when the decay is on (the host
 // keeps masked pixels negative only then).
-float ff_hidden_keep() {
-  const uint width = pc.image_planes_merge.x, height = pc.image_planes_merge.y;
-  uint levels = 1u;
-  while (levels < kDepthPyramidMaxLevels && (kDepthTileBasePx << (levels - 1u)) < max(width, height)) ++levels;
-  uint tile_count = 0u;
-  for (uint l = 0u; l < levels; ++l) {
-    const uvec2 t = (uvec2(width, height) + ((kDepthTileBasePx << l) - 1u)) >> (kDepthTileBaseShift + l);
-    tile_count += t.x * t.y;
-  }
-  return tiles[3u * tile_count].x;
-}
+float ff_hidden_keep() { return tiles[3u * ff_pyramid_tiles(ff_pyramid_levels())].x; }
 
 #include "merge.glsl"
 
@@ -288,7 +329,7 @@ void integrate_block(uint entry) {
           const vec3 p_C = p0_C + float(p) * dx_C + float(q) * dz_C;
           free_around = ff_confidently_free(ff_project(K, p_C), p_C, max(forget_delta_m, voxel.x));
         }
-        quad_set(qd[p], q, ff_merge(voxel, mu_m, kScheme, kReadings, mu_m, pc.params.y, pc.params.z, w_free, forget_q, forget_delta_m, free_around),
+        quad_set(qd[p], q, ff_merge(voxel, mu_m, kScheme, kReadings, mu_m, pc.params.y, pc.params.z, w_free, forget_q, forget_delta_m, free_around, false),
                  mu_m);
       }
       store_quad(index[p], count, qd[p]);
@@ -338,12 +379,17 @@ void integrate_block(uint entry) {
     for (uint q = 0u; q < kIntegrateQuad; ++q) {
       if (update[q]) {
         const vec2 voxel = quad_get(qd, q, mu_m);
-        bool free_around = false;
-        if (forget_q != 0u && f_m[q] >= mu_m && voxel.y > 0.0 && voxel.x < ff_forget_free_m(mu_m)) {
+        bool free_around = false, came = false;
+        if (forget_q != 0u && voxel.y > 0.0) {
           const vec3 p_C = p0_C + float(p) * dx_C + float(q) * dz_C;
-          free_around = ff_confidently_free(uv_q[q], p_C, max(forget_delta_m, voxel.x));
+          const float free_m = ff_forget_free_m(mu_m);
+          if (f_m[q] >= mu_m && voxel.x < free_m) {
+            free_around = ff_confidently_free(uv_q[q], p_C, max(forget_delta_m, voxel.x));
+          } else if (f_m[q] < free_m && voxel.x >= free_m) {
+            came = ff_came(p_C, f_m[q]);
+          }
         }
-        quad_set(qd, q, ff_merge(voxel, f_m[q], kScheme, kReadings, mu_m, pc.params.y, pc.params.z, w_free, forget_q, forget_delta_m, free_around),
+        quad_set(qd, q, ff_merge(voxel, f_m[q], kScheme, kReadings, mu_m, pc.params.y, pc.params.z, w_free, forget_q, forget_delta_m, free_around, came),
                  mu_m);
       } else if (kHidden && hidden[q]) {
         const vec2 voxel = quad_get(qd, q, mu_m);

@@ -22,9 +22,11 @@ vec2 ff_hidden_decay(vec2 voxel, float keep) {
 // readings: kReading* bits (shared_types.h), the paper-literal readings of eq. 3 and eq. 5.
 // forget_q: the forgetting rate λ in fixed point (kForgetRateOne = 1; 0 = off); forget_delta_m:
 // its threshold δ (metres); free_around: ff_confidently_free() for this voxel (the caller may pass
-// false unless f ≥ μ, the voxel is observed and its tsdf < ff_forget_free_m). See below.
+// false unless f ≥ μ, the voxel is observed and its tsdf < ff_forget_free_m). came: ff_came() for
+// this voxel (IntegrationParams::forget_came; the caller may pass false unless f < ff_forget_free_m
+// and the voxel has seen only free space). See below.
 vec2 ff_merge(vec2 voxel, float f_m, uint scheme, uint readings, float mu_m, float exp_n, float max_weight,
-              float w_free, uint forget_q, float forget_delta_m, bool free_around) {
+              float w_free, uint forget_q, float forget_delta_m, bool free_around, bool came) {
   float cap = max_weight > 0.0 ? max_weight : 3.0e38;
   // Forgetting (docs/merging.md, "Forgetting"). A projective observation only bounds a voxel's
   // distance from above, so it cannot contradict a stored value; evidence of change is
@@ -34,16 +36,18 @@ vec2 ff_merge(vec2 voxel, float f_m, uint scheme, uint readings, float mu_m, flo
   //     there. That evidence decays the voxel's weight by 1 − λ and is not merged,
   //     until the weight falls below one observation's; then the history is dropped and the
   //     observation merged as the first;
-  //   came: a surface (f < μ) seen in a voxel that has seen only free space: the observation is
-  //     its first. A ray that passed the voxel bounds its distance from above by μ only; any
-  //     surface observation is a tighter bound (minimum merging adopts it for the same reason).
+  //   came: a surface (f < μ) seen in a voxel that has seen only free space, where the camera's
+  //     previous frame saw free space all around the point where that surface is now (came; or
+  //     always, ForgetCame::kAlways): the observation is its first. The surface is new there, not
+  //     a static one that earlier rays passed beside (those keep their free history: it is the
+  //     space carving that makes the field's gradient point away from a surface seen edge-on).
   if (forget_q != 0u && voxel.y > 0.0) {
     const float free_m = ff_forget_free_m(mu_m);
     if (f_m >= mu_m && voxel.x < free_m && free_around) {
       const float decayed = voxel.y * (float(kForgetRateOne - forget_q) * (1.0 / float(kForgetRateOne)));
       if (decayed >= float(kForgetClearWeight)) return vec2(voxel.x, decayed);
       voxel = vec2(0.0);
-    } else if (f_m < free_m && voxel.x >= free_m) {
+    } else if (came && f_m < free_m && voxel.x >= free_m) {
       voxel = vec2(0.0);
     }
   }

@@ -68,6 +68,9 @@ int cmd_demo(const std::vector<std::string>& argv) {
            "forgetting (as fuse's; default 0 = off here: the paper's scene is static)");
   add_real(*app, "--forget-threshold-mu", options.forget_threshold_mu, RealRange{0.0, 2.0, false, true}, "FRACTION",
            "forgetting: the radius of 'all around', in units of mu (as fuse's)");
+  std::string forget_came = "seen-through";
+  add_choice(*app, "--forget-came", forget_came, {"seen-through", "always"}, "'came' rule",
+             "forgetting: when a surface replaces a free-only voxel's history (as fuse's)");
   std::optional<int64_t> seeds;
   add_int(*app, "--seeds", seeds, IntRange{1, kMaxDemoSeeds}, "K",
           "noise seeds of the study (default " + std::to_string(demo::kDefaultSeeds) + ", " +
@@ -90,6 +93,7 @@ int cmd_demo(const std::vector<std::string>& argv) {
   options.write_volumes = volumes;
   options.write_datasets = !no_datasets;
   options.storage = parse_voxel_storage(storage);
+  options.forget_came = parse_forget_came(forget_came);
   if (options.scene_file) {
     if (!std::filesystem::exists(*options.scene_file)) {
       throw Error(ErrorCode::kIo, "--scene: " + options.scene_file->string() + " does not exist");

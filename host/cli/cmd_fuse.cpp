@@ -157,6 +157,7 @@ int cmd_fuse(const std::vector<std::string>& argv) {
     }
     params.forget_rate = volume_options.forget_rate;
     params.forget_threshold_mu = volume_options.forget_threshold_mu;
+    params.forget_came = parse_forget_came(volume_options.forget_came);
     params.robot_blocks_forgetting = robot_options.blocks_forgetting;
     params.robot_hidden_decay_rate = robot_options.hidden_decay_rate;
     validate(params);
@@ -246,9 +247,9 @@ int cmd_fuse(const std::vector<std::string>& argv) {
                 body->capsules.size(), format_real(robot_options.margin_m).c_str());
   }
   if (volume_options.forget_rate > 0) {
-    std::printf("fuse: forgetting on: rate %s, threshold %s mu (--forget-rate 0 turns it off)\n",
+    std::printf("fuse: forgetting on: rate %s, threshold %s mu, came %s (--forget-rate 0 turns it off)\n",
                 format_real(volume_options.forget_rate).c_str(),
-                format_real(volume_options.forget_threshold_mu).c_str());
+                format_real(volume_options.forget_threshold_mu).c_str(), volume_options.forget_came.c_str());
   }
   std::printf(
       "fuse: volume %lldx%lldx%lld, voxel %.4f m, min corner (%.3f, %.3f, %.3f) m, mu %.3f m, merge %s%s, "

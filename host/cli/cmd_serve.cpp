@@ -87,6 +87,7 @@ int cmd_serve(const std::vector<std::string>& argv) {
            "send frames and control the service)");
   VolumeOptionValues volume_options;
   volume_options.forget_rate = kDefaultForgetRate;  // a live camera among things that move
+  volume_options.forget_came = kServeDefaultForgetCame;
   add_volume_options(*app, volume_options, 256);
   ForceOptionValues force_options;
   add_force_options(*app, force_options);
@@ -172,6 +173,7 @@ int cmd_serve(const std::vector<std::string>& argv) {
   options.wrench_max = force_options.wrench_max;
   options.forget_rate = volume_options.forget_rate;
   options.forget_threshold_mu = volume_options.forget_threshold_mu;
+  options.forget_came = parse_forget_came(volume_options.forget_came);
   options.max_frame_pixels = static_cast<uint64_t>(max_frame_pixels);
   options.save_on_exit = save_on_exit;
   if (replay) options.replay = service::ReplayOptions{*replay, rate_hz, loop, no_drop};

@@ -187,6 +187,10 @@ int cmd_simulate(const std::vector<std::string>& argv) {
   CLI::Option* forget_threshold =
       add_real(*app, "--forget-threshold-mu", base.forget_threshold_mu, RealRange{0.0, 2.0, false, true}, "FRACTION",
                "crossing: the evidence radius delta as a fraction of mu (IntegrationParams::forget_threshold_mu)");
+  std::string forget_came = "always";
+  CLI::Option* forget_came_option =
+      add_choice(*app, "--forget-came", forget_came, {"seen-through", "always"}, "'came' rule",
+                 "crossing: IntegrationParams::forget_came of the live frames (docs/merging.md)");
   CLI::Option* live_rate = add_real(*app, "--live-rate-hz", base.live_rate_hz, RealRange::between(0.0, 1000.0, true),
                                     "HZ", "crossing: the live camera's frame rate");
   bool no_self_filter = false;
@@ -241,12 +245,14 @@ int cmd_simulate(const std::vector<std::string>& argv) {
     }
   }
   if (!selected("crossing")) {
-    for (const CLI::Option* o : {crossing_overlap, forget_rate, forget_threshold, live_rate, no_self_filter_option,
+    for (const CLI::Option* o : {crossing_overlap, forget_rate, forget_threshold, forget_came_option, live_rate,
+                                 no_self_filter_option,
                                  robot_blocks_option, one_camera_option, hidden_decay_option, margin_option}) {
       if (given(o)) warn_ignored(*app, o->get_name(), "applies only to the crossing scenario");
     }
   }
   base.self_filter = !no_self_filter;
+  base.forget_came = parse_forget_came(forget_came);
   base.overhead_camera = !one_camera;
   base.frames = static_cast<int>(frames);
   base.opening = static_cast<int>(opening);
@@ -292,10 +298,10 @@ int cmd_simulate(const std::vector<std::string>& argv) {
     if (on.changing()) {
       std::printf(
           "simulate: %zu live camera%s at %.0f Hz during the run, the arm in view and %s, forgetting rate %s "
-          "(delta = %s mu; masked arm pixels %s; hidden decay %s)\n",
+          "(delta = %s mu, came %s; masked arm pixels %s; hidden decay %s)\n",
           on.live_cameras_T_W_C.size(), on.live_cameras_T_W_C.size() == 1 ? "" : "s", on.live_rate_hz,
           on.self_filter ? "masked out" : "NOT masked out", format_real(on.forget_rate).c_str(),
-          format_real(on.forget_threshold_mu).c_str(),
+          format_real(on.forget_threshold_mu).c_str(), to_string(on.forget_came),
           on.robot_blocks_forgetting ? "block forgetting's evidence" : "are free to the range",
           on.robot_hidden_decay_rate > 0 ? format_real(on.robot_hidden_decay_rate).c_str() : "off");
     }

@@ -36,6 +36,10 @@ void add_volume_options(CLI::App& app, VolumeOptionValues& values, int64_t defau
            "around it removes (a surface in free space replaces it at once); 0 = off (docs/merging.md)");
   add_real(app, "--forget-threshold-mu", values.forget_threshold_mu, RealRange{0.0, 2.0, false, true}, "FRACTION",
            "forgetting: the radius of 'all around', in units of mu (surfaces nearer than it are forgotten)");
+  add_choice(app, "--forget-came", values.forget_came, {"seen-through", "always"}, "'came' rule",
+             "forgetting: a surface in a voxel that has seen only free space replaces its history where the\n"
+             "camera's previous frame saw through that surface's place (seen-through), or always (the old rule:\n"
+             "it costs a static scan's force directions, docs/dynamic.md)");
 }
 
 VolumeConfig volume_config_from(const CLI::App& app, const VolumeOptionValues& values,

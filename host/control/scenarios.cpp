@@ -252,6 +252,7 @@ Scenario crossing_scenario(const ScenarioOptions& o) {
   s.live_rate_hz = o.live_rate_hz;
   s.forget_rate = o.forget_rate;
   s.forget_threshold_mu = o.forget_threshold_mu;
+  s.forget_came = o.forget_came;
   s.robot_blocks_forgetting = o.robot_blocks_forgetting;
   s.robot_hidden_decay_rate = o.robot_hidden_decay_rate;
   s.robot_margin_m = o.robot_margin_m;

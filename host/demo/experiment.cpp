@@ -175,7 +175,8 @@ struct Frames {
 
 void fuse(Engine& engine, TsdfVolume& volume, const std::vector<DepthImage>& depth, const SceneSpec& spec,
           const Frames& frames, const DemoOptions& options, Progress& progress) {
-  const IntegrationParams params{spec.min_depth_m, spec.max_depth_m, options.forget_rate, options.forget_threshold_mu};
+  IntegrationParams params{spec.min_depth_m, spec.max_depth_m, options.forget_rate, options.forget_threshold_mu};
+  params.forget_came = options.forget_came;
   ProjectiveIntegrator integrator(engine, volume);
   for (size_t f = 0; f < depth.size(); ++f) {
     integrator.integrate(volume, depth[f], spec.K, frames.T_W_C[f], params);
@@ -627,6 +628,7 @@ DemoResult run_demo(Engine& engine, const DemoOptions& options) {
     in.force = force;
     in.forget_rate = options.forget_rate;
     in.forget_threshold_mu = options.forget_threshold_mu;
+    in.forget_came = options.forget_came;
     in.seeds = options.seeds.value_or(options.quick ? kQuickSeeds : kDefaultSeeds);
     in.first_seed = spec.d435.seed;
     in.noisy = result.noisy;

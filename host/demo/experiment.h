@@ -135,6 +135,7 @@ struct DemoOptions {
   // is; --forget-rate / --forget-threshold-mu measure what it costs there (docs/dynamic.md).
   double forget_rate = 0.0;
   double forget_threshold_mu = 0.5;
+  ForgetCame forget_came = ForgetCame::kSeenThrough;  // --forget-came
 
   /// Every documented reading taken literally: force = paper_literal(force), eq. 5 as printed,
   /// eq. 3's w₀ = 1, and the label.

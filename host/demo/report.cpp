@@ -344,9 +344,9 @@ void write_report_md(const std::filesystem::path& md_file, const DemoResult& r, 
   }
   if (options.forget_rate > 0) {
     line(
-        format("**Forgetting on** (`--forget-rate %g --forget-threshold-mu %g`, docs/merging.md): every volume "
-               "of this run forgets; the paper's experiment does not.",
-               options.forget_rate, options.forget_threshold_mu));
+        format("**Forgetting on** (`--forget-rate %g --forget-threshold-mu %g --forget-came %s`, docs/merging.md): "
+               "every volume of this run forgets; the paper's experiment does not.",
+               options.forget_rate, options.forget_threshold_mu, to_string(options.forget_came)));
     line();
   }
   line("## Settings");

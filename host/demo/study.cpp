@@ -29,7 +29,8 @@ double cosine_or_zero(const ForceResult& f, const Eigen::Vector3d& ref) {
 }
 
 void fuse_all(Engine& engine, TsdfVolume& volume, const std::vector<DepthImage>& depth, const StudyInputs& in) {
-  const IntegrationParams params{in.spec->min_depth_m, in.spec->max_depth_m, in.forget_rate, in.forget_threshold_mu};
+  IntegrationParams params{in.spec->min_depth_m, in.spec->max_depth_m, in.forget_rate, in.forget_threshold_mu};
+  params.forget_came = in.forget_came;
   ProjectiveIntegrator integrator(engine, volume);
   for (size_t f = 0; f < depth.size(); ++f) {
     integrator.integrate(volume, depth[f], in.spec->K, (*in.T_W_C)[f], params);

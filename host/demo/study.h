@@ -174,6 +174,7 @@ struct StudyInputs {
   std::vector<SchemeSpec> schemes;                       // paper_schemes() (the twin among them)
   ForceParams force;
   double forget_rate = 0.0, forget_threshold_mu = 0.5;  // IntegrationParams' forgetting (DemoOptions)
+  ForgetCame forget_came = ForgetCame::kSeenThrough;
   int seeds = kDefaultSeeds;
   uint64_t first_seed = 1;
   bool noisy = true;

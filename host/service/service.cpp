@@ -325,6 +325,7 @@ struct Service::Impl {
     IntegrationParams forgetting;
     forgetting.forget_rate = options.forget_rate;
     forgetting.forget_threshold_mu = options.forget_threshold_mu;
+    forgetting.forget_came = options.forget_came;
     validate(forgetting);  // throws Error{kInvalidArgument} naming forget_rate before anything starts
     int64_t frames = 0;
     if (options.load_dir) {
@@ -412,6 +413,7 @@ struct Service::Impl {
       frame.params.max_depth_m = h.max_depth_m;
       frame.params.forget_rate = options.forget_rate;
       frame.params.forget_threshold_mu = options.forget_threshold_mu;
+      frame.params.forget_came = options.forget_came;
       frame.params.robot_blocks_forgetting = options.robot && options.robot->blocks_forgetting;
       frame.params.robot_hidden_decay_rate = options.robot ? options.robot->hidden_decay_rate : 0.0;
       hand_over();
@@ -502,6 +504,7 @@ struct Service::Impl {
         frame.params.max_depth_m = camera.max_depth_m.value_or(10.0);
         frame.params.forget_rate = options.forget_rate;
         frame.params.forget_threshold_mu = options.forget_threshold_mu;
+        frame.params.forget_came = options.forget_came;
         frame.params.robot_blocks_forgetting = options.robot && options.robot->blocks_forgetting;
         frame.params.robot_hidden_decay_rate = options.robot ? options.robot->hidden_decay_rate : 0.0;
         frames_received.fetch_add(1, std::memory_order_relaxed);
@@ -765,7 +768,10 @@ struct Service::Impl {
           {"newest_camera_id", m.frames > 0 ? json(m.newest.camera_id) : json(nullptr)},
           {"age_s", map_updated_ns.load() == 0 ? json(nullptr) : json(double(now - map_updated_ns.load()) * 1e-9)}}},
         {"volume", volume_json(options.volume)},
-        {"integration", {{"forget_rate", options.forget_rate}, {"forget_threshold_mu", options.forget_threshold_mu}}},
+        {"integration",
+         {{"forget_rate", options.forget_rate},
+          {"forget_threshold_mu", options.forget_threshold_mu},
+          {"forget_came", to_string(options.forget_came)}}},
         {"self_filter", options.robot ? json{{"capsules", options.robot->body.capsules.size()},
                                              {"margin_m", options.robot->margin_m},
                                              {"blocks_forgetting", options.robot->blocks_forgetting},

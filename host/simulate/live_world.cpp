@@ -16,6 +16,7 @@ LiveWorld::LiveWorld(Engine& engine, TsdfVolume* volume, const control::Scenario
   if (!s.changing()) throw Error(ErrorCode::kInvalidArgument, "LiveWorld: the scenario's world does not change");
   scene_ = s.world_at(0.0);
   params_ = IntegrationParams{s.min_depth_m, s.max_depth_m, forget_rate, s.forget_threshold_mu};
+  params_.forget_came = s.forget_came;
   params_.robot_blocks_forgetting = s.robot_blocks_forgetting;
   params_.robot_hidden_decay_rate = s.robot_hidden_decay_rate;
   if (s.live_cameras_T_W_C.empty())
@@ -34,7 +35,7 @@ void LiveWorld::prefuse(const control::JointVector& q_rad) {
   scene_ = s_.world_at(0.0);
   Progress progress("simulate: fuse frame", s_.camera_poses_W.size());
   for (size_t f = 0; f < s_.camera_poses_W.size(); ++f) {
-    fuse_frame(q_rad, s_.camera_poses_W[f]);
+    fuse_frame(q_rad, s_.camera_poses_W[f], -1);  // the scan's moving camera
     progress.update(f + 1);
   }
   live_frames_ = 0;
@@ -47,11 +48,13 @@ void LiveWorld::step(double t_s, const control::JointVector& q_rad) {
   // A small slack so that a frame due at k / rate is not missed by the step clock's rounding.
   constexpr double kFrameClockSlack_s = 1e-9;
   if (!volume_ || t_s + kFrameClockSlack_s < next_frame_s_) return;
-  for (const Eigen::Matrix4d& T_W_C : s_.live_cameras_T_W_C) fuse_frame(q_rad, T_W_C);
+  // Each live camera its own id (FrameStamp::camera_id), so that forgetting's "came" rule reads
+  // that camera's previous frame.
+  for (size_t c = 0; c < s_.live_cameras_T_W_C.size(); ++c) fuse_frame(q_rad, s_.live_cameras_T_W_C[c], int64_t(c));
   next_frame_s_ = double(++frame_index_) / s_.live_rate_hz;
 }
 
-void LiveWorld::fuse_frame(const control::JointVector& q_rad, const Eigen::Matrix4d& T_W_C) {
+void LiveWorld::fuse_frame(const control::JointVector& q_rad, const Eigen::Matrix4d& T_W_C, int64_t camera_id) {
   const double t0_s = now_s();
   // The camera sees the world as it is now (scene_) and the arm; the clearance is measured to the
   // world only.
@@ -73,7 +76,7 @@ void LiveWorld::fuse_frame(const control::JointVector& q_rad, const Eigen::Matri
     masked_pixels_ += masked.masked_pixels;
     depth = std::move(masked.depth);
   }
-  integrator_->integrate(*volume_, depth, s_.K, T_W_C, params_);
+  integrator_->integrate(*volume_, depth, s_.K, T_W_C, params_, FrameStamp{live_frames_, -1, camera_id});
   fuse_ms_ += 1e3 * (now_s() - t0_s);
   ++live_frames_;
 }

@@ -51,7 +51,7 @@ class LiveWorld {
 
  private:
   // Renders scene_ with the arm at q_rad from T_W_C, masks the arm, fuses.
-  void fuse_frame(const control::JointVector& q_rad, const Eigen::Matrix4d& T_W_C);
+  void fuse_frame(const control::JointVector& q_rad, const Eigen::Matrix4d& T_W_C, int64_t camera_id);
 
   const control::Scenario& s_;
   TsdfVolume* volume_;

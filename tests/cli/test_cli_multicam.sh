@@ -43,6 +43,12 @@ fuse_small --dataset "$work/A" --out "$work/vA" > /dev/null
 fuse_small --dataset "$work/B" --out "$work/vB" > /dev/null
 fuse_small --dataset "$work/A" --dataset "$work/B" --out "$work/vAB" > "$work/ab.log"
 grep -q "camera 1" "$work/ab.log" || { cat "$work/ab.log"; echo "FAIL: fuse does not report the second camera"; exit 1; }
+# Forgetting with each "came" rule (docs/merging.md): both run and say which.
+for came in seen-through always; do
+  fuse_small --dataset "$work/A" --dataset "$work/B" --out "$work/vF" --forget-rate 0.5 --forget-came "$came" \
+    > "$work/f.log"
+  grep -q "came $came" "$work/f.log" || { cat "$work/f.log"; echo "FAIL: fuse does not report --forget-came"; exit 1; }
+done
 
 # The same frames as one dataset, in timestamp order (both cameras have the same intrinsics).
 mkdir -p "$work/C"
@@ -103,6 +109,7 @@ expect_error "at most 16" fuse "${many[@]}" --out "$work/x"
 expect_error "--forget-rate" fuse --dataset "$work/A" --out "$work/x" --forget-rate 1
 expect_error "--forget-rate" fuse --dataset "$work/A" --out "$work/x" --forget-rate -0.1
 expect_error "--forget-threshold-mu" fuse --dataset "$work/A" --out "$work/x" --forget-threshold-mu 2
+expect_error "--forget-came" fuse --dataset "$work/A" --out "$work/x" --forget-rate 0.5 --forget-came sometimes
 [[ ! -e "$work/x" ]] || { echo "FAIL: a refused run wrote its output"; exit 1; }
 # A solid that moves (scene_json.h's "motion"): render draws each frame at its timestamp. A fixed
 # camera, a sphere that exists from frame 2 (t = 2/30 s): frames 0 and 1 are the same, frame 2 not.

@@ -48,6 +48,10 @@ constexpr double kGhostFloorMarginM = 2 * kMu;
 // The static scene's mean |tsdf − analytic| over band voxels may grow by at most this with
 // forgetting on (measured: see StaticNoisySceneKeepsItsAccuracy's output).
 constexpr double kStaticAccuracyToleranceM = 0.5e-3;  // 0.5 mm
+// Of the surface voxels the old "came" rule (kAlways) gives a box in the first frame it appears in
+// front of a fixed camera, seen-through must give at least this fraction (it can lose only those
+// whose surface point lies within kCameWindowPx of a pixel that did not see free space before).
+constexpr double kCameSeenThroughFraction = 0.9;
 
 Plane floor_plane() {
   Plane floor;
@@ -192,6 +196,84 @@ TEST(ForgettingRule, ASurfaceInAVoxelThatHasSeenOnlyFreeSpaceIsItsFirstObservati
   }
 }
 
+TEST(ForgettingRule, CameAppliesOnlyWhereTheCallerAllowsIt) {
+  // came = false (ForgetCame::kSeenThrough without the previous frame's evidence): the surface
+  // merges into the free history as without forgetting.
+  const ForgetFixedPoint q = forgetting(kRate);
+  for (MergeScheme scheme : {MergeScheme::kAverage, MergeScheme::kMinimum, MergeScheme::kExp}) {
+    const VolumeConfig config = small_volume(scheme);
+    double t1 = kMu, w1 = 30.0, t2 = kMu, w2 = 30.0;
+    merge_observation(config, 0.004, t1, w1, q, false, /*came=*/false);
+    merge_observation(config, 0.004, t2, w2, {});
+    EXPECT_EQ(t1, t2) << to_string(scheme);
+    EXPECT_EQ(w1, w2) << to_string(scheme);
+  }
+}
+
+TEST(ForgettingRule, SeenThroughAsksWhetherThePreviousFrameSawFreeSpaceWhereTheSurfaceIsNow) {
+  // The previous frame: the same camera at the origin looking down +z at a wall 1 m away.
+  const Intrinsics K = small_camera();
+  DepthImage wall;
+  wall.width = K.width;
+  wall.height = K.height;
+  wall.depth_m.assign(size_t(K.width) * size_t(K.height), 1.0f);
+  IntegrationParams params{0.1, 3.0, kRate, kThresholdMu};
+  const DepthPyramid p = DepthPyramid::build(wall, params);
+  CameReference reference;
+  reference.width_px = p.width_px;
+  reference.height_px = p.height_px;
+  reference.K = K;
+  reference.T_C_W = Eigen::Matrix4d::Identity();
+  reference.free_to_m = p.free_to_m;
+  const Eigen::Matrix4d same = Eigen::Matrix4d::Identity();  // T_R_C: the camera has not moved
+  constexpr double kMarginM = 0.01;
+  // A voxel at 0.4 m on the axis whose ray now meets a surface 0.1 m beyond it, at 0.5 m: the
+  // previous frame saw free space there (to 1 m).
+  EXPECT_TRUE(seen_through(reference, same, Eigen::Vector3d(0, 0, 0.4), 0.1, kMarginM, kCameWindowPx));
+  // The surface now at the wall itself (a static surface seen again): not free there.
+  EXPECT_FALSE(seen_through(reference, same, Eigen::Vector3d(0, 0, 0.9), 0.1, kMarginM, kCameWindowPx));
+  // Just in front of the wall, within the margin: not "at least the margin beyond".
+  EXPECT_FALSE(seen_through(reference, same, Eigen::Vector3d(0, 0, 0.9), 0.095, kMarginM, kCameWindowPx));
+  // The camera has moved along its axis since the previous frame (T_R_C: z_R = z_C + t). The
+  // surface point, at 0.5 m now:
+  Eigen::Matrix4d moved = Eigen::Matrix4d::Identity();
+  moved(2, 3) = -1.0;  // was at −0.5 m: behind the previous camera
+  EXPECT_FALSE(seen_through(reference, moved, Eigen::Vector3d(0, 0, 0.4), 0.1, kMarginM, kCameWindowPx)) << "behind it";
+  moved(2, 3) = 0.8;  // was at 1.3 m: behind the wall the previous frame saw
+  EXPECT_FALSE(seen_through(reference, moved, Eigen::Vector3d(0, 0, 0.4), 0.1, kMarginM, kCameWindowPx));
+  moved(2, 3) = 0.3;  // was at 0.8 m: in front of the wall, seen through
+  EXPECT_TRUE(seen_through(reference, moved, Eigen::Vector3d(0, 0, 0.4), 0.1, kMarginM, kCameWindowPx));
+  // Outside the previous frame's image.
+  EXPECT_FALSE(seen_through(reference, same, Eigen::Vector3d(2.0, 0, 0.4), 0.1, kMarginM, kCameWindowPx));
+  // A hole (invalid pixels) at the point's place in the previous frame: no evidence.
+  DepthImage holed = wall;
+  for (int v = 50; v < 70; ++v) {
+    for (int u = 70; u < 90; ++u) holed.depth_m[size_t(v) * size_t(K.width) + size_t(u)] = 0.0f;
+  }
+  reference.free_to_m = DepthPyramid::build(holed, params).free_to_m;
+  EXPECT_FALSE(seen_through(reference, same, Eigen::Vector3d(0, 0, 0.4), 0.1, kMarginM, kCameWindowPx));
+  // One invalid pixel 2 px from the point's (inside the window), or 3 px (outside it).
+  const int u0 = int(std::floor(K.cx + 0.5)), v0 = int(std::floor(K.cy + 0.5));
+  for (int du : {kCameWindowPx, kCameWindowPx + 1}) {
+    DepthImage one = wall;
+    one.depth_m[size_t(v0) * size_t(K.width) + size_t(u0 + du)] = 0.0f;
+    reference.free_to_m = DepthPyramid::build(one, params).free_to_m;
+    EXPECT_EQ(seen_through(reference, same, Eigen::Vector3d(0, 0, 0.4), 0.1, kMarginM, kCameWindowPx), du > kCameWindowPx) << du;
+    // A camera that has not moved reads the point's own pixel only.
+    EXPECT_TRUE(seen_through(reference, same, Eigen::Vector3d(0, 0, 0.4), 0.1, kMarginM, 0)) << du;
+  }
+  // Which cameras count as not moved.
+  EXPECT_TRUE(came_camera_still(Eigen::Matrix4d::Identity()));
+  Eigen::Matrix4d shifted = Eigen::Matrix4d::Identity();
+  shifted(0, 3) = 2 * kCameStillTranslationM;
+  EXPECT_FALSE(came_camera_still(shifted));
+  shifted(0, 3) = 0.5 * kCameStillTranslationM;
+  EXPECT_TRUE(came_camera_still(shifted));
+  Eigen::Matrix4d turned = Eigen::Matrix4d::Identity();
+  turned.topLeftCorner<3, 3>() = Eigen::AngleAxisd(2 * kCameStillRotationRad, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  EXPECT_FALSE(came_camera_still(turned));
+}
+
 TEST(ForgettingRule, FreeAllAroundNeedsTheWholeSquareValidAndDeltaBeyondTheVoxel) {
   // 160×120 camera, every pixel at 2 m: a voxel at 1 m with δ = 0.1 m is free all around.
   const Intrinsics K = small_camera();
@@ -271,7 +353,7 @@ BoxRun run_box_leaves(Engine& engine, VolumeConfig config, double forget_rate,
   TsdfVolume gpu(engine, config);
   CpuTsdfVolume cpu(config);
   ProjectiveIntegrator integrator(engine, gpu);
-  const CpuProjectiveIntegrator twin;
+  CpuProjectiveIntegrator twin;
   const Intrinsics K = small_camera();
   IntegrationParams params{0.1, 3.0, forget_rate, kThresholdMu};
   params.robot_blocks_forgetting = robot_blocks;
@@ -429,7 +511,7 @@ BoxRun run_box_leaves_behind_robot(Engine& engine, const VolumeConfig& config, d
   CpuTsdfVolume cpu(config);
   ProjectiveIntegrator integrator(engine, gpu);
   integrator.set_block_culling(culling);
-  const CpuProjectiveIntegrator twin;
+  CpuProjectiveIntegrator twin;
   const Intrinsics K = small_camera();
   IntegrationParams params{0.1, 3.0};
   params.robot_hidden_decay_rate = hidden_rate;
@@ -499,6 +581,84 @@ TEST_F(ForgettingGpu, WhatTheRobotHidesStaysWithoutTheHiddenDecayAndFadesWithIt)
   const BoxRun all = run_box_leaves_behind_robot(*engine, config, kHiddenRate, false);
   EXPECT_EQ(culled.gpu.tsdf_m, all.gpu.tsdf_m);
   EXPECT_EQ(culled.gpu.weight, all.gpu.weight);
+}
+
+// The "came" rule (IntegrationParams::forget_came). One run: `floor_frames` frames of the floor
+// alone from one fixed view, then `box_frames` with the box; or, static, the box on the floor from
+// the three views in turn. Returns the GPU's and the twin's volumes.
+struct CameRun {
+  VolumeData gpu, cpu;
+};
+CameRun run_came(Engine& engine, const VolumeConfig& config, double rate, ForgetCame came, bool appearing,
+                 int64_t box_camera_id = -1) {
+  TsdfVolume gpu(engine, config);
+  CpuTsdfVolume cpu(config);
+  ProjectiveIntegrator integrator(engine, gpu);
+  CpuProjectiveIntegrator twin;
+  const Intrinsics K = small_camera();
+  IntegrationParams params{0.1, 3.0, rate, kThresholdMu};
+  params.forget_came = came;
+  constexpr int kFloorFrames = 6, kStaticFrames = 9;
+  const int frames = appearing ? kFloorFrames + 1 : kStaticFrames;
+  for (int f = 0; f < frames; ++f) {
+    const bool box = !appearing || f >= kFloorFrames;
+    const Eigen::Matrix4d T_W_C = appearing ? view(0) : view(f);
+    const int64_t camera = appearing && box ? box_camera_id : -1;
+    const DepthImage depth = render_depth(box ? with_box() : floor_only(), K, T_W_C, 0.1, 3.0);
+    integrator.integrate(gpu, depth, K, T_W_C, params, FrameStamp{f, -1, camera});
+    twin.integrate(cpu, depth, K, T_W_C, params, camera);
+  }
+  return {gpu.read_all(), cpu.read_all()};
+}
+
+int64_t differing_voxels(const VolumeData& a, const VolumeData& b) {
+  int64_t n = 0;
+  for (size_t v = 0; v < a.tsdf_m.size(); ++v) n += a.tsdf_m[v] != b.tsdf_m[v] || a.weight[v] != b.weight[v];
+  return n;
+}
+
+TEST_F(ForgettingGpu, CameTakesANewSurfaceAtOnceAndLeavesAStaticOneSeenFromANewViewAlone) {
+  for_every_scheme_and_storage([&](const VolumeConfig& config, const std::string& label) {
+    // A box appears in front of a fixed camera that has seen the floor 6 times: the voxels in front
+    // of it have seen only free space. The box's surface voxels (ghost_voxels: tsdf < μ/2, away from
+    // the floor) after its first frame:
+    const CameRun off = run_came(*engine, config, 0.0, ForgetCame::kSeenThrough, true);
+    const CameRun always = run_came(*engine, config, kRate, ForgetCame::kAlways, true);
+    const CameRun seen = run_came(*engine, config, kRate, ForgetCame::kSeenThrough, true);
+    // The same frames, but the box's frame from a camera (id 1) with no previous frame.
+    const CameRun first = run_came(*engine, config, kRate, ForgetCame::kSeenThrough, true, 1);
+    expect_matches_reference({seen.gpu, seen.cpu, {}}, label + " appearing");
+    const int64_t n_off = ghost_voxels(config, off.gpu), n_always = ghost_voxels(config, always.gpu),
+                  n_seen = ghost_voxels(config, seen.gpu), n_first = ghost_voxels(config, first.gpu);
+    std::printf("[came %s] box voxels after its first frame: off %lld, always %lld, seen-through %lld, "
+                "from a camera without a previous frame %lld\n",
+                label.c_str(), (long long)n_off, (long long)n_always, (long long)n_seen, (long long)n_first);
+    ASSERT_GT(n_always, 500) << label;
+    EXPECT_GE(double(n_seen), kCameSeenThroughFraction * double(n_always)) << label << ": the new box is taken at once";
+    if (config.merge != MergeScheme::kMinimum) {
+      // Without "came" the free history holds part of the box's place above μ/2 (average: all of
+      // it, the 6 free observations outweigh one; exp: where the box's weight exp(−n|f|/μ) is small).
+      EXPECT_LT(n_off, n_always) << label;
+      if (config.merge == MergeScheme::kAverage) {
+        EXPECT_EQ(n_off, 0) << label;
+      }
+      EXPECT_EQ(n_first, n_off) << label << ": no previous frame of that camera, no came";
+    }
+    // Static: the box on the floor seen from the three views in turn. Voxels beside the box that
+    // the first view saw as free space meet its surface from the next views. The old rule drops
+    // their free history; seen-through leaves them as without forgetting.
+    const CameRun s_off = run_came(*engine, config, 0.0, ForgetCame::kSeenThrough, false);
+    const CameRun s_always = run_came(*engine, config, kRate, ForgetCame::kAlways, false);
+    const CameRun s_seen = run_came(*engine, config, kRate, ForgetCame::kSeenThrough, false);
+    expect_matches_reference({s_seen.gpu, s_seen.cpu, {}}, label + " static");
+    const int64_t d_always = differing_voxels(s_always.gpu, s_off.gpu), d_seen = differing_voxels(s_seen.gpu, s_off.gpu);
+    std::printf("[came %s] static scene, voxels that differ from forgetting off: always %lld, seen-through %lld\n",
+                label.c_str(), (long long)d_always, (long long)d_seen);
+    if (config.merge != MergeScheme::kMinimum) {
+      EXPECT_GT(d_always, 100) << label << ": the old rule fires here";
+    }
+    EXPECT_EQ(d_seen, 0) << label << ": a static scene seen from new views is not new";
+  });
 }
 
 TEST_F(ForgettingGpu, RateZeroIsBitForBitTheVolumeWithoutForgetting) {

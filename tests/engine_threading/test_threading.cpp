@@ -659,7 +659,8 @@ TEST_F(ThreadingTest, ResetAndWriteWhileQueriesRunAreFlaggedNotConsistent) {
 // ---------------------------------------------------------------------------------------------
 // Rule (cpu_tsdf_volume.h, cpu_projective_integrator.h, cpu_force_query.h, cpu_block_culler.h,
 // force.h): the CPU twins and the optimised evaluator keep no hidden shared state. Separate
-// volumes integrate on separate threads; one CpuForceQuery, one CpuBlockCuller and one set of
+// volumes integrate on separate threads, each with its own CpuProjectiveIntegrator (which keeps
+// forgetting's per-camera previous frame); one CpuForceQuery, one CpuBlockCuller and one set of
 // slabs serve concurrent const calls (each thread its own ForceWorkspace); every result equals
 // the one-thread result bit for bit.
 TEST(ThreadingCpu, CpuTwinsOnSeparateThreadsAndConstCallsOnSharedObjects) {
@@ -674,7 +675,7 @@ TEST(ThreadingCpu, CpuTwinsOnSeparateThreadsAndConstCallsOnSharedObjects) {
 
   // One thread.
   CpuTsdfVolume reference(config);
-  const CpuProjectiveIntegrator integrator;
+  CpuProjectiveIntegrator integrator;
   for (size_t f = 0; f < views.size(); ++f) integrator.integrate(reference, depth[f], K, views[f]);
   const VolumeData data = reference.read_all();
   const CpuForceQuery oracle(config, data);
@@ -708,7 +709,7 @@ TEST(ThreadingCpu, CpuTwinsOnSeparateThreadsAndConstCallsOnSharedObjects) {
   for (size_t t = 0; t < threads.size(); ++t) {
     threads[t] = std::thread([&, t] {
       CpuTsdfVolume mine(config);  // its own volume and integrator
-      const CpuProjectiveIntegrator my_integrator;
+      CpuProjectiveIntegrator my_integrator;
       for (size_t f = 0; f < views.size(); ++f) my_integrator.integrate(mine, depth[f], K, views[f]);
       got[t].volume = mine.read_all();
       got[t].oracle = oracle.compute(points, params);  // shared, const

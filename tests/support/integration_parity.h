@@ -47,7 +47,7 @@ inline Comparison compare(const VolumeData& gpu, const VolumeData& cpu,
 inline void fuse_three_views(Engine& engine, const Scene& scene, TsdfVolume& gpu, CpuTsdfVolume& cpu) {
   const Intrinsics K = small_camera();
   ProjectiveIntegrator integrator(engine, gpu);
-  const CpuProjectiveIntegrator cpu_twin;
+  CpuProjectiveIntegrator cpu_twin;
   for (const auto& T_W_C : three_views()) {
     const DepthImage depth = render_depth(scene, K, T_W_C, 0.1, 3.0);
     integrator.integrate(gpu, depth, K, T_W_C);

@@ -4,17 +4,21 @@
 // pixel steps as shaders/integrate.comp (camera.h's project() / nearest_pixel()), same merge
 // rules, in double, and no blocks: the GPU's block classes change which path a voxel takes,
 // never its value. Tests compare the GPU against it; benchmarks use it as "our CPU reference".
-// Thread safety: integrate() is const and keeps no state, and the free functions below are pure:
-// integrations into different CpuTsdfVolumes may run on different threads at once (each volume
-// one writer at a time, cpu_tsdf_volume.h). Tested in tests/engine/test_threading.cpp
-// (ThreadingCpu.*).
+// State: with forgetting on, the previous frame of each camera id (CameReference, the "came"
+// rule's reference), as ProjectiveIntegrator keeps it; nothing else.
+// Thread safety: one thread at a time per integrator (integrate() updates that state); the free
+// functions below are pure. Integrators of different CpuTsdfVolumes may run on different threads at
+// once (each volume one writer at a time, cpu_tsdf_volume.h). Tested in
+// tests/engine/test_threading.cpp (ThreadingCpu.*).
 
 #include <cstdint>
+#include <map>
 
 #include <Eigen/Core>
 
 #include "forcefield/camera.h"
 #include "forcefield/cpu_tsdf_volume.h"
+#include "forcefield/depth_pyramid.h"
 #include "forcefield/volume_config.h"
 
 namespace forcefield {
@@ -51,7 +55,10 @@ double observation_weight(MergeScheme scheme, double f_m, double truncation_m, d
 /// `forget`: IntegrationParams' forgetting in fixed point (forget_fixed_point; rate_q = 0 = off),
 /// the rule of docs/merging.md ("Forgetting") as shaders/merge.glsl applies it. `free_around`:
 /// whether confidently_free() holds for this voxel in this frame with radius δ (the caller may
-/// pass false without evaluating it unless f ≥ μ and 0 < weight and tsdf_m < δ).
+/// pass false without evaluating it unless f ≥ μ and 0 < weight and tsdf_m < δ). `came`: whether
+/// "came" may apply to this voxel in this frame (IntegrationParams::forget_came: true for kAlways,
+/// seen_through() of the camera's previous frame for kSeenThrough; the caller may pass false
+/// without evaluating it unless f < μ and the voxel has seen only free space).
 /// The hidden decay of one voxel the robot hides (docs/merging.md, "What the robot hides"; twin of
 /// ff_hidden_decay in shaders/merge.glsl): a voxel that holds a surface (weight > 0, tsdf below
 /// free space) keeps the fraction forget.hidden_keep() of its weight and is unobserved again once
@@ -59,7 +66,7 @@ double observation_weight(MergeScheme scheme, double f_m, double truncation_m, d
 void hidden_decay(const VolumeConfig& config, double& tsdf_m, double& weight, const ForgetFixedPoint& forget);
 
 void merge_observation(const VolumeConfig& config, double f_m, double& tsdf_m, double& weight,
-                       const ForgetFixedPoint& forget = {}, bool free_around = false);
+                       const ForgetFixedPoint& forget = {}, bool free_around = false, bool came = true);
 
 /// A decayed weight below this drops the voxel's history (shared_types.h's kForgetClearWeight).
 inline constexpr double kForgetClearWeight = 1.0;
@@ -74,8 +81,13 @@ class CpuProjectiveIntegrator {
   /// everything first and changes nothing on error). Merges in double; with
   /// VoxelStorage::kCompact16 each merged voxel is then rounded through the compact encoding
   /// (voxel_codec.h), as the device stores it, so it stays the reference for that layout.
+  /// camera_id: the frame's camera (FrameStamp::camera_id: ≥ 0, or -1 for not given), whose
+  /// previous frame the "came" rule reads (IntegrationParams::forget_came).
   void integrate(CpuTsdfVolume& volume, const DepthImage& depth, const Intrinsics& K, const Eigen::Matrix4d& T_W_C,
-                 const IntegrationParams& params = {}) const;
+                 const IntegrationParams& params = {}, int64_t camera_id = -1);
+
+ private:
+  std::map<int64_t, CameReference> references_;  // per camera id, while forgetting is on
 };
 
 }  // namespace forcefield

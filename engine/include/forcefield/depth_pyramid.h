@@ -10,6 +10,8 @@
 #include <cstdint>
 #include <vector>
 
+#include <Eigen/Core>
+
 #include "forcefield/camera.h"
 #include "forcefield/volume_config.h"
 
@@ -89,11 +91,56 @@ struct DepthPyramid {
   std::vector<float> depth_m;       // masked, row-major
   std::vector<float> tiles;         // (max, min) per tile, as build_depth_pyramid writes them
   std::vector<float> free_tiles;    // the same over the free-to image (confidently_free reads it)
+  std::vector<float> free_to_m;     // the free-to image itself (the "came" rule's reference)
   std::vector<float> hidden_tiles;  // the same over the hidden-from image (empty: the decay is off)
   static DepthPyramid build(const DepthImage& depth, const IntegrationParams& params);
 };
-/// Floats in the device's tile buffer for a W × H image: three pyramids of (max, min) tiles and
-/// the pair that carries 1 − λ_h (at float 6·pyramid_tile_count).
+/// Floats in the device's tile buffer for a W × H image: three pyramids of (max, min) tiles, the
+/// pair that carries 1 − λ_h (at float 6·pyramid_tile_count), the "came" header
+/// (kCameHeaderFloats, shared_types.h) and the camera's previous free-to image (W·H floats).
+inline constexpr uint32_t kCameHeaderFloats = 20;
 uint64_t integration_tile_floats(uint32_t width_px, uint32_t height_px);
+/// Float offsets of the "came" header and of the previous frame's free-to image in that buffer.
+uint64_t came_header_float_offset(uint32_t width_px, uint32_t height_px);
+uint64_t came_image_float_offset(uint32_t width_px, uint32_t height_px);
+
+/// Forgetting's "came" rule (IntegrationParams::forget_came, docs/merging.md "Forgetting"): what a
+/// camera's previous frame showed, kept by both integrators per camera id while forgetting is on.
+struct CameReference {
+  uint32_t width_px = 0, height_px = 0;
+  Intrinsics K;
+  Eigen::Matrix4d T_C_W = Eigen::Matrix4d::Identity();  // that frame's world → camera
+  std::vector<float> free_to_m;                         // its free-to image (mask_invalid_depth), row-major
+};
+/// The window of "seen through" for a camera that has moved since its previous frame: the pixel
+/// the point projects to and kCameWindowPx pixels on each side. A point on a static object's
+/// silhouette projects, from a slightly moved camera, onto or next to that object's silhouette
+/// there, so some of the object's pixels lie in the window and the test fails, as it should; a new
+/// obstacle's surface point lies where the previous frame saw the background. Small, so that an
+/// obstacle moving more than kCameWindowPx pixels per frame is still seen as new (1 px is 2.6 mm at
+/// 1 m for a 385 px focal length).
+inline constexpr int kCameWindowPx = 2;
+/// A camera that has not moved (came_camera_still(): its previous pose within these of its current
+/// one) reads the point's own pixel only: its rays are the same as a frame ago, so a static
+/// silhouette stays where it was and no window is needed, and an obstacle moving less than
+/// kCameWindowPx pixels per frame — a box sliding at 14 cm/s, 2 px a frame at 30 Hz in
+/// `simulate --scenarios crossing` — is still seen as new.
+inline constexpr double kCameStillTranslationM = 1e-3;
+inline constexpr double kCameStillRotationRad = 1e-3;
+bool came_camera_still(const Eigen::Matrix4d& T_R_C);
+/// The depth margin of "seen through", in voxels: every ray of the window must reach at least this
+/// far beyond the point. Small against how far a surface moves along the ray in a frame (the
+/// crossing box's face: about 5 mm at 30 Hz); depth noise needs no more where it matters, since on a
+/// static surface seen by a moving camera the window holds that surface at about the point's depth.
+inline constexpr double kCameMarginVoxels = 0.5;
+/// Whether the reference frame saw free space where the ray through a voxel meets the surface now:
+/// the voxel at p_C (this frame's camera, metres), the surface f_m beyond it along the ray,
+/// p_hit = p_C + f_m·p_C/‖p_C‖, at p_R = T_R_C·p_hit in the reference camera (T_R_C =
+/// reference.T_C_W · T_W_C): in front of it (z_R > 0), its nearest pixel (nearest_pixel()) and the
+/// window_px pixels around it inside the image, and every one of those pixels' free-to depth
+/// ≥ z_R + margin_m (a valid depth beyond the point, or a ray beyond the range; 0 = no evidence).
+/// window_px: 0 where came_camera_still(T_R_C), else kCameWindowPx.
+bool seen_through(const CameReference& reference, const Eigen::Matrix4d& T_R_C, const Eigen::Vector3d& p_C,
+                  double f_m, double margin_m, int window_px);
 
 }  // namespace forcefield

@@ -84,6 +84,12 @@ inline VolumeConfig paper_literal(VolumeConfig config) {
 /// Error{kUnknownMergeScheme} for a scheme value outside the enum.
 void validate(const VolumeConfig& config);
 
+/// IntegrationParams::forget_came.
+enum class ForgetCame : uint32_t { kSeenThrough = 0, kAlways = 1 };
+const char* to_string(ForgetCame came) noexcept;
+/// "seen-through" / "always"; Error{kInvalidArgument} naming the choices otherwise.
+ForgetCame parse_forget_came(std::string_view name);
+
 /// Per-frame integration parameters.
 struct IntegrationParams {
   double min_depth_m = 0.0;   // pixels with depth ≤ this are invalid
@@ -94,12 +100,23 @@ struct IntegrationParams {
   //     surface nearer than δ — the observation is not merged, the weight decays by 1 − forget_rate,
   //     and once it falls below one observation's (kForgetClearWeight) the history is dropped and
   //     the observation becomes the voxel's first;
-  //   came: a surface seen in a voxel that has seen only free space — it becomes the first.
+  //   came: a surface seen in a voxel that has seen only free space — it becomes the first, if
+  //     the same camera's previous frame saw free space all around where that surface is now
+  //     (forget_came, below).
   // Everything else merges as without forgetting. forget_rate = 0: off, every voxel bit for bit as
   // without forgetting. Both travel in fixed point (ForgetFixedPoint): λ in steps of 1/4096, δ/μ of
   // 1/2048.
   double forget_rate = 0.0;          // λ ∈ [0, 1): the weight fraction one piece of evidence removes
   double forget_threshold_mu = 0.5;  // δ/μ ∈ [0, 2): the evidence radius δ = this·μ
+  // When "came" applies (docs/merging.md, "Forgetting"). kSeenThrough (the default): only where the
+  // previous frame of the same camera (FrameStamp::camera_id; -1 is a camera too) saw free space
+  // all around the surface point the voxel's ray meets now, within δ and at least δ beyond it
+  // (confidently_free() on that frame's free-to pyramid) — the surface is new, not a static one
+  // that this view reaches and earlier views passed beside. No previous frame of that camera
+  // (its first, or one of another image size): no "came". kAlways: every surface seen in a voxel
+  // that has seen only free space (the rule before 2026-12-25; it costs a static scan's force
+  // directions, docs/dynamic.md).
+  ForgetCame forget_came = ForgetCame::kSeenThrough;
   // What a pixel the self-filter masked (depth −d: the robot at d, depth_mask.h) is evidence of.
   // false (the default): free to the range, like a ray that met nothing — the robot's own body
   // does not keep a claim alive that every other ray around it contradicts (a ghost next to the

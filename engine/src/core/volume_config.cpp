@@ -56,6 +56,21 @@ const char* to_string(ExpWeightReading reading) noexcept {
   return "unknown";
 }
 
+ForgetCame parse_forget_came(std::string_view name) {
+  if (name == "seen-through") return ForgetCame::kSeenThrough;
+  if (name == "always") return ForgetCame::kAlways;
+  throw Error(ErrorCode::kInvalidArgument,
+              "unknown forgetting 'came' rule '" + std::string(name) + "' (expected seen-through or always)");
+}
+
+const char* to_string(ForgetCame came) noexcept {
+  switch (came) {
+    case ForgetCame::kSeenThrough: return "seen-through";
+    case ForgetCame::kAlways: return "always";
+  }
+  return "unknown";
+}
+
 VolumeConfig VolumeConfig::cube(int64_t resolution, double size_m, double truncation_m,
                                 const Eigen::Vector3d& min_corner_m) {
   VolumeConfig c;
@@ -128,6 +143,9 @@ void validate(const IntegrationParams& p) {
     throw Error(ErrorCode::kInvalidArgument,
                 "robot_hidden_decay_rate must be finite in [0, 1) (the fraction of its weight a voxel the robot "
                 "hides loses per frame)");
+  }
+  if (p.forget_came != ForgetCame::kSeenThrough && p.forget_came != ForgetCame::kAlways) {
+    throw Error(ErrorCode::kInvalidArgument, "forget_came must be ForgetCame::kSeenThrough or ForgetCame::kAlways");
   }
 }
 

@@ -8,6 +8,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <map>
 #include <mutex>
 #include <optional>
 #include <string>
@@ -124,6 +125,9 @@ struct ProjectiveIntegrator::Impl {
   std::vector<uint32_t> initial_args;        // what dispatch_args starts each frame as: (0, 1, 1) per list
   std::vector<float> free_to_scratch;        // the frame's free-to image (forgetting), host only
   std::vector<float> hidden_from_scratch;    // the frame's hidden-from image (hidden decay), host only
+  // Forgetting's "came" rule (IntegrationParams::forget_came): each camera's previous frame, the
+  // twin of CpuProjectiveIntegrator's. Written by submit() only (the owner thread).
+  std::map<int64_t, CameReference> came_references;
   BlockCuller culler;                        // one descriptor set per slot
   bool texel_loads_used;                     // texel_loads() of this volume: every pipeline's choice
   vk_detail::ComputePipeline pipeline;       // integrate.comp (or its compact16 variant), general lists
@@ -378,13 +382,50 @@ void ProjectiveIntegrator::submit(TsdfVolume& volume, const DepthImage& depth, c
   if (hidden_from) build_depth_pyramid(hidden_from, width, height, tiles + 4 * tile_count);
   tiles[6 * tile_count] = static_cast<float>(forget.hidden_keep());  // exact: (4096 − q)/4096
   tiles[6 * tile_count + 1] = 0.0f;
+  const Eigen::Matrix4d T_C_W = T_W_C.inverse();
+  // The "came" header and the camera's previous free-to image (shared_types.h, kCameHeaderFloats).
+  {
+    float* header = tiles + came_header_float_offset(width, height);
+    std::fill(header, header + kCameHeaderFloats, 0.0f);
+    uint32_t mode = gpu::kCameModeNever;
+    if (forget.rate_q != 0 && params.forget_came == ForgetCame::kAlways) {
+      mode = gpu::kCameModeAlways;
+    } else if (forget.rate_q != 0) {
+      const auto found = impl.came_references.find(stamp.camera_id);
+      if (found != impl.came_references.end() && found->second.width_px == width &&
+          found->second.height_px == height) {
+        const CameReference& reference = found->second;
+        mode = gpu::kCameModeSeenThrough;
+        const Eigen::Matrix4d T_R_C = reference.T_C_W * T_W_C;
+        for (int r = 0; r < 3; ++r) {
+          for (int c = 0; c < 4; ++c) header[4 * r + c] = static_cast<float>(T_R_C(r, c));
+        }
+        header[12] = static_cast<float>(reference.K.fx);
+        header[13] = static_cast<float>(reference.K.fy);
+        header[14] = static_cast<float>(reference.K.cx);
+        header[15] = static_cast<float>(reference.K.cy);
+        header[17] = static_cast<float>(kCameMarginVoxels * config.voxel_size_m);
+        header[18] = static_cast<float>(came_camera_still(T_R_C) ? 0 : kCameWindowPx);
+        std::copy(reference.free_to_m.begin(), reference.free_to_m.end(), tiles + came_image_float_offset(width, height));
+      }
+    }
+    header[16] = static_cast<float>(mode);
+    if (forget.rate_q != 0) {
+      // This frame becomes the camera's reference for its next one.
+      CameReference& next = impl.came_references[stamp.camera_id];
+      next.width_px = width;
+      next.height_px = height;
+      next.K = K;
+      next.T_C_W = T_C_W;
+      next.free_to_m.assign(free_to, free_to + size_t{width} * height);
+    }
+  }
 
   if (forget.hidden_rate_q != 0 && !impl.hidden_pipeline) {
     impl.hidden_pipeline.emplace(
         impl.engine, integrate_spirv(config, impl.engine.info), kIntegrateBindings, sizeof(gpu::IntegratePush),
         integrate_specialization(config, gpu::kListGeneral, impl.texel_loads_used, /*hidden=*/true));
   }
-  const Eigen::Matrix4d T_C_W = T_W_C.inverse();
   const gpu::CullPush cull =
       impl.culler.push(T_C_W, K, slot.pyramid_levels, static_cast<uint32_t>(layout.planes_per_slab),
                        static_cast<uint32_t>(impl.list_capacity), block_culling_, forget.hidden_rate_q != 0);
@@ -399,7 +440,7 @@ void ProjectiveIntegrator::submit(TsdfVolume& volume, const DepthImage& depth, c
   // Forgetting (merge.glsl): the rate and the threshold in fixed point above the list index.
   static_assert(gpu::kForgetRateOne == 4096 && gpu::kForgetThresholdOne == 2048 && gpu::kForgetClearWeight == 1 &&
                     gpu::kForgetFieldMask == 4095 && gpu::kForgetFreeDivisor == 1024 &&
-                    gpu::kFreeDiscTileSpan == kFreeDiscTileSpan,
+                    gpu::kFreeDiscTileSpan == kFreeDiscTileSpan && gpu::kCameHeaderFloats == kCameHeaderFloats,
                 "the forgetting constants of shared_types.h and ForgetFixedPoint / cpu_projective_integrator.h");
   const uint32_t forget_bits =
       (forget.rate_q << gpu::kForgetRateShift) | (forget.threshold_q << gpu::kForgetThresholdShift);

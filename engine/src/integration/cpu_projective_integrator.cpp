@@ -2,8 +2,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <string>
 
 #include "forcefield/depth_pyramid.h"
+#include "forcefield/error.h"
 #include "forcefield/validation.h"
 #include "forcefield/voxel_codec.h"
 
@@ -56,7 +58,7 @@ void hidden_decay(const VolumeConfig& config, double& tsdf_m, double& weight, co
 }
 
 void merge_observation(const VolumeConfig& config, double f_m, double& tsdf_m, double& weight,
-                       const ForgetFixedPoint& forget, bool free_around) {
+                       const ForgetFixedPoint& forget, bool free_around, bool came) {
   const double cap = config.max_weight > 0 ? config.max_weight : INFINITY;
   // Forgetting (docs/merging.md, "Forgetting"; twin of shaders/merge.glsl).
   if (forget.rate_q != 0 && weight > 0) {
@@ -73,8 +75,9 @@ void merge_observation(const VolumeConfig& config, double f_m, double& tsdf_m, d
       }
       tsdf_m = 0;
       weight = 0;
-    } else if (f_m < free_m && tsdf_m >= free_m) {
-      // Came: a surface seen in a voxel that has seen only free space: its first observation.
+    } else if (came && f_m < free_m && tsdf_m >= free_m) {
+      // Came: a surface seen in a voxel that has seen only free space: its first observation
+      // (with kSeenThrough, where the camera's previous frame saw through where it is now).
       tsdf_m = 0;
       weight = 0;
     }
@@ -95,8 +98,13 @@ void merge_observation(const VolumeConfig& config, double f_m, double& tsdf_m, d
 }
 
 void CpuProjectiveIntegrator::integrate(CpuTsdfVolume& volume, const DepthImage& depth, const Intrinsics& K,
-                                        const Eigen::Matrix4d& T_W_C, const IntegrationParams& params) const {
+                                        const Eigen::Matrix4d& T_W_C, const IntegrationParams& params,
+                                        int64_t camera_id) {
   validate_frame(depth, K, T_W_C, params);
+  if (camera_id < -1) {
+    throw Error(ErrorCode::kInvalidArgument, "integrate: camera_id " + std::to_string(camera_id) +
+                                                 " out of range: must be >= 0, or -1 for not given");
+  }
   const VolumeConfig& config = volume.config();
   const Eigen::Matrix4d T_C_W = T_W_C.inverse();
   const double mu = config.truncation_distance_m;
@@ -106,6 +114,18 @@ void CpuProjectiveIntegrator::integrate(CpuTsdfVolume& volume, const DepthImage&
   const double delta = forget.threshold_m(mu);
   // Forgetting reads the frame's depth pyramid (confidently_free), as the shader does.
   const DepthPyramid pyramid = forget.rate_q != 0 ? DepthPyramid::build(depth, params) : DepthPyramid{};
+  // The "came" rule's reference: this camera's previous frame, if it had this image size.
+  const auto found = references_.find(camera_id);
+  const CameReference* reference =
+      forget.rate_q != 0 && params.forget_came == ForgetCame::kSeenThrough && found != references_.end() &&
+              found->second.width_px == pyramid.width_px && found->second.height_px == pyramid.height_px
+          ? &found->second
+          : nullptr;
+  const Eigen::Matrix4d T_R_C = reference ? Eigen::Matrix4d(reference->T_C_W * T_W_C) : Eigen::Matrix4d::Identity();
+  const double free_m = mu - mu * kForgetFreeFraction;
+  // In float, as the device's header carries it.
+  const double came_margin_m = static_cast<float>(kCameMarginVoxels * config.voxel_size_m);
+  const int came_window_px = reference && came_camera_still(T_R_C) ? 0 : kCameWindowPx;
   for (int64_t i = 0; i < config.dims[0]; ++i) {
     for (int64_t j = 0; j < config.dims[1]; ++j) {
       for (int64_t k = 0; k < config.dims[2]; ++k) {
@@ -125,7 +145,16 @@ void CpuProjectiveIntegrator::integrate(CpuTsdfVolume& volume, const DepthImage&
                 confidently_free(pyramid.free_tiles.data(), pyramid.width_px, pyramid.height_px, pyramid.levels, K.fx,
                                  K.fy, uv.x(), uv.y(), p_C.x(), p_C.y(), p_C.z(), std::max(delta, tsdf));
           }
-          merge_observation(config, obs.sdf_m, tsdf, weight, forget, free_around);
+          bool came = false;
+          if (forget.rate_q != 0 && obs.sdf_m < free_m && weight > 0 && tsdf >= free_m) {
+            if (params.forget_came == ForgetCame::kAlways) {
+              came = true;
+            } else if (reference) {
+              const Eigen::Vector3d p_C = T_C_W.topLeftCorner<3, 3>() * p_W + T_C_W.topRightCorner<3, 1>();
+              came = seen_through(*reference, T_R_C, p_C, obs.sdf_m, came_margin_m, came_window_px);
+            }
+          }
+          merge_observation(config, obs.sdf_m, tsdf, weight, forget, free_around, came);
         }
         if (compact) {
           // The device stores the merged voxel in 4 bytes (voxel_codec.h): keep exactly what it
@@ -138,6 +167,14 @@ void CpuProjectiveIntegrator::integrate(CpuTsdfVolume& volume, const DepthImage&
         }
       }
     }
+  }
+  if (forget.rate_q != 0) {
+    CameReference& next = references_[camera_id];
+    next.width_px = pyramid.width_px;
+    next.height_px = pyramid.height_px;
+    next.K = K;
+    next.T_C_W = T_C_W;
+    next.free_to_m = pyramid.free_to_m;
   }
   volume.count_integrated_frame();
 }

@@ -116,6 +116,7 @@ DepthPyramid DepthPyramid::build(const DepthImage& depth, const IntegrationParam
   build_depth_pyramid(out.depth_m.data(), out.width_px, out.height_px, out.tiles.data());
   out.free_tiles.resize(out.tiles.size());
   build_depth_pyramid(free_to_m.data(), out.width_px, out.height_px, out.free_tiles.data());
+  out.free_to_m = std::move(free_to_m);
   if (hidden) {
     out.hidden_tiles.resize(out.tiles.size());
     build_depth_pyramid(hidden_from_m.data(), out.width_px, out.height_px, out.hidden_tiles.data());
@@ -124,7 +125,39 @@ DepthPyramid DepthPyramid::build(const DepthImage& depth, const IntegrationParam
 }
 
 uint64_t integration_tile_floats(uint32_t width_px, uint32_t height_px) {
+  return came_image_float_offset(width_px, height_px) + uint64_t{width_px} * height_px;
+}
+
+uint64_t came_header_float_offset(uint32_t width_px, uint32_t height_px) {
   return 6 * pyramid_tile_count(width_px, height_px) + 2;
+}
+
+uint64_t came_image_float_offset(uint32_t width_px, uint32_t height_px) {
+  return came_header_float_offset(width_px, height_px) + kCameHeaderFloats;
+}
+
+bool came_camera_still(const Eigen::Matrix4d& T_R_C) {
+  const double cos_angle = std::clamp(0.5 * (T_R_C.topLeftCorner<3, 3>().trace() - 1.0), -1.0, 1.0);
+  return T_R_C.topRightCorner<3, 1>().norm() < kCameStillTranslationM && std::acos(cos_angle) < kCameStillRotationRad;
+}
+
+bool seen_through(const CameReference& reference, const Eigen::Matrix4d& T_R_C, const Eigen::Vector3d& p_C,
+                  double f_m, double margin_m, int window_px) {
+  const Eigen::Vector3d p_hit_C = p_C + f_m * p_C.normalized();
+  const Eigen::Vector3d p_R = T_R_C.topLeftCorner<3, 3>() * p_hit_C + T_R_C.topRightCorner<3, 1>();
+  if (!(p_R.z() > 0)) return false;
+  int u = 0, v = 0;
+  if (!nearest_pixel(reference.K, project(reference.K, p_R), u, v)) return false;
+  const int w = static_cast<int>(reference.width_px), h = static_cast<int>(reference.height_px);
+  if (u < window_px || v < window_px || u + window_px >= w || v + window_px >= h) return false;
+  // In float, as the device compares.
+  const float needed = static_cast<float>(p_R.z()) + static_cast<float>(margin_m);
+  for (int y = v - window_px; y <= v + window_px; ++y) {
+    for (int x = u - window_px; x <= u + window_px; ++x) {
+      if (!(reference.free_to_m[size_t(y) * size_t(w) + size_t(x)] >= needed)) return false;
+    }
+  }
+  return true;
 }
 
 std::array<double, 4> sphere_pixel_bounds(double fx_px, double fy_px, double u_px, double v_px, double x_m, double y_m,
