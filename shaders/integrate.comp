@@ -167,6 +167,13 @@ bool ff_came(vec3 p_C, float f_m) {
   if (px.x < r || px.y < r || px.x + r >= width || px.y + r >= height) return false;
   const float needed = p_R.z + margin_m;
   const uint image = 2u * (header + kCameHeaderFloats / 2u);  // float index of the image
+  if (r == 0u) {
+    // A camera that has not moved: only a previous reading of a surface at or before the point
+    // denies it, a pixel without a reading does not (seen_through()).
+    const uint i = image + px.y * width + px.x;
+    const float d = tiles[i >> 1u][i & 1u];
+    return !(d > 0.0) || d >= needed;
+  }
   for (uint y = px.y - r; y <= px.y + r; ++y) {
     for (uint x = px.x - r; x <= px.x + r; ++x) {
       const uint i = image + y * width + x;

@@ -87,7 +87,6 @@ int cmd_serve(const std::vector<std::string>& argv) {
            "send frames and control the service)");
   VolumeOptionValues volume_options;
   volume_options.forget_rate = kDefaultForgetRate;  // a live camera among things that move
-  volume_options.forget_came = kServeDefaultForgetCame;
   add_volume_options(*app, volume_options, 256);
   ForceOptionValues force_options;
   add_force_options(*app, force_options);

@@ -187,7 +187,7 @@ int cmd_simulate(const std::vector<std::string>& argv) {
   CLI::Option* forget_threshold =
       add_real(*app, "--forget-threshold-mu", base.forget_threshold_mu, RealRange{0.0, 2.0, false, true}, "FRACTION",
                "crossing: the evidence radius delta as a fraction of mu (IntegrationParams::forget_threshold_mu)");
-  std::string forget_came = "always";
+  std::string forget_came = "seen-through";
   CLI::Option* forget_came_option =
       add_choice(*app, "--forget-came", forget_came, {"seen-through", "always"}, "'came' rule",
                  "crossing: IntegrationParams::forget_came of the live frames (docs/merging.md)");

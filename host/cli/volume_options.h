@@ -18,13 +18,6 @@ namespace forcefield::cli {
 /// The values were chosen from docs/dynamic.md's measurements.
 inline constexpr double kDefaultForgetRate = 0.5;
 inline constexpr double kDefaultForgetThresholdMu = 0.5;
-/// The "came" rule (IntegrationParams::forget_came): `serve` (and `simulate`'s live cameras) take
-/// "always", `fuse`, `demo` and the engine "seen-through". Measured in docs/dynamic.md: seen-through
-/// leaves a static scan's figures as without forgetting, where always costs the demo's force
-/// directions; in the closed-loop crossing (fixed live cameras, D435 dropouts) always brings the hand
-/// back to its goal and seen-through leaves it 15 mm off, since a voxel whose previous pixel had no
-/// valid depth gets no second chance.
-inline constexpr const char* kServeDefaultForgetCame = "always";
 
 /// What the volume options set (defaults: the paper's settings). Value type of one command line:
 /// owned and read by the thread that parses it.
@@ -42,7 +35,7 @@ struct VolumeOptionValues {
   bool first_weight_one = false;                    // --first-weight-one: eq. 3 literally (paper)
   double forget_rate = 0.0;  // --forget-rate: IntegrationParams::forget_rate (serve sets kDefaultForgetRate)
   double forget_threshold_mu = kDefaultForgetThresholdMu;  // --forget-threshold-mu: δ/μ
-  std::string forget_came = "seen-through";  // --forget-came: IntegrationParams::forget_came (serve: always)
+  std::string forget_came = "seen-through";  // --forget-came: IntegrationParams::forget_came
   CLI::Option* resolution_option = nullptr;
   CLI::Option* dims_option = nullptr;
   CLI::Option* exp_n_option = nullptr;

@@ -53,7 +53,7 @@ struct Scenario {
   std::vector<Eigen::Matrix4d> live_cameras_T_W_C;
   double live_rate_hz = 30.0;                           // their frame rate
   double forget_rate = 0.0, forget_threshold_mu = 0.5;  // IntegrationParams of every fused frame
-  ForgetCame forget_came = ForgetCame::kAlways;         // IntegrationParams::forget_came
+  ForgetCame forget_came = ForgetCame::kSeenThrough;    // IntegrationParams::forget_came
   bool robot_blocks_forgetting = false;                 // IntegrationParams::robot_blocks_forgetting
   double robot_hidden_decay_rate = 0.0;                 // IntegrationParams::robot_hidden_decay_rate
   bool self_filter = true;                              // render the posed arm into the live frames and mask it out
@@ -80,7 +80,7 @@ struct ScenarioOptions {
   double crossing_overlap_m = 0.03;      // (c) how far the resting box would cut into the hand body
   double forget_rate = 0.5;              // (c) IntegrationParams::forget_rate of the fused frames
   double forget_threshold_mu = 0.5;      // (c) IntegrationParams::forget_threshold_mu
-  ForgetCame forget_came = ForgetCame::kAlways;  // (c) IntegrationParams::forget_came (as serve's default)
+  ForgetCame forget_came = ForgetCame::kSeenThrough;  // (c) IntegrationParams::forget_came
   bool self_filter = true;               // (c) the arm rendered into the live frames and masked out
   double live_rate_hz = 30.0;            // (c) the live camera's frame rate
   bool robot_blocks_forgetting = false;  // (c) IntegrationParams::robot_blocks_forgetting of the fused frames

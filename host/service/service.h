@@ -70,7 +70,7 @@ struct ServiceOptions {
   double wrench_max = 100.0;                      // f_max of eq. 18, 1/m
   double forget_rate = 0.0;                       // IntegrationParams::forget_rate of every frame
   double forget_threshold_mu = 0.5;               // IntegrationParams::forget_threshold_mu
-  ForgetCame forget_came = ForgetCame::kAlways;  // IntegrationParams::forget_came (serve's default, volume_options.h)
+  ForgetCame forget_came = ForgetCame::kSeenThrough;  // IntegrationParams::forget_came
   uint64_t max_frame_pixels = 1920ull * 1200ull;  // a larger frame is refused (bad_dimensions)
   std::optional<ReplayOptions> replay;
   std::optional<RobotFilterOptions> robot;  // the self-filter; none: frames are fused as they come

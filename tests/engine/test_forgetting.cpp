@@ -252,6 +252,15 @@ TEST(ForgettingRule, SeenThroughAsksWhetherThePreviousFrameSawFreeSpaceWhereTheS
   }
   reference.free_to_m = DepthPyramid::build(holed, params).free_to_m;
   EXPECT_FALSE(seen_through(reference, same, Eigen::Vector3d(0, 0, 0.4), 0.1, kMarginM, kCameWindowPx));
+  // A camera that has not moved (window 0): a pixel without a reading does not deny it; a reading
+  // of a surface at or before the point does.
+  EXPECT_TRUE(seen_through(reference, same, Eigen::Vector3d(0, 0, 0.4), 0.1, kMarginM, 0)) << "a dropout";
+  {
+    DepthImage near = wall;
+    for (float& d : near.depth_m) d = 0.505f;  // within the margin beyond the point at 0.5 m
+    reference.free_to_m = DepthPyramid::build(near, params).free_to_m;
+    EXPECT_FALSE(seen_through(reference, same, Eigen::Vector3d(0, 0, 0.4), 0.1, kMarginM, 0));
+  }
   // One invalid pixel 2 px from the point's (inside the window), or 3 px (outside it).
   const int u0 = int(std::floor(K.cx + 0.5)), v0 = int(std::floor(K.cy + 0.5));
   for (int du : {kCameWindowPx, kCameWindowPx + 1}) {
@@ -590,7 +599,7 @@ struct CameRun {
   VolumeData gpu, cpu;
 };
 CameRun run_came(Engine& engine, const VolumeConfig& config, double rate, ForgetCame came, bool appearing,
-                 int64_t box_camera_id = -1) {
+                 int64_t box_camera_id = -1, bool box_from_moved_camera = false) {
   TsdfVolume gpu(engine, config);
   CpuTsdfVolume cpu(config);
   ProjectiveIntegrator integrator(engine, gpu);
@@ -602,7 +611,9 @@ CameRun run_came(Engine& engine, const VolumeConfig& config, double rate, Forget
   const int frames = appearing ? kFloorFrames + 1 : kStaticFrames;
   for (int f = 0; f < frames; ++f) {
     const bool box = !appearing || f >= kFloorFrames;
-    const Eigen::Matrix4d T_W_C = appearing ? view(0) : view(f);
+    Eigen::Matrix4d T_W_C = appearing ? view(0) : view(f);
+    // The box's frame from a camera moved 2 cm along its x axis: seen_through() with its window.
+    if (appearing && box && box_from_moved_camera) T_W_C.topRightCorner<3, 1>() += 0.02 * T_W_C.block<3, 1>(0, 0);
     const int64_t camera = appearing && box ? box_camera_id : -1;
     const DepthImage depth = render_depth(box ? with_box() : floor_only(), K, T_W_C, 0.1, 3.0);
     integrator.integrate(gpu, depth, K, T_W_C, params, FrameStamp{f, -1, camera});
@@ -627,7 +638,15 @@ TEST_F(ForgettingGpu, CameTakesANewSurfaceAtOnceAndLeavesAStaticOneSeenFromANewV
     const CameRun seen = run_came(*engine, config, kRate, ForgetCame::kSeenThrough, true);
     // The same frames, but the box's frame from a camera (id 1) with no previous frame.
     const CameRun first = run_came(*engine, config, kRate, ForgetCame::kSeenThrough, true, 1);
+    // The box's frame from the same camera, moved 2 cm: the window of kCameWindowPx pixels.
+    const CameRun moved_always = run_came(*engine, config, kRate, ForgetCame::kAlways, true, -1, true);
+    const CameRun moved = run_came(*engine, config, kRate, ForgetCame::kSeenThrough, true, -1, true);
     expect_matches_reference({seen.gpu, seen.cpu, {}}, label + " appearing");
+    expect_matches_reference({moved.gpu, moved.cpu, {}}, label + " appearing, moved camera");
+    const int64_t n_moved_always = ghost_voxels(config, moved_always.gpu), n_moved = ghost_voxels(config, moved.gpu);
+    std::printf("[came %s] box voxels after its first frame from the moved camera: always %lld, seen-through %lld\n",
+                label.c_str(), (long long)n_moved_always, (long long)n_moved);
+    EXPECT_GE(double(n_moved), kCameSeenThroughFraction * double(n_moved_always)) << label << ": moved camera";
     const int64_t n_off = ghost_voxels(config, off.gpu), n_always = ghost_voxels(config, always.gpu),
                   n_seen = ghost_voxels(config, seen.gpu), n_first = ghost_voxels(config, first.gpu);
     std::printf("[came %s] box voxels after its first frame: off %lld, always %lld, seen-through %lld, "

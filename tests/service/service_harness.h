@@ -243,8 +243,7 @@ inline std::string test_scene_json(int frames = 30) {
 /// then equals `fuse` of the same frames with forgetting on.
 inline std::vector<std::string> test_volume_args() {
   return {"--resolution",   "64",   "--size-m",      "0.32", "--min-corner-m",        "-0.16,-0.16,-0.04",
-          "--truncation-m", "0.03", "--forget-rate", "0.5",  "--forget-threshold-mu", "0.5",
-          "--forget-came",  "always"};
+          "--truncation-m", "0.03", "--forget-rate", "0.5",  "--forget-threshold-mu", "0.5"};
 }
 
 /// Renders the test scene into `dir` with `forcefield render`.

@@ -25,7 +25,7 @@ TEST_F(ServiceOptions, AJsonConfigFileSetsOptionsAndFlagsOverrideIt) {
   const fs::path config = work_.path() / "serve.json";
   std::ofstream(config) << R"({"resolution": 48, "size-m": 0.24, "min-corner-m": [-0.12, -0.12, 0.0],
                                "merge": "average", "n": 5, "step": 1, "truncated-unobserved": true,
-                               "forget-rate": 0.25, "forget-came": "seen-through"})";
+                               "forget-rate": 0.25, "forget-came": "always"})";
   ServiceProcess service(runtime_.path(), name_of("cfg"), {"--config", config.string(), "--n", "9"},
                          work_.path() / "serve.log");
   service.wait_ready();
@@ -38,7 +38,7 @@ TEST_F(ServiceOptions, AJsonConfigFileSetsOptionsAndFlagsOverrideIt) {
   EXPECT_EQ(s["force_params"]["step"], 1);
   EXPECT_EQ(s["force_params"]["truncated_unobserved"], true);
   EXPECT_EQ(s["integration"]["forget_rate"], 0.25) << "forgetting (docs/merging.md) from the file";
-  EXPECT_EQ(s["integration"]["forget_came"], "seen-through") << "serve's default is always";
+  EXPECT_EQ(s["integration"]["forget_came"], "always") << "not the default, from the file";
   EXPECT_EQ(s["integration"]["forget_threshold_mu"], 0.5);
   c.stop();
   EXPECT_EQ(service.wait_for_exit().value_or(-1), 0);
@@ -88,9 +88,9 @@ TEST_F(ServiceOptions, ResetEmptiesTheMapAndForceParametersChangeAtRunTime) {
   EXPECT_GT(before.points[0].force_W.norm(), 0.0);
   c.set_force_params({{"n", 7}, {"step", 1}});
   EXPECT_EQ(c.status()["force_params"]["n"], 7);
-  // serve's forgetting defaults (volume_options.h): on, with the "always" came rule.
+  // serve's forgetting defaults (volume_options.h): on, with the seen-through "came" rule.
   EXPECT_EQ(c.status()["integration"]["forget_rate"], 0.5);
-  EXPECT_EQ(c.status()["integration"]["forget_came"], "always");
+  EXPECT_EQ(c.status()["integration"]["forget_came"], "seen-through");
   const client::Result n7 = pose_result(set, at);
   EXPECT_NE(n7.points[0].force_W, before.points[0].force_W) << "n = 7 gave the n = 3 force";
   c.reset();

@@ -121,10 +121,13 @@ struct CameReference {
 /// 1 m for a 385 px focal length).
 inline constexpr int kCameWindowPx = 2;
 /// A camera that has not moved (came_camera_still(): its previous pose within these of its current
-/// one) reads the point's own pixel only: its rays are the same as a frame ago, so a static
-/// silhouette stays where it was and no window is needed, and an obstacle moving less than
-/// kCameWindowPx pixels per frame — a box sliding at 14 cm/s, 2 px a frame at 30 Hz in
-/// `simulate --scenarios crossing` — is still seen as new.
+/// one) reads the point's own pixel only, and only a reading there of a surface at or before the
+/// point denies "came"; a pixel without a reading (0: a dropout) does not. Its rays are the same as
+/// a frame ago: the voxel's own ray saw it free, a static silhouette stays where it was and needs
+/// no window, and an obstacle moving less than kCameWindowPx pixels per frame — a box sliding at
+/// 14 cm/s, 2 px a frame at 30 Hz in `simulate --scenarios crossing` — is still seen as new. A
+/// dropout must not deny it: the voxel would merge the surface into its free history and never be
+/// asked again (in that scenario, with dropouts denying, the hand ended 15 mm from its goal).
 inline constexpr double kCameStillTranslationM = 1e-3;
 inline constexpr double kCameStillRotationRad = 1e-3;
 bool came_camera_still(const Eigen::Matrix4d& T_R_C);
@@ -139,7 +142,8 @@ inline constexpr double kCameMarginVoxels = 0.5;
 /// reference.T_C_W · T_W_C): in front of it (z_R > 0), its nearest pixel (nearest_pixel()) and the
 /// window_px pixels around it inside the image, and every one of those pixels' free-to depth
 /// ≥ z_R + margin_m (a valid depth beyond the point, or a ray beyond the range; 0 = no evidence).
-/// window_px: 0 where came_camera_still(T_R_C), else kCameWindowPx.
+/// window_px: 0 where came_camera_still(T_R_C) — then the pixel alone, and 0 there passes — else
+/// kCameWindowPx.
 bool seen_through(const CameReference& reference, const Eigen::Matrix4d& T_R_C, const Eigen::Vector3d& p_C,
                   double f_m, double margin_m, int window_px);
 

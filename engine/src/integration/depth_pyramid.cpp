@@ -152,6 +152,13 @@ bool seen_through(const CameReference& reference, const Eigen::Matrix4d& T_R_C, 
   if (u < window_px || v < window_px || u + window_px >= w || v + window_px >= h) return false;
   // In float, as the device compares.
   const float needed = static_cast<float>(p_R.z()) + static_cast<float>(margin_m);
+  if (window_px == 0) {
+    // A camera that has not moved: its ray through this pixel is the one that saw the voxel free
+    // before. Only a previous reading of a surface at or before the point denies it; a pixel without
+    // a reading (a dropout) does not (see came_camera_still()).
+    const float d = reference.free_to_m[size_t(v) * size_t(w) + size_t(u)];
+    return !(d > 0.0f) || d >= needed;
+  }
   for (int y = v - window_px; y <= v + window_px; ++y) {
     for (int x = u - window_px; x <= u + window_px; ++x) {
       if (!(reference.free_to_m[size_t(y) * size_t(w) + size_t(x)] >= needed)) return false;
