@@ -90,6 +90,15 @@ int64_t ghost_voxels(const VolumeConfig& config, const VolumeData& data) {
 // ---------------------------------------------------------------------------------------------
 // The rule on the CPU reference.
 
+// A K-sized image with every pixel at depth_m.
+DepthImage constant_depth(const Intrinsics& K, float depth_m) {
+  DepthImage d;
+  d.width = K.width;
+  d.height = K.height;
+  d.depth_m.assign(size_t(K.width) * size_t(K.height), depth_m);
+  return d;
+}
+
 ForgetFixedPoint forgetting(double rate, double threshold_mu = kThresholdMu) {
   IntegrationParams p;
   p.forget_rate = rate;
@@ -213,10 +222,7 @@ TEST(ForgettingRule, CameAppliesOnlyWhereTheCallerAllowsIt) {
 TEST(ForgettingRule, SeenThroughAsksWhetherThePreviousFrameSawFreeSpaceWhereTheSurfaceIsNow) {
   // The previous frame: the same camera at the origin looking down +z at a wall 1 m away.
   const Intrinsics K = small_camera();
-  DepthImage wall;
-  wall.width = K.width;
-  wall.height = K.height;
-  wall.depth_m.assign(size_t(K.width) * size_t(K.height), 1.0f);
+  const DepthImage wall = constant_depth(K, 1.0f);
   IntegrationParams params{0.1, 3.0, kRate, kThresholdMu};
   const DepthPyramid p = DepthPyramid::build(wall, params);
   CameReference reference;
@@ -256,9 +262,8 @@ TEST(ForgettingRule, SeenThroughAsksWhetherThePreviousFrameSawFreeSpaceWhereTheS
   // of a surface at or before the point does.
   EXPECT_TRUE(seen_through(reference, same, Eigen::Vector3d(0, 0, 0.4), 0.1, kMarginM, 0)) << "a dropout";
   {
-    DepthImage near = wall;
-    for (float& d : near.depth_m) d = 0.505f;  // within the margin beyond the point at 0.5 m
-    reference.free_to_m = DepthPyramid::build(near, params).free_to_m;
+    // Within the margin beyond the point at 0.5 m.
+    reference.free_to_m = DepthPyramid::build(constant_depth(K, 0.505f), params).free_to_m;
     EXPECT_FALSE(seen_through(reference, same, Eigen::Vector3d(0, 0, 0.4), 0.1, kMarginM, 0));
   }
   // One invalid pixel 2 px from the point's (inside the window), or 3 px (outside it).
@@ -286,10 +291,7 @@ TEST(ForgettingRule, SeenThroughAsksWhetherThePreviousFrameSawFreeSpaceWhereTheS
 TEST(ForgettingRule, FreeAllAroundNeedsTheWholeSquareValidAndDeltaBeyondTheVoxel) {
   // 160×120 camera, every pixel at 2 m: a voxel at 1 m with δ = 0.1 m is free all around.
   const Intrinsics K = small_camera();
-  DepthImage depth;
-  depth.width = K.width;
-  depth.height = K.height;
-  depth.depth_m.assign(size_t(K.width) * size_t(K.height), 2.0f);
+  const DepthImage depth = constant_depth(K, 2.0f);
   auto free_at = [&](const DepthImage& d, double u, double v, double z, double delta) {
     const DepthPyramid p = DepthPyramid::build(d, IntegrationParams{0.1, 3.0});
     // The point on the ray through (u, v) at depth z.
@@ -357,12 +359,23 @@ struct BoxRun {
 constexpr int kStripePeriodPx = 4;
 constexpr float kBeyondRangeDepthM = 10.0f;  // beyond IntegrationParams::max_depth_m (3 m) below
 
+// A GPU volume and its CPU twin, fed the same frames.
+struct TwinVolumes {
+  TsdfVolume gpu;
+  CpuTsdfVolume cpu;
+  ProjectiveIntegrator integrator;
+  CpuProjectiveIntegrator twin;
+  TwinVolumes(Engine& engine, const VolumeConfig& config) : gpu(engine, config), cpu(config), integrator(engine, gpu) {}
+  void integrate(const DepthImage& depth, const Intrinsics& K, const Eigen::Matrix4d& T_W_C,
+                 const IntegrationParams& params, int64_t camera_id = -1) {
+    integrator.integrate(gpu, depth, K, T_W_C, params, FrameStamp{-1, -1, camera_id});
+    twin.integrate(cpu, depth, K, T_W_C, params, camera_id);
+  }
+};
+
 BoxRun run_box_leaves(Engine& engine, VolumeConfig config, double forget_rate,
                       std::optional<float> after_stripe_depth_m = std::nullopt, bool robot_blocks = false) {
-  TsdfVolume gpu(engine, config);
-  CpuTsdfVolume cpu(config);
-  ProjectiveIntegrator integrator(engine, gpu);
-  CpuProjectiveIntegrator twin;
+  TwinVolumes vols(engine, config);
   const Intrinsics K = small_camera();
   IntegrationParams params{0.1, 3.0, forget_rate, kThresholdMu};
   params.robot_blocks_forgetting = robot_blocks;
@@ -377,12 +390,11 @@ BoxRun run_box_leaves(Engine& engine, VolumeConfig config, double forget_rate,
           depth.depth_m[size_t(v) * size_t(depth.width) + size_t(u)] = *after_stripe_depth_m;
       }
     }
-    integrator.integrate(gpu, depth, K, view(f), params);
-    twin.integrate(cpu, depth, K, view(f), params);
-    if (!box) run.ghosts_gpu.push_back(ghost_voxels(config, gpu.read_all()));
+    vols.integrate(depth, K, view(f), params);
+    if (!box) run.ghosts_gpu.push_back(ghost_voxels(config, vols.gpu.read_all()));
   }
-  run.gpu = gpu.read_all();
-  run.cpu = cpu.read_all();
+  run.gpu = vols.gpu.read_all();
+  run.cpu = vols.cpu.read_all();
   return run;
 }
 
@@ -516,11 +528,8 @@ DepthImage robot_over_box(DepthImage after, const DepthImage& with_box_depth) {
 
 BoxRun run_box_leaves_behind_robot(Engine& engine, const VolumeConfig& config, double hidden_rate,
                                    bool culling = true) {
-  TsdfVolume gpu(engine, config);
-  CpuTsdfVolume cpu(config);
-  ProjectiveIntegrator integrator(engine, gpu);
-  integrator.set_block_culling(culling);
-  CpuProjectiveIntegrator twin;
+  TwinVolumes vols(engine, config);
+  vols.integrator.set_block_culling(culling);
   const Intrinsics K = small_camera();
   IntegrationParams params{0.1, 3.0};
   params.robot_hidden_decay_rate = hidden_rate;
@@ -529,12 +538,11 @@ BoxRun run_box_leaves_behind_robot(Engine& engine, const VolumeConfig& config, d
     const bool box = f < kFramesWithBox;
     const DepthImage with = render_depth(with_box(), K, view(f), 0.1, 3.0);
     const DepthImage depth = box ? with : robot_over_box(render_depth(floor_only(), K, view(f), 0.1, 3.0), with);
-    integrator.integrate(gpu, depth, K, view(f), params);
-    twin.integrate(cpu, depth, K, view(f), params);
-    if (!box) run.ghosts_gpu.push_back(ghost_voxels(config, gpu.read_all()));
+    vols.integrate(depth, K, view(f), params);
+    if (!box) run.ghosts_gpu.push_back(ghost_voxels(config, vols.gpu.read_all()));
   }
-  run.gpu = gpu.read_all();
-  run.cpu = cpu.read_all();
+  run.gpu = vols.gpu.read_all();
+  run.cpu = vols.cpu.read_all();
   return run;
 }
 
@@ -600,10 +608,7 @@ struct CameRun {
 };
 CameRun run_came(Engine& engine, const VolumeConfig& config, double rate, ForgetCame came, bool appearing,
                  int64_t box_camera_id = -1, bool box_from_moved_camera = false) {
-  TsdfVolume gpu(engine, config);
-  CpuTsdfVolume cpu(config);
-  ProjectiveIntegrator integrator(engine, gpu);
-  CpuProjectiveIntegrator twin;
+  TwinVolumes vols(engine, config);
   const Intrinsics K = small_camera();
   IntegrationParams params{0.1, 3.0, rate, kThresholdMu};
   params.forget_came = came;
@@ -616,10 +621,9 @@ CameRun run_came(Engine& engine, const VolumeConfig& config, double rate, Forget
     if (appearing && box && box_from_moved_camera) T_W_C.topRightCorner<3, 1>() += 0.02 * T_W_C.block<3, 1>(0, 0);
     const int64_t camera = appearing && box ? box_camera_id : -1;
     const DepthImage depth = render_depth(box ? with_box() : floor_only(), K, T_W_C, 0.1, 3.0);
-    integrator.integrate(gpu, depth, K, T_W_C, params, FrameStamp{f, -1, camera});
-    twin.integrate(cpu, depth, K, T_W_C, params, camera);
+    vols.integrate(depth, K, T_W_C, params, camera);
   }
-  return {gpu.read_all(), cpu.read_all()};
+  return {vols.gpu.read_all(), vols.cpu.read_all()};
 }
 
 int64_t differing_voxels(const VolumeData& a, const VolumeData& b) {
