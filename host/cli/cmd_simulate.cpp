@@ -245,9 +245,9 @@ int cmd_simulate(const std::vector<std::string>& argv) {
     }
   }
   if (!selected("crossing")) {
-    for (const CLI::Option* o : {crossing_overlap, forget_rate, forget_threshold, forget_came_option, live_rate,
-                                 no_self_filter_option,
-                                 robot_blocks_option, one_camera_option, hidden_decay_option, margin_option}) {
+    for (const CLI::Option* o :
+         {crossing_overlap, forget_rate, forget_threshold, forget_came_option, live_rate, no_self_filter_option,
+          robot_blocks_option, one_camera_option, hidden_decay_option, margin_option}) {
       if (given(o)) warn_ignored(*app, o->get_name(), "applies only to the crossing scenario");
     }
   }

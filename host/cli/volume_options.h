@@ -35,7 +35,7 @@ struct VolumeOptionValues {
   bool first_weight_one = false;                    // --first-weight-one: eq. 3 literally (paper)
   double forget_rate = 0.0;  // --forget-rate: IntegrationParams::forget_rate (serve sets kDefaultForgetRate)
   double forget_threshold_mu = kDefaultForgetThresholdMu;  // --forget-threshold-mu: δ/μ
-  std::string forget_came = "seen-through";  // --forget-came: IntegrationParams::forget_came
+  std::string forget_came = "seen-through";                // --forget-came: IntegrationParams::forget_came
   CLI::Option* resolution_option = nullptr;
   CLI::Option* dims_option = nullptr;
   CLI::Option* exp_n_option = nullptr;

@@ -77,12 +77,12 @@ struct ScenarioOptions {
   int opening = 2;                   // (b) which opening, 0 … 2 (along +y)
   Eigen::Vector3d aim_error_W_m = Eigen::Vector3d(0.02, 0.035, 0.0);  // (b) operator's misjudgement
   bool haptics_with_forces = true;                                    // (b) forces on also turns the haptic force on
-  double crossing_overlap_m = 0.03;      // (c) how far the resting box would cut into the hand body
-  double forget_rate = 0.5;              // (c) IntegrationParams::forget_rate of the fused frames
-  double forget_threshold_mu = 0.5;      // (c) IntegrationParams::forget_threshold_mu
+  double crossing_overlap_m = 0.03;                   // (c) how far the resting box would cut into the hand body
+  double forget_rate = 0.5;                           // (c) IntegrationParams::forget_rate of the fused frames
+  double forget_threshold_mu = 0.5;                   // (c) IntegrationParams::forget_threshold_mu
   ForgetCame forget_came = ForgetCame::kSeenThrough;  // (c) IntegrationParams::forget_came
-  bool self_filter = true;               // (c) the arm rendered into the live frames and masked out
-  double live_rate_hz = 30.0;            // (c) the live camera's frame rate
+  bool self_filter = true;                            // (c) the arm rendered into the live frames and masked out
+  double live_rate_hz = 30.0;                         // (c) the live camera's frame rate
   bool robot_blocks_forgetting = false;  // (c) IntegrationParams::robot_blocks_forgetting of the fused frames
   bool overhead_camera = true;           // (c) a second live camera above the table, beside the first
   double robot_hidden_decay_rate = 0.0;  // (c) IntegrationParams::robot_hidden_decay_rate of the fused frames

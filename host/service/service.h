@@ -64,14 +64,14 @@ struct ServiceOptions {
   std::string segment_name;         // POSIX shared-memory name of the real-time plane
   std::filesystem::path lock_file;  // held (flock) while serving: one service per name
   EngineOptions engine;
-  VolumeConfig volume;                            // ignored with load_dir (the saved volume's config is used)
-  std::optional<std::filesystem::path> load_dir;  // start from a saved volume (fuse format)
-  ForceParams force;                              // the force options (as `query`)
-  double wrench_max = 100.0;                      // f_max of eq. 18, 1/m
-  double forget_rate = 0.0;                       // IntegrationParams::forget_rate of every frame
-  double forget_threshold_mu = 0.5;               // IntegrationParams::forget_threshold_mu
+  VolumeConfig volume;                                // ignored with load_dir (the saved volume's config is used)
+  std::optional<std::filesystem::path> load_dir;      // start from a saved volume (fuse format)
+  ForceParams force;                                  // the force options (as `query`)
+  double wrench_max = 100.0;                          // f_max of eq. 18, 1/m
+  double forget_rate = 0.0;                           // IntegrationParams::forget_rate of every frame
+  double forget_threshold_mu = 0.5;                   // IntegrationParams::forget_threshold_mu
   ForgetCame forget_came = ForgetCame::kSeenThrough;  // IntegrationParams::forget_came
-  uint64_t max_frame_pixels = 1920ull * 1200ull;  // a larger frame is refused (bad_dimensions)
+  uint64_t max_frame_pixels = 1920ull * 1200ull;      // a larger frame is refused (bad_dimensions)
   std::optional<ReplayOptions> replay;
   std::optional<RobotFilterOptions> robot;  // the self-filter; none: frames are fused as they come
   std::optional<std::filesystem::path> save_on_exit;

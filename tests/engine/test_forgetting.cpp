@@ -272,7 +272,9 @@ TEST(ForgettingRule, SeenThroughAsksWhetherThePreviousFrameSawFreeSpaceWhereTheS
     DepthImage one = wall;
     one.depth_m[size_t(v0) * size_t(K.width) + size_t(u0 + du)] = 0.0f;
     reference.free_to_m = DepthPyramid::build(one, params).free_to_m;
-    EXPECT_EQ(seen_through(reference, same, Eigen::Vector3d(0, 0, 0.4), 0.1, kMarginM, kCameWindowPx), du > kCameWindowPx) << du;
+    EXPECT_EQ(seen_through(reference, same, Eigen::Vector3d(0, 0, 0.4), 0.1, kMarginM, kCameWindowPx),
+              du > kCameWindowPx)
+        << du;
     // A camera that has not moved reads the point's own pixel only.
     EXPECT_TRUE(seen_through(reference, same, Eigen::Vector3d(0, 0, 0.4), 0.1, kMarginM, 0)) << du;
   }
@@ -284,7 +286,8 @@ TEST(ForgettingRule, SeenThroughAsksWhetherThePreviousFrameSawFreeSpaceWhereTheS
   shifted(0, 3) = 0.5 * kCameStillTranslationM;
   EXPECT_TRUE(came_camera_still(shifted));
   Eigen::Matrix4d turned = Eigen::Matrix4d::Identity();
-  turned.topLeftCorner<3, 3>() = Eigen::AngleAxisd(2 * kCameStillRotationRad, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  turned.topLeftCorner<3, 3>() =
+      Eigen::AngleAxisd(2 * kCameStillRotationRad, Eigen::Vector3d::UnitY()).toRotationMatrix();
   EXPECT_FALSE(came_camera_still(turned));
 }
 
@@ -653,9 +656,10 @@ TEST_F(ForgettingGpu, CameTakesANewSurfaceAtOnceAndLeavesAStaticOneSeenFromANewV
     EXPECT_GE(double(n_moved), kCameSeenThroughFraction * double(n_moved_always)) << label << ": moved camera";
     const int64_t n_off = ghost_voxels(config, off.gpu), n_always = ghost_voxels(config, always.gpu),
                   n_seen = ghost_voxels(config, seen.gpu), n_first = ghost_voxels(config, first.gpu);
-    std::printf("[came %s] box voxels after its first frame: off %lld, always %lld, seen-through %lld, "
-                "from a camera without a previous frame %lld\n",
-                label.c_str(), (long long)n_off, (long long)n_always, (long long)n_seen, (long long)n_first);
+    std::printf(
+        "[came %s] box voxels after its first frame: off %lld, always %lld, seen-through %lld, "
+        "from a camera without a previous frame %lld\n",
+        label.c_str(), (long long)n_off, (long long)n_always, (long long)n_seen, (long long)n_first);
     ASSERT_GT(n_always, 500) << label;
     EXPECT_GE(double(n_seen), kCameSeenThroughFraction * double(n_always)) << label << ": the new box is taken at once";
     if (config.merge != MergeScheme::kMinimum) {
@@ -674,7 +678,8 @@ TEST_F(ForgettingGpu, CameTakesANewSurfaceAtOnceAndLeavesAStaticOneSeenFromANewV
     const CameRun s_always = run_came(*engine, config, kRate, ForgetCame::kAlways, false);
     const CameRun s_seen = run_came(*engine, config, kRate, ForgetCame::kSeenThrough, false);
     expect_matches_reference({s_seen.gpu, s_seen.cpu, {}}, label + " static");
-    const int64_t d_always = differing_voxels(s_always.gpu, s_off.gpu), d_seen = differing_voxels(s_seen.gpu, s_off.gpu);
+    const int64_t d_always = differing_voxels(s_always.gpu, s_off.gpu),
+                  d_seen = differing_voxels(s_seen.gpu, s_off.gpu);
     std::printf("[came %s] static scene, voxels that differ from forgetting off: always %lld, seen-through %lld\n",
                 label.c_str(), (long long)d_always, (long long)d_seen);
     if (config.merge != MergeScheme::kMinimum) {

@@ -144,7 +144,7 @@ inline constexpr double kCameMarginVoxels = 0.5;
 /// ≥ z_R + margin_m (a valid depth beyond the point, or a ray beyond the range; 0 = no evidence).
 /// window_px: 0 where came_camera_still(T_R_C) — then the pixel alone, and 0 there passes — else
 /// kCameWindowPx.
-bool seen_through(const CameReference& reference, const Eigen::Matrix4d& T_R_C, const Eigen::Vector3d& p_C,
-                  double f_m, double margin_m, int window_px);
+bool seen_through(const CameReference& reference, const Eigen::Matrix4d& T_R_C, const Eigen::Vector3d& p_C, double f_m,
+                  double margin_m, int window_px);
 
 }  // namespace forcefield

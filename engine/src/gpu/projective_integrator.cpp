@@ -119,12 +119,12 @@ struct Slot {
 
 struct ProjectiveIntegrator::Impl {
   vk_detail::EngineImpl& engine;
-  uint64_t list_capacity;                    // entries per work list
-  Buffer block_lists;                        // per slab a general and a free list (shared_types.h), by cull.comp
-  Buffer dispatch_args;                      // per list: (blocks listed, 1, 1), integrate's indirect dispatch
-  std::vector<uint32_t> initial_args;        // what dispatch_args starts each frame as: (0, 1, 1) per list
-  std::vector<float> free_to_scratch;        // the frame's free-to image (forgetting), host only
-  std::vector<float> hidden_from_scratch;    // the frame's hidden-from image (hidden decay), host only
+  uint64_t list_capacity;                  // entries per work list
+  Buffer block_lists;                      // per slab a general and a free list (shared_types.h), by cull.comp
+  Buffer dispatch_args;                    // per list: (blocks listed, 1, 1), integrate's indirect dispatch
+  std::vector<uint32_t> initial_args;      // what dispatch_args starts each frame as: (0, 1, 1) per list
+  std::vector<float> free_to_scratch;      // the frame's free-to image (forgetting), host only
+  std::vector<float> hidden_from_scratch;  // the frame's hidden-from image (hidden decay), host only
   // Forgetting's "came" rule (IntegrationParams::forget_came): each camera's previous frame, the
   // twin of CpuProjectiveIntegrator's. Written by submit() only (the owner thread).
   std::map<int64_t, CameReference> came_references;
@@ -392,8 +392,7 @@ void ProjectiveIntegrator::submit(TsdfVolume& volume, const DepthImage& depth, c
       mode = gpu::kCameModeAlways;
     } else if (forget.rate_q != 0) {
       const auto found = impl.came_references.find(stamp.camera_id);
-      if (found != impl.came_references.end() && found->second.width_px == width &&
-          found->second.height_px == height) {
+      if (found != impl.came_references.end() && found->second.width_px == width && found->second.height_px == height) {
         const CameReference& reference = found->second;
         mode = gpu::kCameModeSeenThrough;
         const Eigen::Matrix4d T_R_C = reference.T_C_W * T_W_C;
@@ -406,7 +405,8 @@ void ProjectiveIntegrator::submit(TsdfVolume& volume, const DepthImage& depth, c
         header[15] = static_cast<float>(reference.K.cy);
         header[17] = static_cast<float>(kCameMarginVoxels * config.voxel_size_m);
         header[18] = static_cast<float>(came_camera_still(T_R_C) ? 0 : kCameWindowPx);
-        std::copy(reference.free_to_m.begin(), reference.free_to_m.end(), tiles + came_image_float_offset(width, height));
+        std::copy(reference.free_to_m.begin(), reference.free_to_m.end(),
+                  tiles + came_image_float_offset(width, height));
       }
     }
     header[16] = static_cast<float>(mode);

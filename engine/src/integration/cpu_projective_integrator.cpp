@@ -116,11 +116,11 @@ void CpuProjectiveIntegrator::integrate(CpuTsdfVolume& volume, const DepthImage&
   const DepthPyramid pyramid = forget.rate_q != 0 ? DepthPyramid::build(depth, params) : DepthPyramid{};
   // The "came" rule's reference: this camera's previous frame, if it had this image size.
   const auto found = references_.find(camera_id);
-  const CameReference* reference =
-      forget.rate_q != 0 && params.forget_came == ForgetCame::kSeenThrough && found != references_.end() &&
-              found->second.width_px == pyramid.width_px && found->second.height_px == pyramid.height_px
-          ? &found->second
-          : nullptr;
+  const CameReference* reference = forget.rate_q != 0 && params.forget_came == ForgetCame::kSeenThrough &&
+                                           found != references_.end() && found->second.width_px == pyramid.width_px &&
+                                           found->second.height_px == pyramid.height_px
+                                       ? &found->second
+                                       : nullptr;
   const Eigen::Matrix4d T_R_C = reference ? Eigen::Matrix4d(reference->T_C_W * T_W_C) : Eigen::Matrix4d::Identity();
   const double free_m = mu - mu * kForgetFreeFraction;
   // In float, as the device's header carries it.

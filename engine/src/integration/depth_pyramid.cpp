@@ -141,8 +141,8 @@ bool came_camera_still(const Eigen::Matrix4d& T_R_C) {
   return T_R_C.topRightCorner<3, 1>().norm() < kCameStillTranslationM && std::acos(cos_angle) < kCameStillRotationRad;
 }
 
-bool seen_through(const CameReference& reference, const Eigen::Matrix4d& T_R_C, const Eigen::Vector3d& p_C,
-                  double f_m, double margin_m, int window_px) {
+bool seen_through(const CameReference& reference, const Eigen::Matrix4d& T_R_C, const Eigen::Vector3d& p_C, double f_m,
+                  double margin_m, int window_px) {
   const Eigen::Vector3d p_hit_C = p_C + f_m * p_C.normalized();
   const Eigen::Vector3d p_R = T_R_C.topLeftCorner<3, 3>() * p_hit_C + T_R_C.topRightCorner<3, 1>();
   if (!(p_R.z() > 0)) return false;
