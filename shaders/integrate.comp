@@ -101,12 +101,11 @@ uint ff_pyramid_tiles(uint levels) {
 }
 
 // Twin of confidently_free() (depth_pyramid.h), for forgetting (merge.glsl): the pixel bounds of
-// the sphere of radius δ around the point p_C (projecting to uv with focal lengths fxy) lie in the
-// image and every ray in them is known free at least δ beyond it — the minimum of a free-to
-// pyramid (from vec2 index `offset` of `tiles`: this frame's, or the camera's previous frame's for
-// "came") over the tiles covering them, on the finest level where they span at most
+// the sphere of radius δ around the voxel lie in the image and every ray in them is known free at
+// least δ beyond the voxel — the minimum of the free-to pyramid (after the depth pyramid's tiles in
+// `tiles`) over the tiles covering them, on the finest level where they span at most
 // kFreeDiscTileSpan + 1 tiles per axis.
-bool ff_free_around(uint offset, uint levels, vec2 fxy, vec2 uv, vec3 p_C, float delta_m) {
+bool ff_confidently_free(vec2 uv, vec3 p_C, float delta_m) {
   const uint width = pc.image_planes_merge.x, height = pc.image_planes_merge.y;
   const float z_m = p_C.z;
   if (!(z_m > delta_m)) return false;  // the sphere reaches the camera's plane
@@ -115,11 +114,13 @@ bool ff_free_around(uint offset, uint levels, vec2 fxy, vec2 uv, vec3 p_C, float
   const float den = z_m * z_m - delta_m * delta_m;
   const vec2 s = sqrt(p_C.xy * p_C.xy + den);
   const vec2 t = p_C.xy / z_m;
-  const vec2 lo = floor(uv + fxy * ((p_C.xy * z_m - delta_m * s) / den - t) + 0.5);
-  const vec2 hi = floor(uv + fxy * ((p_C.xy * z_m + delta_m * s) / den - t) + 0.5);
+  const vec2 lo = floor(uv + pc.intrinsics.xy * ((p_C.xy * z_m - delta_m * s) / den - t) + 0.5);
+  const vec2 hi = floor(uv + pc.intrinsics.xy * ((p_C.xy * z_m + delta_m * s) / den - t) + 0.5);
   if (lo.x < 0.0 || lo.y < 0.0 || hi.x >= float(width) || hi.y >= float(height)) return false;
   const uvec2 lo_px = uvec2(lo), hi_px = uvec2(hi);
   const uint extent = max(hi_px.x - lo_px.x, hi_px.y - lo_px.y) + 1u;
+  const uint levels = ff_pyramid_levels();
+  uint offset = ff_pyramid_tiles(levels);  // the free-to pyramid's first tile
   uint level = 0u;
   uvec2 level_tiles = (uvec2(width, height) + (kDepthTileBasePx - 1u)) >> kDepthTileBaseShift;
   while (level + 1u < levels && (kDepthTileBasePx << level) * kFreeDiscTileSpan < extent) {
@@ -133,12 +134,6 @@ bool ff_free_around(uint offset, uint levels, vec2 fxy, vec2 uv, vec3 p_C, float
     for (uint tx = lo_px.x >> shift; tx <= hi_px.x >> shift; ++tx) d_min = min(d_min, tiles[offset + ty * level_tiles.x + tx].y);
   }
   return d_min >= z_m + delta_m;
-}
-
-// This frame's free-to pyramid, after the depth pyramid's tiles.
-bool ff_confidently_free(vec2 uv, vec3 p_C, float delta_m) {
-  const uint levels = ff_pyramid_levels();
-  return ff_free_around(ff_pyramid_tiles(levels), levels, pc.intrinsics.xy, uv, p_C, delta_m);
 }
 
 // Forgetting's "came" rule (IntegrationParams::forget_came, merge.glsl): may a surface f_m beyond

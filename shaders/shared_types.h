@@ -95,12 +95,13 @@ FF_CONST kIntegrateBindingTiles = 5;
 // 0–11 T_R_C (the current camera → the same camera at its previous frame), row-major 3 × 4; 12–15
 // that frame's intrinsics (fx, fy, cx, cy); 16 the mode (kCameMode*, as a float); 17 the depth
 // margin (kCameMarginVoxels voxels, metres); 18 the window (± pixels, as a float: 0 for a camera
-// that has not moved, else kCameWindowPx; depth_pyramid.h); 19 zero. The previous frame's free-to image follows
-// (W·H floats, row-major, this frame's size).
+// that has not moved, else kCameWindowPx; depth_pyramid.h); 19 zero. The previous frame's
+// free-to image follows (W·H floats, row-major, this frame's size).
 FF_CONST kCameHeaderFloats = 20;
 FF_CONST kCameModeNever = 0;        // no previous frame of this camera: no "came"
 FF_CONST kCameModeAlways = 1;       // ForgetCame::kAlways
 FF_CONST kCameModeSeenThrough = 2;  // ForgetCame::kSeenThrough with the previous frame's image
+
 FF_CONST kCullBindingTiles = 0;   // vec2 (max depth, min depth with invalid = 0) per tile
 FF_CONST kCullBindingBlocks = 1;  // uint class[] per block (ProjectiveIntegrator::last_block_classes)
 FF_CONST kCullBindingLists = 2;   // every work list, list capacity entries each
