@@ -45,6 +45,9 @@ layout(constant_id = kIntegrateSpecReadings) const uint kReadings = 0u;  // kRea
 // The hidden decay's code, only in the pipeline the host uses for frames with it on: the others
 // run without it (a CPU driver would pay for it on every voxel).
 layout(constant_id = kIntegrateSpecHidden) const bool kHidden = false;
+// Forgetting's code, only in the pipelines the host uses for frames with forgetting (or the hidden
+// decay) on; without it the rate is 0 as a constant and both of merge.glsl's rules compile away.
+layout(constant_id = kIntegrateSpecForget) const bool kForget = false;
 
 #include "voxel_codec.glsl"
 
@@ -74,13 +77,28 @@ layout(set = 0, binding = kIntegrateBindingList, std430) readonly buffer BlockLi
 layout(set = 0, binding = kIntegrateBindingArgs, std430) readonly buffer Args {
   uint dispatch_args[];  // cull.comp's (count, 1, 1) per list; this list's at kDispatchArgsWords · (image_planes_merge.w's list index)
 };
-layout(set = 0, binding = kIntegrateBindingTiles, std430) readonly buffer DepthTiles {
-  // cull.comp's pyramid: per level, row-major tiles (max depth, min depth; invalid = 0); then, as
-  // many tiles again, the same over the free-to image that forgetting reads, and over the
-  // hidden-from image (cull.comp's); then vec2(1 − λ_h, 0) (depth_pyramid.h, integration_tile_floats).
-  vec2 tiles[];
-};
+// cull.comp's pyramid: per level, row-major tiles (max depth, min depth; invalid = 0); then, as many
+// tiles again, the same over the free-to image that forgetting reads, and over the hidden-from
+// image (cull.comp's); then vec2(1 − λ_h, 0), the "came" header and image (depth_pyramid.h,
+// integration_tile_floats). Read as R32G32_SFLOAT texels, one per vec2: forgetting's checks read
+// many tiles per voxel, and a texel fetch is one vector gather on a CPU driver (llvmpipe), where a
+// storage-buffer load is a loop over the lanes (cull.comp binds the same buffer as storage).
+layout(set = 0, binding = kIntegrateBindingTiles) uniform samplerBuffer tile_texels;
+vec2 ff_tile(uint i) { return texelFetch(tile_texels, int(i)).xy; }
+float ff_tile_float(uint i) { return texelFetch(tile_texels, int(i >> 1u))[i & 1u]; }
 layout(push_constant, std430) uniform Push { IntegratePush pc; };
+
+// Per invocation (main() sets them once, with forgetting's code only): the pyramid's level count
+// and tile count, and the "came" header (below). Loops and loads a CPU driver would otherwise run
+// for every voxel, under the lane mask.
+uint g_levels = 0u, g_tile_count = 0u;
+struct CameHeader {
+  mat3x4 T_R_C;  // rows as columns
+  vec4 K_R;
+  float mode, margin_m;
+  uint window_px;
+};
+CameHeader g_came;
 
 // The pyramid's level count (pyramid_level_count()) and its tiles over every level
 // (pyramid_tile_count()) for this frame's image.
@@ -119,8 +137,8 @@ bool ff_confidently_free(vec2 uv, vec3 p_C, float delta_m) {
   if (lo.x < 0.0 || lo.y < 0.0 || hi.x >= float(width) || hi.y >= float(height)) return false;
   const uvec2 lo_px = uvec2(lo), hi_px = uvec2(hi);
   const uint extent = max(hi_px.x - lo_px.x, hi_px.y - lo_px.y) + 1u;
-  const uint levels = ff_pyramid_levels();
-  uint offset = ff_pyramid_tiles(levels);  // the free-to pyramid's first tile
+  const uint levels = g_levels;
+  uint offset = g_tile_count;  // the free-to pyramid's first tile
   uint level = 0u;
   uvec2 level_tiles = (uvec2(width, height) + (kDepthTileBasePx - 1u)) >> kDepthTileBaseShift;
   while (level + 1u < levels && (kDepthTileBasePx << level) * kFreeDiscTileSpan < extent) {
@@ -131,7 +149,7 @@ bool ff_confidently_free(vec2 uv, vec3 p_C, float delta_m) {
   const uint shift = kDepthTileBaseShift + level;
   float d_min = 3.0e38;
   for (uint ty = lo_px.y >> shift; ty <= hi_px.y >> shift; ++ty) {
-    for (uint tx = lo_px.x >> shift; tx <= hi_px.x >> shift; ++tx) d_min = min(d_min, tiles[offset + ty * level_tiles.x + tx].y);
+    for (uint tx = lo_px.x >> shift; tx <= hi_px.x >> shift; ++tx) d_min = min(d_min, ff_tile(offset + ty * level_tiles.x + tx).y);
   }
   return d_min >= z_m + delta_m;
 }
@@ -142,37 +160,38 @@ bool ff_confidently_free(vec2 uv, vec3 p_C, float delta_m) {
 // the surface point p_C + f·p_C/‖p_C‖ — every pixel within the header's window of its nearest pixel
 // free at least the header's margin beyond it (twin of seen_through(), depth_pyramid.h);
 // kCameModeNever: no. The header and the previous free-to image follow 1 − λ_h (shared_types.h).
+uint ff_came_header_texel() { return 3u * g_tile_count + 1u; }  // vec2 index: floats 6T + 2 …
+void ff_load_came_header() {
+  const uint header = ff_came_header_texel();
+  g_came.mode = ff_tile(header + 8u).x;
+  g_came.T_R_C = mat3x4(vec4(ff_tile(header), ff_tile(header + 1u)), vec4(ff_tile(header + 2u), ff_tile(header + 3u)),
+                        vec4(ff_tile(header + 4u), ff_tile(header + 5u)));  // rows as columns
+  g_came.K_R = vec4(ff_tile(header + 6u), ff_tile(header + 7u));
+  g_came.margin_m = ff_tile(header + 8u).y;
+  g_came.window_px = uint(ff_tile(header + 9u).x);
+}
 bool ff_came(vec3 p_C, float f_m) {
-  const uint tile_count = ff_pyramid_tiles(ff_pyramid_levels());
-  const uint header = 3u * tile_count + 1u;  // vec2 index: floats 6T + 2 …
-  const float mode = tiles[header + 8u].x;
-  if (mode < 0.5) return false;
-  if (mode < 1.5) return true;
-  const mat3x4 T_R_C = mat3x4(vec4(tiles[header], tiles[header + 1u]), vec4(tiles[header + 2u], tiles[header + 3u]),
-                              vec4(tiles[header + 4u], tiles[header + 5u]));  // rows as columns
-  const vec4 K_R = vec4(tiles[header + 6u], tiles[header + 7u]);
-  const float margin_m = tiles[header + 8u].y;
+  if (g_came.mode < 0.5) return false;
+  if (g_came.mode < 1.5) return true;
   const vec3 p_hit_C = p_C + f_m * normalize(p_C);
-  const vec3 p_R = vec4(p_hit_C, 1.0) * T_R_C;
+  const vec3 p_R = vec4(p_hit_C, 1.0) * g_came.T_R_C;
   if (!(p_R.z > 0.0)) return false;
   const uint width = pc.image_planes_merge.x, height = pc.image_planes_merge.y;
   uvec2 px;
-  if (!ff_nearest_pixel(ff_project(K_R, p_R), uvec2(width, height), px)) return false;
-  const uint r = uint(tiles[header + 9u].x);  // the window, ± pixels
+  if (!ff_nearest_pixel(ff_project(g_came.K_R, p_R), uvec2(width, height), px)) return false;
+  const uint r = g_came.window_px;  // the window, ± pixels
   if (px.x < r || px.y < r || px.x + r >= width || px.y + r >= height) return false;
-  const float needed = p_R.z + margin_m;
-  const uint image = 2u * (header + kCameHeaderFloats / 2u);  // float index of the image
+  const float needed = p_R.z + g_came.margin_m;
+  const uint image = 2u * (ff_came_header_texel() + kCameHeaderFloats / 2u);  // float index of the image
   if (r == 0u) {
     // A camera that has not moved: only a previous reading of a surface at or before the point
     // denies it, a pixel without a reading does not (seen_through()).
-    const uint i = image + px.y * width + px.x;
-    const float d = tiles[i >> 1u][i & 1u];
+    const float d = ff_tile_float(image + px.y * width + px.x);
     return !(d > 0.0) || d >= needed;
   }
   for (uint y = px.y - r; y <= px.y + r; ++y) {
     for (uint x = px.x - r; x <= px.x + r; ++x) {
-      const uint i = image + y * width + x;
-      if (!(tiles[i >> 1u][i & 1u] >= needed)) return false;
+      if (!(ff_tile_float(image + y * width + x) >= needed)) return false;
     }
   }
   return true;
@@ -181,7 +200,7 @@ bool ff_came(vec3 p_C, float f_m) {
 // 1 − λ_h of the hidden decay (IntegrationParams::robot_hidden_decay_rate), after the three
 // pyramids. Read only where a voxel is hidden, which only happens when the decay is on (the host
 // keeps masked pixels negative only then).
-float ff_hidden_keep() { return tiles[3u * ff_pyramid_tiles(ff_pyramid_levels())].x; }
+float ff_hidden_keep() { return ff_tile(3u * g_tile_count).x; }
 
 #include "merge.glsl"
 
@@ -298,7 +317,7 @@ void integrate_block(uint entry) {
   const float w_free = pc.params.w;  // eq. 5 weight at f = μ, exp(−n) (see merge.glsl)
   const float hidden_keep = kHidden ? ff_hidden_keep() : 1.0;  // 1 − λ_h, once per invocation
   // Forgetting (merge.glsl, shared_types.h): the rate λ and the threshold δ = μ·(δ/μ).
-  const uint forget_q = (pc.image_planes_merge.w >> kForgetRateShift) & kForgetFieldMask;
+  const uint forget_q = kForget ? (pc.image_planes_merge.w >> kForgetRateShift) & kForgetFieldMask : 0u;
   const float forget_delta_m =
       mu_m * (float((pc.image_planes_merge.w >> kForgetThresholdShift) & kForgetFieldMask) * (1.0 / float(kForgetThresholdOne)));
 
@@ -410,6 +429,11 @@ void main() {
   // another in memory: on a CPU device one thread then walks memory forwards, which its hardware
   // prefetcher follows, where a stride of `groups` entries made every block a cold start (the
   // pass waits on memory: docs/merging.md measures 1.2-2.9x).
+  if (kForget || kHidden) {
+    g_levels = ff_pyramid_levels();
+    g_tile_count = ff_pyramid_tiles(g_levels);
+  }
+  if (kForget) ff_load_came_header();
   const uint count = min(dispatch_args[kDispatchArgsWords * (pc.image_planes_merge.w & kForgetListMask)], block_list.length());
   const uint groups = gl_NumWorkGroups.x;
   const uint chunk = (count + groups - 1u) / groups;

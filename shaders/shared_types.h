@@ -78,6 +78,10 @@ FF_CONST kIntegrateSpecList = 2;
 FF_CONST kIntegrateSpecTexelLoads = 3;  // 1: voxels are read through kIntegrateBindingVoxelTexels
 FF_CONST kIntegrateSpecReadings = 4;    // kReading* bits: the paper-literal merge readings (VolumeConfig)
 FF_CONST kIntegrateSpecHidden = 5;      // 1: the hidden decay's code (general lists, frames with it on)
+// 1: forgetting's code (merge.glsl; frames with forgetting or the hidden decay on). With 0 the pass
+// reads no forgetting rate and the compiler removes both rules: a CPU driver (llvmpipe) runs both
+// sides of every branch, and without this the forgetting-off frame paid for them (docs/bench.md).
+FF_CONST kIntegrateSpecForget = 6;
 
 FF_CONST kIntegrateBindingDepth = 0;   // uniform texel buffer, R32_SFLOAT depth (m), 0 = invalid
 FF_CONST kIntegrateBindingVoxels = 1;  // one slab: vec2 (tsdf_m, weight) or uint (compact16)

@@ -50,7 +50,7 @@ constexpr std::array<DescriptorBinding, 6> kIntegrateBindings{{
     {gpu::kIntegrateBindingList, vk::DescriptorType::eStorageBuffer},
     {gpu::kIntegrateBindingVoxelTexels, vk::DescriptorType::eUniformTexelBuffer},
     {gpu::kIntegrateBindingArgs, vk::DescriptorType::eStorageBuffer},
-    {gpu::kIntegrateBindingTiles, vk::DescriptorType::eStorageBuffer},
+    {gpu::kIntegrateBindingTiles, vk::DescriptorType::eUniformTexelBuffer},  // R32G32_SFLOAT over the tiles
 }};
 
 /// The texel format integrate.comp reads a slab's voxels as (kIntegrateBindingVoxelTexels): one
@@ -59,6 +59,10 @@ vk::Format voxel_texel_format(const VolumeConfig& config) {
   return config.storage == VoxelStorage::kCompact16 ? vk::Format::eR32Uint : vk::Format::eR32G32Uint;
 }
 uint64_t voxel_texel_bytes(const VolumeConfig& config) { return config.storage == VoxelStorage::kCompact16 ? 4u : 8u; }
+
+/// The frame's tile buffer (integration_tile_floats) in R32G32_SFLOAT texels, its float count
+/// rounded up to whole texels: integrate.comp reads it through a texel view.
+uint64_t tile_texels(uint32_t width, uint32_t height) { return (integration_tile_floats(width, height) + 1) / 2; }
 
 /// Work lists: a general and a free one per slab.
 uint64_t list_count(const VolumeLayout& layout) {
@@ -72,10 +76,11 @@ std::span<const uint32_t> integrate_spirv(const VolumeConfig& config, const Devi
 }
 
 /// integrate.comp's specialisation constants (shared_types.h), indexed by constant_id.
-std::array<uint32_t, 6> integrate_specialization(const VolumeConfig& config, uint32_t list, bool texel_loads,
-                                                 bool hidden = false) {
-  std::array<uint32_t, 6> spec{};
+std::array<uint32_t, 7> integrate_specialization(const VolumeConfig& config, uint32_t list, bool texel_loads,
+                                                 bool forget = false, bool hidden = false) {
+  std::array<uint32_t, 7> spec{};
   spec[gpu::kIntegrateSpecHidden] = hidden ? 1u : 0u;
+  spec[gpu::kIntegrateSpecForget] = forget || hidden ? 1u : 0u;
   spec[gpu::kIntegrateSpecReadings] =
       (config.exp_weight == ExpWeightReading::kAsPrinted ? gpu::kReadingExpAsPrinted : 0u) |
       (config.first_weight_one ? gpu::kReadingFirstWeightOne : 0u);
@@ -107,6 +112,7 @@ struct Slot {
   std::optional<Buffer> depth;               // host-visible, read by the shader directly
   vk::raii::BufferView depth_view{nullptr};  // R32_SFLOAT texels over `depth` (uniform texel buffer)
   std::optional<Buffer> tiles;               // host-visible min/max depth pyramid (cull.comp), then the free-to one
+  vk::raii::BufferView tiles_view{nullptr};  // R32G32_SFLOAT texels over `tiles` (integrate.comp's reads)
   uint32_t pyramid_levels = 0;
   std::vector<vk::raii::DescriptorSet> sets;  // per slab s: 2s general list, 2s + 1 free list
   vk::raii::CommandBuffer cmd{nullptr};
@@ -132,9 +138,14 @@ struct ProjectiveIntegrator::Impl {
   bool texel_loads_used;                     // texel_loads() of this volume: every pipeline's choice
   vk_detail::ComputePipeline pipeline;       // integrate.comp (or its compact16 variant), general lists
   vk_detail::ComputePipeline free_pipeline;  // the same, specialised for the free lists
-  // General lists of frames with the hidden decay on (kIntegrateSpecHidden): made on the first such
-  // frame, so that nobody else pays for its creation.
+  // General lists of frames with the hidden decay on (kIntegrateSpecHidden, and forgetting's code),
+  // and both lists of frames with forgetting on (kIntegrateSpecForget): each made on the first such
+  // frame, so that nobody else pays for its creation. The two above have neither: a CPU driver runs
+  // the code of both sides of a branch, and a frame without forgetting paid for its rules
+  // (2.3x at 256³ on the orbit, docs/bench.md).
   std::optional<vk_detail::ComputePipeline> hidden_pipeline;
+  std::optional<vk_detail::ComputePipeline> forget_pipeline;
+  std::optional<vk_detail::ComputePipeline> forget_free_pipeline;
   std::vector<vk::raii::BufferView> slab_texels;  // per slab: its voxels as texels (voxel_texel_format)
   vk::raii::DescriptorPool descriptor_pool{nullptr};
   vk::raii::CommandPool command_pool{nullptr};
@@ -203,6 +214,16 @@ struct ProjectiveIntegrator::Impl {
   /// is taken: a refused frame changes nothing).
   void check_image(uint32_t width, uint32_t height) const {
     const uint64_t pixels = uint64_t{width} * height;
+    // The tile buffer is read as texels too, and holds more than the image (the pyramids and the
+    // "came" image): the tighter of the two limits.
+    const uint64_t texels = tile_texels(width, height);
+    if (texels > engine.info.limits.max_texel_buffer_elements) {
+      throw Error("depth image of " + std::to_string(width) + "x" + std::to_string(height) + " needs " +
+                      std::to_string(texels) + " tile texels, more than the device's maxTexelBufferElements (" +
+                      std::to_string(engine.info.limits.max_texel_buffer_elements) + ")",
+                  DeviceLimitInfo{"maxTexelBufferElements", engine.info.limits.max_texel_buffer_elements, texels,
+                                  "tile texels"});
+    }
     if (pixels > engine.info.limits.max_texel_buffer_elements) {
       throw Error(
           "depth image of " + std::to_string(width) + "x" + std::to_string(height) + " = " + std::to_string(pixels) +
@@ -219,15 +240,20 @@ struct ProjectiveIntegrator::Impl {
     const uint64_t bytes = uint64_t{width} * height * sizeof(float);
     // The (max, min) pyramid of the depth, then the same over the free-to image (forgetting) and
     // over the hidden-from image (the hidden decay), then 1 − λ_h (integration_tile_floats).
-    const uint64_t tile_bytes = integration_tile_floats(width, height) * sizeof(float);
+    const uint64_t tile_bytes = tile_texels(width, height) * 2 * sizeof(float);
     if (slot.depth && slot.depth->size() == bytes && slot.tiles && slot.tiles->size() == tile_bytes) return;
     slot.depth_view = nullptr;
     slot.depth.reset();
+    slot.tiles_view = nullptr;
     slot.tiles.reset();
     slot.depth.emplace(engine, bytes, vk::BufferUsageFlagBits::eUniformTexelBuffer, MemoryUse::kHostVisible);
     slot.depth_view = vk::raii::BufferView(
         engine.device, vk::BufferViewCreateInfo({}, *slot.depth->buffer(), vk::Format::eR32Sfloat, 0, VK_WHOLE_SIZE));
-    slot.tiles.emplace(engine, tile_bytes, vk::BufferUsageFlagBits::eStorageBuffer, MemoryUse::kHostVisible);
+    slot.tiles.emplace(engine, tile_bytes,
+                       vk::BufferUsageFlagBits::eStorageBuffer | vk::BufferUsageFlagBits::eUniformTexelBuffer,
+                       MemoryUse::kHostVisible);
+    slot.tiles_view = vk::raii::BufferView(
+        engine.device, vk::BufferViewCreateInfo({}, *slot.tiles->buffer(), vk::Format::eR32G32Sfloat, 0, VK_WHOLE_SIZE));
     slot.pyramid_levels = pyramid_level_count(width, height);
     const uint64_t list_bytes = list_capacity * sizeof(uint32_t);
     auto type = [](uint32_t binding) { return vk_detail::descriptor_type(kIntegrateBindings, binding); };
@@ -236,7 +262,6 @@ struct ProjectiveIntegrator::Impl {
       const vk::DescriptorBufferInfo slab_info(*volume.slabs[s].buffer(), 0, VK_WHOLE_SIZE);
       const vk::DescriptorBufferInfo list_info(*block_lists.buffer(), l * list_bytes, list_bytes);
       const vk::DescriptorBufferInfo args_info(*dispatch_args.buffer(), 0, VK_WHOLE_SIZE);
-      const vk::DescriptorBufferInfo tiles_info(*slot.tiles->buffer(), 0, VK_WHOLE_SIZE);
       const std::array writes{vk::WriteDescriptorSet(*slot.sets[l], gpu::kIntegrateBindingDepth, 0,
                                                      type(gpu::kIntegrateBindingDepth), {}, {}, *slot.depth_view),
                               vk::WriteDescriptorSet(*slot.sets[l], gpu::kIntegrateBindingVoxels, 0,
@@ -248,7 +273,7 @@ struct ProjectiveIntegrator::Impl {
                               vk::WriteDescriptorSet(*slot.sets[l], gpu::kIntegrateBindingArgs, 0,
                                                      type(gpu::kIntegrateBindingArgs), {}, args_info),
                               vk::WriteDescriptorSet(*slot.sets[l], gpu::kIntegrateBindingTiles, 0,
-                                                     type(gpu::kIntegrateBindingTiles), {}, tiles_info)};
+                                                     type(gpu::kIntegrateBindingTiles), {}, {}, *slot.tiles_view)};
       engine.device.updateDescriptorSets(writes, {});
     }
     culler.bind(slot_index, *slot.tiles, block_lists, dispatch_args);
@@ -424,7 +449,15 @@ void ProjectiveIntegrator::submit(TsdfVolume& volume, const DepthImage& depth, c
   if (forget.hidden_rate_q != 0 && !impl.hidden_pipeline) {
     impl.hidden_pipeline.emplace(
         impl.engine, integrate_spirv(config, impl.engine.info), kIntegrateBindings, sizeof(gpu::IntegratePush),
-        integrate_specialization(config, gpu::kListGeneral, impl.texel_loads_used, /*hidden=*/true));
+        integrate_specialization(config, gpu::kListGeneral, impl.texel_loads_used, /*forget=*/true, /*hidden=*/true));
+  }
+  if (forget.rate_q != 0 && !impl.forget_pipeline) {
+    impl.forget_pipeline.emplace(
+        impl.engine, integrate_spirv(config, impl.engine.info), kIntegrateBindings, sizeof(gpu::IntegratePush),
+        integrate_specialization(config, gpu::kListGeneral, impl.texel_loads_used, /*forget=*/true));
+    impl.forget_free_pipeline.emplace(
+        impl.engine, integrate_spirv(config, impl.engine.info), kIntegrateBindings, sizeof(gpu::IntegratePush),
+        integrate_specialization(config, gpu::kListFree, impl.texel_loads_used, /*forget=*/true));
   }
   const gpu::CullPush cull =
       impl.culler.push(T_C_W, K, slot.pyramid_levels, static_cast<uint32_t>(layout.planes_per_slab),
@@ -483,8 +516,10 @@ void ProjectiveIntegrator::submit(TsdfVolume& volume, const DepthImage& depth, c
                               vk::AccessFlagBits::eShaderRead | vk::AccessFlagBits::eIndirectCommandRead);
     // Pass 2: integrate, one dispatch per work list: the general lists, then the free lists.
     for (const uint32_t kind : {gpu::kListGeneral, gpu::kListFree}) {
-      const auto& pipeline = kind == gpu::kListFree      ? impl.free_pipeline
+      const bool forgetting = forget.rate_q != 0;
+      const auto& pipeline = kind == gpu::kListFree      ? (forgetting ? *impl.forget_free_pipeline : impl.free_pipeline)
                              : forget.hidden_rate_q != 0 ? *impl.hidden_pipeline
+                             : forgetting                ? *impl.forget_pipeline
                                                          : impl.pipeline;
       cmd.bindPipeline(vk::PipelineBindPoint::eCompute, *pipeline.pipeline());
       for (size_t s = 0; s < slab_count; ++s) {
