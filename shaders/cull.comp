@@ -28,7 +28,7 @@ layout(set = 0, binding = kCullBindingLists, std430) writeonly buffer Lists {
   uint block_list[];  // list l: entries [l · capacity, l · capacity + count_l)
 };
 layout(set = 0, binding = kCullBindingArgs, std430) buffer Args {
-  uint dispatch_args[];  // list l: (count_l, 1, 1) at kDispatchArgsWords · l, counts zeroed before
+  uint dispatch_args[];  // list l: (count_l, 1, 1, min(count_l, kIntegrateCpuGroups), 1, 1) at kDispatchArgsStride · l, counts zeroed before
 };
 layout(push_constant, std430) uniform Push { CullPush pc; };
 
@@ -135,8 +135,10 @@ void main() {
     const uint kind = cls == kBlockFree ? kListFree : kListGeneral;
     for (uint s = lo.x / planes_per_slab; s <= hi.x / planes_per_slab; ++s) {
       const uint list = kListsPerSlab * s + kind;
-      const uint slot = atomicAdd(dispatch_args[kDispatchArgsWords * list], 1u);
+      const uint slot = atomicAdd(dispatch_args[kDispatchArgsStride * list], 1u);
       block_list[list * capacity + slot] = entry;
+      // The persistent launch's workgroups: one per entry up to kIntegrateCpuGroups.
+      if (slot < kIntegrateCpuGroups) atomicAdd(dispatch_args[kDispatchArgsStride * list + kPersistentArgsOffset], 1u);
     }
   }
 }

@@ -75,7 +75,7 @@ layout(set = 0, binding = kIntegrateBindingList, std430) readonly buffer BlockLi
   uint block_list[];  // cull.comp's entries, then kBlockEntryNone
 };
 layout(set = 0, binding = kIntegrateBindingArgs, std430) readonly buffer Args {
-  uint dispatch_args[];  // cull.comp's (count, 1, 1) per list; this list's at kDispatchArgsWords · (image_planes_merge.w's list index)
+  uint dispatch_args[];  // cull.comp's (count, 1, 1, …) per list; this list's at kDispatchArgsStride · (image_planes_merge.w's list index)
 };
 // cull.comp's pyramid: per level, row-major tiles (max depth, min depth; invalid = 0); then, as many
 // tiles again, the same over the free-to image that forgetting reads, and over the hidden-from
@@ -434,7 +434,7 @@ void main() {
     g_tile_count = ff_pyramid_tiles(g_levels);
   }
   if (kForget) ff_load_came_header();
-  const uint count = min(dispatch_args[kDispatchArgsWords * (pc.image_planes_merge.w & kForgetListMask)], block_list.length());
+  const uint count = min(dispatch_args[kDispatchArgsStride * (pc.image_planes_merge.w & kForgetListMask)], block_list.length());
   const uint groups = gl_NumWorkGroups.x;
   const uint chunk = (count + groups - 1u) / groups;
   const uint begin = gl_WorkGroupID.x * chunk;

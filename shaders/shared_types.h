@@ -68,8 +68,15 @@ FF_CONST kIntegrateCpuGroups = 256;
 // Work-list capacity is a multiple of this many entries, so each list starts at a multiple of
 // 256 bytes (every device's minStorageBufferOffsetAlignment).
 FF_CONST kBlockListAlignEntries = 64;
-// Indirect dispatch arguments: kDispatchArgsWords uints (x, y, z workgroups) per list.
+// Indirect dispatch arguments: kDispatchArgsWords uints (x, y, z workgroups) per dispatch, two per
+// list, kDispatchArgsStride words apart: (blocks listed, 1, 1), the one-workgroup-per-block launch
+// of a GPU, then at kPersistentArgsOffset (min(blocks listed, kIntegrateCpuGroups), 1, 1), the
+// persistent launch of a CPU device. cull.comp counts both: a workgroup costs about 0.7 µs to
+// start on llvmpipe even with nothing to do, and a 512³ volume's 16 lists, most of them short or
+// empty, paid 2.7 ms a frame for 256 workgroups each (docs/bench.md).
 FF_CONST kDispatchArgsWords = 3;
+FF_CONST kDispatchArgsStride = 6;
+FF_CONST kPersistentArgsOffset = 3;
 // integrate.comp's specialisation constants (constant_id): the merge scheme (kMerge*), whether
 // nz is a multiple of kIntegrateQuad (rows 16-byte aligned), and which list it runs on.
 FF_CONST kIntegrateSpecScheme = 0;
@@ -109,7 +116,7 @@ FF_CONST kCameModeSeenThrough = 2;  // ForgetCame::kSeenThrough with the previou
 FF_CONST kCullBindingTiles = 0;   // vec2 (max depth, min depth with invalid = 0) per tile
 FF_CONST kCullBindingBlocks = 1;  // uint class[] per block (ProjectiveIntegrator::last_block_classes)
 FF_CONST kCullBindingLists = 2;   // every work list, list capacity entries each
-FF_CONST kCullBindingArgs = 3;    // uint args[kDispatchArgsWords · lists]
+FF_CONST kCullBindingArgs = 3;    // uint args[kDispatchArgsStride · lists]
 
 // Mirror MergeScheme (volume_config.h); projective_integrator.cpp static_asserts they agree.
 FF_CONST kMergeAverage = 0;

@@ -127,8 +127,8 @@ struct ProjectiveIntegrator::Impl {
   vk_detail::EngineImpl& engine;
   uint64_t list_capacity;                  // entries per work list
   Buffer block_lists;                      // per slab a general and a free list (shared_types.h), by cull.comp
-  Buffer dispatch_args;                    // per list: (blocks listed, 1, 1), integrate's indirect dispatch
-  std::vector<uint32_t> initial_args;      // what dispatch_args starts each frame as: (0, 1, 1) per list
+  Buffer dispatch_args;                    // per list: (blocks listed, 1, 1, persistent groups, 1, 1) (shared_types.h)
+  std::vector<uint32_t> initial_args;      // what dispatch_args starts each frame as: (0, 1, 1, 0, 1, 1) per list
   std::vector<float> free_to_scratch;      // the frame's free-to image (forgetting), host only
   std::vector<float> hidden_from_scratch;  // the frame's hidden-from image (hidden decay), host only
   // Forgetting's "came" rule (IntegrationParams::forget_came): each camera's previous frame, the
@@ -167,11 +167,11 @@ struct ProjectiveIntegrator::Impl {
         block_lists(e, list_capacity * list_count(layout) * sizeof(uint32_t),
                     vk::BufferUsageFlagBits::eStorageBuffer | vk::BufferUsageFlagBits::eTransferDst,
                     MemoryUse::kDeviceLocal),
-        dispatch_args(e, list_count(layout) * gpu::kDispatchArgsWords * sizeof(uint32_t),
+        dispatch_args(e, list_count(layout) * gpu::kDispatchArgsStride * sizeof(uint32_t),
                       vk::BufferUsageFlagBits::eStorageBuffer | vk::BufferUsageFlagBits::eIndirectBuffer |
                           vk::BufferUsageFlagBits::eTransferDst,
                       MemoryUse::kDeviceLocal),
-        initial_args(static_cast<size_t>(list_count(layout)) * gpu::kDispatchArgsWords, 1u),
+        initial_args(static_cast<size_t>(list_count(layout)) * gpu::kDispatchArgsStride, 1u),
         culler(e, config, ring_size),
         texel_loads_used(texel_loads(e, config, volume, texel_voxel_loads)),
         pipeline(e, integrate_spirv(config, e.info), kIntegrateBindings, sizeof(gpu::IntegratePush),
@@ -187,7 +187,10 @@ struct ProjectiveIntegrator::Impl {
             e.device, vk::BufferViewCreateInfo({}, *slab.buffer(), voxel_texel_format(config), 0, texels * texel));
       }
     });
-    for (size_t a = 0; a < initial_args.size(); a += gpu::kDispatchArgsWords) initial_args[a] = 0u;
+    for (size_t a = 0; a < initial_args.size(); a += gpu::kDispatchArgsStride) {
+      initial_args[a] = 0u;
+      initial_args[a + gpu::kPersistentArgsOffset] = 0u;
+    }
     vk_detail::vk_call("allocate the integration ring", [&] {
       const auto lists = static_cast<uint32_t>(list_count(layout));
       const uint32_t set_count = lists * ring_size;
@@ -531,13 +534,11 @@ void ProjectiveIntegrator::submit(TsdfVolume& volume, const DepthImage& depth, c
                                    static_cast<uint32_t>(list) | forget_bits};
         cmd.bindDescriptorSets(vk::PipelineBindPoint::eCompute, *pipeline.layout(), 0, *slot.sets[list], {});
         cmd.pushConstants<gpu::IntegratePush>(*pipeline.layout(), vk::ShaderStageFlagBits::eCompute, 0, push);
-        // A GPU: one workgroup per listed block. A CPU device: a few workgroups that loop over
-        // the list, as starting a workgroup costs there (integrate.comp).
-        if (persistent) {
-          cmd.dispatch(gpu::kIntegrateCpuGroups, 1, 1);
-        } else {
-          cmd.dispatchIndirect(*impl.dispatch_args.buffer(), list * gpu::kDispatchArgsWords * sizeof(uint32_t));
-        }
+        // A GPU: one workgroup per listed block. A CPU device: at most kIntegrateCpuGroups
+        // workgroups that loop over the list, as starting a workgroup costs there (integrate.comp),
+        // and none for an empty list (shared_types.h, kPersistentArgsOffset).
+        const uint64_t args_word = list * gpu::kDispatchArgsStride + (persistent ? gpu::kPersistentArgsOffset : 0u);
+        cmd.dispatchIndirect(*impl.dispatch_args.buffer(), args_word * sizeof(uint32_t));
       }
     }
     slot.timer.end(cmd);
