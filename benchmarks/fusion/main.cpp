@@ -83,8 +83,17 @@ int run(const Options& o) {
   const Limits lim = measure_limits(engine, o.quick, threads, r["limits"]);
 
   // ---- the workload --------------------------------------------------------------------------
-  const Workload w = make_workload(o.frames, o.workload);
+  const Workload w = [&] {
+    Workload made = make_workload(o.frames, o.workload);
+    made.params.forget_rate = o.forget_rate;
+    return made;
+  }();
   r["workload"]["name"] = w.name;
+  r["workload"]["forget_rate"] = w.params.forget_rate;
+  if (w.params.forget_rate > 0) {
+    progress("forgetting on for ours and the CPU reference: rate %.3f, threshold %.2f mu, came %s (the peers do not forget)",
+             w.params.forget_rate, w.params.forget_threshold_mu, ff::to_string(w.params.forget_came));
+  }
   r["workload"]["scene"] = w.scene_text;
   r["workload"]["orbit"] = w.orbit_text;
   const int V = std::min(o.frames, kVerifyFrames);

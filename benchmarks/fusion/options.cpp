@@ -53,6 +53,9 @@ void usage(FILE* to) {
                "                      storage of ours, each peer) on its own volume, frame by frame in\n"
                "                      rotating order, R times; the ratios to the peers come from these\n"
                "                      (default 3, --quick 1; 0 = none)\n"
+               "  --forget-rate L     forgetting for ours and our CPU reference (as fuse/serve's --forget-rate;\n"
+               "                      serve's default is 0.5): what a scene that changes costs; the peers do\n"
+               "                      not forget (default 0 = off)\n"
                "  --render-from FILE  run nothing: write bench.md into --out from an earlier run's bench.json\n",
                kMaxFrames);
 }
@@ -120,6 +123,14 @@ bool parse_options(int argc, char** argv, Options& o) {
       }
     } else if (arg == "--repeats") {
       o.repeats = parse_int("--repeats", value(), 0, 20);
+    } else if (arg == "--forget-rate") {
+      const std::string text = value();
+      char* end = nullptr;
+      const double v = std::strtod(text.c_str(), &end);
+      if (text.empty() || *end != '\0' || !(v >= 0.0 && v < 1.0)) {
+        throw ff::Error(ff::ErrorCode::kInvalidArgument, "--forget-rate wants a number in [0, 1), got '" + text + "'");
+      }
+      o.forget_rate = v;
     } else if (arg == "--render-from") {
       o.render_from = value();
     } else if (arg == "--validate") {

@@ -24,6 +24,9 @@ struct Options {
   bool validate = false;
   int repeats = -1;                   // --repeats: interleaved repeats per size (interleaved.h); 0 = none
   std::string workload = "orbit";     // --workload: orbit (the frozen default) or wide (workload.h)
+  // --forget-rate: forgetting's λ for ours and our CPU reference (IntegrationParams::forget_rate,
+  // its other settings at their defaults; 0 = off, the paper's schemes). The peers do not forget.
+  double forget_rate = 0.0;
   std::filesystem::path render_from;  // --render-from: only rewrite bench.md from this bench.json
   std::string command_line;
 };

@@ -11,9 +11,10 @@
 namespace bench_fusion {
 namespace {
 
-// Fuses frame f into the CPU reference: its one integration call.
-void fuse_cpu(ff::CpuTsdfVolume& cpu, const Workload& w, size_t f) {
-  ff::CpuProjectiveIntegrator().integrate(cpu, w.frames[f].depth, w.K, w.frames[f].T_W_C, w.params);
+// Fuses frame f into the CPU reference: its one integration call. One integrator per volume, as
+// the device's: forgetting's "came" rule keeps the camera's previous frame in it.
+void fuse_cpu(ff::CpuProjectiveIntegrator& integrator, ff::CpuTsdfVolume& cpu, const Workload& w, size_t f) {
+  integrator.integrate(cpu, w.frames[f].depth, w.K, w.frames[f].T_W_C, w.params);
 }
 
 }  // namespace
@@ -25,7 +26,8 @@ CpuReference verify_cpu_reference(const CaseRun& run, json& e) {
   CpuReference out;
   progress("%s: cpu-reference verification (%d frames)", run.tag.c_str(), V);
   ff::CpuTsdfVolume cpu(config);
-  auto fuse = [&](size_t f) { fuse_cpu(cpu, w, f); };
+  ff::CpuProjectiveIntegrator integrator;
+  auto fuse = [&](size_t f) { fuse_cpu(integrator, cpu, w, f); };
   for (int f = 0; f + 1 < V; ++f) fuse(size_t(f));
   std::vector<float> before = V > 1 ? cpu.read_all().weight : std::vector<float>(size_t(config.voxel_count()), 0.0f);
   fuse(size_t(V - 1));
@@ -50,10 +52,11 @@ void time_cpu_reference(const CaseRun& run, const CpuReference& ref, json& e) {
     e["status"] = "verified, not timed: timed in the float32 case of this scheme";
   } else if (ref.verified) {
     ff::CpuTsdfVolume cpu(config);
+    ff::CpuProjectiveIntegrator integrator;
     std::vector<double> wall, gms;
     time_frames(
-        run.tag + " cpu-reference", run.cpu_frames, [&](size_t f) { fuse_cpu(cpu, w, f); }, [] { return -1.0; }, wall,
-        gms);
+        run.tag + " cpu-reference", run.cpu_frames, [&](size_t f) { fuse_cpu(integrator, cpu, w, f); },
+        [] { return -1.0; }, wall, gms);
     e["metrics"] = metrics(wall, {}, config.voxel_count(), ref.touched,
                            "measured: weight changes on the CPU reference volume", 32.0, run.lim);
     e["frames_timed"] = run.cpu_frames;

@@ -70,6 +70,11 @@ std::string write_markdown(const json& r) {
           "−165° + 5°·f); N³ voxels over a 1.2 m cube, μ = 0.15 m. All figures are medians over frames. "
           "Every figure, per frame, is in bench.json.\n\n";
   }
+  if (wl.value("forget_rate", 0.0) > 0) {
+    md << "**Forgetting on for ours and our CPU reference** (`--forget-rate " << wl["forget_rate"].get<double>()
+       << "`, threshold 0.5 μ, came seen-through, as `serve` runs by default): the peers do not forget, so the "
+          "ratios to them are what a scene that changes costs us, not a like-for-like comparison.\n\n";
+  }
   md << "Ours integrates in two passes: `cull.comp` classifies every 8³ block against a min/max depth "
         "pyramid of the frame (skip: outside the frustum, no valid depth, or more than μ behind the "
         "surface; free: wholly in the image, every footprint pixel valid and μ in front of it, so every "
