@@ -91,8 +91,9 @@ int run(const Options& o) {
   r["workload"]["name"] = w.name;
   r["workload"]["forget_rate"] = w.params.forget_rate;
   if (w.params.forget_rate > 0) {
-    progress("forgetting on for ours and the CPU reference: rate %.3f, threshold %.2f mu, came %s (the peers do not forget)",
-             w.params.forget_rate, w.params.forget_threshold_mu, ff::to_string(w.params.forget_came));
+    progress(
+        "forgetting on for ours and the CPU reference: rate %.3f, threshold %.2f mu, came %s (the peers do not forget)",
+        w.params.forget_rate, w.params.forget_threshold_mu, ff::to_string(w.params.forget_came));
   }
   r["workload"]["scene"] = w.scene_text;
   r["workload"]["orbit"] = w.orbit_text;

@@ -22,8 +22,8 @@ struct Options {
   std::set<std::string> peers{kPeerKinfu, kPeerO3dUniform, kPeerO3dScalable};
   std::vector<ff::VoxelStorage> storages{ff::VoxelStorage::kFloat32, ff::VoxelStorage::kCompact16};
   bool validate = false;
-  int repeats = -1;                   // --repeats: interleaved repeats per size (interleaved.h); 0 = none
-  std::string workload = "orbit";     // --workload: orbit (the frozen default) or wide (workload.h)
+  int repeats = -1;                // --repeats: interleaved repeats per size (interleaved.h); 0 = none
+  std::string workload = "orbit";  // --workload: orbit (the frozen default) or wide (workload.h)
   // --forget-rate: forgetting's λ for ours and our CPU reference (IntegrationParams::forget_rate,
   // its other settings at their defaults; 0 = off, the paper's schemes). The peers do not forget.
   double forget_rate = 0.0;

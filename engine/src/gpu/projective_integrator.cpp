@@ -256,7 +256,8 @@ struct ProjectiveIntegrator::Impl {
                        vk::BufferUsageFlagBits::eStorageBuffer | vk::BufferUsageFlagBits::eUniformTexelBuffer,
                        MemoryUse::kHostVisible);
     slot.tiles_view = vk::raii::BufferView(
-        engine.device, vk::BufferViewCreateInfo({}, *slot.tiles->buffer(), vk::Format::eR32G32Sfloat, 0, VK_WHOLE_SIZE));
+        engine.device,
+        vk::BufferViewCreateInfo({}, *slot.tiles->buffer(), vk::Format::eR32G32Sfloat, 0, VK_WHOLE_SIZE));
     slot.pyramid_levels = pyramid_level_count(width, height);
     const uint64_t list_bytes = list_capacity * sizeof(uint32_t);
     auto type = [](uint32_t binding) { return vk_detail::descriptor_type(kIntegrateBindings, binding); };
@@ -520,7 +521,7 @@ void ProjectiveIntegrator::submit(TsdfVolume& volume, const DepthImage& depth, c
     // Pass 2: integrate, one dispatch per work list: the general lists, then the free lists.
     for (const uint32_t kind : {gpu::kListGeneral, gpu::kListFree}) {
       const bool forgetting = forget.rate_q != 0;
-      const auto& pipeline = kind == gpu::kListFree      ? (forgetting ? *impl.forget_free_pipeline : impl.free_pipeline)
+      const auto& pipeline = kind == gpu::kListFree ? (forgetting ? *impl.forget_free_pipeline : impl.free_pipeline)
                              : forget.hidden_rate_q != 0 ? *impl.hidden_pipeline
                              : forgetting                ? *impl.forget_pipeline
                                                          : impl.pipeline;
