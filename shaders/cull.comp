@@ -28,7 +28,9 @@ layout(set = 0, binding = kCullBindingLists, std430) writeonly buffer Lists {
   uint block_list[];  // list l: entries [l · capacity, l · capacity + count_l)
 };
 layout(set = 0, binding = kCullBindingArgs, std430) buffer Args {
-  uint dispatch_args[];  // list l: (count_l, 1, 1, min(count_l, kIntegrateCpuGroups), 1, 1) at kDispatchArgsStride · l, counts zeroed before
+  // list l at kDispatchArgsStride · l: (count_l, 1, 1, min(count_l, kIntegrateCpuGroups), 1, 1),
+  // the counts zeroed before
+  uint dispatch_args[];
 };
 layout(push_constant, std430) uniform Push { CullPush pc; };
 

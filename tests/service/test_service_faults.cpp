@@ -20,9 +20,15 @@ namespace {
 /// arrive: its frame buffers are (8 cameras + 2) × the largest frame (160×120×4 B here, 0.8 MiB in
 /// all) and ZeroMQ holds at most rcvhwm (2) messages per sender; the rest is allocator slack.
 constexpr uint64_t kFloodRssGrowthBoundBytes = 64ull << 20;
-/// The bound on growth after the flood's first second (no steady growth: what a leak or an
-/// unbounded queue would show), in every build.
+/// The bound on growth after the flood's first two seconds (no steady growth: what a leak or an
+/// unbounded queue would show), in every build: over the remaining 8 s it fails a growth of
+/// 2 MiB/s. The reference is taken after two seconds, not one: the allocators' one-time step
+/// (below) happens while the service works through its first flood frames, and under ctest -j2
+/// beside another test it integrated 121–133 frames in the 10 s instead of 308–316 and the step fell
+/// into the second second (ASan build, CI of 2026-12-25 twice: 357 → 373 and 367 → 383 MiB, flat
+/// after), which is not growth.
 constexpr uint64_t kFloodRssDriftBoundBytes = 16ull << 20;
+constexpr uint64_t kFloodRssWarmUpFrames = 600;  // 2 s at the flood's 300 frames/s
 
 #if defined(__SANITIZE_ADDRESS__)
 constexpr bool kAddressSanitizer = true;
@@ -201,7 +207,7 @@ TEST_F(ServiceFaults, AFloodAtTenTimesCameraRateKeepsMemoryBoundedAndResultsComi
   const auto period = std::chrono::microseconds(1'000'000 / 300);
   auto next = std::chrono::steady_clock::now();
   const auto end = next + std::chrono::seconds(10);
-  uint64_t sent = 0, rss_max = rss_start, rss_after_first_second = 0, rss_max_after_first_second = 0;
+  uint64_t sent = 0, rss_max = rss_start, rss_after_warm_up = 0, rss_max_after_warm_up = 0;
   std::string rss_trace;  // every second, MiB: a bound exceeded by steady growth reads differently from a step
   while (std::chrono::steady_clock::now() < end) {
     WireFrame f = frame;
@@ -210,8 +216,8 @@ TEST_F(ServiceFaults, AFloodAtTenTimesCameraRateKeepsMemoryBoundedAndResultsComi
     if (sent % 100 == 0) {
       const uint64_t rss = c.status()["service"]["resident_bytes"].get<uint64_t>();
       rss_max = std::max(rss_max, rss);
-      if (sent == 300) rss_after_first_second = rss;
-      if (sent >= 300) rss_max_after_first_second = std::max(rss_max_after_first_second, rss);
+      if (sent == kFloodRssWarmUpFrames) rss_after_warm_up = rss;
+      if (sent >= kFloodRssWarmUpFrames) rss_max_after_warm_up = std::max(rss_max_after_warm_up, rss);
       if (sent % 300 == 0) rss_trace += " " + std::to_string(rss >> 20);
     }
     next += period;
@@ -238,8 +244,8 @@ TEST_F(ServiceFaults, AFloodAtTenTimesCameraRateKeepsMemoryBoundedAndResultsComi
       (unsigned long long)results.load(), double(longest_gap_ns.load()) * 1e-6);
   std::printf("flood: RSS each second (MiB):%s\n", rss_trace.c_str());
   EXPECT_LE(rss_max, rss_start + (kAddressSanitizer ? kFloodRssGrowthBoundBytesAsan : kFloodRssGrowthBoundBytes));
-  ASSERT_GT(rss_after_first_second, 0u) << "fewer than 300 frames were sent";
-  EXPECT_LE(rss_max_after_first_second, rss_after_first_second + kFloodRssDriftBoundBytes)
+  ASSERT_GT(rss_after_warm_up, 0u) << "fewer than " << kFloodRssWarmUpFrames << " frames were sent";
+  EXPECT_LE(rss_max_after_warm_up, rss_after_warm_up + kFloodRssDriftBoundBytes)
       << "resident memory kept growing during the flood";
   // Every frame received is integrated or dropped (newest wins), none lost silently.
   EXPECT_EQ(received, integrated + dropped);

@@ -142,7 +142,7 @@ struct ProjectiveIntegrator::Impl {
   // and both lists of frames with forgetting on (kIntegrateSpecForget): each made on the first such
   // frame, so that nobody else pays for its creation. The two above have neither: a CPU driver runs
   // the code of both sides of a branch, and a frame without forgetting paid for its rules
-  // (2.3x at 256³ on the orbit, docs/bench.md).
+  // (3.8x at 256³ on the orbit, docs/bench.md).
   std::optional<vk_detail::ComputePipeline> hidden_pipeline;
   std::optional<vk_detail::ComputePipeline> forget_pipeline;
   std::optional<vk_detail::ComputePipeline> forget_free_pipeline;
