@@ -40,7 +40,12 @@ layout(local_size_x = kIntegrateLocalSize, local_size_y = 1, local_size_z = 1) i
 layout(constant_id = kIntegrateSpecScheme) const uint kScheme = kMergeAverage;
 layout(constant_id = kIntegrateSpecAligned) const bool kAligned = true;  // nz % kIntegrateQuad == 0
 layout(constant_id = kIntegrateSpecList) const uint kList = kListGeneral;
-layout(constant_id = kIntegrateSpecTexelLoads) const bool kTexelLoads = false;
+layout(constant_id = kIntegrateSpecTexelLoads) const uint kTexelLoadMode = kTexelLoadsNone;
+const bool kTexelLoads = kTexelLoadMode != kTexelLoadsNone;
+// One 16-byte texel per quad (compact16) or half-quad (float32), for aligned rows: a CPU driver
+// (llvmpipe) runs each texel fetch as a call that loads every lane's texel, so one fetch per quad
+// instead of four is a quarter of the calls (compact16 1.15-1.45x faster, docs/bench.md).
+const bool kQuadTexels = kTexelLoadMode == kTexelLoadsQuad;
 layout(constant_id = kIntegrateSpecReadings) const uint kReadings = 0u;  // kReading* bits (merge.glsl)
 // The hidden decay's code, only in the pipeline the host uses for frames with it on: the others
 // run without it (a CPU driver would pay for it on every voxel).
@@ -214,7 +219,9 @@ vec2 quad_get(Quad qd, uint q, float mu_m) { return ff_decode_voxel(qd.raw[q], m
 void quad_set(inout Quad qd, uint q, vec2 voxel, float mu_m) { qd.raw[q] = ff_encode_voxel(voxel, mu_m); }
 Quad load_quad(uint index, uint count) {
   Quad qd;
-  if (kTexelLoads) {
+  if (kQuadTexels) {
+    qd.raw = texelFetch(voxel_texels, int(index >> 2));  // index % 4 == 0 (aligned rows)
+  } else if (kTexelLoads) {
     for (uint q = 0u; q < kIntegrateQuad; ++q) qd.raw[q] = q < count ? texelFetch(voxel_texels, int(index + q)).x : 0u;
   } else if (kAligned) {
     qd.raw = quads[index >> 2];
@@ -252,7 +259,10 @@ void quad_set(inout Quad qd, uint q, vec2 voxel, float mu_m) {
 }
 Quad load_quad(uint index, uint count) {
   Quad qd;
-  if (kTexelLoads) {
+  if (kQuadTexels) {  // two voxels per texel; index % 4 == 0 (aligned rows)
+    qd.lo = uintBitsToFloat(texelFetch(voxel_texels, int(index >> 1)));
+    qd.hi = uintBitsToFloat(texelFetch(voxel_texels, int((index >> 1) + 1u)));
+  } else if (kTexelLoads) {
     uvec2 t[kIntegrateQuad];
     for (uint q = 0u; q < kIntegrateQuad; ++q) t[q] = q < count ? texelFetch(voxel_texels, int(index + q)).xy : uvec2(0u);
     qd.lo = uintBitsToFloat(uvec4(t[0], t[1]));

@@ -82,7 +82,13 @@ FF_CONST kPersistentArgsOffset = 3;
 FF_CONST kIntegrateSpecScheme = 0;
 FF_CONST kIntegrateSpecAligned = 1;
 FF_CONST kIntegrateSpecList = 2;
-FF_CONST kIntegrateSpecTexelLoads = 3;  // 1: voxels are read through kIntegrateBindingVoxelTexels
+FF_CONST kIntegrateSpecTexelLoads = 3;  // kTexelLoads*: how voxels are read (kIntegrateBindingVoxelTexels)
+// Voxel loads in integrate.comp: through the storage buffer; through a texel view with one texel per
+// voxel (R32_UINT compact16, R32G32_UINT float32); or, when rows are aligned (nz % kIntegrateQuad ==
+// 0), one R32G32B32A32_UINT texel per quad (compact16) or per two voxels (float32).
+FF_CONST kTexelLoadsNone = 0;
+FF_CONST kTexelLoadsVoxel = 1;
+FF_CONST kTexelLoadsQuad = 2;
 FF_CONST kIntegrateSpecReadings = 4;    // kReading* bits: the paper-literal merge readings (VolumeConfig)
 FF_CONST kIntegrateSpecHidden = 5;      // 1: the hidden decay's code (general lists, frames with it on)
 // 1: forgetting's code (merge.glsl; frames with forgetting or the hidden decay on). With 0 the pass

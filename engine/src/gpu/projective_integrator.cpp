@@ -53,12 +53,20 @@ constexpr std::array<DescriptorBinding, 6> kIntegrateBindings{{
     {gpu::kIntegrateBindingTiles, vk::DescriptorType::eUniformTexelBuffer},  // R32G32_SFLOAT over the tiles
 }};
 
-/// The texel format integrate.comp reads a slab's voxels as (kIntegrateBindingVoxelTexels): one
-/// texel per voxel, its bits unchanged.
+/// Whether integrate.comp reads a slab's voxels as one 16-byte texel per quad (compact16) or per two
+/// voxels (float32), kTexelLoadsQuad: when rows are 16-byte aligned, as the quad path needs.
+bool quad_texels(const VolumeConfig& config) { return config.dims[2] % gpu::kIntegrateQuad == 0; }
+
+/// The texel format integrate.comp reads a slab's voxels as (kIntegrateBindingVoxelTexels), their
+/// bits unchanged: R32G32B32A32_UINT with quad_texels(), else one texel per voxel.
 vk::Format voxel_texel_format(const VolumeConfig& config) {
+  if (quad_texels(config)) return vk::Format::eR32G32B32A32Uint;
   return config.storage == VoxelStorage::kCompact16 ? vk::Format::eR32Uint : vk::Format::eR32G32Uint;
 }
-uint64_t voxel_texel_bytes(const VolumeConfig& config) { return config.storage == VoxelStorage::kCompact16 ? 4u : 8u; }
+uint64_t voxel_texel_bytes(const VolumeConfig& config) {
+  if (quad_texels(config)) return 16u;
+  return config.storage == VoxelStorage::kCompact16 ? 4u : 8u;
+}
 
 /// The frame's tile buffer (integration_tile_floats) in R32G32_SFLOAT texels, its float count
 /// rounded up to whole texels: integrate.comp reads it through a texel view.
@@ -84,7 +92,8 @@ std::array<uint32_t, 7> integrate_specialization(const VolumeConfig& config, uin
   spec[gpu::kIntegrateSpecReadings] =
       (config.exp_weight == ExpWeightReading::kAsPrinted ? gpu::kReadingExpAsPrinted : 0u) |
       (config.first_weight_one ? gpu::kReadingFirstWeightOne : 0u);
-  spec[gpu::kIntegrateSpecTexelLoads] = texel_loads ? 1u : 0u;
+  spec[gpu::kIntegrateSpecTexelLoads] =
+      !texel_loads ? gpu::kTexelLoadsNone : (quad_texels(config) ? gpu::kTexelLoadsQuad : gpu::kTexelLoadsVoxel);
   spec[gpu::kIntegrateSpecScheme] = static_cast<uint32_t>(config.merge);
   spec[gpu::kIntegrateSpecAligned] = config.dims[2] % gpu::kIntegrateQuad == 0 ? 1u : 0u;
   spec[gpu::kIntegrateSpecList] = list;
