@@ -9,9 +9,10 @@
 // frame f goes to all of them before frame f + 1 goes to any, in an order that rotates with f
 // and the repeat, so every engine sees the same minutes. A repeat is R fresh sequences of the
 // frames (volumes reset, one untimed warm-up frame first). Per repeat and engine the figure is
-// the median host wall ms per frame; the ratio fastest-peer ÷ ours is taken within each repeat
-// (the fastest peer of that repeat), and the report gives the median and the min–max across
-// repeats.
+// the median host wall ms per frame (with libgomp's passive wait policy, main.cpp: else Open3D's
+// spinning workers slowed the engine timed after it, our average case); the ratio fastest-peer ÷
+// ours is taken within each repeat (the fastest peer of that repeat), and the report gives the
+// median and the min–max across repeats.
 #include <vector>
 
 #include "common.h"

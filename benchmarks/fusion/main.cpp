@@ -27,6 +27,8 @@
 #include <string>
 #include <vector>
 
+#include <unistd.h>
+
 #include "cases.h"
 #include "common.h"
 #include "forcefield/engine.h"
@@ -181,7 +183,32 @@ int run(const Options& o) {
 }  // namespace
 }  // namespace bench_fusion
 
+namespace {
+
+// Open3D's OpenMP runtime (libgomp) spins its worker threads for a while after each parallel
+// region before they sleep (the default wait policy: GOMP_SPINCOUNT 300 000). In the interleaved
+// repeats the engine timed right after Open3D then shared the two cores with those spinning
+// threads: in rotating order that is always our average case, which measured 1.2-1.3x slower than
+// minimum and exp in the same run (16.2 vs 12.4-13.0 ms at 256³; with OMP_WAIT_POLICY=PASSIVE
+// 11.7 vs 11.6-12.1, Open3D itself no slower: docs/bench.md). libgomp reads the policy when it is
+// loaded, before main(), so the benchmark sets it and runs itself again, once; a policy the user
+// set is kept. Sleeping between frames instead would also let kinfu's TBB pool go cold (kinfu
+// measured 28-31 ms against 27 with it).
+void passive_openmp_or_reexec(char** argv) {
+  if (std::getenv("OMP_WAIT_POLICY") != nullptr) return;
+  setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
+  setenv("FORCEFIELD_BENCH_OMP_WAIT_POLICY_SET", "1", 1);
+  execv("/proc/self/exe", argv);
+  // No /proc: go on; bench.json records the policy in force (report.cpp).
+  std::fprintf(stderr,
+               "bench_fusion: note: could not re-run with OMP_WAIT_POLICY=PASSIVE; peers' spinning threads may "
+               "slow the engine timed after them\n");
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
+  passive_openmp_or_reexec(argv);
   bench_fusion::Options o;
   try {
     if (!bench_fusion::parse_options(argc, argv, o)) return 0;

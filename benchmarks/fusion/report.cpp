@@ -40,6 +40,10 @@ json describe_run(const Options& o, int threads) {
   r["threads"]["workers"] = threads;
   r["threads"]["LP_NUM_THREADS"] = std::getenv("LP_NUM_THREADS") ? std::getenv("LP_NUM_THREADS") : "";
   r["threads"]["cpu_reference"] = 1;
+  // Whether this process runs with libgomp's passive wait policy (main.cpp) and who set it.
+  r["threads"]["OMP_WAIT_POLICY"] = std::getenv("OMP_WAIT_POLICY") ? std::getenv("OMP_WAIT_POLICY") : "";
+  r["threads"]["OMP_WAIT_POLICY_set_by"] =
+      std::getenv("FORCEFIELD_BENCH_OMP_WAIT_POLICY_SET") ? "bench_fusion" : "the environment";
   {
     json& lib = r["libraries"];
     lib["vulkan_headers"] = std::to_string(VK_API_VERSION_MAJOR(VK_HEADER_VERSION_COMPLETE)) + "." +

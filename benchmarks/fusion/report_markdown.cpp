@@ -40,7 +40,13 @@ std::string write_markdown(const json& r) {
      << r["machine"]["logical_cores"].get<int>() << " logical cores, "
      << fmt(jnum(r["machine"], "memory_total_bytes") / double(1ull << 30), 1) << " GiB\n";
   md << "- **Threads:** lavapipe/LP_NUM_THREADS and peers " << r["threads"]["workers"].get<int>()
-     << "; CPU reference 1 (single-threaded)\n";
+     << "; CPU reference 1 (single-threaded)";
+  if (r["threads"].contains("OMP_WAIT_POLICY")) {
+    const std::string policy = r["threads"]["OMP_WAIT_POLICY"].get<std::string>();
+    md << "; OpenMP wait policy " << (policy.empty() ? std::string("default (spinning)") : policy) << " (set by "
+       << r["threads"]["OMP_WAIT_POLICY_set_by"].get<std::string>() << ")";
+  }
+  md << "\n";
   auto load = [](const json& l) { return l.is_object() ? fmt(l["1_min"].get<double>(), 2) : std::string("?"); };
   md << "- **Load average (1 min):** " << load(r["machine"]["load_average_at_start"]) << " at start, "
      << load(r["machine"]["load_average_at_end"]) << " at end (other work on the machine skews the timings)\n";
