@@ -222,7 +222,8 @@ def machine_info():
         "python": sys.version.split()[0],
         "numpy": np.__version__,
         "git": git,
-        "env": {k: os.environ.get(k) for k in ("OMP_NUM_THREADS", "LP_NUM_THREADS", "FORCEFIELD_DEVICE")},
+        "env": {k: os.environ.get(k)
+                for k in ("OMP_NUM_THREADS", "OMP_WAIT_POLICY", "LP_NUM_THREADS", "FORCEFIELD_DEVICE")},
         "command": " ".join([Path(sys.executable).name] + sys.argv),
     }
 
@@ -719,6 +720,10 @@ def main():
     ff = import_forcefield()
     o3d = None
     if not args.no_open3d:
+        # Open3D's OpenMP runtime (libgomp) reads its wait policy when it loads, here: with the
+        # default its workers spin after each frame on the cores our next frame needs (bench_fusion
+        # measured our case after Open3D 1.3x slower, docs/bench.md). A policy already set is kept.
+        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
         try:
             import open3d as o3d
         except ImportError as e:

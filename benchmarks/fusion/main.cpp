@@ -199,7 +199,9 @@ void passive_openmp_or_reexec(char** argv) {
   setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
   setenv("FORCEFIELD_BENCH_OMP_WAIT_POLICY_SET", "1", 1);
   execv("/proc/self/exe", argv);
-  // No /proc: go on; bench.json records the policy in force (report.cpp).
+  // No /proc: go on with the default policy, which bench.json then records (report.cpp).
+  unsetenv("OMP_WAIT_POLICY");
+  unsetenv("FORCEFIELD_BENCH_OMP_WAIT_POLICY_SET");
   std::fprintf(stderr,
                "bench_fusion: note: could not re-run with OMP_WAIT_POLICY=PASSIVE; peers' spinning threads may "
                "slow the engine timed after them\n");
