@@ -81,12 +81,12 @@ def make_volume(engine, merge="exp", storage="float32", **kwargs):
 
 
 def fuse_python(engine, dataset, merge="exp", storage="float32", forget_rate=0.0, forget_threshold_mu=0.5,
-                **kwargs):
+                forget_came="seen-through", **kwargs):
     volume = make_volume(engine, merge=merge, storage=storage, **kwargs)
     for depth, T_W_C in zip(dataset["depth"], dataset["T_W_C"]):
         volume.integrate(depth, dataset["K"], T_W_C, min_depth_m=dataset["min_depth_m"],
                          max_depth_m=dataset["max_depth_m"], forget_rate=forget_rate,
-                         forget_threshold_mu=forget_threshold_mu)
+                         forget_threshold_mu=forget_threshold_mu, forget_came=forget_came)
     return volume
 
 

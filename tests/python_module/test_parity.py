@@ -70,10 +70,24 @@ def test_forgetting_equals_fuse_and_rate_zero_is_off(engine, dataset, dataset_di
     off = fuse_python(engine, dataset, merge=merge, forget_rate=0.0, forget_threshold_mu=0.5)
     plain = fuse_python(engine, dataset, merge=merge)
     assert np.array_equal(off.tsdf().view(np.uint32), plain.tsdf().view(np.uint32))
-    for bad in (dict(forget_rate=1.0), dict(forget_rate=-0.1), dict(forget_threshold_mu=2.0)):
+    for bad in (dict(forget_rate=1.0), dict(forget_rate=-0.1), dict(forget_threshold_mu=2.0),
+                dict(forget_came="never")):
         with pytest.raises(ValueError, match="^" + next(iter(bad))):
             volume.integrate(dataset["depth"][0], dataset["K"], dataset["T_W_C"][0], **bad)
     assert volume.frames_integrated == FRAMES, "a refused frame changes nothing"
+
+
+def test_forget_came_always_equals_fuse_and_differs_from_seen_through(engine, dataset, dataset_dir, tmp_path):
+    """forget_came='always' (docs/merging.md, "Forgetting") equals fuse's --forget-came always bit for
+    bit, and is not the default rule's volume (the keyword reaches the engine)."""
+    tsdf_cli, weight_cli = fuse_cli(dataset_dir, tmp_path / "cli", "exp",
+                                    extra=["--forget-rate", 0.5, "--forget-came", "always"])
+    always = fuse_python(engine, dataset, merge="exp", forget_rate=0.5, forget_came="always")
+    tsdf, weight = always.read()
+    assert np.array_equal(tsdf.view(np.uint32), tsdf_cli.view(np.uint32))
+    assert np.array_equal(weight.view(np.uint32), weight_cli.view(np.uint32))
+    seen_through = fuse_python(engine, dataset, merge="exp", forget_rate=0.5)
+    assert not np.array_equal(seen_through.weight().view(np.uint32), weight.view(np.uint32))
 
 
 def test_uint16_depth_with_scale_equals_metres(engine, dataset, dataset_dir, fused):

@@ -221,9 +221,11 @@ class Volume:
         camera_id: int = -1,
         forget_rate: float = 0.0,
         forget_threshold_mu: float = 0.5,
+        forget_came: str = "seen-through",
     ) -> None:
         """Fuses one (H, W) depth image (float32 m, or uint16 with depth_scale) seen with K at T_W_C;
-        forget_rate > 0 forgets for scenes that change (docs/merging.md)."""
+        forget_rate > 0 forgets for scenes that change, forget_came ('seen-through' | 'always') is
+        its "came" rule (docs/merging.md)."""
     def read(
         self, origin: Sequence[int] = (0, 0, 0), dims: Sequence[int] | None = None
     ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:

@@ -571,7 +571,8 @@ PYBIND11_MODULE(_forcefield, m) {
           "integrate",
           [](Volume& v, const py::object& depth, const py::object& K, const py::object& T_W_C,
              std::optional<double> depth_scale, double min_depth_m, double max_depth_m, int64_t frame_id,
-             int64_t stamp_ns, int64_t camera_id, double forget_rate, double forget_threshold_mu) {
+             int64_t stamp_ns, int64_t camera_id, double forget_rate, double forget_threshold_mu,
+             const std::string& forget_came) {
             const DepthImage image = parse_depth(depth, depth_scale);
             const Intrinsics intrinsics = parse_intrinsics(K, image.width, image.height);
             const Eigen::Matrix4d pose = parse_pose(T_W_C, "T_W_C", "camera to world");
@@ -590,21 +591,27 @@ PYBIND11_MODULE(_forcefield, m) {
             }
             params.forget_rate = forget_rate;
             params.forget_threshold_mu = forget_threshold_mu;
+            try {
+              params.forget_came = parse_forget_came(forget_came);
+            } catch (const Error&) {
+              invalid("forget_came", "expected 'seen-through' or 'always', got '" + forget_came + "'");
+            }
             py::gil_scoped_release release;
             if (camera_id < -1) invalid("camera_id", "must be >= 0, or -1 for not given");
             v.integrate(image, intrinsics, pose, params, FrameStamp{frame_id, stamp_ns, camera_id});
           },
           "depth"_a, "K"_a, "T_W_C"_a, py::kw_only(), "depth_scale"_a = py::none(), "min_depth_m"_a = 0.0,
           "max_depth_m"_a = 10.0, "frame_id"_a = -1, "stamp_ns"_a = -1, "camera_id"_a = -1, "forget_rate"_a = 0.0,
-          "forget_threshold_mu"_a = 0.5,
+          "forget_threshold_mu"_a = 0.5, "forget_came"_a = "seen-through",
           "Fuses one depth image into the volume and returns when it is fused (the GIL is released meanwhile). "
           "depth: (H, W) float32 metres (NaN, 0 = invalid) or uint16 raw with depth_scale (raw units per metre); "
           "C order. K: 3x3 [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] or (fx, fy, cx, cy), pixels, pixel centres at "
           "integers. T_W_C: 4x4 camera-to-world pose, metres (camera: x right, y down, z forward). Pixels with "
           "depth <= min_depth_m or > max_depth_m are invalid. frame_id, stamp_ns, camera_id (>= 0, or -1 for "
           "not given): the frame's name and camera in map_state. "
-          "forget_rate, forget_threshold_mu: forgetting for scenes that change (as fuse's --forget-rate, "
-          "--forget-threshold-mu; docs/merging.md), 0 = off. Bad input raises and changes nothing.")
+          "forget_rate, forget_threshold_mu, forget_came: forgetting for scenes that change (as fuse's "
+          "--forget-rate, --forget-threshold-mu, --forget-came 'seen-through' | 'always'; docs/merging.md), "
+          "rate 0 = off. Bad input raises and changes nothing.")
       .def(
           "read",
           [](const Volume& v, const py::object& origin, const py::object& dims) {
