@@ -83,24 +83,25 @@ FF_CONST kIntegrateSpecScheme = 0;
 FF_CONST kIntegrateSpecAligned = 1;
 FF_CONST kIntegrateSpecList = 2;
 FF_CONST kIntegrateSpecTexelLoads = 3;  // kTexelLoads*: how voxels are read (kIntegrateBindingVoxelTexels)
-// Voxel loads in integrate.comp: through the storage buffer; through a texel view with one texel per
-// voxel (R32_UINT compact16, R32G32_UINT float32); or, when rows are aligned (nz % kIntegrateQuad ==
-// 0), one R32G32B32A32_UINT texel per quad (compact16) or per two voxels (float32).
-FF_CONST kTexelLoadsNone = 0;
-FF_CONST kTexelLoadsVoxel = 1;
-FF_CONST kTexelLoadsQuad = 2;
 FF_CONST kIntegrateSpecReadings = 4;    // kReading* bits: the paper-literal merge readings (VolumeConfig)
 FF_CONST kIntegrateSpecHidden = 5;      // 1: the hidden decay's code (general lists, frames with it on)
 // 1: forgetting's code (merge.glsl; frames with forgetting or the hidden decay on). With 0 the pass
 // reads no forgetting rate and the compiler removes both rules: a CPU driver (llvmpipe) runs both
 // sides of every branch, and without this the forgetting-off frame paid for them (docs/bench.md).
 FF_CONST kIntegrateSpecForget = 6;
+// Voxel loads in integrate.comp: through the storage buffer; through a texel view with one texel per
+// voxel (R32_UINT compact16, R32G32_UINT float32); or, when rows are aligned (nz % kIntegrateQuad ==
+// 0), one R32G32B32A32_UINT texel per quad (compact16) or per two voxels (float32).
+FF_CONST kTexelLoadsNone = 0;
+FF_CONST kTexelLoadsVoxel = 1;
+FF_CONST kTexelLoadsQuad = 2;
 
 FF_CONST kIntegrateBindingDepth = 0;   // uniform texel buffer, R32_SFLOAT depth (m), 0 = invalid
 FF_CONST kIntegrateBindingVoxels = 1;  // one slab: vec2 (tsdf_m, weight) or uint (compact16)
 FF_CONST kIntegrateBindingList = 2;    // the work list this dispatch runs on
-// The same slab as kIntegrateBindingVoxels, seen as a uniform texel buffer for loads: R32G32_UINT
-// (float32: tsdf and weight bits) or R32_UINT (compact16), one texel per voxel.
+// The same slab as kIntegrateBindingVoxels, seen as a uniform texel buffer for loads, the bits
+// unchanged: R32G32B32A32_UINT on aligned rows (kTexelLoadsQuad), else one texel per voxel,
+// R32G32_UINT (float32: tsdf and weight bits) or R32_UINT (compact16).
 FF_CONST kIntegrateBindingVoxelTexels = 3;
 FF_CONST kIntegrateBindingArgs = 4;  // every list's dispatch arguments (cull.comp's counts)
 // The frame's tile buffer (depth_pyramid.h's integration_tile_floats): the depth pyramid (cull.comp's),
